@@ -1,0 +1,531 @@
+"""Scenario files: the pydantic model of one experiment, YAML loading with file:line errors,
+dotted overrides (``--set controller.mu=0.1``) and the JSON Schema export.
+
+Every default of formctl lives in these models. Units are SI throughout: metres, seconds,
+radians, hertz; wheel speeds in motor steps per second.
+
+A problem in a file is reported as ``scenarios/x.yaml:12: controller.mu: Input should be greater
+than 0``: the file, the line of the offending key, the dotted field path and the message. Unknown
+keys are rejected (``extra="forbid"``) with a "did you mean" when a field name is close.
+"""
+
+from __future__ import annotations
+
+import difflib
+import json
+import re
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    NonNegativeFloat,
+    PositiveFloat,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
+
+from formctl.errors import InputError, ScenarioError
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", validate_assignment=False, frozen=False)
+
+
+# --------------------------------------------------------------------------------------------
+# Sections
+
+
+class TimeConfig(_Model):
+    """Simulation clock."""
+
+    duration: PositiveFloat = Field(60.0, description="length of the run [s]")
+    dt: PositiveFloat = Field(0.01, description="control period [s]")
+    settle: NonNegativeFloat = Field(
+        20.0, description="start-up transient left out of the verdict [s]"
+    )
+    substeps: int = Field(
+        4, ge=1, le=100, description="integration substeps of model (1) per control period"
+    )
+
+    @model_validator(mode="after")
+    def _settle_inside(self) -> TimeConfig:
+        if self.settle >= self.duration:
+            raise ValueError(
+                f"settle ({self.settle} s) must be shorter than duration ({self.duration} s)"
+            )
+        if self.dt * 2 > self.duration:
+            raise ValueError(f"dt ({self.dt} s) leaves fewer than two ticks in {self.duration} s")
+        return self
+
+    @property
+    def ticks(self) -> int:
+        """Number of control periods in the run."""
+        return int(round(self.duration / self.dt))
+
+
+class TrajectoryConfig(_Model):
+    """The prescribed path of the group and the target point's speed along it."""
+
+    kind: Literal["sinusoid", "polyline", "spline"] = "sinusoid"
+    amplitude: float = Field(0.2, description="sinusoid: lateral amplitude [m]")
+    wavelength: PositiveFloat = Field(2.0, description="sinusoid: wavelength along x [m]")
+    length: PositiveFloat = Field(6.0, description="sinusoid: extent along x [m]")
+    points: list[tuple[float, float]] | None = Field(
+        None, description="polyline/spline: waypoints [[x, y], ...] [m]"
+    )
+    speed: PositiveFloat = Field(0.06, description="speed of the target point along the path [m/s]")
+
+    @model_validator(mode="after")
+    def _points_for_kind(self) -> TrajectoryConfig:
+        if self.kind == "sinusoid":
+            if self.points is not None:
+                raise ValueError("points: a sinusoid takes amplitude/wavelength/length, not points")
+        else:
+            need = 2 if self.kind == "polyline" else 3
+            pts = self.points or []
+            if len(pts) < need:
+                raise ValueError(f"points: a {self.kind} needs at least {need} points, got {len(pts)}")
+            for a, b in zip(pts, pts[1:], strict=False):
+                if a == b:
+                    raise ValueError(f"points: repeated consecutive point {list(a)}")
+        return self
+
+
+class FormationConfig(_Model):
+    """Arrangement of the followers relative to the leader (robot 0)."""
+
+    kind: Literal["column", "line", "wedge", "custom"] = "column"
+    robots: int = Field(3, ge=1, le=1000, description="number of robots, leader included")
+    spacing: PositiveFloat = Field(0.2, description="distance between neighbours [m]")
+    angle: float = Field(
+        45.0, gt=0, lt=90, description="wedge: half-angle of the V behind the leader [deg]"
+    )
+    offsets: list[tuple[float, float]] | None = Field(
+        None, description="custom: one [forward, left] offset per follower, leader frame [m]"
+    )
+
+    @model_validator(mode="after")
+    def _offsets_for_kind(self) -> FormationConfig:
+        if self.kind == "custom":
+            if self.offsets is None or len(self.offsets) != self.robots - 1:
+                got = 0 if self.offsets is None else len(self.offsets)
+                raise ValueError(
+                    f"offsets: a custom formation of {self.robots} robots needs "
+                    f"{self.robots - 1} follower offsets, got {got}"
+                )
+        elif self.offsets is not None:
+            raise ValueError(f"offsets: only a custom formation takes offsets, not {self.kind}")
+        return self
+
+
+class RobotConfig(_Model):
+    """One robot's body and link; defaults are the e-puck2's."""
+
+    initial: tuple[float, float, float] | None = Field(
+        None, description="initial pose [x m, y m, psi rad]; default: on its reference"
+    )
+    wheel_radius: PositiveFloat = Field(0.0205, description="wheel radius [m]")
+    axle: PositiveFloat = Field(0.053, description="distance between the wheels [m]")
+    steps_per_rev: int = Field(1000, ge=1, description="motor steps per wheel revolution")
+    wheel_limit: PositiveFloat = Field(1000.0, description="|wheel speed| limit [steps/s]")
+    port: str | None = Field(None, description="serial port or pyserial URL (formctl drive)")
+    tracker_id: int | None = Field(None, description="marker id in the pose tracker's stream")
+
+
+class Harmonic(_Model):
+    """One term a·sin(2π f t + φ)."""
+
+    amplitude: float = Field(..., description="[m/s] for v, [rad/s] for omega")
+    frequency: NonNegativeFloat = Field(..., description="[Hz]")
+    phase: float = Field(0.0, description="[rad]")
+
+
+class ChannelDisturbance(_Model):
+    """Disturbance on one control channel: bias + Σ harmonics."""
+
+    bias: float = Field(0.0, description="constant part [m/s] or [rad/s]")
+    harmonics: list[Harmonic] = Field(default_factory=list)
+
+    def bound(self) -> float:
+        """|m| ≤ |bias| + Σ|a| (eq. 2)."""
+        return abs(self.bias) + sum(abs(h.amplitude) for h in self.harmonics)
+
+    def rate_bound(self) -> float:
+        """|ṁ| ≤ Σ 2π f |a| (eq. 2)."""
+        return sum(2 * 3.141592653589793 * h.frequency * abs(h.amplitude) for h in self.harmonics)
+
+
+class RobotDisturbance(_Model):
+    """m_i(t) = [m_v, m_omega] of one robot."""
+
+    v: ChannelDisturbance = Field(default_factory=ChannelDisturbance)
+    omega: ChannelDisturbance = Field(default_factory=ChannelDisturbance)
+
+
+class DisturbanceConfig(_Model):
+    """Unknown disturbances m_i(t) of model (1): wheel slip, load, battery."""
+
+    scale: NonNegativeFloat = Field(1.0, description="multiplier applied to every term")
+    robots: list[RobotDisturbance] = Field(
+        default_factory=list, description="one entry for all robots, or one per robot"
+    )
+
+    def for_robot(self, i: int) -> RobotDisturbance:
+        if not self.robots:
+            return RobotDisturbance()
+        return self.robots[0] if len(self.robots) == 1 else self.robots[i]
+
+    def bounds(self, n: int) -> list[dict[str, float]]:
+        """Eq. (2) bounds per robot, scale applied: |m_v|, |m_ω|, |ṁ_v|, |ṁ_ω|."""
+        out = []
+        for i in range(n):
+            d = self.for_robot(i)
+            out.append(
+                {
+                    "m_v_max": self.scale * d.v.bound(),
+                    "m_omega_max": self.scale * d.omega.bound(),
+                    "dm_v_max": self.scale * d.v.rate_bound(),
+                    "dm_omega_max": self.scale * d.omega.rate_bound(),
+                }
+            )
+        return out
+
+
+class DifferentiatorConfig(_Model):
+    """Filtered differentiator that estimates ẋ from measured poses (the paper's eq. 12 needs ẋ)."""
+
+    kind: Literal["difference", "lowpass", "tracking"] = Field(
+        "lowpass",
+        description="difference: backward difference; lowpass: difference + first-order filter "
+        "with time constant tau; tracking: second-order critically damped tracking filter with "
+        "time constant tau",
+    )
+    tau: PositiveFloat = Field(0.03, description="filter time constant [s]")
+
+
+class ControllerConfig(_Model):
+    """The control law (6) with the adaptive contour (12)."""
+
+    A: list[float] | list[list[float]] = Field(
+        default_factory=lambda: [0.5, 0.5, 1.5],
+        description="gain matrix of F = A(x_r - x): 3 diagonal values or a 3x3 matrix [1/s]",
+    )
+    mu: PositiveFloat = Field(0.05, description="small parameter of the fast contour (12) [s]")
+    adaptive: bool = Field(True, description="include the tuned vector Theta in the law (6)")
+    feedforward: bool = Field(
+        True,
+        description="add the reference velocity to F and steer the heading toward the desired "
+        "planar velocity; false keeps the paper's literal F = A(x_r - x)",
+    )
+    differentiator: DifferentiatorConfig = Field(default_factory=DifferentiatorConfig)
+    theta_limit: tuple[PositiveFloat, PositiveFloat] = Field(
+        (0.2, 3.0), description="|Theta| bound per channel [m/s, rad/s] (anti-windup)"
+    )
+
+    @field_validator("A")
+    @classmethod
+    def _A_shape(cls, value: Any) -> Any:
+        if len(value) == 3 and all(isinstance(a, float | int) for a in value):
+            return value
+        if len(value) == 3 and all(isinstance(r, list) and len(r) == 3 for r in value):
+            return value
+        raise ValueError("expected 3 diagonal values or a 3x3 matrix")
+
+    def A_matrix(self) -> list[list[float]]:
+        """A as a 3×3 nested list."""
+        if isinstance(self.A[0], list):
+            return [list(map(float, r)) for r in self.A]  # type: ignore[arg-type]
+        d = [float(a) for a in self.A]  # type: ignore[arg-type]
+        return [[d[0], 0.0, 0.0], [0.0, d[1], 0.0], [0.0, 0.0, d[2]]]
+
+
+class SensingConfig(_Model):
+    """Pose measurement: the navigation system (overhead camera) of the paper."""
+
+    noise_xy: NonNegativeFloat = Field(0.0005, description="position noise std [m]")
+    noise_psi: NonNegativeFloat = Field(0.003, description="heading noise std [rad]")
+    rate: PositiveFloat | None = Field(
+        None, description="measurement rate [Hz]; default: every control tick"
+    )
+
+
+class CriteriaConfig(_Model):
+    """The paper's success criteria, evaluated in the steady regime t >= time.settle."""
+
+    formation_error_pct: PositiveFloat = Field(
+        5.0, description="max formation error [% of formation.spacing]"
+    )
+    path_deviation_m: PositiveFloat = Field(0.01, description="max path deviation [m]")
+
+
+class Scenario(_Model):
+    """One experiment: trajectory, formation, robots, disturbances, controller, criteria."""
+
+    name: str = Field("scenario", pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
+    seed: int = Field(0, ge=0, description="seed of the pose noise generator")
+    description: str = ""
+    time: TimeConfig = Field(default_factory=TimeConfig)
+    trajectory: TrajectoryConfig = Field(default_factory=TrajectoryConfig)
+    formation: FormationConfig = Field(default_factory=FormationConfig)
+    robots: list[RobotConfig] = Field(
+        default_factory=list, description="per-robot entries by index; missing ones use defaults"
+    )
+    disturbance: DisturbanceConfig = Field(default_factory=DisturbanceConfig)
+    controller: ControllerConfig = Field(default_factory=ControllerConfig)
+    sensing: SensingConfig = Field(default_factory=SensingConfig)
+    criteria: CriteriaConfig = Field(default_factory=CriteriaConfig)
+
+    @model_validator(mode="after")
+    def _per_robot_lengths(self) -> Scenario:
+        n = self.formation.robots
+        if len(self.robots) > n:
+            raise ValueError(f"robots: {len(self.robots)} entries for {n} robots")
+        k = len(self.disturbance.robots)
+        if k not in (0, 1, n):
+            raise ValueError(
+                f"disturbance.robots: {k} entries for {n} robots (give 1 for all, or {n})"
+            )
+        return self
+
+    def robot(self, i: int) -> RobotConfig:
+        """Robot i's configuration (defaults where the file lists none)."""
+        return self.robots[i] if i < len(self.robots) else RobotConfig()
+
+
+# --------------------------------------------------------------------------------------------
+# YAML with line numbers
+
+
+class _Loader(yaml.SafeLoader):
+    """SafeLoader that reads ``1e-3`` as a float (YAML 1.1 demands a dot and a signed exponent)."""
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(
+        r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+        |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
+        |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
+        |[-+]?\.(?:inf|Inf|INF)
+        |\.(?:nan|NaN|NAN))$""",
+        re.X,
+    ),
+    list("-+0123456789."),
+)
+
+
+def parse_yaml_value(text: str) -> Any:
+    """Parse one YAML scalar or flow value (as ``--set`` does): '0.1' → 0.1, '[1, 2]' → [1, 2]."""
+    return yaml.load(text, Loader=_Loader)  # noqa: S506 - _Loader is a SafeLoader
+
+
+def _line_map(node: yaml.Node, path: tuple[Any, ...], out: dict[tuple[Any, ...], int]) -> None:
+    """Record the 1-based line of every key (mapping) or item (sequence) under ``node``."""
+    if isinstance(node, yaml.MappingNode):
+        for k, v in node.value:
+            key = (*path, k.value)
+            out[key] = k.start_mark.line + 1
+            _line_map(v, key, out)
+    elif isinstance(node, yaml.SequenceNode):
+        for i, v in enumerate(node.value):
+            key = (*path, i)
+            out[key] = v.start_mark.line + 1
+            _line_map(v, key, out)
+
+
+class ScenarioSource:
+    """Raw scenario data with the line of every key, for error messages."""
+
+    def __init__(self, data: dict[str, Any], origin: str, lines: dict[tuple[Any, ...], int]):
+        self.data = data
+        self.origin = origin
+        self.lines = lines
+        self.overridden: dict[tuple[Any, ...], str] = {}
+
+    @classmethod
+    def from_file(cls, path: str | Path) -> ScenarioSource:
+        p = Path(path)
+        if not p.exists():
+            raise InputError(f"{path}: no such file")
+        if p.is_dir():
+            raise InputError(f"{path}: is a folder, not a scenario file")
+        text = p.read_text(encoding="utf-8")
+        return cls.from_text(text, str(path))
+
+    @classmethod
+    def from_text(cls, text: str, origin: str) -> ScenarioSource:
+        try:
+            node = yaml.compose(text, Loader=_Loader)  # noqa: S506
+            data = yaml.load(text, Loader=_Loader)  # noqa: S506
+        except yaml.MarkedYAMLError as exc:
+            mark = exc.problem_mark
+            line = mark.line + 1 if mark is not None else 0
+            raise ScenarioError(f"{origin}:{line}: malformed YAML: {exc.problem}") from None
+        except yaml.YAMLError as exc:
+            raise ScenarioError(f"{origin}: malformed YAML: {exc}") from None
+        if data is None:
+            data = {}
+        if not isinstance(data, dict):
+            raise ScenarioError(f"{origin}:1: the scenario must be a mapping of sections")
+        lines: dict[tuple[Any, ...], int] = {}
+        if node is not None:
+            _line_map(node, (), lines)
+        return cls(data, origin, lines)
+
+    def override(self, assignment: str) -> None:
+        """Apply ``dotted.key=value`` (value parsed as YAML); list items by index: robots.0.axle."""
+        if "=" not in assignment:
+            raise ScenarioError(f"--set {assignment}: expected dotted.key=value")
+        key, _, raw = assignment.partition("=")
+        parts: list[Any] = [int(p) if p.isdigit() else p for p in key.strip().split(".")]
+        if not key.strip() or any(p == "" for p in parts):
+            raise ScenarioError(f"--set {assignment}: empty field name")
+        try:
+            value = parse_yaml_value(raw)
+        except yaml.YAMLError:
+            raise ScenarioError(f"--set {assignment}: value is not valid YAML") from None
+        node: Any = self.data
+        for depth, part in enumerate(parts[:-1]):
+            if isinstance(node, dict):
+                node = node.setdefault(part, {})
+            elif isinstance(node, list) and isinstance(part, int):
+                while len(node) <= part:
+                    node.append({})
+                node = node[part]
+            else:
+                where = ".".join(map(str, parts[: depth + 1]))
+                raise ScenarioError(f"--set {assignment}: {where} is not a section")
+        last = parts[-1]
+        if isinstance(node, dict):
+            node[last] = value
+        elif isinstance(node, list) and isinstance(last, int):
+            while len(node) <= last:
+                node.append({})
+            node[last] = value
+        else:
+            raise ScenarioError(f"--set {assignment}: {'.'.join(map(str, parts[:-1]))} is a value")
+        self.overridden[tuple(parts)] = assignment
+
+    def where(self, loc: tuple[Any, ...]) -> str:
+        """``file:line`` (or ``--set a.b=c``) for an error location."""
+        for n in range(len(loc), 0, -1):
+            prefix = tuple(loc[:n])
+            if prefix in self.overridden:
+                return f"--set {self.overridden[prefix]}"
+            if prefix in self.lines:
+                return f"{self.origin}:{self.lines[prefix]}"
+        return f"{self.origin}:1"
+
+    def validate(self) -> Scenario:
+        try:
+            return Scenario.model_validate(self.data)
+        except ValidationError as exc:
+            raise ScenarioError(*self._describe(exc)) from None
+
+    def _describe(self, exc: ValidationError) -> list[str]:
+        lines = []
+        seen = set()
+        for err in exc.errors(include_url=False):
+            loc = _clean_loc(err["loc"])
+            msg = err["msg"].removeprefix("Value error, ")
+            if err["type"] == "extra_forbidden":
+                hint = _did_you_mean(loc)
+                msg = "unknown field" + (f" (did you mean '{hint}'?)" if hint else "")
+            elif err["type"] == "literal_error":
+                hint = _close(str(err.get("input")), _literal_choices(err))
+                if hint:
+                    msg += f" (did you mean '{hint}'?)"
+            # A validator's message may itself name a sub-field ("points: ..."): locate it.
+            sub = re.match(r"^([a-z_]+): ", msg)
+            if sub and sub.group(1) in _fields_of(loc):
+                loc = (*loc, sub.group(1))
+                msg = msg[sub.end():]
+            field = ".".join(map(str, loc)) or "(top level)"
+            line = f"{self.where(loc)}: {field}: {msg}"
+            if line not in seen:
+                seen.add(line)
+                lines.append(line)
+        return sorted(lines, key=_line_number)
+
+
+def _line_number(problem: str) -> int:
+    m = re.match(r"^[^:]*:(\d+):", problem)
+    return int(m.group(1)) if m else 0
+
+
+def _clean_loc(loc: tuple[Any, ...]) -> tuple[Any, ...]:
+    """Drop pydantic's union-member tags (``list[float]``, ``tuple[...]``) from a location."""
+    return tuple(p for p in loc if not (isinstance(p, str) and ("[" in p or p.startswith("function"))))
+
+
+def _literal_choices(err: Any) -> list[str]:
+    expected = str(err.get("ctx", {}).get("expected", ""))
+    return re.findall(r"'([^']+)'", expected)
+
+
+def _close(word: str, choices: list[str]) -> str | None:
+    match = difflib.get_close_matches(word, choices, n=1, cutoff=0.6)
+    return match[0] if match else None
+
+
+def _fields_of(loc: tuple[Any, ...]) -> list[str]:
+    """Field names of the model found at ``loc`` (empty when loc is not a section)."""
+    model: Any = Scenario
+    for part in loc:
+        if isinstance(part, int):
+            continue
+        field = model.model_fields.get(part) if hasattr(model, "model_fields") else None
+        model = _model_of(field.annotation) if field is not None else None
+        if model is None:
+            return []
+    return list(model.model_fields)
+
+
+def _did_you_mean(loc: tuple[Any, ...]) -> str | None:
+    """Closest field name of the model that holds ``loc[-1]``."""
+    return _close(str(loc[-1]), _fields_of(loc[:-1]))
+
+
+def _model_of(annotation: Any) -> Any:
+    """The BaseModel inside an annotation such as ``Foo``, ``list[Foo]`` or ``Foo | None``."""
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return annotation
+    for arg in getattr(annotation, "__args__", ()):
+        found = _model_of(arg)
+        if found is not None:
+            return found
+    return None
+
+
+def load_scenario(path: str | Path | None = None, overrides: list[str] | None = None) -> Scenario:
+    """Load, override and validate a scenario file (``None``: the built-in defaults)."""
+    src = ScenarioSource.from_file(path) if path is not None else ScenarioSource({}, "<defaults>", {})
+    for assignment in overrides or []:
+        src.override(assignment)
+    return src.validate()
+
+
+def scenario_with(base: Scenario, assignments: dict[str, Any]) -> Scenario:
+    """A copy of ``base`` with dotted fields replaced by values, validated (used by sweeps)."""
+    src = ScenarioSource(base.model_dump(mode="json"), f"<{base.name}>", {})
+    for key, value in assignments.items():
+        src.override(f"{key}={json.dumps(value)}")  # JSON is valid YAML flow syntax
+    return src.validate()
+
+
+def dump_scenario(s: Scenario) -> str:
+    """The resolved scenario as YAML (every field, defaults included)."""
+    return yaml.safe_dump(s.model_dump(mode="json"), sort_keys=False, default_flow_style=None)
+
+
+def json_schema() -> dict[str, Any]:
+    """JSON Schema of the scenario format, for editors."""
+    schema = Scenario.model_json_schema()
+    schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"
+    schema["title"] = "formctl scenario"
+    return schema
