@@ -78,6 +78,9 @@ class TrajectoryConfig(_Model):
     points: list[tuple[float, float]] | None = Field(
         None, description="polyline/spline: waypoints [[x, y], ...] [m]"
     )
+    corner_radius: NonNegativeFloat = Field(
+        0.1, description="polyline: radius of the arcs that round the corners [m]"
+    )
     speed: PositiveFloat = Field(0.06, description="speed of the target point along the path [m/s]")
 
     @model_validator(mode="after")
@@ -224,7 +227,11 @@ class ControllerConfig(_Model):
     )
     differentiator: DifferentiatorConfig = Field(default_factory=DifferentiatorConfig)
     theta_limit: tuple[PositiveFloat, PositiveFloat] = Field(
-        (0.2, 3.0), description="|Theta| bound per channel [m/s, rad/s] (anti-windup)"
+        (0.5, 10.0),
+        description="|Theta| beyond which the fast contour counts as diverged [m/s, rad/s]",
+    )
+    diverge_error: PositiveFloat = Field(
+        1.0, description="tracking error beyond which a variant counts as diverged [m]"
     )
 
     @field_validator("A")

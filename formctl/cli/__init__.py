@@ -1,0 +1,69 @@
+"""The formctl command line: the only place that prints, parses options and sets exit codes.
+
+Commands live in submodules that add themselves to `app`: `formctl.cli.run` (run, validate,
+schema), `formctl.cli.sweep`, `formctl.cli.report`, `formctl.cli.robots` (drive, emulate).
+Library errors (`formctl.errors.FormctlError`) become one line per problem on stderr and the
+error's fixed exit code.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable
+from functools import wraps
+from typing import Any, TypeVar
+
+import typer
+from rich.console import Console
+
+from formctl.errors import FormctlError
+
+app = typer.Typer(
+    name="formctl",
+    help="Adaptive formation control experiments: simulate, sweep, report, drive e-pucks.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+    rich_markup_mode=None,
+)
+
+err = Console(stderr=True, highlight=False, soft_wrap=True)
+out = Console(highlight=False, soft_wrap=True)
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def fail(exc: FormctlError) -> typer.Exit:
+    """Print every problem of ``exc`` on its own line; the exit carrying its code."""
+    for line in exc.problems:
+        err.print(f"error: {line}", markup=False)
+    return typer.Exit(exc.exit_code)
+
+
+def handles_errors(fn: F) -> F:
+    """Decorator for commands: FormctlError → clear lines + exit code; Ctrl-C → 130."""
+
+    @wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return fn(*args, **kwargs)
+        except FormctlError as exc:
+            raise fail(exc) from None
+        except KeyboardInterrupt:
+            err.print("interrupted", markup=False)
+            raise typer.Exit(130) from None
+
+    return wrapper  # type: ignore[return-value]
+
+
+# Command modules register themselves on import.
+from formctl.cli import run as _run  # noqa: E402,F401
+
+
+def main() -> None:
+    """Console-script entry point."""
+    try:
+        app()
+    except BrokenPipeError:  # `formctl … | head`
+        sys.stderr.close()
+        sys.exit(0)

@@ -1,0 +1,165 @@
+"""`formctl run`, `formctl validate`, `formctl schema`."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+from rich.table import Table
+
+from formctl.cli import app, err, handles_errors, out
+from formctl.experiment import run_experiment
+from formctl.scenario import Scenario, json_schema, load_scenario
+
+DEFAULT_SCENARIO = Path("scenarios/column3.yaml")
+
+SetOption = Annotated[
+    list[str] | None,
+    typer.Option("--set", "-s", help="override a field: dotted.key=value (value parsed as YAML)"),
+]
+
+
+def load(path: Path | None, sets: list[str] | None) -> Scenario:
+    """The scenario the user means: a file (default scenarios/column3.yaml) with overrides."""
+    if path is None:
+        path = DEFAULT_SCENARIO
+    return load_scenario(path, sets or [])
+
+
+def _progress_callback(enabled: bool) -> tuple[Any, Any]:
+    if not enabled or not err.is_terminal:
+        return None, None
+    bar = Progress(
+        TextColumn("simulating"), BarColumn(), TextColumn("{task.percentage:>3.0f}%"),
+        TimeRemainingColumn(), console=err, transient=True,
+    )
+    task = bar.add_task("run", total=1.0)
+
+    def update(done: int, total: int) -> None:
+        bar.update(task, completed=done / total)
+
+    return bar, update
+
+
+def _fmt(value: Any, unit: str = "") -> str:
+    if value is None:
+        return "—"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, float):
+        return f"{value:.4g}{unit}"
+    return f"{value}{unit}"
+
+
+ROWS = [
+    ("formation error, max", "formation_error_max_pct", " %", "formation_error_pct", " %"),
+    ("formation error, RMS", "formation_error_rms_pct", " %", None, ""),
+    ("inter-robot distance error, max", "interdistance_error_max_pct", " %", None, ""),
+    ("path deviation, max", "path_deviation_max_m", " m", "path_deviation_m", " m"),
+    ("path deviation, RMS", "path_deviation_rms_m", " m", None, ""),
+    ("leader tracking error, max", "leader_tracking_error_max_m", " m", None, ""),
+    ("settle time", "settle_time_s", " s", None, ""),
+    ("|Θ − m| max, v", "theta_residual_v_max", " m/s", None, ""),
+    ("|Θ − m| max, ω", "theta_residual_omega_max", " rad/s", None, ""),
+]
+
+
+def comparison_table(summary: dict[str, Any]) -> Table:
+    """metric | adaptive | baseline | criterion | verdict."""
+    variants = summary["variants"]
+    names = list(variants)
+    table = Table(title=f"{summary['scenario']} — steady regime t ≥ {summary['parameters']['settle']:g} s")
+    table.add_column("metric")
+    for n in names:
+        table.add_column(n, justify="right")
+    table.add_column("criterion", justify="right")
+    for label, key, unit, crit_key, crit_unit in ROWS:
+        crit = f"≤ {summary['criteria'][crit_key]:g}{crit_unit}" if crit_key else ""
+        table.add_row(label, *[_fmt(variants[n].get(key), unit) for n in names], crit)
+    verdicts = []
+    for n in names:
+        v = variants[n]
+        if v["diverged"]:
+            verdicts.append(f"DIVERGED at {v['diverged_at_s']:.2f} s")
+        else:
+            verdicts.append("PASS" if v["pass"] else "FAIL")
+    table.add_row("verdict", *verdicts, "")
+    return table
+
+
+@app.command()
+@handles_errors
+def run(
+    scenario: Annotated[
+        Path | None, typer.Argument(help="scenario YAML (default: scenarios/column3.yaml)")
+    ] = None,
+    set_: SetOption = None,
+    baseline: Annotated[
+        bool, typer.Option("--baseline/--no-baseline", help="also run the baseline without Θ")
+    ] = True,
+    plots: Annotated[bool, typer.Option("--plots/--no-plots", help="write the PNG figures")] = True,
+    out_dir: Annotated[Path, typer.Option("--out", help="results root")] = Path("results"),
+    as_json: Annotated[bool, typer.Option("--json", help="print the summary as JSON")] = False,
+    check: Annotated[
+        bool, typer.Option("--check", help="exit 1 if a criterion fails or a variant diverged")
+    ] = False,
+) -> None:
+    """Simulate a scenario with and without the adaptive contour and judge both."""
+    s = load(scenario, set_)
+    bar, update = _progress_callback(not as_json)
+    if bar is not None:
+        with bar:
+            outcome = run_experiment(s, out_dir, baseline=baseline, plots=plots, progress=update)
+    else:
+        outcome = run_experiment(s, out_dir, baseline=baseline, plots=plots)
+    summary = outcome.summary
+    if as_json:
+        keys = ("formation_error_max_pct", "formation_error_rms_pct", "path_deviation_max_m",
+                "path_deviation_rms_m", "interdistance_error_max_pct", "settle_time_s",
+                "diverged", "diverged_at_s", "pass")
+        doc = {
+            "run_dir": str(outcome.folder),
+            "scenario": summary["scenario"],
+            "criteria": summary["criteria"],
+            "variants": {
+                n: {k: v.get(k) for k in keys} for n, v in summary["variants"].items()
+            },
+        }
+        sys.stdout.write(json.dumps(doc, indent=2) + "\n")
+    else:
+        out.print(comparison_table(summary))
+        out.print(f"results: {outcome.folder}", markup=False)
+    failed = any((not v["pass"]) for n, v in summary["variants"].items() if n == "adaptive")
+    diverged = any(v["diverged"] for v in summary["variants"].values())
+    if check and (failed or diverged):
+        raise typer.Exit(1)
+
+
+@app.command()
+@handles_errors
+def validate(
+    scenario: Annotated[list[Path], typer.Argument(help="scenario YAML file(s)")],
+    set_: SetOption = None,
+) -> None:
+    """Check scenario files without running them (exit 2 on the first bad file)."""
+    for path in scenario:
+        s = load(path, set_)
+        bounds = s.disturbance.bounds(s.formation.robots)
+        mv = max(b["m_v_max"] for b in bounds)
+        mw = max(b["m_omega_max"] for b in bounds)
+        err.print(
+            f"{path}: ok — {s.name}: {s.formation.robots} robots, {s.formation.kind}, "
+            f"{s.trajectory.kind}, {s.time.duration:g} s at dt={s.time.dt:g} s, mu={s.controller.mu:g}; "
+            f"|m_v| ≤ {mv:.3g} m/s, |m_ω| ≤ {mw:.3g} rad/s",
+            markup=False,
+        )
+
+
+@app.command()
+def schema() -> None:
+    """Print the JSON Schema of the scenario format (for editors)."""
+    sys.stdout.write(json.dumps(json_schema(), indent=2) + "\n")

@@ -1,0 +1,70 @@
+"""Disturbances m_i(t) of model (1): bias plus harmonic terms per robot and channel.
+
+    m_c(t) = scale · (bias_c + Σ_k a_k sin(2π f_k t + φ_k)),   c ∈ {v, ω}
+
+Arrays carry the batch axis: B variants × N robots × 2 channels × K harmonics (robots with fewer
+terms are padded with zero amplitude). Evaluation is one vectorised expression over any array of
+times, so the simulator computes a whole block of ticks and substeps at once.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from formctl.scenario import DisturbanceConfig
+
+Array = NDArray[np.float64]
+
+
+@dataclass
+class Disturbance:
+    """Batched harmonic disturbances.
+
+    bias: (B, N, 2); amplitude, omega (= 2πf [rad/s]), phase: (B, N, 2, K).
+    The global ``scale`` is folded into bias and amplitude.
+    """
+
+    bias: Array
+    amplitude: Array
+    omega: Array
+    phase: Array
+
+    @classmethod
+    def build(cls, configs: list[DisturbanceConfig], robots: int) -> Disturbance:
+        """One entry per batch variant."""
+        k = 1
+        for cfg in configs:
+            for i in range(robots):
+                d = cfg.for_robot(i)
+                k = max(k, len(d.v.harmonics), len(d.omega.harmonics))
+        b = len(configs)
+        bias = np.zeros((b, robots, 2))
+        amp = np.zeros((b, robots, 2, k))
+        om = np.zeros((b, robots, 2, k))
+        ph = np.zeros((b, robots, 2, k))
+        for j, cfg in enumerate(configs):
+            for i in range(robots):
+                d = cfg.for_robot(i)
+                for c, channel in enumerate((d.v, d.omega)):
+                    bias[j, i, c] = cfg.scale * channel.bias
+                    for h, term in enumerate(channel.harmonics):
+                        amp[j, i, c, h] = cfg.scale * term.amplitude
+                        om[j, i, c, h] = 2 * np.pi * term.frequency
+                        ph[j, i, c, h] = term.phase
+        return cls(bias, amp, om, ph)
+
+    def __call__(self, t: Array) -> Array:
+        """m at times t: t of shape S → (*S, B, N, 2) [m/s, rad/s]."""
+        t = np.asarray(t, float)[(...,) + (None,) * 4]
+        waves = self.amplitude * np.sin(self.omega * t + self.phase)
+        return self.bias + waves.sum(axis=-1)
+
+    def bounds(self) -> tuple[Array, Array]:
+        """Eq. (2): (|m| max, |ṁ| max), each (B, N, 2)."""
+        return (
+            np.abs(self.bias) + np.abs(self.amplitude).sum(-1),
+            (np.abs(self.amplitude) * self.omega).sum(-1),
+        )

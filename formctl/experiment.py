@@ -1,0 +1,165 @@
+"""One experiment, as `formctl run` performs it: the paper's comparison, written to results/.
+
+The scenario is simulated with adaptation and, unless asked not to, with the baseline that drops
+Θ (``controller.adaptive: false``) — same seed, same disturbances, same noise, one batch of B=2.
+Both are evaluated in the steady regime and written to a new results folder:
+
+    scenario.yaml     the resolved scenario (after overrides)
+    timeseries.csv    one row per tick per robot per variant
+    metrics.csv       per variant, per robot and for the group
+    summary.json      criteria, parameters, eq. (2) bounds, group metrics and verdicts per variant
+    fig2_trajectories.png, fig3a_deviations.png, fig3b_heading_theta.png
+
+`write_run` is shared with `formctl drive`, which produces the same folder from real robots.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+import formctl
+from formctl.results import SUMMARY, ResultFolder
+from formctl.runner import LoopResult, Progress, build_batch, simulate
+from formctl.scenario import Scenario, dump_scenario
+from formctl.trajectory import dense_points
+
+
+def variants_of(scenario: Scenario, baseline: bool = True) -> tuple[list[str], list[Scenario]]:
+    """The variants of one run: the scenario as given (``adaptive`` unless it says otherwise)
+    and its baseline without Θ."""
+    first = "adaptive" if scenario.controller.adaptive else "baseline"
+    names, scenarios = [first], [scenario]
+    if baseline and scenario.controller.adaptive:
+        names.append("baseline")
+        ctl = scenario.controller.model_copy(update={"adaptive": False})
+        scenarios.append(scenario.model_copy(update={"controller": ctl}))
+    return names, scenarios
+
+
+@dataclass
+class RunOutcome:
+    """Where a run was written and what it found."""
+
+    folder: Path
+    summary: dict[str, Any]
+
+
+def parameters(s: Scenario) -> dict[str, Any]:
+    """The key parameters shown in summaries and reports."""
+    return {
+        "mu": s.controller.mu,
+        "A": s.controller.A_matrix(),
+        "dt": s.time.dt,
+        "duration": s.time.duration,
+        "settle": s.time.settle,
+        "robots": s.formation.robots,
+        "formation": s.formation.kind,
+        "spacing": s.formation.spacing,
+        "trajectory": s.trajectory.kind,
+        "speed": s.trajectory.speed,
+        "differentiator": s.controller.differentiator.kind,
+        "tau": s.controller.differentiator.tau,
+        "disturbance_scale": s.disturbance.scale,
+        "noise_xy": s.sensing.noise_xy,
+        "noise_psi": s.sensing.noise_psi,
+        "seed": s.seed,
+    }
+
+
+def metrics_table(result: LoopResult, names: list[str]) -> pd.DataFrame:
+    """metrics.csv: one row per variant and robot, plus a ``group`` row per variant."""
+    per = result.recorder.metrics.per_robot()
+    rows = []
+    summary = result.summary()
+    for b, name in enumerate(names):
+        for i in range(per["tracking_error_max_m"].shape[1]):
+            row: dict[str, Any] = {"variant": name, "robot": str(i)}
+            for key, arr in per.items():
+                row[key] = float(arr[b, i])
+            rows.append(row)
+        group = {"variant": name, "robot": "group"}
+        group.update({k: v for k, v in summary[b].items()})
+        rows.append(group)
+    return pd.DataFrame(rows)
+
+
+def write_run(
+    folder: ResultFolder,
+    scenario: Scenario,
+    result: LoopResult,
+    names: list[str],
+    backend: str = "sim",
+    plots: bool = True,
+    extra: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """Write every file of a run folder (summary.json last) and mark it complete."""
+    folder.write_text("scenario.yaml", dump_scenario(scenario))
+    ts = result.timeseries(names)
+    folder.write_csv("timeseries.csv", ts)
+    folder.write_csv("metrics.csv", metrics_table(result, names))
+    if plots:
+        from formctl import plots as figs  # matplotlib only when figures are wanted
+
+        path_xy = dense_points(scenario.trajectory)[::20]
+        crit = scenario.criteria.formation_error_pct / 100 * scenario.formation.spacing
+        folder.write_figure("fig2_trajectories.png", figs.trajectories(ts, path_xy, scenario.name))
+        folder.write_figure(
+            "fig3a_deviations.png", figs.deviations(ts, crit, scenario.time.settle, scenario.name)
+        )
+        robot = 1 if scenario.formation.robots > 1 else 0
+        folder.write_figure("fig3b_heading_theta.png", figs.heading_and_theta(ts, robot))
+    summary = {
+        "formctl": formctl.__version__,
+        "run_dir": str(folder.path),
+        "scenario": scenario.name,
+        "description": scenario.description,
+        "created": datetime.now().isoformat(timespec="seconds"),
+        "backend": backend,
+        "status": "interrupted" if result.interrupted else "complete",
+        "ticks": result.ticks,
+        "ticks_planned": scenario.time.ticks,
+        "criteria": scenario.criteria.model_dump(),
+        "parameters": parameters(scenario),
+        "disturbance_bounds": scenario.disturbance.bounds(scenario.formation.robots),
+        "variants": dict(zip(names, result.summary(), strict=True)),
+    }
+    if extra:
+        summary.update(extra)
+    folder.write_json(SUMMARY, summary)
+    if not result.interrupted:
+        folder.finish()
+    return summary
+
+
+def run_experiment(
+    scenario: Scenario,
+    root: str | Path = "results",
+    baseline: bool = True,
+    plots: bool = True,
+    progress: Progress | None = None,
+) -> RunOutcome:
+    """Validate-time checks done, simulate and write one run; returns its folder and summary."""
+    names, scenarios = variants_of(scenario, baseline)
+    build_batch(scenarios)  # fail on bad geometry before a folder exists
+    result = simulate(scenarios, keep=True, progress=progress)
+    folder = ResultFolder.create(root, scenario.name)
+    summary = write_run(folder, scenario, result, names, plots=plots)
+    return RunOutcome(folder.path, summary)
+
+
+def group_metrics(summary: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """The ``variants`` block of a summary (for the CLI and the report)."""
+    return dict(summary.get("variants", {}))
+
+
+def finite_or_none(x: Any) -> Any:
+    """JSON-friendly: NaN/inf → None."""
+    if isinstance(x, float) and not np.isfinite(x):
+        return None
+    return x

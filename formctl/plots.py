@@ -1,0 +1,101 @@
+"""Figures of a run, after the paper's: DataFrame → matplotlib Figure, never shown.
+
+* `trajectories` — Fig. 2: the group's paths without (a) and with (b) the tuned parameter Θ;
+* `deviations` — Fig. 3a: each robot's deviation from its prescribed position over time;
+* `heading_and_theta` — Fig. 3b: desired vs actual heading rate, and Θ against the true m.
+
+Figures are built with `matplotlib.figure.Figure` (no pyplot, no global state, no display).
+Input is the ``timeseries.csv`` table (`formctl.recorder.COLUMNS`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+from matplotlib.figure import Figure
+
+_VARIANT_TITLES = {"baseline": "without Θ (baseline)", "adaptive": "with Θ (adaptive)"}
+
+
+def _colors(n: int) -> list[str]:
+    base = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2"]
+    return [base[i % len(base)] for i in range(n)]
+
+
+def trajectories(ts: pd.DataFrame, path_xy: np.ndarray, title: str = "") -> Figure:
+    """Fig. 2: robot paths per variant over the prescribed path (path_xy: (M, 2) [m])."""
+    variants = [v for v in ("baseline", "adaptive") if v in set(ts["variant"])] or sorted(
+        set(ts["variant"])
+    )
+    fig = Figure(figsize=(6.0 * len(variants), 4.2), layout="constrained")
+    axes = fig.subplots(1, len(variants), squeeze=False)[0]
+    robots = sorted(set(ts["robot"]))
+    colors = _colors(len(robots))
+    for ax, (label, variant) in zip(axes, enumerate(variants), strict=True):
+        ax.plot(path_xy[:, 0], path_xy[:, 1], color="0.6", lw=3, alpha=0.5, label="prescribed path")
+        d = ts[ts["variant"] == variant]
+        for r, c in zip(robots, colors, strict=True):
+            dr = d[d["robot"] == r]
+            ax.plot(dr["x"], dr["y"], color=c, lw=1.0, label="leader" if r == 0 else f"robot {r}")
+            if len(dr):
+                ax.plot(dr["x"].iloc[-1], dr["y"].iloc[-1], "o", color=c, ms=4)
+        ax.set_title(f"({'ab'[label] if label < 2 else label}) {_VARIANT_TITLES.get(variant, variant)}")
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.grid(alpha=0.3)
+    axes[0].legend(loc="best", fontsize=8)
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+def deviations(ts: pd.DataFrame, criterion_m: float, settle: float, title: str = "") -> Figure:
+    """Fig. 3a: deviation e of every robot from its prescribed position [m] over time [s]."""
+    variants = [v for v in ("adaptive", "baseline") if v in set(ts["variant"])] or sorted(
+        set(ts["variant"])
+    )
+    fig = Figure(figsize=(9.0, 2.6 * len(variants) + 0.6), layout="constrained")
+    axes = fig.subplots(len(variants), 1, squeeze=False, sharex=True)[:, 0]
+    robots = sorted(set(ts["robot"]))
+    for ax, variant in zip(axes, variants, strict=True):
+        d = ts[ts["variant"] == variant]
+        for r, c in zip(robots, _colors(len(robots)), strict=True):
+            dr = d[d["robot"] == r]
+            ax.plot(dr["t"], dr["formation_error"], color=c, lw=0.9,
+                    label="leader" if r == 0 else f"robot {r}")
+        ax.axhline(criterion_m, color="k", ls="--", lw=0.8, label=f"criterion {criterion_m:g} m")
+        ax.axvspan(0, settle, color="0.85", alpha=0.5, lw=0, label="settling (excluded)")
+        ax.set_ylabel("e [m]")
+        ax.set_title(_VARIANT_TITLES.get(variant, variant), fontsize=10)
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("t [s]")
+    axes[0].legend(loc="upper right", fontsize=8, ncols=3)
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+def heading_and_theta(ts: pd.DataFrame, robot: int = 0, title: str = "") -> Figure:
+    """Fig. 3b: desired F_ψ vs measured ψ̇, and Θ vs the true disturbance m, for one robot."""
+    d = ts[(ts["variant"] == "adaptive") & (ts["robot"] == robot)]
+    if d.empty:
+        d = ts[ts["robot"] == robot]
+    fig = Figure(figsize=(9.0, 7.0), layout="constrained")
+    ax1, ax2, ax3 = fig.subplots(3, 1, sharex=True)
+    ax1.plot(d["t"], d["psi_rate"], color="0.5", lw=0.7, label="actual ψ̇ (filtered)")
+    ax1.plot(d["t"], d["F_psi"], color="#d62728", lw=1.0, label="desired F_ψ")
+    ax1.set_ylabel("heading rate [rad/s]")
+    ax2.plot(d["t"], d["m_omega"], color="k", lw=1.2, ls="--", label="true m_ω")
+    ax2.plot(d["t"], d["theta_omega"], color="#1f77b4", lw=1.0, label="tuned Θ_ω")
+    ax2.set_ylabel("[rad/s]")
+    ax3.plot(d["t"], d["m_v"], color="k", lw=1.2, ls="--", label="true m_v")
+    ax3.plot(d["t"], d["theta_v"], color="#2ca02c", lw=1.0, label="tuned Θ_v")
+    ax3.set_ylabel("[m/s]")
+    ax3.set_xlabel("t [s]")
+    for ax in (ax1, ax2, ax3):
+        ax.grid(alpha=0.3)
+        ax.legend(loc="upper right", fontsize=8)
+    name = "leader" if robot == 0 else f"robot {robot}"
+    fig.suptitle(title or f"{name}: heading rate and the tuned parameter Θ")
+    return fig

@@ -1,0 +1,119 @@
+"""The only writer of ``results/``: run and sweep folders, atomic files, never an overwrite.
+
+Layout::
+
+    results/<scenario>/<YYYYmmdd-HHMMSS>[-n]/          one `formctl run` or `formctl drive`
+    results/sweeps/<scenario>-<params>/<YYYYmmdd-HHMMSS>[-n]/   one `formctl sweep`
+
+A folder is created together with a file ``INCOMPLETE``; every file is written to a temporary
+name in the same folder and renamed into place (atomic on POSIX), and ``INCOMPLETE`` is removed
+last. An interrupted run therefore leaves either a complete folder or one that says it is not,
+never a half-written CSV that looks finished. Readers (the report) treat a folder with
+``INCOMPLETE`` as incomplete, whatever else it holds.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import tempfile
+from collections.abc import Callable
+from datetime import datetime
+from pathlib import Path
+from typing import IO, Any
+
+import pandas as pd
+
+from formctl.errors import RunError
+
+INCOMPLETE = "INCOMPLETE"
+SUMMARY = "summary.json"
+
+
+def _slug(text: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]+", "-", text).strip("-") or "run"
+
+
+class ResultFolder:
+    """One run or sweep folder, written file by file, atomically."""
+
+    def __init__(self, path: Path):
+        self.path = path
+
+    @classmethod
+    def create(cls, root: str | Path, *parts: str, now: datetime | None = None) -> ResultFolder:
+        """Make ``root/<parts…>/<timestamp>[-n]/`` with its INCOMPLETE marker; never reuses one."""
+        base = Path(root).joinpath(*(_slug(p) for p in parts))
+        stamp = (now or datetime.now()).strftime("%Y%m%d-%H%M%S")
+        try:
+            base.mkdir(parents=True, exist_ok=True)
+            for n in range(10_000):
+                path = base / (stamp if n == 0 else f"{stamp}-{n}")
+                try:
+                    path.mkdir()
+                except FileExistsError:
+                    continue
+                (path / INCOMPLETE).write_text("this folder was not finished\n")
+                return cls(path)
+        except OSError as exc:
+            raise RunError(f"{base}: cannot create the results folder: {exc.strerror}") from None
+        raise RunError(f"{base}: too many folders with the stamp {stamp}")
+
+    def _atomic(self, name: str, write: Callable[[IO[Any]], None], binary: bool = False) -> Path:
+        target = self.path / name
+        target.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+        try:
+            with os.fdopen(fd, "wb" if binary else "w", **({} if binary else {"newline": ""})) as f:
+                write(f)
+                f.flush()
+                os.fsync(f.fileno())
+            os.replace(tmp, target)
+        except BaseException:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+            raise
+        return target
+
+    def write_text(self, name: str, text: str) -> Path:
+        return self._atomic(name, lambda f: f.write(text))
+
+    def write_json(self, name: str, obj: Any) -> Path:
+        return self.write_text(name, json.dumps(obj, indent=2, sort_keys=False, default=_json) + "\n")
+
+    def write_csv(self, name: str, df: pd.DataFrame) -> Path:
+        return self._atomic(name, lambda f: df.to_csv(f, index=False, float_format="%.9g"))
+
+    def write_figure(self, name: str, fig: Any) -> Path:
+        """Save a matplotlib Figure as PNG (no timestamp metadata: same input, same bytes)."""
+        return self._atomic(
+            name, lambda f: fig.savefig(f, format="png", dpi=110, metadata={"Software": None}),
+            binary=True,
+        )
+
+    def append_line(self, name: str, obj: Any) -> None:
+        """Append one JSON line and flush it to disk (sweep ledgers)."""
+        with open(self.path / name, "a", encoding="utf-8") as f:
+            f.write(json.dumps(obj, default=_json) + "\n")
+            f.flush()
+            os.fsync(f.fileno())
+
+    def finish(self) -> None:
+        """Mark the folder complete (removes INCOMPLETE)."""
+        marker = self.path / INCOMPLETE
+        if marker.exists():
+            marker.unlink()
+
+    @property
+    def complete(self) -> bool:
+        return not (self.path / INCOMPLETE).exists()
+
+
+def _json(obj: Any) -> Any:
+    """JSON for numpy scalars and arrays."""
+    if hasattr(obj, "tolist"):
+        return obj.tolist()
+    if hasattr(obj, "item"):
+        return obj.item()
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")

@@ -1,0 +1,186 @@
+"""Prescribed paths, parametrised by arc length s [m]: sinusoid, polyline, spline.
+
+Every path is turned into a `PathTable`: position, tangent heading and curvature sampled on a
+uniform arc-length grid (spacing ≤ 1 mm), looked up by linear interpolation. Lookups are plain
+array gathers, so one call serves any array of arc lengths — for B batch variants with their own
+paths too (tables are stacked, one row per path).
+
+Beyond the ends the path continues as a straight line along its end tangent. Followers of a column
+therefore start behind the leader on the extension before the first point, and the target point
+that stops at the end has a well-defined neighbourhood.
+
+Path kinds:
+
+* ``sinusoid``: y = a·sin(2πx/λ) for x ∈ [0, length];
+* ``polyline``: straight segments between the points. A unicycle cannot follow a corner without
+  error, so the corners are rounded with circular fillets of ``corner_radius`` (reduced where the
+  segments are too short). The fillet *is* the prescribed path, so it is what deviations are
+  measured against; ``corner_radius: 0`` gives sharp corners;
+* ``spline``: a C² cubic spline through the points, parametrised by chord length.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.interpolate import CubicSpline
+
+from formctl.scenario import TrajectoryConfig
+
+Array = NDArray[np.float64]
+
+_DENSE = 0.0002  # dense sampling step before resampling [m]
+_GRID = 0.001  # arc-length grid of the lookup table [m]
+
+
+def dense_points(cfg: TrajectoryConfig) -> Array:
+    """The path as a dense polyline, (M, 2) [m], consecutive points ≲ 0.2 mm apart."""
+    if cfg.kind == "sinusoid":
+        # Arc length ≤ length·sqrt(1 + (2πa/λ)²); sample x finely enough for that.
+        stretch = np.sqrt(1.0 + (2 * np.pi * cfg.amplitude / cfg.wavelength) ** 2)
+        n = int(np.ceil(cfg.length * stretch / _DENSE)) + 1
+        x = np.linspace(0.0, cfg.length, n)
+        return np.column_stack([x, cfg.amplitude * np.sin(2 * np.pi * x / cfg.wavelength)])
+    pts = np.asarray(cfg.points, float)
+    if cfg.kind == "spline":
+        chord = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
+        spline = CubicSpline(chord, pts, bc_type="natural")
+        # Oversample: the spline's arc length exceeds its chord length.
+        n = int(np.ceil(2 * chord[-1] / _DENSE)) + 1
+        return np.asarray(spline(np.linspace(0.0, chord[-1], n)))
+    return _filleted_polyline(pts, cfg.corner_radius)
+
+
+def _filleted_polyline(pts: Array, radius: float) -> Array:
+    """Straight segments between ``pts`` with circular arcs of ``radius`` at interior corners."""
+    out: list[Array] = [pts[:1]]
+    start = pts[0]
+    for i in range(1, len(pts)):
+        p = pts[i]
+        if i == len(pts) - 1 or radius <= 0:
+            out.append(_segment(start, p))
+            start = p
+            continue
+        d1 = p - pts[i - 1]
+        d2 = pts[i + 1] - p
+        l1, l2 = np.hypot(*d1), np.hypot(*d2)
+        u1, u2 = d1 / l1, d2 / l2
+        turn = np.arctan2(u1[0] * u2[1] - u1[1] * u2[0], u1 @ u2)  # signed turning angle
+        if abs(turn) < 1e-9:
+            continue
+        # Tangent length r·tan(|φ|/2), at most half of either neighbouring segment.
+        r = min(radius, 0.5 * min(l1, l2) / np.tan(abs(turn) / 2))
+        t = r * np.tan(abs(turn) / 2)
+        a, b = p - u1 * t, p + u2 * t
+        out.append(_segment(start, a))
+        normal = np.array([-u1[1], u1[0]]) * np.sign(turn)
+        centre = a + normal * r
+        phi0 = np.arctan2(*(a - centre)[::-1])
+        n = max(int(np.ceil(r * abs(turn) / _DENSE)), 2)
+        phis = phi0 + np.linspace(0.0, turn, n)[1:]
+        out.append(centre + r * np.column_stack([np.cos(phis), np.sin(phis)]))
+        start = b
+    return np.concatenate(out)
+
+
+def _segment(a: Array, b: Array) -> Array:
+    n = max(int(np.ceil(np.hypot(*(b - a)) / _DENSE)), 1)
+    return a + (b - a) * np.linspace(0.0, 1.0, n + 1)[1:, None]
+
+
+@dataclass
+class PathTable:
+    """Stacked uniform arc-length tables of P paths.
+
+    x, y, heading, kappa: (P, M) [m, m, rad (unwrapped), 1/m]; length, ds: (P,) [m].
+    Paths shorter than the longest are padded with their straight extension.
+    """
+
+    x: Array
+    y: Array
+    heading: Array
+    kappa: Array
+    length: Array
+    ds: Array
+
+    @classmethod
+    def build(cls, configs: list[TrajectoryConfig]) -> PathTable:
+        """Tables for the given paths (identical configs should be passed once)."""
+        raw = [_table(dense_points(c)) for c in configs]
+        m = max(len(r[0]) for r in raw)
+        cols = [np.empty((len(raw), m)) for _ in range(4)]
+        lengths, steps = np.empty(len(raw)), np.empty(len(raw))
+        for p, (x, y, h, k, ds) in enumerate(raw):
+            n = len(x)
+            lengths[p], steps[p] = ds * (n - 1), ds
+            ext = ds * np.arange(1, m - n + 1)
+            cols[0][p] = np.concatenate([x, x[-1] + ext * np.cos(h[-1])])
+            cols[1][p] = np.concatenate([y, y[-1] + ext * np.sin(h[-1])])
+            cols[2][p] = np.concatenate([h, np.full(m - n, h[-1])])
+            cols[3][p] = np.concatenate([k, np.zeros(m - n)])
+        return cls(cols[0], cols[1], cols[2], cols[3], lengths, steps)
+
+    def sample(
+        self, s: Array, path: Array | int = 0
+    ) -> tuple[Array, Array, Array, Array]:
+        """Position, heading and curvature at arc lengths ``s`` on paths ``path``.
+
+        s: any shape [m]; path: ints broadcastable to s (row of the table). Returns (x, y, heading,
+        kappa), each of s's shape. Outside [0, length] the straight extension is used (κ = 0).
+        """
+        length = self.length[path]
+        ds = self.ds[path]
+        sc = np.clip(s, 0.0, length)
+        u = sc / ds
+        i = np.minimum(u.astype(np.intp), self.x.shape[1] - 2)
+        w = u - i
+        flat = i + np.asarray(path) * self.x.shape[1]
+        xs, ys, hs, ks = (a.ravel() for a in (self.x, self.y, self.heading, self.kappa))
+        x0, y0, h0, k0 = xs[flat], ys[flat], hs[flat], ks[flat]
+        x = x0 + w * (xs[flat + 1] - x0)
+        y = y0 + w * (ys[flat + 1] - y0)
+        h = h0 + w * (hs[flat + 1] - h0)
+        k = k0 + w * (ks[flat + 1] - k0)
+        extra = s - sc
+        if np.any(extra):
+            x = x + extra * np.cos(h)
+            y = y + extra * np.sin(h)
+            k = np.where(extra != 0.0, 0.0, k)
+        return x, y, h, k
+
+    def project(self, px: Array, py: Array, s: Array, path: Array | int = 0, lateral: Array | float
+                = 0.0, iterations: int = 2) -> tuple[Array, Array]:
+        """Closest point of the lane at ``lateral`` offset, by Newton steps from the guess ``s``.
+
+        px, py: positions [m]; s: initial arc-length guesses [m]; lateral: signed offset of the
+        lane to the left of the path [m]. Returns (s*, signed cross-track distance [m]).
+        """
+        d = np.zeros_like(px)
+        for _ in range(iterations):
+            x, y, h, k = self.sample(s, path)
+            c, sn = np.cos(h), np.sin(h)
+            qx, qy = x - lateral * sn, y + lateral * c
+            along = (px - qx) * c + (py - qy) * sn
+            d = -(px - qx) * sn + (py - qy) * c
+            s = s + along / np.maximum(1.0 - k * (lateral + d), 0.2)
+        return s, d
+
+
+def _table(points: Array) -> tuple[Array, Array, Array, Array, float]:
+    """Uniform arc-length resampling of a dense polyline: x, y, heading, kappa, ds."""
+    seg = np.hypot(*np.diff(points, axis=0).T)
+    keep = np.concatenate([[True], seg > 1e-12])
+    points = points[keep]
+    seg = seg[seg > 1e-12]
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    n = max(int(np.ceil(s[-1] / _GRID)), 2) + 1
+    grid = np.linspace(0.0, s[-1], n)
+    heading_seg = np.unwrap(np.arctan2(np.diff(points[:, 1]), np.diff(points[:, 0])))
+    mid = 0.5 * (s[1:] + s[:-1])
+    x = np.interp(grid, s, points[:, 0])
+    y = np.interp(grid, s, points[:, 1])
+    heading = np.interp(grid, mid, heading_seg)
+    kappa = np.gradient(heading, grid)
+    return x, y, heading, kappa, float(grid[1] - grid[0])
