@@ -30,40 +30,43 @@ ORDER = {"difference": 0, "lowpass": 1, "tracking": 2}
 class FirstOrderCascade:
     """``order`` first-order low-pass stages in series, applied elementwise.
 
-    tau: time constant per batch variant, (B,) [s]; values filtered are (B, N, k).
+    tau: time constant per batch variant, (B,) [s]; values filtered are (B, N).
+    The first value initialises every stage (no start-up transient).
     """
 
     def __init__(self, order: int, tau: Array):
         self.order = order
-        self.tau = np.asarray(tau, float)[:, None, None]
+        self.tau = np.asarray(tau, float)[:, None]
         self.stages: list[Array] = []
+        self._dt = -1.0
+        self._alpha = self.tau
 
     def step(self, x: Array, dt: float) -> Array:
+        """Filter one sample x (B, N) taken dt [s] after the previous one; returns the output."""
         if self.order == 0:
             return x
-        alpha = -np.expm1(-dt / self.tau)
-        if not self.stages:  # start from the first value: no start-up transient
-            self.stages = [x.copy() for _ in range(self.order)]
-            return x
+        if not self.stages:
+            self.stages = [np.array(x, copy=True) for _ in range(self.order)]
+            return self.stages[-1]
+        if dt != self._dt:  # real-time ticks vary; simulated ones don't
+            self._dt = dt
+            self._alpha = -np.expm1(-dt / self.tau)
         y = x
-        for i, s in enumerate(self.stages):
-            s += alpha * (y - s)
-            y = self.stages[i]
-        return y.copy()
+        for s in self.stages:
+            s += self._alpha * (y - s)
+            y = s
+        return y
 
 
-def body_velocity(prev: Array, now: Array, dt: float) -> Array:
-    """Backward difference of two poses (B, N, 3), in the robot's frame: (B, N, 2).
+def body_velocity(prev: Array, now: Array, dt: float) -> tuple[Array, Array]:
+    """Backward difference of two poses (B, N, 3), in the robot's frame.
 
-    Returns [forward speed [m/s], heading rate [rad/s]] = fᵀ(ψ_mid)·Δx/dt with ψ_mid the mean
-    heading over the step (the chord direction of an arc); Δψ is wrapped, so headings need no
-    unwrapping beforehand.
+    Returns (forward speed [m/s], heading rate [rad/s]), each (B, N): fᵀ(ψ_mid)·Δx/dt with ψ_mid
+    the mean heading over the step (the chord direction of an arc). Δψ is wrapped, so headings
+    need no unwrapping beforehand.
     """
     dpsi = wrap_angle(now[..., 2] - prev[..., 2])
     mid = prev[..., 2] + 0.5 * dpsi
-    dx = now[..., 0] - prev[..., 0]
-    dy = now[..., 1] - prev[..., 1]
-    out = np.empty(now.shape[:-1] + (2,))
-    out[..., 0] = (dx * np.cos(mid) + dy * np.sin(mid)) / dt
-    out[..., 1] = dpsi / dt
-    return out
+    inv = 1.0 / dt
+    v = ((now[..., 0] - prev[..., 0]) * np.cos(mid) + (now[..., 1] - prev[..., 1]) * np.sin(mid))
+    return v * inv, dpsi * inv

@@ -109,14 +109,24 @@ def arc_step(
 
     x, y [m], psi [rad], v [m/s], omega [rad/s]; all of one shape. Returns new (x, y, psi).
     """
-    half = 0.5 * omega * h
-    # np.sinc(z) = sin(πz)/(πz); the chord of an arc of angle ωh is v h sinc(ωh/2).
-    chord = v * h * np.sinc(half / np.pi)
+    half = (0.5 * h) * omega
+    # The chord of an arc of angle ωh is v·h·sin(ωh/2)/(ωh/2). For |ωh/2| ≤ 0.1 the series
+    # 1 − z²/6 + z⁴/120 is exact to 2e-10 and cheaper; larger angles take the closed form.
+    z2 = half * half
+    if z2.max(initial=0.0) <= 0.01:
+        ratio = 1.0 - z2 * (1.0 / 6.0 - z2 * (1.0 / 120.0))
+    else:
+        ratio = np.sinc(half / np.pi)
+    chord = (v * h) * ratio
     mid = psi + half
     return x + chord * np.cos(mid), y + chord * np.sin(mid), psi + 2.0 * half
 
 
+_TWO_PI = 2.0 * np.pi
+_INV_TWO_PI = 1.0 / _TWO_PI
+
+
 def wrap_angle(a: ArrayLike) -> Array:
-    """Wrap angles to (−π, π] [rad]."""
+    """Wrap angles to [−π, π] [rad] (a − 2π·round(a / 2π); ±π both stand for the half turn)."""
     a = np.asarray(a, float)
-    return np.asarray(np.pi - np.mod(np.pi - a, 2.0 * np.pi))
+    return a - _TWO_PI * np.rint(a * _INV_TWO_PI)

@@ -70,35 +70,42 @@ class References:
 class Planner:
     """References for B groups of N robots on their (possibly per-variant) paths.
 
-    paths: the stacked tables; path_index: (B,) row per variant; offsets: (B, N, 2) [m];
+    paths: the stacked tables; path_index: (B,) path per variant; offsets: (B, N, 2) [m];
     speed: (B,) target speed [m/s].
     """
 
     def __init__(self, paths: PathTable, path_index: Array, offsets: Array, speed: Array):
         self.paths = paths
         self.path_index = np.asarray(path_index, np.intp)
-        self.forward = offsets[..., 0]
-        self.left = offsets[..., 1]
+        b, n = offsets.shape[:2]
+        self.forward = np.ascontiguousarray(offsets[..., 0])
+        self.left = np.ascontiguousarray(offsets[..., 1])
+        self._lanes = bool(np.any(self.left != 0.0))
         self.speed = np.asarray(speed, float)
         self.length = paths.length[self.path_index]
-        self._pidx = self.path_index[:, None]
-        self.s_leader = np.zeros(len(self.path_index))
+        self._rows = paths.rows(self.path_index)[:, None]  # (B, 1)
+        self._rows0 = paths.rows(self.path_index)  # (B,)
+        self._s = np.zeros((b, n))
+        self.s_leader = np.zeros(b)
 
-    def target(self, t: float | Array) -> tuple[Array, Array]:
+    def target(self, t: float) -> tuple[Array, Array]:
         """Arc length of the target point and its rate at time t [s]: ((B,), (B,))."""
         s = self.speed * t
-        moving = s < self.length
-        return np.minimum(s, self.length), np.where(moving, self.speed, 0.0)
-
-    def leader_progress(self, x: Array, y: Array, t: float) -> Array:
-        """Update and return the leader's progress (B,) [m] from its measured position (B,)."""
-        guess = self.s_leader
-        s, _ = self.paths.project(x, y, guess, self.path_index)
-        self.s_leader = s
-        return s
+        return np.minimum(s, self.length), self.speed * (s < self.length)
 
     def reset(self, s_leader: Array) -> None:
         self.s_leader = np.asarray(s_leader, float).copy()
+
+    def leader_progress(self, x: Array, y: Array) -> Array:
+        """Update and return the leader's progress (B,) [m] from its measured position (B,).
+
+        One Newton step of the projection on the path from the previous tick's value: the
+        leader moves a fraction of a millimetre per tick, well inside its convergence region.
+        """
+        q = self.paths.lookup(self.s_leader, self._rows0)
+        h = q[:, 2]
+        self.s_leader = self.s_leader + (x - q[:, 0]) * np.cos(h) + (y - q[:, 1]) * np.sin(h)
+        return self.s_leader
 
     def references(self, t: float, s_leader: Array) -> References:
         """References of all robots at time t, given the leader's progress (B,) [m].
@@ -107,20 +114,17 @@ class Planner:
         velocity uses the target's nominal progress rate (the leader's measured rate is noisy).
         """
         s_target, rate = self.target(t)
-        base = np.concatenate([s_target[:, None], np.broadcast_to(s_leader[:, None],
-                              (len(s_leader), self.forward.shape[1] - 1))], axis=1)
-        s = base + self.forward
-        x, y, h, k = self.paths.sample(s, self._pidx)
+        s = self._s
+        s[:, 0] = s_target
+        s[:, 1:] = s_leader[:, None]
+        s += self.forward
+        q = self.paths.lookup(s, self._rows)
+        x, y, h, k = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
         c, sn = np.cos(h), np.sin(h)
-        left = self.left
-        # Lane point: path point + left·normal; its speed along the lane is ṡ(1 − κ·left).
-        lane_speed = rate[:, None] * (1.0 - k * left)
-        return References(
-            x=x - left * sn,
-            y=y + left * c,
-            vx=lane_speed * c,
-            vy=lane_speed * sn,
-            heading=h,
-            rate=k * rate[:, None],
-            s=s,
-        )
+        r = rate[:, None]
+        if self._lanes:
+            # Lane point: path point + left·normal; its speed along the lane is ṡ(1 − κ·left).
+            left = self.left
+            lane = r * (1.0 - k * left)
+            return References(x - left * sn, y + left * c, lane * c, lane * sn, h, k * r, s.copy())
+        return References(x, y, r * c, r * sn, h, k * r, s.copy())

@@ -85,9 +85,10 @@ def build_batch(scenarios: list[Scenario]) -> Batch:
             geo[key] = len(configs)
             configs.append(s.trajectory)
         index.append(geo[key])
-    paths = PathTable.build(configs)
-    path_index = np.asarray(index, np.intp)
     offsets = np.stack([formation_offsets(s.formation) for s in scenarios])  # (B, N, 2)
+    reach = float(np.abs(offsets[..., 0]).max()) + 2.0  # straight extensions kept in the table
+    paths = PathTable.build(configs, before=reach, after=reach)
+    path_index = np.asarray(index, np.intp)
     speed = np.array([s.trajectory.speed for s in scenarios])
     planner = Planner(paths, path_index, offsets, speed)
 
@@ -200,7 +201,8 @@ def run_loop(
         obs = backend.reset()
         x0 = obs.poses[:, 0]
         planner.reset(np.zeros(batch.size))
-        planner.leader_progress(x0[:, 0], x0[:, 1], obs.t)
+        for _ in range(3):  # converge on the leader's initial projection
+            planner.leader_progress(x0[:, 0], x0[:, 1])
         t_prev = obs.t
         every = max(ticks // 100, 1)
         while k < ticks:
@@ -210,7 +212,7 @@ def run_loop(
             t = obs.t
             dt = t - t_prev if k else batch.scenarios[0].time.dt
             leader = obs.poses[:, 0]
-            s_lead = planner.leader_progress(leader[:, 0], leader[:, 1], t)
+            s_lead = planner.leader_progress(leader[:, 0], leader[:, 1])
             ref = planner.references(t, s_lead)
             out = controller.step(obs.poses, ref, dt, t)
             poses = obs.true_poses if obs.true_poses is not None else obs.poses
@@ -223,7 +225,7 @@ def run_loop(
             k += 1
             if progress is not None and k % every == 0:
                 progress(k, ticks)
-            if controller.diverged.all():
+            if k & 63 == 0 and controller.diverged.all():
                 break
     except KeyboardInterrupt:
         interrupted = True

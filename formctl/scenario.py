@@ -49,7 +49,7 @@ class TimeConfig(_Model):
         20.0, description="start-up transient left out of the verdict [s]"
     )
     substeps: int = Field(
-        4, ge=1, le=100, description="integration substeps of model (1) per control period"
+        2, ge=1, le=100, description="sub-intervals of a period on which m(t) is held"
     )
 
     @model_validator(mode="after")

@@ -5,9 +5,9 @@ uniform arc-length grid (spacing ≤ 1 mm), looked up by linear interpolation. L
 array gathers, so one call serves any array of arc lengths — for B batch variants with their own
 paths too (tables are stacked, one row per path).
 
-Beyond the ends the path continues as a straight line along its end tangent. Followers of a column
-therefore start behind the leader on the extension before the first point, and the target point
-that stops at the end has a well-defined neighbourhood.
+Beyond the ends the path continues as a straight line along its end tangent (stored in the table
+as padding). Followers of a column therefore start behind the leader on the extension before the
+first point, and the target point that stops at the end has a well-defined neighbourhood.
 
 Path kinds:
 
@@ -92,63 +92,69 @@ def _segment(a: Array, b: Array) -> Array:
 
 @dataclass
 class PathTable:
-    """Stacked uniform arc-length tables of P paths.
+    """Stacked uniform arc-length tables of P paths, padded with their straight extensions.
 
-    x, y, heading, kappa: (P, M) [m, m, rad (unwrapped), 1/m]; length, ds: (P,) [m].
-    Paths shorter than the longest are padded with their straight extension.
+    table: (P·M, 4) rows [x m, y m, heading rad (unwrapped), kappa 1/m], path p's sample j at row
+    p·M + j; delta: row differences (for interpolation); length, ds: (P,) [m]; before: arc length
+    of straight extension stored ahead of s = 0 [m]; M: samples per path (padding included).
+    Beyond the padding, positions are clamped to its ends (robots that far off count as
+    diverged long before).
     """
 
-    x: Array
-    y: Array
-    heading: Array
-    kappa: Array
+    table: Array
+    delta: Array
     length: Array
     ds: Array
+    before: float
+    M: int
 
     @classmethod
-    def build(cls, configs: list[TrajectoryConfig]) -> PathTable:
-        """Tables for the given paths (identical configs should be passed once)."""
+    def build(
+        cls, configs: list[TrajectoryConfig], before: float = 1.0, after: float = 1.0
+    ) -> PathTable:
+        """Tables for the given paths, extended by ``before``/``after`` metres at the ends."""
         raw = [_table(dense_points(c)) for c in configs]
-        m = max(len(r[0]) for r in raw)
-        cols = [np.empty((len(raw), m)) for _ in range(4)]
-        lengths, steps = np.empty(len(raw)), np.empty(len(raw))
-        for p, (x, y, h, k, ds) in enumerate(raw):
+        ds = _GRID
+        n_before = int(np.ceil(before / ds)) + 1
+        n_after = int(np.ceil(after / ds)) + 1
+        m = max(len(r[0]) for r in raw) + n_before + n_after
+        table = np.empty((len(raw), m, 4))
+        lengths = np.empty(len(raw))
+        for p, (x, y, h, k, _) in enumerate(raw):
             n = len(x)
-            lengths[p], steps[p] = ds * (n - 1), ds
-            ext = ds * np.arange(1, m - n + 1)
-            cols[0][p] = np.concatenate([x, x[-1] + ext * np.cos(h[-1])])
-            cols[1][p] = np.concatenate([y, y[-1] + ext * np.sin(h[-1])])
-            cols[2][p] = np.concatenate([h, np.full(m - n, h[-1])])
-            cols[3][p] = np.concatenate([k, np.zeros(m - n)])
-        return cls(cols[0], cols[1], cols[2], cols[3], lengths, steps)
+            lengths[p] = ds * (n - 1)
+            pre = ds * np.arange(-n_before, 0)
+            post = ds * np.arange(1, m - n - n_before + 1)
+            table[p, :, 0] = np.concatenate([x[0] + pre * np.cos(h[0]), x, x[-1] + post * np.cos(h[-1])])
+            table[p, :, 1] = np.concatenate([y[0] + pre * np.sin(h[0]), y, y[-1] + post * np.sin(h[-1])])
+            table[p, :, 2] = np.concatenate([np.full(n_before, h[0]), h, np.full(len(post), h[-1])])
+            table[p, :, 3] = np.concatenate([np.zeros(n_before), k, np.zeros(len(post))])
+        flat = table.reshape(-1, 4)
+        delta = np.zeros_like(flat)
+        delta[:-1] = flat[1:] - flat[:-1]
+        return cls(flat, delta, lengths, np.full(len(raw), ds), n_before * ds, m)
 
-    def sample(
-        self, s: Array, path: Array | int = 0
-    ) -> tuple[Array, Array, Array, Array]:
+    def rows(self, path: Array | int) -> Array:
+        """Row offset of each path's sample 0 (at s = −before), shaped like ``path``."""
+        return np.asarray(path, np.intp) * self.M
+
+    def sample(self, s: Array, path: Array | int = 0) -> tuple[Array, Array, Array, Array]:
         """Position, heading and curvature at arc lengths ``s`` on paths ``path``.
 
-        s: any shape [m]; path: ints broadcastable to s (row of the table). Returns (x, y, heading,
-        kappa), each of s's shape. Outside [0, length] the straight extension is used (κ = 0).
+        s: any shape [m]; path: ints broadcastable to s (index of the path). Returns (x, y,
+        heading, kappa), each of s's shape.
         """
-        length = self.length[path]
-        ds = self.ds[path]
-        sc = np.clip(s, 0.0, length)
-        u = sc / ds
-        i = np.minimum(u.astype(np.intp), self.x.shape[1] - 2)
+        out = self.lookup(s, self.rows(path))
+        return out[..., 0], out[..., 1], out[..., 2], out[..., 3]
+
+    def lookup(self, s: Array, rows: Array) -> Array:
+        """(…, 4) rows [x, y, heading, kappa] at arc lengths s; rows from `rows` (hot path)."""
+        u = (s + self.before) * (1.0 / self.ds[0])
+        u = np.minimum(np.maximum(u, 0.0), self.M - 2.0)
+        i = u.astype(np.intp)
         w = u - i
-        flat = i + np.asarray(path) * self.x.shape[1]
-        xs, ys, hs, ks = (a.ravel() for a in (self.x, self.y, self.heading, self.kappa))
-        x0, y0, h0, k0 = xs[flat], ys[flat], hs[flat], ks[flat]
-        x = x0 + w * (xs[flat + 1] - x0)
-        y = y0 + w * (ys[flat + 1] - y0)
-        h = h0 + w * (hs[flat + 1] - h0)
-        k = k0 + w * (ks[flat + 1] - k0)
-        extra = s - sc
-        if np.any(extra):
-            x = x + extra * np.cos(h)
-            y = y + extra * np.sin(h)
-            k = np.where(extra != 0.0, 0.0, k)
-        return x, y, h, k
+        j = i + rows
+        return self.table.take(j, axis=0) + w[..., None] * self.delta.take(j, axis=0)
 
     def project(self, px: Array, py: Array, s: Array, path: Array | int = 0, lateral: Array | float
                 = 0.0, iterations: int = 2) -> tuple[Array, Array]:
@@ -157,11 +163,13 @@ class PathTable:
         px, py: positions [m]; s: initial arc-length guesses [m]; lateral: signed offset of the
         lane to the left of the path [m]. Returns (s*, signed cross-track distance [m]).
         """
+        rows = self.rows(path)
         d = np.zeros_like(px)
         for _ in range(iterations):
-            x, y, h, k = self.sample(s, path)
+            q = self.lookup(s, rows)
+            h, k = q[..., 2], q[..., 3]
             c, sn = np.cos(h), np.sin(h)
-            qx, qy = x - lateral * sn, y + lateral * c
+            qx, qy = q[..., 0] - lateral * sn, q[..., 1] + lateral * c
             along = (px - qx) * c + (py - qy) * sn
             d = -(px - qx) * sn + (py - qy) * c
             s = s + along / np.maximum(1.0 - k * (lateral + d), 0.2)
@@ -169,18 +177,18 @@ class PathTable:
 
 
 def _table(points: Array) -> tuple[Array, Array, Array, Array, float]:
-    """Uniform arc-length resampling of a dense polyline: x, y, heading, kappa, ds."""
+    """Resampling of a dense polyline on the arc-length grid s = 0, _GRID, 2·_GRID, …:
+    x, y, heading, kappa, ds. The last sample lies within one grid step of the end."""
     seg = np.hypot(*np.diff(points, axis=0).T)
     keep = np.concatenate([[True], seg > 1e-12])
     points = points[keep]
     seg = seg[seg > 1e-12]
     s = np.concatenate([[0.0], np.cumsum(seg)])
-    n = max(int(np.ceil(s[-1] / _GRID)), 2) + 1
-    grid = np.linspace(0.0, s[-1], n)
+    grid = np.arange(max(int(s[-1] / _GRID), 1) + 1) * _GRID
     heading_seg = np.unwrap(np.arctan2(np.diff(points[:, 1]), np.diff(points[:, 0])))
     mid = 0.5 * (s[1:] + s[:-1])
     x = np.interp(grid, s, points[:, 0])
     y = np.interp(grid, s, points[:, 1])
     heading = np.interp(grid, mid, heading_seg)
     kappa = np.gradient(heading, grid)
-    return x, y, heading, kappa, float(grid[1] - grid[0])
+    return x, y, heading, kappa, _GRID

@@ -10,7 +10,7 @@ time:
   duration: 60.0             # length of the run [s]
   dt: 0.01                   # control period [s] (100 Hz)
   settle: 20.0               # start-up transient left out of the verdict [s]
-  substeps: 4                # integration sub-intervals of model (1) per period
+  substeps: 2                # sub-intervals of a period on which m(t) is held (arcs are exact)
 
 trajectory:
   kind: sinusoid             # sinusoid | polyline | spline

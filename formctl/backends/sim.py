@@ -59,6 +59,7 @@ class SimBackend:
         self._rngs = [np.random.default_rng(int(s)) for s in uniq]
         self._h = dt / substeps
         self._offsets = (np.arange(substeps) + 0.5) * self._h
+        self._fresh = np.ones((self.batch, self.robots), bool)
 
     def reset(self) -> Observation:
         self.k = 0
@@ -66,7 +67,12 @@ class SimBackend:
         self.y = self.initial[..., 1].copy()
         self.psi = self.initial[..., 2].copy()
         self._block_start = -_BLOCK
-        self._measured = self.initial.copy()
+        # Two pose buffers, alternated: the previous observation stays valid for one tick.
+        shape = self.initial.shape
+        self._true = [np.empty(shape), np.empty(shape)]
+        self._meas = [self.initial.copy(), self.initial.copy()]
+        self._flip = 0
+        self._fill()
         return self._observe(None)
 
     def _fill(self) -> None:
@@ -74,8 +80,10 @@ class SimBackend:
         start = self.k
         ticks = start + np.arange(_BLOCK)
         times = ticks[:, None] * self.dt + self._offsets  # (T, S)
-        self._m = self.disturbance(times)  # (T, S, B, N, 2)
-        self._m_mean = self._m.mean(axis=1)
+        m = self.disturbance(times)  # (T, S, B, N, 2)
+        self._mv = np.ascontiguousarray(m[..., 0])
+        self._mw = np.ascontiguousarray(m[..., 1])
+        self._m_mean = m.mean(axis=1)  # (T, B, N, 2)
         draws = np.stack(
             [g.standard_normal((_BLOCK, self.robots, 3)) for g in self._rngs], axis=1
         )  # (T, seeds, N, 3)
@@ -84,32 +92,32 @@ class SimBackend:
 
     def step(self, u: Array) -> Observation:
         """Apply u (B, N, 2) [m/s, rad/s] for one period; return the poses at the next tick."""
-        if self.k - self._block_start >= _BLOCK:
-            self._fill()
         j = self.k - self._block_start
         v, om = u[..., 0], u[..., 1]
         x, y, psi = self.x, self.y, self.psi
         h = self._h
-        for m in self._m[j]:
-            x, y, psi = arc_step(x, y, psi, v - m[..., 0], om - m[..., 1], h)
+        mv, mw = self._mv[j], self._mw[j]
+        for i in range(self.substeps):
+            x, y, psi = arc_step(x, y, psi, v - mv[i], om - mw[i], h)
         self.x, self.y, self.psi = x, y, psi
         m_tick = self._m_mean[j]
         self.k += 1
+        if self.k - self._block_start >= _BLOCK:
+            self._fill()
         return self._observe(m_tick)
 
     def _observe(self, m: Array | None) -> Observation:
-        true = np.stack([self.x, self.y, self.psi], axis=-1)
+        self._flip ^= 1
+        true = self._true[self._flip]
+        true[..., 0] = self.x
+        true[..., 1] = self.y
+        true[..., 2] = self.psi
+        meas = self._meas[self._flip]
         if self.k % self.sense_every == 0:
-            if self.k - self._block_start >= _BLOCK:
-                self._fill()
-            self._measured = true + self._noise[self.k - self._block_start]
-        return Observation(
-            t=self.k * self.dt,
-            poses=self._measured,
-            fresh=np.ones((self.batch, self.robots), bool),
-            m=m,
-            true_poses=true,
-        )
+            np.add(true, self._noise[self.k - self._block_start], out=meas)
+        else:
+            meas[...] = self._meas[self._flip ^ 1]
+        return Observation(t=self.k * self.dt, poses=meas, fresh=self._fresh, m=m, true_poses=true)
 
     def close(self) -> None:
         """Nothing to stop in a simulation."""
