@@ -1,0 +1,294 @@
+"""Pose sources: odometry against epuck.md's equations, UDP/file/stdin trackers that never crash."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import socket
+import time
+
+import numpy as np
+import pytest
+
+from formctl.backends import epuck_protocol as proto
+from formctl.backends.poses import (
+    MAX_MESSAGE,
+    FileSource,
+    OdometrySource,
+    StreamSource,
+    UdpSource,
+    open_pose_source,
+    parse_message,
+    parse_pose_spec,
+)
+from formctl.errors import InputError
+
+R, L = 0.0205, 0.053
+D = 2 * math.pi * R / 1000  # 0.12881 mm per step
+
+
+def odom(initial=((0.0, 0.0, 0.0),)):
+    n = len(initial)
+    return OdometrySource(initial, [R] * n, [L] * n, [1000] * n)
+
+
+def test_step_length_is_the_documented_one():
+    assert pytest.approx(0.1288e-3, rel=1e-3) == D
+    assert pytest.approx(0.129, abs=5e-4) == 1000 * D  # 1000 steps/s ≈ 0.129 m/s
+
+
+def test_odometry_straight_and_spin():
+    src = odom()
+    src.feed([0], [0], 0.0)  # origin
+    src.feed([1000], [1000], 1.0)  # one revolution of both wheels
+    p = src.read(1.0).poses[0]
+    assert p == pytest.approx([1000 * D, 0.0, 0.0])
+    src.feed([0], [2000], 2.0)  # −1000 left, +1000 right: a spin on the spot
+    p = src.read(2.0).poses[0]
+    assert p[:2] == pytest.approx([1000 * D, 0.0])
+    assert p[2] == pytest.approx(2 * 1000 * D / L)
+    assert pytest.approx(4.86, abs=0.005) == 2 * 1000 * D / L  # epuck.md: ≈ 4.86 rad/s
+
+
+def test_odometry_arc_follows_the_midpoint_equations():
+    # one reading with 500 left and 1000 right steps, from (1, 2, π/2)
+    src = odom([(1.0, 2.0, math.pi / 2)])
+    src.feed([7], [-3], 0.0)  # any origin
+    src.feed([507], [997], 0.05)
+    sl, sr = 500 * D, 1000 * D
+    dth = (sr - sl) / L
+    ds = (sr + sl) / 2
+    expect = [
+        1.0 + ds * math.cos(math.pi / 2 + dth / 2),
+        2.0 + ds * math.sin(math.pi / 2 + dth / 2),
+        math.pi / 2 + dth,
+    ]
+    assert src.read(0.05).poses[0] == pytest.approx(expect)
+
+
+def test_odometry_across_the_counter_wrap():
+    # 40000 steps forward in 500-step readings, counters shown as int16
+    src = odom()
+    for k in range(81):
+        src.feed([proto.wrap16(500 * k)], [proto.wrap16(500 * k)], 0.05 * k)
+    assert src.read(4.0).poses[0] == pytest.approx([40000 * D, 0.0, 0.0])
+    assert 40000 * D > 5.1  # well past the ≈ 4.2 m of one int16 range
+
+
+def test_odometry_is_per_robot_and_goes_stale_without_counters():
+    src = odom([(0, 0, 0), (0, -0.2, 0)])
+    src.feed([0, 0], [0, 0], 10.0)
+    src.feed([1000, -1000], [1000, -1000], 10.1)
+    r = src.read(10.1)
+    assert r.poses[:, 0] == pytest.approx([1000 * D, -1000 * D])
+    assert r.fresh.all()
+    assert not src.read(10.1 + 0.31).fresh.any()  # stale_after 0.3 s
+
+
+# ----------------------------------------------------------------------------------------------
+# Messages
+
+
+def test_parse_single_and_batch_messages():
+    one = b'{"t": 1718000000.123, "id": 3, "x": 0.412, "y": -0.075, "theta": 1.571}'
+    assert parse_message(one) == [(3, 1718000000.123, 0.412, -0.075, 1.571)]
+    batch = json.dumps(
+        {
+            "t": 5.0,
+            "robots": [
+                {"id": 1, "x": 0, "y": 1, "theta": 0},
+                {"id": 2, "x": 2, "y": 3, "theta": 1, "t": 6.0},
+            ],
+        }
+    )
+    assert parse_message(batch.encode()) == [(1, 5.0, 0.0, 1.0, 0.0), (2, 6.0, 2.0, 3.0, 1.0)]
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [
+        b"not json",
+        b"[1, 2]",
+        b'{"id": 1, "x": 0, "y": 0}',
+        b'{"id": "1", "x": 0, "y": 0, "theta": 0}',
+        b'{"id": true, "x": 0, "y": 0, "theta": 0}',
+        b'{"id": 1, "x": NaN, "y": 0, "theta": 0}',
+        b'{"id": 1, "x": "0", "y": 0, "theta": 0}',
+        b'{"robots": []}',
+        b'{"robots": [1]}',
+        b'{"id": 1, "x": 1e999, "y": 0, "theta": 0}',
+        b"\xff\xfe",
+    ],
+)
+def test_malformed_messages_raise_value_errors(bad):
+    with pytest.raises((ValueError, KeyError, TypeError)):
+        parse_message(bad)
+
+
+# ----------------------------------------------------------------------------------------------
+# UDP
+
+
+def _drain(src, now, messages):
+    """Read until ``messages`` datagrams were taken in (loopback delivers at once)."""
+    for _ in range(200):
+        r = src.read(now)
+        if src.stats.received >= messages:
+            return r
+        time.sleep(0.005)
+    raise AssertionError(f"datagrams did not arrive: {src.stats}")
+
+
+@pytest.fixture
+def udp():
+    src = UdpSource(None, 0, ids=[3, 7], stale_after=0.3)
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    yield (
+        src,
+        lambda obj: tx.sendto(
+            obj if isinstance(obj, bytes) else json.dumps(obj).encode(), src.address
+        ),
+    )
+    tx.close()
+    src.close()
+
+
+def test_udp_listens_on_loopback_unless_told_otherwise(udp):
+    src, _ = udp
+    assert src.address[0] == "127.0.0.1"
+    assert parse_pose_spec("udp://:5005").host is None
+    assert parse_pose_spec("udp://0.0.0.0:5005").host == "0.0.0.0"
+
+
+def test_udp_single_and_batch_poses_map_to_robots_by_tracker_id(udp):
+    src, send = udp
+    send({"t": 1.0, "id": 7, "x": 0.5, "y": -0.1, "theta": 0.2})
+    r = _drain(src, 100.0, 1)
+    assert r.fresh.tolist() == [False, True]
+    assert r.poses[1] == pytest.approx([0.5, -0.1, 0.2])
+    assert np.isnan(r.poses[0]).all()
+    send(
+        {
+            "t": 2.0,
+            "robots": [
+                {"id": 3, "x": 1, "y": 2, "theta": 3},
+                {"id": 7, "x": 4, "y": 5, "theta": 6},
+            ],
+        }
+    )
+    r = _drain(src, 100.1, 2)
+    assert r.fresh.all()
+    assert r.poses == pytest.approx(np.array([[1, 2, 3], [4, 5, 6]], float))
+    # stale 0.3 s after reception
+    assert src.read(100.1 + 0.29).fresh.all()
+    assert not src.read(100.1 + 0.31).fresh.any()
+
+
+def test_udp_counts_and_ignores_what_it_cannot_use(udp):
+    src, send = udp
+    send(b"garbage")
+    send({"id": 99, "x": 0, "y": 0, "theta": 0})  # unknown id
+    send(b'{"id": 3, "x": 0, "y": 0, "theta": 0, "pad": "' + b"x" * MAX_MESSAGE + b'"}')
+    send({"t": 10.0, "id": 3, "x": 1, "y": 1, "theta": 1})
+    send({"t": 9.0, "id": 3, "x": 2, "y": 2, "theta": 2})  # older than the one we have
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        send(rng.integers(0, 256, int(rng.integers(1, 300))).astype(np.uint8).tobytes())
+    r = _drain(src, 50.0, 55)
+    st = src.stats
+    assert (st.unknown_id, st.oversized, st.out_of_order, st.accepted) == (1, 1, 1, 1)
+    assert st.malformed == 51
+    assert r.poses[0] == pytest.approx([1, 1, 1])
+
+
+def test_udp_allow_list_rejects_other_senders():
+    src = UdpSource(None, 0, ids=[0], allow=["127.0.0.2"])
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        tx.sendto(b'{"id": 0, "x": 0, "y": 0, "theta": 0}', src.address)  # from 127.0.0.1
+        for _ in range(200):
+            src.read(1.0)
+            if src.stats.received:
+                break
+            time.sleep(0.005)
+        assert src.stats.rejected_sender == 1 and src.stats.accepted == 0
+    finally:
+        tx.close()
+        src.close()
+
+
+def test_pose_spec_errors_are_input_errors():
+    for bad in (
+        "udp://host",
+        "udp://:99999",
+        "tcp://x:1",
+        "file:",
+        "udp://:5005?foo=1",
+        "odometry",
+    ):
+        with pytest.raises(InputError):
+            parse_pose_spec(bad)
+    assert parse_pose_spec("udp://:5005?allow=10.0.0.7,10.0.0.8").allow == ["10.0.0.7", "10.0.0.8"]
+
+
+# ----------------------------------------------------------------------------------------------
+# File and stdin
+
+
+def test_file_replays_at_the_pace_of_t(tmp_path):
+    path = tmp_path / "poses.jsonl"
+    lines = [
+        {"t": 1000.0 + 0.1 * k, "id": 0, "x": 0.01 * k, "y": 0.0, "theta": 0.0} for k in range(5)
+    ]
+    path.write_text(
+        "\n".join(json.dumps(x) for x in lines[:2])
+        + "\nnot json\n"
+        + "\n".join(json.dumps(x) for x in lines[2:])
+        + "\n"
+    )
+    src = FileSource(str(path), ids=[0])
+    src.start(50.0)
+    assert src.read(50.0).poses[0, 0] == pytest.approx(0.0)
+    assert src.read(50.15).poses[0, 0] == pytest.approx(0.01)
+    assert src.read(50.45).poses[0, 0] == pytest.approx(0.04)
+    assert src.stats.malformed == 1 and src.stats.accepted == 5
+    assert not src.read(50.45 + 0.31).fresh[0]  # the file ended: the pose goes stale
+    src.close()
+
+
+def test_missing_file_is_an_input_error(tmp_path):
+    with pytest.raises(InputError, match="file:"):
+        FileSource(str(tmp_path / "nope.jsonl"), ids=[0])
+
+
+def test_stdin_lines_as_they_come():
+    r, w = os.pipe()
+    try:
+        src = StreamSource(r, ids=[0, 1])
+        assert not src.read(1.0).fresh.any()
+        os.write(w, b'{"id": 1, "x": 1, "y": 2, "theta": 3}\n{"id": 0, "x": 4, "y": 5,')
+        out = src.read(2.0)
+        assert out.fresh.tolist() == [False, True]
+        os.write(w, b' "theta": 6}\n')
+        assert src.read(2.1).poses[0] == pytest.approx([4, 5, 6])
+        os.close(w)
+        w = -1
+        src.read(2.2)
+        assert src.eof and src.stats.accepted == 2
+    finally:
+        os.close(r)
+        if w >= 0:
+            os.close(w)
+
+
+def test_open_pose_source_builds_each_kind(tmp_path):
+    geo = dict(initial=[(0, 0, 0)], wheel_radius=[R], axle=[L], steps_per_rev=[1000], ids=[0])
+    assert isinstance(open_pose_source("odom", **geo), OdometrySource)
+    src = open_pose_source("udp://127.0.0.1:0", **geo)
+    assert isinstance(src, UdpSource)
+    src.close()
+    (tmp_path / "p.jsonl").write_text("")
+    src = open_pose_source(f"file:{tmp_path / 'p.jsonl'}", **geo)
+    assert isinstance(src, FileSource)
+    src.close()
