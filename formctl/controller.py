@@ -40,8 +40,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from formctl.differentiator import ORDER, FirstOrderCascade, body_velocity
-from formctl.kinematics import wrap_angle
+from formctl import kernels
+from formctl.differentiator import ORDER
 from formctl.planning import References
 
 Array = NDArray[np.float64]
@@ -76,7 +76,8 @@ class ControlOutput:
 
     u: applied command [m/s, rad/s]; theta: Θ used in u; F_psi: desired heading rate [rad/s];
     psi_rate: measured (filtered) heading rate [rad/s]; psi_ref: heading reference [rad];
-    saturated: bool; diverged: (B,) bool, newly or previously diverged.
+    diverged: (B,) bool, newly or previously diverged. The arrays are the controller's own,
+    overwritten by the next tick: copy what must be kept.
     """
 
     u: Array
@@ -84,16 +85,15 @@ class ControlOutput:
     F_psi: Array
     psi_rate: Array
     psi_ref: Array
-    saturated: NDArray[np.bool_]
     diverged: NDArray[np.bool_]
 
 
 class Controller:
     """The law (6) with the tuning law (12) for B groups of N robots.
 
-    State: Θ (B, N, 2) [m/s, rad/s]; the previous measured pose; the filtered comparison of (12).
-    The hot path works on (B, N) arrays per channel with few temporaries: one tick is a few
-    dozen array operations whatever B and N are.
+    State: Θ (B, N, 2) [m/s, rad/s]; the previous measured pose; the filter stages of (12).
+    The per-robot equations are in `formctl.kernels.control_tick`, which the fused simulator
+    loop calls too.
     """
 
     def __init__(self, p: ControllerParams, robots: int):
@@ -101,93 +101,47 @@ class Controller:
         b = len(p.mu)
         shape = (b, robots)
         self.theta = np.zeros((b, robots, 2))
-        self._th_v = self.theta[..., 0]
-        self._th_w = self.theta[..., 1]
-        self._filters = [FirstOrderCascade(p.order, p.tau) for _ in range(3)]  # d_v, d_ω, ψ̇
-        self._prev: Array | None = None
-        self._exp_v = np.zeros(shape)  # fᵀF realised by the last command, v channel
-        self._exp_w = np.zeros(shape)
+        self.prev = np.zeros((b, robots, 3))
+        self.phase = np.zeros(1, np.int64)
+        self.stages = np.zeros((3, max(p.order, 1), b, robots))
+        self.expected = np.zeros((b, robots, 2))  # fᵀF realised by the last command
         self.psi_rate = np.zeros(shape)
         self.diverged = np.zeros(b, bool)
         self.diverged_at = np.full(b, np.nan)
-        self._any_diverged = False
-        diag = np.einsum("bii->bi", p.A)
-        self._diagonal = bool(np.allclose(p.A, diag[:, :, None] * np.eye(3)))
-        self._a = [np.ascontiguousarray(diag[:, i : i + 1]) for i in range(3)]  # (B, 1) each
-        self._A = p.A[:, None]  # (B, 1, 3, 3)
-        self._gain = (p.adaptive / p.mu)[:, None]  # μ⁻¹, or 0 for the baseline
-        self._ff = p.feedforward.astype(float)[:, None]
-        self._all_ff = bool(p.feedforward.all())
-        self._inv_limit = (1.0 / p.theta_limit)[:, None, :]
-        self._inv_err2 = (1.0 / p.diverge_error**2)[:, None]
-        d = 2.0 * np.pi * p.wheel_radius / p.steps_per_rev  # metres per step
-        self._half_axle = p.axle / 2.0
-        self._limit_ms = p.wheel_limit * d  # wheel-speed limit [m/s]
-        self._u = np.zeros((b, robots, 2))
+        self.gain = np.where(p.adaptive, 1.0 / p.mu, 0.0)  # μ⁻¹, or 0 for the baseline
+        self.ff = p.feedforward.astype(float)
+        self.theta_limit = np.ascontiguousarray(p.theta_limit, dtype=float)
+        self.err2 = np.asarray(p.diverge_error, float) ** 2
+        self.half_axle = np.ascontiguousarray(p.axle / 2.0)
+        # Wheel-speed limit as a body speed [m/s]: limit [steps/s] × metres per step.
+        self.limit_ms = np.ascontiguousarray(p.wheel_limit * 2.0 * np.pi * p.wheel_radius
+                                             / p.steps_per_rev)
+        self.A = np.ascontiguousarray(p.A, dtype=float)
+        self._tau = np.asarray(p.tau, float)
+        self._dt = -1.0
+        self.alpha = np.zeros(b)
+        self.u = np.zeros((b, robots, 2))
+        self.F_psi = np.zeros(shape)
+        self.psi_ref = np.zeros(shape)
+
+    def filter_gain(self, dt: float) -> Array:
+        """Stage gain α = 1 − e^{−dt/τ} (B,) of the differentiator filters for a tick of dt [s]."""
+        if dt != self._dt:  # real-time ticks vary; simulated ones don't
+            self._dt = dt
+            self.alpha = -np.expm1(-dt / self._tau)
+        return self.alpha
 
     def step(self, poses: Array, ref: References, dt: float, t: float) -> ControlOutput:
         """One tick: measured poses (B, N, 3) [m, m, rad], references, tick length dt [s]."""
-        x, y, psi = poses[..., 0], poses[..., 1], poses[..., 2]
-        if self._prev is not None:
-            w_v, w_w = body_velocity(self._prev, poses, dt)
-            fd_v, fd_w, fpsi = self._filters
-            d_v = fd_v.step(self._exp_v - w_v, dt)  # filtered fᵀ(F − ẋ̂), = m − Θ
-            d_w = fd_w.step(self._exp_w - w_w, dt)
-            self.psi_rate = fpsi.step(w_w, dt)
-            g = self._gain * dt
-            self._th_v += g * d_v
-            self._th_w += g * d_w
-        self._prev = poses.copy()
-
-        ex = ref.x - x
-        ey = ref.y - y
-        ff = self._ff
-        if self._diagonal:
-            Fx = ref.vx * ff + self._a[0] * ex
-            Fy = ref.vy * ff + self._a[1] * ey
-        else:
-            A = self._A
-            Fx = ref.vx * ff + A[..., 0, 0] * ex + A[..., 0, 1] * ey
-            Fy = ref.vy * ff + A[..., 1, 0] * ex + A[..., 1, 1] * ey
-        steer = Fx * Fx + Fy * Fy > 1e-6
-        if not self._all_ff:
-            steer &= ff > 0
-        psi_ref = np.where(steer, np.arctan2(Fy, Fx), ref.heading)
-        epsi = wrap_angle(psi_ref - psi)
-        if self._diagonal:
-            Fpsi = ref.rate * ff + self._a[2] * epsi
-        else:
-            A = self._A
-            Fx = Fx + A[..., 0, 2] * epsi
-            Fy = Fy + A[..., 1, 2] * epsi
-            Fpsi = ref.rate * ff + A[..., 2, 0] * ex + A[..., 2, 1] * ey + A[..., 2, 2] * epsi
-
-        th_v, th_w = self._th_v, self._th_w
-        v = np.cos(psi) * Fx + np.sin(psi) * Fy + th_v
-        om = Fpsi + th_w
-        # Curvature-preserving saturation: scale (v, ω) so the faster wheel is at its limit.
-        peak = np.abs(v) + np.abs(om) * self._half_axle
-        k = np.minimum(1.0, self._limit_ms / np.maximum(peak, 1e-12))
-        u = self._u
-        np.multiply(v, k, out=u[..., 0])
-        np.multiply(om, k, out=u[..., 1])
-
-        # Divergence: one cheap test per tick, the per-variant one only when it trips.
-        worst = np.maximum((np.abs(self.theta) * self._inv_limit).max(axis=-1),
-                           (ex * ex + ey * ey) * self._inv_err2)
-        if not worst.max() < 1.0:  # also true for NaN, which propagates into worst
-            self._mark_diverged(worst, t)
-        if self._any_diverged:
-            u[self.diverged] = 0.0
-        np.subtract(u[..., 0], th_v, out=self._exp_v)
-        np.subtract(u[..., 1], th_w, out=self._exp_w)
-        return ControlOutput(u, self.theta, Fpsi, self.psi_rate, psi_ref, k < 1.0, self.diverged)
-
-    def _mark_diverged(self, worst: Array, t: float) -> None:
-        new = ~(worst < 1.0).all(axis=1) & ~self.diverged
-        self.diverged |= new
-        self.diverged_at[new] = t
-        self._any_diverged = True
+        kernels.control_tick(
+            np.ascontiguousarray(poses, dtype=float), ref.data, float(dt), float(t), self.A,
+            self.gain, self.ff, self.p.order, self.filter_gain(dt), self.theta_limit, self.err2,
+            self.half_axle, self.limit_ms, self.theta, self.prev, self.phase, self.stages,
+            self.expected, self.psi_rate, self.diverged, self.diverged_at, self.u, self.F_psi,
+            self.psi_ref,
+        )
+        return ControlOutput(self.u, self.theta, self.F_psi, self.psi_rate, self.psi_ref,
+                             self.diverged)
 
 
 def stability_bound(dt: float, kind: str, tau: float, delay: int = 0) -> float:

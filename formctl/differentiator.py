@@ -11,8 +11,9 @@ on the backward difference:
   differentiator z̈ = (x − z)/τ² − 2ż/τ, whose velocity estimate is ż (order 2).
 
 Each stage is y_k = y_{k−1} + α (x_k − y_{k−1}) with α = 1 − exp(−dt/τ), exact for a held input and
-valid for a varying dt (real-time ticks). `FirstOrderCascade` is also used to give the other side of
-the comparison in (12) the same lag (see `formctl.controller`).
+valid for a varying dt (real-time ticks). The controller passes the other side of the comparison
+in (12) through the same stages, so both carry the same lag (see `formctl.controller`). The
+equations are compiled in `formctl.kernels`; `differentiate` applies them to a recorded series.
 """
 
 from __future__ import annotations
@@ -20,53 +21,25 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from formctl.kinematics import wrap_angle
+from formctl import kernels
 
 Array = NDArray[np.float64]
 
 ORDER = {"difference": 0, "lowpass": 1, "tracking": 2}
 
 
-class FirstOrderCascade:
-    """``order`` first-order low-pass stages in series, applied elementwise.
+def stage_gain(dt: float, tau: float) -> float:
+    """α = 1 − e^{−dt/τ} of one first-order stage (exact for an input held over dt)."""
+    return float(-np.expm1(-dt / tau))
 
-    tau: time constant per batch variant, (B,) [s]; values filtered are (B, N).
-    The first value initialises every stage (no start-up transient).
+
+def differentiate(poses: Array, dt: float, kind: str, tau: float) -> Array:
+    """Filtered body-frame rates of a pose series, exactly as the controller computes them.
+
+    poses: (T, B, N, 3) [m, m, rad] sampled every dt [s]. Returns (T, B, N, 2): forward speed
+    [m/s] and heading rate [rad/s]; row 0 is zero (no previous pose).
     """
-
-    def __init__(self, order: int, tau: Array):
-        self.order = order
-        self.tau = np.asarray(tau, float)[:, None]
-        self.stages: list[Array] = []
-        self._dt = -1.0
-        self._alpha = self.tau
-
-    def step(self, x: Array, dt: float) -> Array:
-        """Filter one sample x (B, N) taken dt [s] after the previous one; returns the output."""
-        if self.order == 0:
-            return x
-        if not self.stages:
-            self.stages = [np.array(x, copy=True) for _ in range(self.order)]
-            return self.stages[-1]
-        if dt != self._dt:  # real-time ticks vary; simulated ones don't
-            self._dt = dt
-            self._alpha = -np.expm1(-dt / self.tau)
-        y = x
-        for s in self.stages:
-            s += self._alpha * (y - s)
-            y = s
-        return y
-
-
-def body_velocity(prev: Array, now: Array, dt: float) -> tuple[Array, Array]:
-    """Backward difference of two poses (B, N, 3), in the robot's frame.
-
-    Returns (forward speed [m/s], heading rate [rad/s]), each (B, N): fᵀ(ψ_mid)·Δx/dt with ψ_mid
-    the mean heading over the step (the chord direction of an arc). Δψ is wrapped, so headings
-    need no unwrapping beforehand.
-    """
-    dpsi = wrap_angle(now[..., 2] - prev[..., 2])
-    mid = prev[..., 2] + 0.5 * dpsi
-    inv = 1.0 / dt
-    v = ((now[..., 0] - prev[..., 0]) * np.cos(mid) + (now[..., 1] - prev[..., 1]) * np.sin(mid))
-    return v * inv, dpsi * inv
+    poses = np.ascontiguousarray(poses, dtype=float)
+    out = np.zeros(poses.shape[:-1] + (2,))
+    kernels.filtered_body_rates(poses, float(dt), ORDER[kind], stage_gain(dt, tau), out)
+    return out

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from formctl import kernels
 from formctl.scenario import DisturbanceConfig
 
 Array = NDArray[np.float64]
@@ -23,7 +24,8 @@ Array = NDArray[np.float64]
 class Disturbance:
     """Batched harmonic disturbances.
 
-    bias: (B, N, 2); amplitude, omega (= 2πf [rad/s]), phase: (B, N, 2, K).
+    bias: (U, N, 2); amplitude, omega (= 2πf [rad/s]), phase: (U, N, 2, K) for the U distinct
+    disturbances of the batch; index (B,): which one each variant sees (a μ sweep has U = 1).
     The global ``scale`` is folded into bias and amplitude.
     """
 
@@ -31,6 +33,7 @@ class Disturbance:
     amplitude: Array
     omega: Array
     phase: Array
+    index: NDArray[np.intp]
 
     @classmethod
     def build(cls, configs: list[DisturbanceConfig], robots: int) -> Disturbance:
@@ -54,17 +57,31 @@ class Disturbance:
                         amp[j, i, c, h] = cfg.scale * term.amplitude
                         om[j, i, c, h] = 2 * np.pi * term.frequency
                         ph[j, i, c, h] = term.phase
-        return cls(bias, amp, om, ph)
+        flat = np.concatenate([a.reshape(b, -1) for a in (bias, amp, om, ph)], axis=1)
+        _, first, index = np.unique(flat, axis=0, return_index=True, return_inverse=True)
+        return cls(bias[first], amp[first], om[first], ph[first],
+                   np.asarray(index, np.intp).ravel())
 
     def __call__(self, t: Array) -> Array:
         """m at times t: t of shape S → (*S, B, N, 2) [m/s, rad/s]."""
         t = np.asarray(t, float)[(...,) + (None,) * 4]
         waves = self.amplitude * np.sin(self.omega * t + self.phase)
-        return self.bias + waves.sum(axis=-1)
+        return (self.bias + waves.sum(axis=-1))[..., self.index, :, :]
+
+    def block(self, t0: float, dt: float, offsets: Array, ticks: int) -> tuple[Array, Array]:
+        """m at ``ticks`` ticks from t0 [s], at the offsets (S,) [s] inside each tick:
+        (m_v, m_ω), each (T, S, U, N) — variant b sees row ``index[b]``. The values of
+        `__call__`, computed by rotation."""
+        b, n = self.bias.shape[:2]
+        mv = np.empty((ticks, len(offsets), b, n))
+        mw = np.empty_like(mv)
+        kernels.harmonics(self.bias, self.amplitude, self.omega, self.phase, float(t0), float(dt),
+                          np.asarray(offsets, float), mv, mw)
+        return mv, mw
 
     def bounds(self) -> tuple[Array, Array]:
         """Eq. (2): (|m| max, |ṁ| max), each (B, N, 2)."""
         return (
-            np.abs(self.bias) + np.abs(self.amplitude).sum(-1),
-            (np.abs(self.amplitude) * self.omega).sum(-1),
+            (np.abs(self.bias) + np.abs(self.amplitude).sum(-1))[self.index],
+            (np.abs(self.amplitude) * self.omega).sum(-1)[self.index],
         )

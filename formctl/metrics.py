@@ -16,159 +16,97 @@ measured ones otherwise, and only in the steady regime t ≥ ``time.settle``):
   the criteria to the end of the run (evaluated over the whole run, transient included).
 * **Θ residual**: |Θ − m| per channel, how well the fast contour tracks the disturbance (eq. 11).
 
-Maxima and RMS are accumulated block by block (`MetricAccumulator`), so sweeps need not keep
-time series.
+Maxima and RMS are accumulated block by block (`MetricAccumulator`, one compiled pass per block),
+so sweeps need not keep time series. A variant that diverged counts only up to its divergence.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import numpy as np
 from numpy.typing import NDArray
 
-from formctl.trajectory import PathTable
 
 Array = NDArray[np.float64]
 
 
-def path_deviation(
-    paths: PathTable, path_index: Array, left: Array, x: Array, y: Array, s_ref: Array
-) -> Array:
-    """|distance| of positions (T, B, N) from their lanes, projecting from s_ref guesses [m]."""
-    _, d = paths.project(x, y, s_ref, path_index[:, None], left, iterations=3)
-    return np.abs(d)
-
-
-def interdistance_error(x: Array, y: Array, xr: Array, yr: Array) -> Array:
-    """(T, B, N−1): actual minus prescribed distance of neighbours (i−1, i), absolute [m]."""
-    actual = np.hypot(np.diff(x, axis=-1), np.diff(y, axis=-1))
-    prescribed = np.hypot(np.diff(xr, axis=-1), np.diff(yr, axis=-1))
-    return np.abs(actual - prescribed)
-
-
-@dataclass
-class _Stat:
-    """Running max / sum of squares / count over the tick axis, shaped like one tick."""
-
-    shape: tuple[int, ...]
-    peak: Array = field(init=False)
-    sumsq: Array = field(init=False)
-    count: Array = field(init=False)
-
-    def __post_init__(self) -> None:
-        self.peak = np.zeros(self.shape)
-        self.sumsq = np.zeros(self.shape)
-        self.count = np.zeros(self.shape[:1])
-
-    def add(self, values: Array, mask: NDArray[np.bool_]) -> None:
-        """values (T, B, …); mask (T, B) selects the ticks that count."""
-        m = mask.reshape(mask.shape + (1,) * (values.ndim - 2))
-        v = np.where(m, values, 0.0)
-        self.peak = np.maximum(self.peak, v.max(axis=0))
-        self.sumsq += (v * v).sum(axis=0)
-        self.count += mask.sum(axis=0)
-
-    def rms(self) -> Array:
-        c = np.maximum(self.count, 1).reshape(self.count.shape + (1,) * (self.peak.ndim - 1))
-        return np.sqrt(self.sumsq / c)
-
-
 class MetricAccumulator:
-    """Accumulates the metrics of B variants of N robots over blocks of ticks."""
+    """Accumulates the metrics of B variants of N robots over blocks of ticks.
+
+    The per-tick evaluation is one compiled pass (`formctl.kernels.block_metrics`); this class
+    holds its running maxima, sums of squares and counts and turns them into the summary.
+    """
 
     def __init__(self, batch: int, robots: int, spacing: Array, criteria: Array, dt: float):
         """spacing (B,) [m]; criteria (B, 2): formation error [%], path deviation [m]."""
         self.robots = robots
-        self.spacing = np.asarray(spacing, float)
-        self.criteria = np.asarray(criteria, float)
+        self.spacing = np.ascontiguousarray(spacing, dtype=float)
+        self.criteria = np.ascontiguousarray(criteria, dtype=float)
         self.dt = dt
-        self.tracking = _Stat((batch, robots))
-        self.path = _Stat((batch, robots))
-        self.inter = _Stat((batch, max(robots - 1, 1)))
-        self.residual = _Stat((batch, robots, 2))
-        self.last_violation = np.full(batch, -1)
+        self.peak = np.zeros((5, batch, robots))
+        self.sumsq = np.zeros((5, batch, robots))
+        self.count = np.zeros(batch, np.int64)
+        self.last_violation = np.full(batch, -1, np.int64)
         self.ticks_seen = 0
 
-    def add(
-        self,
-        k0: int,
-        steady: NDArray[np.bool_],
-        alive: NDArray[np.bool_],
-        tracking: Array,
-        path: Array,
-        inter: Array,
-        residual: Array,
-    ) -> None:
-        """One block starting at tick k0. steady (T,), alive (T, B); errors (T, B, …)."""
-        mask = steady[:, None] & alive
-        self.tracking.add(tracking, mask)
-        self.path.add(path, mask)
-        if self.robots > 1:
-            self.inter.add(inter, mask)
-        self.residual.add(residual, mask)
-        group_form = (tracking[..., 1:] if self.robots > 1 else tracking).max(axis=-1)
-        pct = 100.0 * group_form / self.spacing
-        bad = (pct > self.criteria[:, 0]) | (path.max(axis=-1) > self.criteria[:, 1])
-        bad &= alive
-        ticks = k0 + np.arange(len(steady))[:, None]
-        hit = np.where(bad, ticks, -1).max(axis=0)
-        self.last_violation = np.maximum(self.last_violation, hit)
-        self.ticks_seen = k0 + len(steady)
+    def _rms(self, q: int) -> Array:
+        return np.sqrt(self.sumsq[q] / np.maximum(self.count, 1)[:, None])
+
+    def followers(self, values: Array) -> Array:
+        """The formation columns of (B, N) values: followers, or the lone leader."""
+        return values[:, 1:] if self.robots > 1 else values
 
     def summary(
         self, diverged: NDArray[np.bool_], diverged_at: Array, adaptive: NDArray[np.bool_]
     ) -> list[dict[str, object]]:
         """One dict of group metrics per variant, with the verdict."""
         out: list[dict[str, object]] = []
-        f = slice(1, None) if self.robots > 1 else slice(0, 1)
-        tr_peak, tr_rms = self.tracking.peak, self.tracking.rms()
-        res_peak, res_rms = self.residual.peak, self.residual.rms()
+        form_peak = self.followers(self.peak[0]).max(axis=1)
+        form_rms = np.sqrt(np.mean(self.followers(self._rms(0)) ** 2, axis=1))
+        path_peak = self.peak[1].max(axis=1)
+        path_rms = np.sqrt(np.mean(self._rms(1) ** 2, axis=1))
+        inter_peak = self.peak[4].max(axis=1)
+        res_peak = self.peak[2:4].max(axis=2)  # (2, B)
+        res_rms = np.sqrt(np.mean(np.stack([self._rms(2), self._rms(3)]) ** 2, axis=2))
         for b in range(len(self.spacing)):
-            fe_max = float(tr_peak[b, f].max())
-            fe_rms = float(np.sqrt(np.mean(tr_rms[b, f] ** 2)))
-            pd_max = float(self.path.peak[b].max())
-            pd_rms = float(np.sqrt(np.mean(self.path.rms()[b] ** 2)))
             sp = float(self.spacing[b])
-            settled = self.last_violation[b] < self.ticks_seen - 1
             d = bool(diverged[b])
+            settled = self.last_violation[b] < self.ticks_seen - 1
+            ad = bool(adaptive[b])
+            fe_pct = 100 * float(form_peak[b]) / sp
             row: dict[str, object] = {
-                "formation_error_max_m": fe_max,
-                "formation_error_rms_m": fe_rms,
-                "formation_error_max_pct": 100 * fe_max / sp,
-                "formation_error_rms_pct": 100 * fe_rms / sp,
-                "interdistance_error_max_m": float(self.inter.peak[b].max()),
-                "interdistance_error_max_pct": 100 * float(self.inter.peak[b].max()) / sp,
-                "path_deviation_max_m": pd_max,
-                "path_deviation_rms_m": pd_rms,
-                "leader_tracking_error_max_m": float(tr_peak[b, 0]),
-                "settle_time_s": (self.last_violation[b] + 1) * self.dt if settled else None,
-                "theta_residual_v_max": float(res_peak[b, :, 0].max()) if adaptive[b] else None,
-                "theta_residual_omega_max": float(res_peak[b, :, 1].max()) if adaptive[b] else None,
-                "theta_residual_v_rms": float(np.sqrt(np.mean(res_rms[b, :, 0] ** 2)))
-                if adaptive[b]
-                else None,
-                "theta_residual_omega_rms": float(np.sqrt(np.mean(res_rms[b, :, 1] ** 2)))
-                if adaptive[b]
-                else None,
+                "formation_error_max_m": float(form_peak[b]),
+                "formation_error_rms_m": float(form_rms[b]),
+                "formation_error_max_pct": fe_pct,
+                "formation_error_rms_pct": 100 * float(form_rms[b]) / sp,
+                "interdistance_error_max_m": float(inter_peak[b]),
+                "interdistance_error_max_pct": 100 * float(inter_peak[b]) / sp,
+                "path_deviation_max_m": float(path_peak[b]),
+                "path_deviation_rms_m": float(path_rms[b]),
+                "leader_tracking_error_max_m": float(self.peak[0, b, 0]),
+                "settle_time_s": float((self.last_violation[b] + 1) * self.dt) if settled else None,
+                "theta_residual_v_max": float(res_peak[0, b]) if ad else None,
+                "theta_residual_omega_max": float(res_peak[1, b]) if ad else None,
+                "theta_residual_v_rms": float(res_rms[0, b]) if ad else None,
+                "theta_residual_omega_rms": float(res_rms[1, b]) if ad else None,
+                "steady_ticks": int(self.count[b]),
                 "diverged": d,
                 "diverged_at_s": float(diverged_at[b]) if d else None,
             }
-            row["formation_pass"] = (not d) and row["formation_error_max_pct"] <= self.criteria[b, 0]  # type: ignore[operator]
-            row["path_pass"] = (not d) and pd_max <= self.criteria[b, 1]
-            row["pass"] = bool(row["formation_pass"] and row["path_pass"])
-            row["formation_pass"] = bool(row["formation_pass"])
-            row["path_pass"] = bool(row["path_pass"])
+            formation_pass = (not d) and fe_pct <= self.criteria[b, 0]
+            path_pass = (not d) and float(path_peak[b]) <= self.criteria[b, 1]
+            row["formation_pass"] = bool(formation_pass)
+            row["path_pass"] = bool(path_pass)
+            row["pass"] = bool(formation_pass and path_pass)
             out.append(row)
         return out
 
     def per_robot(self) -> dict[str, Array]:
         """(B, N) arrays of per-robot metrics."""
         return {
-            "tracking_error_max_m": self.tracking.peak,
-            "tracking_error_rms_m": self.tracking.rms(),
-            "path_deviation_max_m": self.path.peak,
-            "path_deviation_rms_m": self.path.rms(),
-            "theta_residual_v_max": self.residual.peak[..., 0],
-            "theta_residual_omega_max": self.residual.peak[..., 1],
+            "tracking_error_max_m": self.peak[0],
+            "tracking_error_rms_m": self._rms(0),
+            "path_deviation_max_m": self.peak[1],
+            "path_deviation_rms_m": self._rms(1),
+            "theta_residual_v_max": self.peak[2],
+            "theta_residual_omega_max": self.peak[3],
         }

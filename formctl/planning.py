@@ -22,11 +22,10 @@ Offsets of line and wedge are stored in units of spacing, so a batch may vary ``
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 from numpy.typing import NDArray
 
+from formctl import kernels
 from formctl.scenario import FormationConfig
 from formctl.trajectory import PathTable
 
@@ -50,81 +49,69 @@ def formation_offsets(cfg: FormationConfig) -> Array:
     return np.vstack([np.zeros((1, 2)), offsets])
 
 
-@dataclass
 class References:
-    """Reference states of all robots at one tick; every array is (B, N).
+    """Reference states of all robots at one tick, rows of one (7, B, N) array.
 
     x, y [m]; vx, vy: reference velocity [m/s]; heading: path tangent of the lane [rad];
     rate: its time derivative [rad/s]; s: arc length of the reference on the path [m].
     """
 
-    x: Array
-    y: Array
-    vx: Array
-    vy: Array
-    heading: Array
-    rate: Array
-    s: Array
+    def __init__(self, data: Array):
+        self.data = data
+
+    x = property(lambda self: self.data[kernels.REF_X])
+    y = property(lambda self: self.data[kernels.REF_Y])
+    vx = property(lambda self: self.data[kernels.REF_VX])
+    vy = property(lambda self: self.data[kernels.REF_VY])
+    heading = property(lambda self: self.data[kernels.REF_HEADING])
+    rate = property(lambda self: self.data[kernels.REF_RATE])
+    s = property(lambda self: self.data[kernels.REF_S])
 
 
 class Planner:
     """References for B groups of N robots on their (possibly per-variant) paths.
 
     paths: the stacked tables; path_index: (B,) path per variant; offsets: (B, N, 2) [m];
-    speed: (B,) target speed [m/s].
+    speed: (B,) target speed [m/s]. The equations are in `formctl.kernels.plan_tick`.
     """
 
     def __init__(self, paths: PathTable, path_index: Array, offsets: Array, speed: Array):
         self.paths = paths
         self.path_index = np.asarray(path_index, np.intp)
-        b, n = offsets.shape[:2]
-        self.forward = np.ascontiguousarray(offsets[..., 0])
-        self.left = np.ascontiguousarray(offsets[..., 1])
-        self._lanes = bool(np.any(self.left != 0.0))
+        self.forward = np.ascontiguousarray(offsets[..., 0], dtype=float)
+        self.left = np.ascontiguousarray(offsets[..., 1], dtype=float)
         self.speed = np.asarray(speed, float)
         self.length = paths.length[self.path_index]
-        self._rows = paths.rows(self.path_index)[:, None]  # (B, 1)
-        self._rows0 = paths.rows(self.path_index)  # (B,)
-        self._s = np.zeros((b, n))
-        self.s_leader = np.zeros(b)
+        self.rows = paths.rows(self.path_index)
+        self.s_leader = np.zeros(len(self.path_index))
 
-    def target(self, t: float) -> tuple[Array, Array]:
-        """Arc length of the target point and its rate at time t [s]: ((B,), (B,))."""
-        s = self.speed * t
-        return np.minimum(s, self.length), self.speed * (s < self.length)
+    @property
+    def table_args(self) -> tuple[Array, Array, float, float, int]:
+        """The path table as the kernels take it."""
+        p = self.paths
+        return p.table, p.delta, p.before, 1.0 / float(p.ds[0]), p.M
 
-    def reset(self, s_leader: Array) -> None:
-        self.s_leader = np.asarray(s_leader, float).copy()
+    def reset(self, leader_x: Array, leader_y: Array) -> None:
+        """Start the leader's progress at its projection on the path (from s = 0)."""
+        self.s_leader = np.zeros(len(self.path_index))
+        for _ in range(4):
+            kernels.project_leader(*self.table_args, self.rows, np.ascontiguousarray(leader_x),
+                                   np.ascontiguousarray(leader_y), self.s_leader)
 
-    def leader_progress(self, x: Array, y: Array) -> Array:
-        """Update and return the leader's progress (B,) [m] from its measured position (B,).
+    def plan(self, t: float, leader_x: Array, leader_y: Array) -> References:
+        """Update the leader's progress from its measured position (B,) [m] and return every
+        robot's reference at time t [s]."""
+        ref = np.empty((7, *self.forward.shape))
+        kernels.plan_tick(*self.table_args, self.rows, float(t), self.speed, self.length,
+                          self.forward, self.left, np.ascontiguousarray(leader_x),
+                          np.ascontiguousarray(leader_y), self.s_leader, ref)
+        return References(ref)
 
-        One Newton step of the projection on the path from the previous tick's value: the
-        leader moves a fraction of a millimetre per tick, well inside its convergence region.
-        """
-        q = self.paths.lookup(self.s_leader, self._rows0)
-        h = q[:, 2]
-        self.s_leader = self.s_leader + (x - q[:, 0]) * np.cos(h) + (y - q[:, 1]) * np.sin(h)
-        return self.s_leader
-
-    def references(self, t: float, s_leader: Array) -> References:
-        """References of all robots at time t, given the leader's progress (B,) [m].
-
-        The leader follows the target point; followers are placed from s_leader. The reference
-        velocity uses the target's nominal progress rate (the leader's measured rate is noisy).
-        """
-        s_target, rate = self.target(t)
-        s = self._s
-        s[:, 0] = s_target
-        s[:, 1:] = s_leader[:, None]
-        s += self.forward
-        q = self.paths.lookup(s, self._rows)
-        x, y, h, k = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-        c, sn = np.cos(h), np.sin(h)
-        r = rate[:, None]
-        if self._lanes:
-            # Lane point: path point + left·normal; its speed along the lane is ṡ(1 − κ·left).
-            left = self.left
-            lane = r * (1.0 - k * left)
-            return References(x - left * sn, y + left * c, lane * c, lane * sn, h, k * r, s.copy())
-        return References(x, y, r * c, r * sn, h, k * r, s.copy())
+    def at_start(self) -> References:
+        """References at t = 0 with the leader's progress at 0 (initial poses)."""
+        saved = self.s_leader
+        self.s_leader = np.zeros(len(self.path_index))
+        x, y, _, _ = self.paths.sample(np.zeros(len(self.path_index)), self.path_index)
+        ref = self.plan(0.0, x, y)
+        self.s_leader = saved
+        return ref

@@ -12,33 +12,37 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
-from formctl.metrics import MetricAccumulator, interdistance_error, path_deviation
+from formctl import kernels
+from formctl.controller import ControlOutput
+from formctl.metrics import MetricAccumulator
+from formctl.planning import References
 from formctl.trajectory import PathTable
 
 Array = NDArray[np.float64]
 
-BLOCK = 256
-
-#: Columns of timeseries.csv after t, variant, robot (units in the README).
-COLUMNS = (
+#: Columns of timeseries.csv after t, variant, robot (units in the README). The order is the
+#: channel order of `formctl.kernels` (C_X … C_PATH), s_ref excepted.
+CHANNELS = (
     "x", "y", "psi", "x_ref", "y_ref", "psi_ref", "v", "omega", "theta_v", "theta_omega",
-    "m_v", "m_omega", "F_psi", "psi_rate", "formation_error", "path_deviation",
+    "m_v", "m_omega", "F_psi", "psi_rate", "s_ref", "formation_error", "path_deviation",
 )
-_RAW = COLUMNS[:14] + ("s_ref",)
+COLUMNS = tuple(c for c in CHANNELS if c != "s_ref")
+_CSV = [CHANNELS.index(c) for c in COLUMNS]
 
 
 class Recorder:
-    """Records B variants × N robots for up to ``ticks`` ticks.
+    """Records B variants × N robots, in blocks of ``block`` ticks.
 
     paths/path_index/left: the lanes, for path deviation; spacing (B,) [m]; criteria (B, 2);
-    settle [s]; keep: keep the full time series (else metrics only).
+    settle [s]; keep: keep the full time series (else metrics only). ``buf`` (C, block, B, N),
+    ``t`` (block,) and ``alive`` (block, B) are filled tick by tick, by `record` or by the
+    fused simulator loop, and evaluated by `flush`.
     """
 
     def __init__(
         self,
         batch: int,
         robots: int,
-        ticks: int,
         dt: float,
         settle: float,
         paths: PathTable,
@@ -47,88 +51,71 @@ class Recorder:
         spacing: Array,
         criteria: Array,
         keep: bool = True,
+        block: int = 256,
     ):
-        self.batch, self.robots, self.ticks, self.dt = batch, robots, ticks, dt
+        self.batch, self.robots, self.dt = batch, robots, dt
         self.settle = settle
-        self.paths, self.path_index, self.left = paths, np.asarray(path_index), left
+        self.paths = paths
+        self.rows = paths.rows(np.asarray(path_index))
+        self.left = np.ascontiguousarray(left, dtype=float)
         self.keep = keep
+        self.block = block
         self.metrics = MetricAccumulator(batch, robots, spacing, criteria, dt)
-        self._buf = {c: np.zeros((BLOCK, batch, robots)) for c in _RAW}
-        self._t = np.zeros(BLOCK)
-        self._alive = np.ones((BLOCK, batch), bool)
-        self._n = 0
+        self.buf = np.zeros((kernels.CHANNELS, block, batch, robots))
+        self.t = np.zeros(block)
+        self.alive = np.ones((block, batch), bool)
+        self.n = 0
         self._k0 = 0
-        self._blocks: list[dict[str, Array]] = []
-        self.recorded = 0
+        self._blocks: list[tuple[Array, Array, Array]] = []
 
     def record(
         self,
         t: float,
         poses: Array,
-        ref_x: Array,
-        ref_y: Array,
-        ref_s: Array,
-        psi_ref: Array,
-        u: Array,
-        theta: Array,
+        ref: References,
+        out: ControlOutput,
         m: Array | None,
-        F_psi: Array,
-        psi_rate: Array,
-        alive: NDArray[np.bool_],
     ) -> None:
-        """One tick: poses (B, N, 3) (true where known), references and controller output."""
-        j, b = self._n, self._buf
-        self._t[j] = t
-        b["x"][j] = poses[..., 0]
-        b["y"][j] = poses[..., 1]
-        b["psi"][j] = poses[..., 2]
-        b["x_ref"][j] = ref_x
-        b["y_ref"][j] = ref_y
-        b["s_ref"][j] = ref_s
-        b["psi_ref"][j] = psi_ref
-        b["v"][j] = u[..., 0]
-        b["omega"][j] = u[..., 1]
-        b["theta_v"][j] = theta[..., 0]
-        b["theta_omega"][j] = theta[..., 1]
+        """One tick: poses (B, N, 3) (true where known), references, controller output and the
+        disturbance m (B, N, 2) over the coming period (None when unknown)."""
+        j, b = self.n, self.buf
+        self.t[j] = t
+        b[kernels.C_X : kernels.C_PSI + 1, j] = np.moveaxis(poses, -1, 0)
+        b[kernels.C_XREF, j] = ref.x
+        b[kernels.C_YREF, j] = ref.y
+        b[kernels.C_SREF, j] = ref.s
+        b[kernels.C_PSIREF, j] = out.psi_ref
+        b[kernels.C_V : kernels.C_OMEGA + 1, j] = np.moveaxis(out.u, -1, 0)
+        b[kernels.C_THV : kernels.C_THW + 1, j] = np.moveaxis(out.theta, -1, 0)
         if m is None:
-            b["m_v"][j] = np.nan
-            b["m_omega"][j] = np.nan
+            b[kernels.C_MV : kernels.C_MW + 1, j] = np.nan
         else:
-            b["m_v"][j] = m[..., 0]
-            b["m_omega"][j] = m[..., 1]
-        b["F_psi"][j] = F_psi
-        b["psi_rate"][j] = psi_rate
-        self._alive[j] = alive
-        self._n += 1
-        self.recorded += 1
-        if self._n == BLOCK:
+            b[kernels.C_MV : kernels.C_MW + 1, j] = np.moveaxis(m, -1, 0)
+        b[kernels.C_FPSI, j] = out.F_psi
+        b[kernels.C_PSIRATE, j] = out.psi_rate
+        self.alive[j] = ~out.diverged
+        self.n += 1
+        if self.n == self.block:
             self.flush()
 
     def flush(self) -> None:
-        """Evaluate and (optionally) keep the buffered ticks."""
-        n = self._n
+        """Evaluate (and, if kept, store) the buffered ticks."""
+        n = self.n
         if n == 0:
             return
-        b = {c: a[:n] for c, a in self._buf.items()}
-        t = self._t[:n]
-        dx, dy = b["x"] - b["x_ref"], b["y"] - b["y_ref"]
-        tracking = np.hypot(dx, dy)
-        pdev = path_deviation(self.paths, self.path_index, self.left, b["x"], b["y"], b["s_ref"])
-        inter = interdistance_error(b["x"], b["y"], b["x_ref"], b["y_ref"])
-        residual = np.abs(np.stack([b["theta_v"] - b["m_v"], b["theta_omega"] - b["m_omega"]], -1))
-        residual = np.nan_to_num(residual, nan=0.0)
-        alive = self._alive[:n]
-        self.metrics.add(self._k0, t >= self.settle - 1e-12, alive, tracking, pdev, inter,
-                         residual)
+        t = self.t[:n]
+        alive = self.alive[:n]
+        mt = self.metrics
+        p = self.paths
+        kernels.block_metrics(self.buf, n, self._k0, t >= self.settle - 1e-9, alive, mt.spacing,
+                              mt.criteria, p.table, p.delta, p.before, 1.0 / float(p.ds[0]), p.M,
+                              self.rows, self.left, mt.peak, mt.sumsq, mt.count,
+                              mt.last_violation)
+        mt.ticks_seen = self._k0 + n
         if self.keep:
-            block = {c: b[c].copy() for c in COLUMNS[:14]}
-            block["formation_error"] = tracking
-            block["path_deviation"] = pdev
-            block["t"] = t.copy()
-            block["alive"] = alive.copy()
-            self._blocks.append(block)
+            self._blocks.append((t.copy(), alive.copy(), self.buf[_CSV, :n].copy()))
         self._k0 += n
-        self._n = 0
+        self.n = 0
 
     def dataframe(self, variants: list[str]) -> pd.DataFrame:
         """The kept time series: one row per tick per variant per robot, ticks of a diverged
@@ -136,22 +123,18 @@ class Recorder:
         self.flush()
         if not self._blocks:
             return pd.DataFrame(columns=["t", "variant", "robot", *COLUMNS])
-        t = np.concatenate([blk["t"] for blk in self._blocks])
-        alive = np.concatenate([blk["alive"] for blk in self._blocks])  # (T, B)
-        cols = {c: np.concatenate([blk[c] for blk in self._blocks]) for c in COLUMNS}
-        T, B, N = cols["x"].shape
+        t = np.concatenate([blk[0] for blk in self._blocks])
+        alive = np.concatenate([blk[1] for blk in self._blocks])  # (T, B)
+        data = np.concatenate([blk[2] for blk in self._blocks], axis=1)  # (C, T, B, N)
+        C, T, B, N = data.shape
         # Row order: variant, then tick, then robot.
-        order = (1, 0, 2)
-        keep = np.broadcast_to(alive[:, :, None], (T, B, N)).transpose(order).ravel()
-        data: dict[str, object] = {
-            "t": np.broadcast_to(t[:, None, None], (T, B, N)).transpose(order).ravel()[keep],
-            "variant": np.asarray(variants, dtype=object)[
-                np.broadcast_to(np.arange(B)[None, :, None], (T, B, N)).transpose(order).ravel()
-            ][keep],
-            "robot": np.broadcast_to(np.arange(N)[None, None, :], (T, B, N))
-            .transpose(order)
-            .ravel()[keep],
+        keep = np.broadcast_to(alive.T[:, :, None], (B, T, N)).ravel()
+        rows = data.transpose(0, 2, 1, 3).reshape(C, -1)[:, keep]
+        frame: dict[str, object] = {
+            "t": np.broadcast_to(t[None, :, None], (B, T, N)).ravel()[keep],
+            "variant": np.repeat(np.asarray(variants, dtype=object), T * N)[keep],
+            "robot": np.broadcast_to(np.arange(N)[None, None, :], (B, T, N)).ravel()[keep],
         }
-        for c in COLUMNS:
-            data[c] = cols[c].transpose(order).ravel()[keep]
-        return pd.DataFrame(data)
+        for i, c in enumerate(COLUMNS):
+            frame[c] = rows[i]
+        return pd.DataFrame(frame)

@@ -17,6 +17,7 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
+from formctl import kernels
 from formctl.backends.base import Backend
 from formctl.backends.sim import SimBackend
 from formctl.controller import Controller, ControllerParams
@@ -116,8 +117,7 @@ def build_batch(scenarios: list[Scenario]) -> Batch:
 
 def _initial_poses(scenarios: list[Scenario], planner: Planner) -> Array:
     """(B, N, 3): each robot on its reference at t = 0 unless the scenario gives a pose."""
-    b = len(scenarios)
-    ref = planner.references(0.0, np.zeros(b))
+    ref = planner.at_start()
     poses = np.stack([ref.x, ref.y, ref.heading], axis=-1)
     for j, s in enumerate(scenarios):
         for i, r in enumerate(s.robots):
@@ -143,12 +143,12 @@ def simulator(batch: Batch) -> SimBackend:
     )
 
 
-def recorder(batch: Batch, keep: bool = True, ticks: int | None = None) -> Recorder:
+def recorder(batch: Batch, keep: bool = True, block: int = 256) -> Recorder:
+    """A recorder for the batch's variants (metrics, and the time series when ``keep``)."""
     s0 = batch.scenarios[0]
     return Recorder(
         batch=batch.size,
         robots=s0.formation.robots,
-        ticks=ticks or s0.time.ticks,
         dt=s0.time.dt,
         settle=s0.time.settle,
         paths=batch.paths,
@@ -159,6 +159,7 @@ def recorder(batch: Batch, keep: bool = True, ticks: int | None = None) -> Recor
             [[s.criteria.formation_error_pct, s.criteria.path_deviation_m] for s in batch.scenarios]
         ),
         keep=keep,
+        block=block,
     )
 
 
@@ -191,7 +192,8 @@ def run_loop(
     progress: Progress | None = None,
     should_stop: Callable[[], bool] | None = None,
 ) -> LoopResult:
-    """Run the closed loop for ``ticks`` control periods; ``backend.close()`` always runs."""
+    """Run the closed loop for ``ticks`` control periods on any backend, one tick at a time;
+    ``backend.close()`` always runs. Order per tick: plan → control → step → record."""
     planner = batch.planner
     controller = Controller(batch.params, batch.initial.shape[1])
     times = np.zeros(ticks)
@@ -199,33 +201,29 @@ def run_loop(
     interrupted = False
     try:
         obs = backend.reset()
-        x0 = obs.poses[:, 0]
-        planner.reset(np.zeros(batch.size))
-        for _ in range(3):  # converge on the leader's initial projection
-            planner.leader_progress(x0[:, 0], x0[:, 1])
+        planner.reset(obs.poses[:, 0, 0], obs.poses[:, 0, 1])
         t_prev = obs.t
+        nominal = batch.scenarios[0].time.dt
         every = max(ticks // 100, 1)
         while k < ticks:
             if should_stop is not None and should_stop():
                 interrupted = True
                 break
             t = obs.t
-            dt = t - t_prev if k else batch.scenarios[0].time.dt
-            leader = obs.poses[:, 0]
-            s_lead = planner.leader_progress(leader[:, 0], leader[:, 1])
-            ref = planner.references(t, s_lead)
+            # Real robots: the measured tick interval; simulation: the exact period.
+            dt = t - t_prev if (k and backend.realtime) else nominal
+            ref = planner.plan(t, obs.poses[:, 0, 0], obs.poses[:, 0, 1])
             out = controller.step(obs.poses, ref, dt, t)
             poses = obs.true_poses if obs.true_poses is not None else obs.poses
             nxt = backend.step(out.u)
-            rec.record(t, poses, ref.x, ref.y, ref.s, out.psi_ref, out.u, out.theta, nxt.m,
-                       out.F_psi, out.psi_rate, ~out.diverged)
+            rec.record(t, poses, ref, out, nxt.m)
             times[k] = t
             t_prev = t
             obs = nxt
             k += 1
             if progress is not None and k % every == 0:
                 progress(k, ticks)
-            if k & 63 == 0 and controller.diverged.all():
+            if controller.diverged.all():
                 break
     except KeyboardInterrupt:
         interrupted = True
@@ -235,10 +233,70 @@ def run_loop(
     return LoopResult(rec, controller, k, interrupted, times[:k])
 
 
+def run_fused(
+    batch: Batch, sim: SimBackend, rec: Recorder, ticks: int, progress: Progress | None = None
+) -> LoopResult:
+    """The simulated closed loop, block by block in compiled code (`kernels.sim_block`).
+
+    Same order and same compiled equations as `run_loop` on a `SimBackend`, so the same
+    scenario gives the same numbers either way (a test holds them equal); only faster.
+    """
+    planner = batch.planner
+    c = Controller(batch.params, batch.initial.shape[1])
+    dt = sim.dt
+    alpha = c.filter_gain(dt)
+    k = 0
+    interrupted = False
+    try:
+        obs = sim.reset()
+        planner.reset(obs.poses[:, 0, 0], obs.poses[:, 0, 1])
+        ref = np.empty((7, *planner.forward.shape))
+        while k < ticks:
+            n = min(ticks - k, sim.block - (k - sim.block_start), rec.block - rec.n)
+            j = k - sim.block_start
+            done = kernels.sim_block(
+                k, n, dt, sim.h, sim.sense_every, sim.mv[j:], sim.mw[j:],
+                sim.disturbance.index, sim.noise[j:],
+                sim.seed_index, sim.seed_std, sim.true, sim.meas, *planner.table_args, planner.rows, planner.speed,
+                planner.length, planner.forward, planner.left, planner.s_leader, ref,
+                c.A, c.gain, c.ff, c.p.order, alpha, c.theta_limit, c.err2, c.half_axle,
+                c.limit_ms, c.theta, c.prev, c.phase, c.stages, c.expected, c.psi_rate,
+                c.diverged, c.diverged_at, c.u, c.F_psi, c.psi_ref,
+                rec.buf[:, rec.n :], rec.t[rec.n :], rec.alive[rec.n :],
+            )
+            rec.n += done
+            if rec.n == rec.block:
+                rec.flush()
+            sim.advance(done)
+            k += done
+            if progress is not None:
+                progress(k, ticks)
+            if done < n:  # every variant diverged
+                break
+    except KeyboardInterrupt:
+        interrupted = True
+    rec.flush()
+    return LoopResult(rec, c, k, interrupted, np.arange(k) * dt)
+
+
 def simulate(
     scenarios: list[Scenario], keep: bool = True, progress: Progress | None = None
 ) -> LoopResult:
     """Simulate scenarios that share `shape_key` as one batch."""
     batch = build_batch(scenarios)
-    ticks = scenarios[0].time.ticks
-    return run_loop(batch, simulator(batch), recorder(batch, keep, ticks), ticks, progress)
+    sim = simulator(batch)
+    return run_fused(batch, sim, recorder(batch, keep, sim.block), scenarios[0].time.ticks,
+                     progress)
+
+
+def warm_up() -> None:
+    """Compile (or load from cache) every kernel by simulating a tiny scenario both ways."""
+    from formctl.scenario import load_scenario
+
+    s = load_scenario(None, ["time.duration=0.1", "time.settle=0.05", "formation.robots=2"])
+    simulate([s], keep=False)
+    batch = build_batch([s])
+    run_loop(batch, simulator(batch), recorder(batch, False), 3)
+    from formctl.differentiator import differentiate
+
+    differentiate(np.zeros((3, 1, 1, 3)), 0.01, "lowpass", 0.03)

@@ -94,7 +94,8 @@ def _segment(a: Array, b: Array) -> Array:
 class PathTable:
     """Stacked uniform arc-length tables of P paths, padded with their straight extensions.
 
-    table: (P·M, 4) rows [x m, y m, heading rad (unwrapped), kappa 1/m], path p's sample j at row
+    table: (P·M, 6) rows [x m, y m, heading rad (unwrapped), kappa 1/m, cos heading, sin heading]
+    (the last two spare the compiled loops their trigonometry), path p's sample j at row
     p·M + j; delta: row differences (for interpolation); length, ds: (P,) [m]; before: arc length
     of straight extension stored ahead of s = 0 [m]; M: samples per path (padding included).
     Beyond the padding, positions are clamped to its ends (robots that far off count as
@@ -118,7 +119,7 @@ class PathTable:
         n_before = int(np.ceil(before / ds)) + 1
         n_after = int(np.ceil(after / ds)) + 1
         m = max(len(r[0]) for r in raw) + n_before + n_after
-        table = np.empty((len(raw), m, 4))
+        table = np.empty((len(raw), m, 6))
         lengths = np.empty(len(raw))
         for p, (x, y, h, k, _) in enumerate(raw):
             n = len(x)
@@ -129,7 +130,9 @@ class PathTable:
             table[p, :, 1] = np.concatenate([y[0] + pre * np.sin(h[0]), y, y[-1] + post * np.sin(h[-1])])
             table[p, :, 2] = np.concatenate([np.full(n_before, h[0]), h, np.full(len(post), h[-1])])
             table[p, :, 3] = np.concatenate([np.zeros(n_before), k, np.zeros(len(post))])
-        flat = table.reshape(-1, 4)
+            table[p, :, 4] = np.cos(table[p, :, 2])
+            table[p, :, 5] = np.sin(table[p, :, 2])
+        flat = table.reshape(-1, 6)
         delta = np.zeros_like(flat)
         delta[:-1] = flat[1:] - flat[:-1]
         return cls(flat, delta, lengths, np.full(len(raw), ds), n_before * ds, m)
@@ -148,32 +151,13 @@ class PathTable:
         return out[..., 0], out[..., 1], out[..., 2], out[..., 3]
 
     def lookup(self, s: Array, rows: Array) -> Array:
-        """(…, 4) rows [x, y, heading, kappa] at arc lengths s; rows from `rows` (hot path)."""
+        """(…, 6) table rows (see the class) interpolated at arc lengths s, from path rows `rows`."""
         u = (s + self.before) * (1.0 / self.ds[0])
         u = np.minimum(np.maximum(u, 0.0), self.M - 2.0)
         i = u.astype(np.intp)
         w = u - i
         j = i + rows
         return self.table.take(j, axis=0) + w[..., None] * self.delta.take(j, axis=0)
-
-    def project(self, px: Array, py: Array, s: Array, path: Array | int = 0, lateral: Array | float
-                = 0.0, iterations: int = 2) -> tuple[Array, Array]:
-        """Closest point of the lane at ``lateral`` offset, by Newton steps from the guess ``s``.
-
-        px, py: positions [m]; s: initial arc-length guesses [m]; lateral: signed offset of the
-        lane to the left of the path [m]. Returns (s*, signed cross-track distance [m]).
-        """
-        rows = self.rows(path)
-        d = np.zeros_like(px)
-        for _ in range(iterations):
-            q = self.lookup(s, rows)
-            h, k = q[..., 2], q[..., 3]
-            c, sn = np.cos(h), np.sin(h)
-            qx, qy = q[..., 0] - lateral * sn, q[..., 1] + lateral * c
-            along = (px - qx) * c + (py - qy) * sn
-            d = -(px - qx) * sn + (py - qy) * c
-            s = s + along / np.maximum(1.0 - k * (lateral + d), 0.2)
-        return s, d
 
 
 def _table(points: Array) -> tuple[Array, Array, Array, Array, float]:

@@ -5,6 +5,10 @@ period is cut into ``substeps`` intervals; on each the disturbance m(t) is held 
 interval's midpoint and the unicycle moves along the exact arc of (1) (`kinematics.arc_step`), so
 the only integration error is that of holding m over dt/substeps.
 
+The simulator offers the per-tick `Backend` interface (`step`) and, for speed, the data of whole
+blocks of ticks (`mv`, `mw`, `noise`) that `formctl.runner` hands to the fused compiled loop
+(`formctl.kernels.sim_block`); both run the same compiled integration and give the same poses.
+
 Measured poses are the true ones plus seeded Gaussian noise, drawn at the sensing rate and held
 in between. Variants that share a seed share their noise sequence and their disturbances: the
 adaptive run and its baseline see exactly the same world. Disturbances and noise are computed for
@@ -16,13 +20,11 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from formctl import kernels
 from formctl.backends.base import Observation
 from formctl.disturbance import Disturbance
-from formctl.kinematics import arc_step
 
 Array = NDArray[np.float64]
-
-_BLOCK = 128  # ticks of disturbance and noise precomputed at once
 
 
 class SimBackend:
@@ -47,77 +49,69 @@ class SimBackend:
         seeds: Array,
     ):
         self.batch, self.robots = initial.shape[:2]
-        self.initial = np.asarray(initial, float)
+        self.initial = np.ascontiguousarray(initial, dtype=float)
         self.disturbance = disturbance
         self.dt = dt
         self.substeps = substeps
+        self.h = dt / substeps
         self.sense_every = max(int(sense_every), 1)
         self.noise_std = np.stack(
             [np.asarray(noise_xy, float)] * 2 + [np.asarray(noise_psi, float)], axis=-1
         )[:, None, :]  # (B, 1, 3)
-        uniq, self._seed_index = np.unique(np.asarray(seeds), return_inverse=True)
-        self._rngs = [np.random.default_rng(int(s)) for s in uniq]
-        self._h = dt / substeps
-        self._offsets = (np.arange(substeps) + 0.5) * self._h
-        self._fresh = np.ones((self.batch, self.robots), bool)
+        self.seed_std = np.ascontiguousarray(self.noise_std[:, 0, :])  # (B, 3)
+        self._seeds, index = np.unique(np.asarray(seeds), return_inverse=True)
+        self.seed_index = self._seed_index = np.asarray(index, np.intp).ravel()
+        self._offsets = (np.arange(substeps) + 0.5) * self.h
+        # Ticks per block: bounded so that a block of a large batch stays within ~100 MB.
+        self.block = int(np.clip(400_000 // (self.batch * self.robots), 16, 256))
 
     def reset(self) -> Observation:
         self.k = 0
-        self.x = self.initial[..., 0].copy()
-        self.y = self.initial[..., 1].copy()
-        self.psi = self.initial[..., 2].copy()
-        self._block_start = -_BLOCK
-        # Two pose buffers, alternated: the previous observation stays valid for one tick.
-        shape = self.initial.shape
-        self._true = [np.empty(shape), np.empty(shape)]
-        self._meas = [self.initial.copy(), self.initial.copy()]
-        self._flip = 0
+        self._rngs = [np.random.default_rng(int(s)) for s in self._seeds]
+        self.true = self.initial.copy()
+        self.meas = self.initial + self._scaled(self._draw(1)[0])
         self._fill()
         return self._observe(None)
 
+    def _draw(self, ticks: int) -> Array:
+        """Standard normal draws (ticks, seeds, N, 3): one stream per seed, shared by the
+        variants with that seed (scaled by `noise_std` per variant where used)."""
+        return np.stack([g.standard_normal((ticks, self.robots, 3)) for g in self._rngs], axis=1)
+
+    def _scaled(self, draws: Array) -> Array:
+        """Noise of every variant from per-seed draws: (B, N, 3) [m, m, rad]."""
+        return draws[self._seed_index] * self.noise_std
+
     def _fill(self) -> None:
-        """Disturbances at every substep midpoint and noise for the next block of ticks."""
-        start = self.k
-        ticks = start + np.arange(_BLOCK)
-        times = ticks[:, None] * self.dt + self._offsets  # (T, S)
-        m = self.disturbance(times)  # (T, S, B, N, 2)
-        self._mv = np.ascontiguousarray(m[..., 0])
-        self._mw = np.ascontiguousarray(m[..., 1])
-        self._m_mean = m.mean(axis=1)  # (T, B, N, 2)
-        draws = np.stack(
-            [g.standard_normal((_BLOCK, self.robots, 3)) for g in self._rngs], axis=1
-        )  # (T, seeds, N, 3)
-        self._noise = draws[:, self._seed_index] * self.noise_std
-        self._block_start = start
+        """Disturbances of the next block of ticks at their substep midpoints, (T, S, B, N), and
+        the noise of the measurements after each of its steps, (T, B, N, 3)."""
+        self.block_start = self.k
+        self.mv, self.mw = self.disturbance.block(self.k * self.dt, self.dt, self._offsets,
+                                                  self.block)
+        self.noise = self._draw(self.block)
+
+    def advance(self, ticks: int) -> None:
+        """Account for ``ticks`` ticks simulated by the fused loop on this block's data."""
+        self.k += ticks
+        if self.k - self.block_start >= self.block:
+            self._fill()
 
     def step(self, u: Array) -> Observation:
         """Apply u (B, N, 2) [m/s, rad/s] for one period; return the poses at the next tick."""
-        j = self.k - self._block_start
-        v, om = u[..., 0], u[..., 1]
-        x, y, psi = self.x, self.y, self.psi
-        h = self._h
-        mv, mw = self._mv[j], self._mw[j]
-        for i in range(self.substeps):
-            x, y, psi = arc_step(x, y, psi, v - mv[i], om - mw[i], h)
-        self.x, self.y, self.psi = x, y, psi
-        m_tick = self._m_mean[j]
-        self.k += 1
-        if self.k - self._block_start >= _BLOCK:
-            self._fill()
-        return self._observe(m_tick)
+        j = self.k - self.block_start
+        didx = self.disturbance.index
+        kernels.integrate_tick(self.true, np.ascontiguousarray(u, dtype=float), self.mv[j],
+                               self.mw[j], didx, self.h)
+        m = np.stack([self.mv[j].mean(axis=0), self.mw[j].mean(axis=0)], axis=-1)[didx]
+        if (self.k + 1) % self.sense_every == 0:
+            self.meas = self.true + self._scaled(self.noise[j])
+        self.advance(1)
+        return self._observe(m)
 
     def _observe(self, m: Array | None) -> Observation:
-        self._flip ^= 1
-        true = self._true[self._flip]
-        true[..., 0] = self.x
-        true[..., 1] = self.y
-        true[..., 2] = self.psi
-        meas = self._meas[self._flip]
-        if self.k % self.sense_every == 0:
-            np.add(true, self._noise[self.k - self._block_start], out=meas)
-        else:
-            meas[...] = self._meas[self._flip ^ 1]
-        return Observation(t=self.k * self.dt, poses=meas, fresh=self._fresh, m=m, true_poses=true)
+        return Observation(t=self.k * self.dt, poses=self.meas.copy(),
+                           fresh=np.ones((self.batch, self.robots), bool), m=m,
+                           true_poses=self.true.copy())
 
     def close(self) -> None:
         """Nothing to stop in a simulation."""

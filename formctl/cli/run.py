@@ -163,3 +163,13 @@ def validate(
 def schema() -> None:
     """Print the JSON Schema of the scenario format (for editors)."""
     sys.stdout.write(json.dumps(json_schema(), indent=2) + "\n")
+
+
+@app.command(name="compile")
+def compile_kernels() -> None:
+    """Compile the simulation kernels now (otherwise the first run does it, ~20 s, once)."""
+    from formctl.runner import warm_up
+
+    err.print("compiling the simulation kernels (cached for later runs)…", markup=False)
+    warm_up()
+    err.print("done", markup=False)

@@ -1,0 +1,448 @@
+"""Compiled per-robot equations: planning, the control law (6)+(12), model (1), lane distance.
+
+Why compiled: a tick of the closed loop is some forty arithmetic and trigonometric steps per
+robot. Written as vectorised numpy over (B, N) arrays, each step is a separate pass with its own
+temporary and a fixed call overhead of about half a microsecond, so a 3-robot run is bound by
+overhead (≈ 50k robot-steps/s) and a 1000-variant sweep by memory traffic (≈ 6 % of a bare
+unicycle loop). Compiled with numba, each robot's tick is one pass over registers: single runs
+and sweeps both run at the speed of the arithmetic. The same functions serve every caller — the
+fused simulator loop (`sim_block`) and the per-tick real-time loop (`plan_tick`, `control_tick`
+called from `formctl.planning` and `formctl.controller`) — so there is one implementation of
+each equation. Module docstrings of those modules explain the choices; this one only computes.
+
+Conventions: B variants × N robots; poses (B, N, 3) [m, m, rad]; commands (B, N, 2) [m/s, rad/s];
+path tables (R, 4) rows [x, y, heading, kappa] on a uniform arc-length grid (`PathTable`).
+Compiled code is cached beside the sources after its first use.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+_TWO_PI = 2.0 * math.pi
+
+# No fast-math licence: with it the compiler may fuse operations differently where a function is
+# inlined into the fused loop than where it is called on its own, and the two loops of
+# `formctl.runner` would no longer give bit-identical results. Divergence detection also relies
+# on NaN and inf behaving as IEEE says.
+_FAST = False
+
+# References: rows of the (7, B, N) array written by plan_tick.
+REF_X, REF_Y, REF_VX, REF_VY, REF_HEADING, REF_RATE, REF_S = range(7)
+
+# Recorder channels, rows of a (C, T, B, N) block (`formctl.recorder.CHANNELS` names them).
+(C_X, C_Y, C_PSI, C_XREF, C_YREF, C_PSIREF, C_V, C_OMEGA, C_THV, C_THW, C_MV, C_MW, C_FPSI,
+ C_PSIRATE, C_SREF, C_FORM, C_PATH) = range(17)
+CHANNELS = 17
+
+
+@njit(cache=True, fastmath=_FAST)
+def wrap(a: float) -> float:
+    """Angle wrapped to [−π, π] [rad]."""
+    return a - _TWO_PI * np.rint(a / _TWO_PI)
+
+
+@njit(cache=True, fastmath=_FAST)
+def half_turn(z):  # type: ignore[no-untyped-def]
+    """(cos z, sin z) for the small angles of one tick; series exact to 1e-12 for |z| ≤ 0.05."""
+    if abs(z) > 0.05:
+        return math.cos(z), math.sin(z)
+    z2 = z * z
+    return 1.0 - z2 * (0.5 - z2 / 24.0), z * (1.0 - z2 * (1.0 / 6.0 - z2 / 120.0))
+
+
+@njit(cache=True, fastmath=_FAST)
+def body_rate(px, py, ppsi, x, y, psi, c, s, dt):  # type: ignore[no-untyped-def]
+    """Backward difference of two poses in the robot's frame: (forward speed [m/s], heading
+    rate [rad/s]) = fᵀ(ψ_mid)·Δx/dt, ψ_mid the mean heading of the step (an arc's chord).
+    c, s: cos ψ and sin ψ of the newer pose (the direction of ψ_mid is rotated from them)."""
+    dpsi = wrap(psi - ppsi)
+    ch, sh = half_turn(0.5 * dpsi)
+    cm = c * ch + s * sh  # cos(ψ − Δψ/2)
+    sm = s * ch - c * sh  # sin(ψ − Δψ/2)
+    return ((x - px) * cm + (y - py) * sm) / dt, dpsi / dt
+
+
+@njit(cache=True, fastmath=_FAST)
+def filtered_body_rates(poses, dt, order, alpha, out):  # type: ignore[no-untyped-def]
+    """The differentiator of `control_tick` over a recorded series: poses (T, B, N, 3) →
+    out (T, B, N, 2) filtered body rates (row 0 is zero: no previous pose)."""
+    T, B, N = poses.shape[0], poses.shape[1], poses.shape[2]
+    stages = np.zeros((2, max(order, 1)))
+    for b in range(B):
+        for n in range(N):
+            out[0, b, n, 0] = 0.0
+            out[0, b, n, 1] = 0.0
+            for t in range(1, T):
+                p, q = poses[t - 1, b, n], poses[t, b, n]
+                rv, rw = body_rate(p[0], p[1], p[2], q[0], q[1], q[2], math.cos(q[2]),
+                                   math.sin(q[2]), dt)
+                for i in range(order):
+                    if t == 1:
+                        stages[0, i] = rv
+                        stages[1, i] = rw
+                    else:
+                        stages[0, i] += alpha * (rv - stages[0, i])
+                        stages[1, i] += alpha * (rw - stages[1, i])
+                    rv = stages[0, i]
+                    rw = stages[1, i]
+                out[t, b, n, 0] = rv
+                out[t, b, n, 1] = rw
+
+
+@njit(cache=True, fastmath=_FAST)
+def lookup(table, delta, before, inv_ds, m, row, s):  # type: ignore[no-untyped-def]
+    """(x, y, heading, kappa, cos heading, sin heading) at arc length s [m] on the path whose
+    sample 0 is table row ``row``. Interpolating cos and sin between samples 1 mm apart errs by
+    (κ·1 mm)²/8 at most: below 2e-5 even on a 0.1 m fillet."""
+    u = (s + before) * inv_ds
+    if u < 0.0:
+        u = 0.0
+    elif u > m - 2.0:
+        u = m - 2.0
+    i = int(u)
+    w = u - i
+    j = row + i
+    return (
+        table[j, 0] + w * delta[j, 0],
+        table[j, 1] + w * delta[j, 1],
+        table[j, 2] + w * delta[j, 2],
+        table[j, 3] + w * delta[j, 3],
+        table[j, 4] + w * delta[j, 4],
+        table[j, 5] + w * delta[j, 5],
+    )
+
+
+@njit(cache=True, fastmath=_FAST)
+def lane_distance(table, delta, before, inv_ds, m, row, px, py, s, left):  # type: ignore[no-untyped-def]
+    """|distance| [m] of (px, py) from the lane ``left`` metres left of the path, by two Newton
+    steps of the projection starting at arc length s [m]."""
+    d = 0.0
+    for _ in range(2):
+        x, y, _, k, c, sn = lookup(table, delta, before, inv_ds, m, row, s)
+        qx = x - left * sn
+        qy = y + left * c
+        along = (px - qx) * c + (py - qy) * sn
+        d = -(px - qx) * sn + (py - qy) * c
+        s += along / max(1.0 - k * (left + d), 0.2)
+    return abs(d)
+
+
+@njit(cache=True, fastmath=_FAST)
+def block_metrics(buf, n_ticks, k0, steady, alive, spacing, crit, table, delta, before, inv_ds,  # type: ignore[no-untyped-def]
+                  m, rows, left, peak, sumsq, count, last_violation):
+    """Evaluate the first n_ticks ticks of a recorder block in one pass (see `formctl.metrics`).
+
+    buf (C, T, B, N): fills C_FORM (distance from the prescribed position) and C_PATH (distance
+    from the lane). steady (T,) and alive (T, B) select the ticks that count; spacing (B,);
+    crit (B, 2). Accumulates, over counted ticks, peak and sumsq (4, B, N) of: 0 formation
+    error, 1 path deviation, 2 |Θ_v − m_v|, 3 |Θ_ω − m_ω|; and the inter-robot distance error of
+    neighbours (n−1, n) in row 0 of the pair statistics peak[4], sumsq[4] (index n). count (B,).
+    last_violation (B,): last tick (from k0) at which the group broke a criterion, transient
+    included.
+    """
+    B, N = buf.shape[2], buf.shape[3]
+    for t in range(n_ticks):
+        for b in range(B):
+            worst_form = 0.0
+            worst_path = 0.0
+            live = alive[t, b]
+            counted = live and steady[t]
+            if counted:
+                count[b] += 1
+            for n in range(N):
+                x = buf[C_X, t, b, n]
+                y = buf[C_Y, t, b, n]
+                e = math.hypot(x - buf[C_XREF, t, b, n], y - buf[C_YREF, t, b, n])
+                d = lane_distance(table, delta, before, inv_ds, m, rows[b], x, y,
+                                  buf[C_SREF, t, b, n], left[b, n])
+                buf[C_FORM, t, b, n] = e
+                buf[C_PATH, t, b, n] = d
+                if n > 0 or N == 1:
+                    worst_form = max(worst_form, e)
+                worst_path = max(worst_path, d)
+                if not counted:
+                    continue
+                r_v = abs(buf[C_THV, t, b, n] - buf[C_MV, t, b, n])
+                r_w = abs(buf[C_THW, t, b, n] - buf[C_MW, t, b, n])
+                if not math.isfinite(r_v):  # m unknown (real robots)
+                    r_v = 0.0
+                    r_w = 0.0
+                vals = (e, d, r_v, r_w)
+                for q in range(4):
+                    v = vals[q]
+                    if v > peak[q, b, n]:
+                        peak[q, b, n] = v
+                    sumsq[q, b, n] += v * v
+                if n > 0:
+                    actual = math.hypot(x - buf[C_X, t, b, n - 1], y - buf[C_Y, t, b, n - 1])
+                    want = math.hypot(buf[C_XREF, t, b, n] - buf[C_XREF, t, b, n - 1],
+                                      buf[C_YREF, t, b, n] - buf[C_YREF, t, b, n - 1])
+                    v = abs(actual - want)
+                    if v > peak[4, b, n]:
+                        peak[4, b, n] = v
+                    sumsq[4, b, n] += v * v
+            if live and (100.0 * worst_form / spacing[b] > crit[b, 0] or worst_path > crit[b, 1]):
+                last_violation[b] = k0 + t
+
+
+@njit(cache=True, fastmath=_FAST)
+def project_leader(table, delta, before, inv_ds, m, rows, lx, ly, s_leader):  # type: ignore[no-untyped-def]
+    """One Newton step of the leader's projection on its path: s_leader (B,) updated in place."""
+    for b in range(s_leader.shape[0]):
+        x, y, _, _, c, sn = lookup(table, delta, before, inv_ds, m, rows[b], s_leader[b])
+        s_leader[b] += (lx[b] - x) * c + (ly[b] - y) * sn
+
+
+@njit(cache=True, fastmath=_FAST)
+def plan_tick(table, delta, before, inv_ds, m, rows, t, speed, length, forward, left,  # type: ignore[no-untyped-def]
+              lx, ly, s_leader, ref):
+    """The leader's progress from its measured position (lx, ly) (B,), then every robot's
+    reference into ref (7, B, N): x, y, vx, vy, heading, heading rate, arc length."""
+    project_leader(table, delta, before, inv_ds, m, rows, lx, ly, s_leader)
+    B, N = forward.shape
+    for b in range(B):
+        st = speed[b] * t
+        rate = speed[b]
+        if st >= length[b]:
+            st = length[b]
+            rate = 0.0
+        for n in range(N):
+            s = (st if n == 0 else s_leader[b]) + forward[b, n]
+            x, y, h, k, c, sn = lookup(table, delta, before, inv_ds, m, rows[b], s)
+            lf = left[b, n]
+            lane = rate * (1.0 - k * lf)
+            ref[0, b, n] = x - lf * sn
+            ref[1, b, n] = y + lf * c
+            ref[2, b, n] = lane * c
+            ref[3, b, n] = lane * sn
+            ref[4, b, n] = h
+            ref[5, b, n] = k * rate
+            ref[6, b, n] = s
+
+
+@njit(cache=True, fastmath=_FAST)
+def control_tick(poses, ref, dt, t, A, gain, ff, order, alpha, theta_lim, err2,  # type: ignore[no-untyped-def]
+                 half_axle, lim_ms, theta, prev, phase, stages, expd, psi_rate, diverged,
+                 diverged_at, u, fpsi_out, psiref_out):
+    """One tick of the law (6) with the tuning law (12) for every robot.
+
+    poses (B, N, 3) measured; ref (7, B, N); dt [s]; A (B, 3, 3); gain (B,) = μ⁻¹ or 0;
+    ff (B,) 1/0 feedforward; order: filter stages; alpha (B,) stage gain 1 − e^{−dt/τ};
+    theta_lim (B, 2); err2 (B,) squared divergence error [m²]; half_axle, lim_ms (B, N) [m, m/s].
+    State, updated in place: theta (B, N, 2), prev (B, N, 3), phase (1,) int (0: no previous
+    pose, 1: filters not started, 2: running), stages (3, max(order, 1), B, N), expd (B, N, 2)
+    = fᵀF realised by the last command, psi_rate (B, N), diverged (B,), diverged_at (B,).
+    Outputs: u (B, N, 2), fpsi_out (B, N) desired heading rate, psiref_out (B, N).
+    """
+    B, N = poses.shape[0], poses.shape[1]
+    ph = phase[0]
+    for b in range(B):
+        bad = False
+        g = gain[b] * dt
+        for n in range(N):
+            x = poses[b, n, 0]
+            y = poses[b, n, 1]
+            psi = poses[b, n, 2]
+            cp = math.cos(psi)
+            sp = math.sin(psi)
+            if ph > 0:
+                # Measured body velocity over the last tick: fᵀ(ψ_mid)·Δx/dt.
+                wv, ww = body_rate(prev[b, n, 0], prev[b, n, 1], prev[b, n, 2], x, y, psi, cp, sp,
+                                   dt)
+                dv = expd[b, n, 0] - wv  # fᵀ(F − ẋ̂) = m − Θ, before filtering
+                dw = expd[b, n, 1] - ww
+                rw = ww
+                a = alpha[b]
+                for i in range(order):
+                    if ph == 1:
+                        stages[0, i, b, n] = dv
+                        stages[1, i, b, n] = dw
+                        stages[2, i, b, n] = rw
+                    else:
+                        stages[0, i, b, n] += a * (dv - stages[0, i, b, n])
+                        stages[1, i, b, n] += a * (dw - stages[1, i, b, n])
+                        stages[2, i, b, n] += a * (rw - stages[2, i, b, n])
+                    dv = stages[0, i, b, n]
+                    dw = stages[1, i, b, n]
+                    rw = stages[2, i, b, n]
+                psi_rate[b, n] = rw
+                theta[b, n, 0] += g * dv
+                theta[b, n, 1] += g * dw
+            prev[b, n, 0] = x
+            prev[b, n, 1] = y
+            prev[b, n, 2] = psi
+
+            ex = ref[0, b, n] - x
+            ey = ref[1, b, n] - y
+            Fx = ref[2, b, n] * ff[b] + A[b, 0, 0] * ex + A[b, 0, 1] * ey
+            Fy = ref[3, b, n] * ff[b] + A[b, 1, 0] * ex + A[b, 1, 1] * ey
+            if ff[b] > 0.0 and Fx * Fx + Fy * Fy > 1e-6:
+                psi_ref = math.atan2(Fy, Fx)
+            else:
+                psi_ref = ref[4, b, n]
+            epsi = wrap(psi_ref - psi)
+            Fx += A[b, 0, 2] * epsi
+            Fy += A[b, 1, 2] * epsi
+            Fpsi = ref[5, b, n] * ff[b] + A[b, 2, 0] * ex + A[b, 2, 1] * ey + A[b, 2, 2] * epsi
+
+            th_v = theta[b, n, 0]
+            th_w = theta[b, n, 1]
+            v = cp * Fx + sp * Fy + th_v
+            om = Fpsi + th_w
+            # Curvature-preserving saturation: the faster wheel at its limit.
+            peak = abs(v) + abs(om) * half_axle[b, n]
+            k = 1.0
+            if peak > lim_ms[b, n]:
+                k = lim_ms[b, n] / peak
+            u[b, n, 0] = v * k
+            u[b, n, 1] = om * k
+            fpsi_out[b, n] = Fpsi
+            psiref_out[b, n] = psi_ref
+            if not (abs(th_v) <= theta_lim[b, 0] and abs(th_w) <= theta_lim[b, 1]
+                    and ex * ex + ey * ey <= err2[b] and math.isfinite(v) and math.isfinite(om)):
+                bad = True
+        if bad and not diverged[b]:
+            diverged[b] = True
+            diverged_at[b] = t
+        for n in range(N):
+            if diverged[b]:
+                u[b, n, 0] = 0.0
+                u[b, n, 1] = 0.0
+            expd[b, n, 0] = u[b, n, 0] - theta[b, n, 0]
+            expd[b, n, 1] = u[b, n, 1] - theta[b, n, 1]
+    phase[0] = 2 if ph > 0 else 1
+
+
+@njit(cache=True, fastmath=_FAST)
+def integrate_tick(true, u, mv, mw, didx, h):  # type: ignore[no-untyped-def]
+    """Model (1) over one period: true poses (B, N, 3) advanced in place, u (B, N, 2) held,
+    m held on each of S sub-intervals of h [s]: mv, mw (S, U, N), variant b seeing row didx[b]. Each sub-interval is the exact
+    arc, its chord v·h·sin(ωh/2)/(ωh/2) in the direction ψ + ωh/2; the direction is carried as
+    (cos, sin) and rotated, so only the first sub-interval costs trigonometry."""
+    S = mv.shape[0]
+    B, N = true.shape[0], true.shape[1]
+    for b in range(B):
+        d = didx[b]
+        for n in range(N):
+            x = true[b, n, 0]
+            y = true[b, n, 1]
+            psi = true[b, n, 2]
+            c = math.cos(psi)
+            s = math.sin(psi)
+            for i in range(S):
+                ve = u[b, n, 0] - mv[i, d, n]
+                half = 0.5 * h * (u[b, n, 1] - mw[i, d, n])
+                ch, sh = half_turn(half)
+                ratio = sh / half if half != 0.0 else 1.0
+                chord = ve * h * ratio
+                cm = c * ch - s * sh  # cos(ψ + ωh/2)
+                sm = s * ch + c * sh
+                x += chord * cm
+                y += chord * sm
+                c = cm * ch - sm * sh  # cos(ψ + ωh)
+                s = sm * ch + cm * sh
+                psi += 2.0 * half
+            true[b, n, 0] = x
+            true[b, n, 1] = y
+            true[b, n, 2] = psi
+
+
+@njit(cache=True, fastmath=_FAST)
+def harmonics(bias, amp, omega, phase, t0, dt, offsets, mv, mw):  # type: ignore[no-untyped-def]
+    """m at the substep midpoints of T ticks from t0 [s]: mv, mw (T, S, B, N) filled.
+
+    bias (B, N, 2), amp/omega/phase (B, N, 2, K). Each term's phasor is evaluated exactly at
+    the block start and advanced by a rotation per tick (error ~1e-15 per step, a block is at
+    most 256 ticks), so a sine costs a few multiplications."""
+    T, S = mv.shape[0], mv.shape[1]
+    B, N, K = amp.shape[0], amp.shape[1], amp.shape[3]
+    sn = np.empty((S, B, N, 2, K))
+    cs = np.empty((S, B, N, 2, K))
+    rs = np.sin(omega * dt)
+    rc = np.cos(omega * dt)
+    for i in range(S):
+        arg = omega * (t0 + offsets[i]) + phase
+        sn[i] = np.sin(arg)
+        cs[i] = np.cos(arg)
+    for t in range(T):
+        for i in range(S):
+            for b in range(B):
+                for n in range(N):
+                    for ch in range(2):
+                        acc = bias[b, n, ch]
+                        for k in range(K):
+                            s0 = sn[i, b, n, ch, k]
+                            c0 = cs[i, b, n, ch, k]
+                            acc += amp[b, n, ch, k] * s0
+                            sn[i, b, n, ch, k] = s0 * rc[b, n, ch, k] + c0 * rs[b, n, ch, k]
+                            cs[i, b, n, ch, k] = c0 * rc[b, n, ch, k] - s0 * rs[b, n, ch, k]
+                        if ch == 0:
+                            mv[t, i, b, n] = acc
+                        else:
+                            mw[t, i, b, n] = acc
+
+
+@njit(cache=True, fastmath=_FAST)
+def sim_block(k0, ticks, dt, h, sense_every, mv, mw, didx, noise, seed_index, noise_std, true, meas,  # type: ignore[no-untyped-def]
+              table, delta, before, inv_ds, m, rows, speed, length, forward, left, s_leader, ref,
+              A, gain, ff, order, alpha, theta_lim, err2, half_axle, lim_ms,
+              theta, prev, phase, stages, expd, psi_rate, diverged, diverged_at, u, fpsi, psiref,
+              rec, rec_t, alive):
+    """``ticks`` ticks of the simulated closed loop from tick k0, in the order of `run_loop`:
+    plan → control → record → step → measure. mv, mw: (T, S, U, N) disturbances, variant b
+    seeing row didx[b]; noise
+    (T, seeds, N, 3) standard normal draws for the measurement after each step, variant b using
+    stream seed_index[b] scaled by noise_std (B, 3). Records into rec (C, T, B, N), rec_t (T,),
+    alive (T, B). Returns the number of ticks done (fewer when every variant diverged)."""
+    B, N = true.shape[0], true.shape[1]
+    for j in range(ticks):
+        t = (k0 + j) * dt
+        lx = meas[:, 0, 0].copy()
+        ly = meas[:, 0, 1].copy()
+        plan_tick(table, delta, before, inv_ds, m, rows, t, speed, length, forward, left,
+                  lx, ly, s_leader, ref)
+        control_tick(meas, ref, dt, t, A, gain, ff, order, alpha, theta_lim, err2, half_axle,
+                     lim_ms, theta, prev, phase, stages, expd, psi_rate, diverged, diverged_at,
+                     u, fpsi, psiref)
+        rec_t[j] = t
+        S = mv.shape[1]
+        for b in range(B):
+            alive[j, b] = not diverged[b]
+            for n in range(N):
+                rec[0, j, b, n] = true[b, n, 0]
+                rec[1, j, b, n] = true[b, n, 1]
+                rec[2, j, b, n] = true[b, n, 2]
+                rec[3, j, b, n] = ref[0, b, n]
+                rec[4, j, b, n] = ref[1, b, n]
+                rec[5, j, b, n] = psiref[b, n]
+                rec[6, j, b, n] = u[b, n, 0]
+                rec[7, j, b, n] = u[b, n, 1]
+                rec[8, j, b, n] = theta[b, n, 0]
+                rec[9, j, b, n] = theta[b, n, 1]
+                sv = 0.0
+                sw = 0.0
+                for i in range(S):
+                    sv += mv[j, i, didx[b], n]
+                    sw += mw[j, i, didx[b], n]
+                rec[10, j, b, n] = sv / S
+                rec[11, j, b, n] = sw / S
+                rec[12, j, b, n] = fpsi[b, n]
+                rec[13, j, b, n] = psi_rate[b, n]
+                rec[14, j, b, n] = ref[6, b, n]
+        integrate_tick(true, u, mv[j], mw[j], didx, h)
+        if (k0 + j + 1) % sense_every == 0:
+            for b in range(B):
+                for n in range(N):
+                    for c in range(3):
+                        meas[b, n, c] = true[b, n, c] + noise_std[b, c] * noise[j, seed_index[b], n, c]
+        done = True
+        for b in range(B):
+            if not diverged[b]:
+                done = False
+        if done:
+            return j + 1
+    return ticks
