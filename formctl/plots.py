@@ -42,7 +42,7 @@ def trajectories(ts: pd.DataFrame, path_xy: np.ndarray, title: str = "") -> Figu
         ax.set_title(f"({'ab'[label] if label < 2 else label}) {_VARIANT_TITLES.get(variant, variant)}")
         ax.set_xlabel("x [m]")
         ax.set_ylabel("y [m]")
-        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_aspect("equal", adjustable="box")
         ax.grid(alpha=0.3)
     axes[0].legend(loc="best", fontsize=8)
     if title:
@@ -83,14 +83,16 @@ def heading_and_theta(ts: pd.DataFrame, robot: int = 0, title: str = "") -> Figu
         d = ts[ts["robot"] == robot]
     fig = Figure(figsize=(9.0, 7.0), layout="constrained")
     ax1, ax2, ax3 = fig.subplots(3, 1, sharex=True)
-    ax1.plot(d["t"], d["psi_rate"], color="0.5", lw=0.7, label="actual ψ̇ (filtered)")
-    ax1.plot(d["t"], d["F_psi"], color="#d62728", lw=1.0, label="desired F_ψ")
+    ax1.plot(d["t"], d["psi_rate"], color="0.75", lw=0.5, label="measured ψ̇ (filtered)")
+    if d["m_omega"].notna().any():  # the true rate ψ̇ = ω − m_ω of model (1), where m is known
+        ax1.plot(d["t"], d["omega"] - d["m_omega"], color="k", lw=0.9, label="actual ψ̇ = ω − m_ω")
+    ax1.plot(d["t"], d["F_psi"], color="#d62728", lw=1.0, ls="--", label="desired F_ψ")
     ax1.set_ylabel("heading rate [rad/s]")
-    ax2.plot(d["t"], d["m_omega"], color="k", lw=1.2, ls="--", label="true m_ω")
-    ax2.plot(d["t"], d["theta_omega"], color="#1f77b4", lw=1.0, label="tuned Θ_ω")
+    ax2.plot(d["t"], d["theta_omega"], color="#1f77b4", lw=0.8, label="tuned Θ_ω")
+    ax2.plot(d["t"], d["m_omega"], color="k", lw=1.2, ls="--", label="true m_ω", zorder=3)
     ax2.set_ylabel("[rad/s]")
-    ax3.plot(d["t"], d["m_v"], color="k", lw=1.2, ls="--", label="true m_v")
-    ax3.plot(d["t"], d["theta_v"], color="#2ca02c", lw=1.0, label="tuned Θ_v")
+    ax3.plot(d["t"], d["theta_v"], color="#2ca02c", lw=0.8, label="tuned Θ_v")
+    ax3.plot(d["t"], d["m_v"], color="k", lw=1.2, ls="--", label="true m_v", zorder=3)
     ax3.set_ylabel("[m/s]")
     ax3.set_xlabel("t [s]")
     for ax in (ax1, ax2, ax3):
