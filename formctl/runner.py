@@ -23,7 +23,7 @@ from formctl.backends.sim import SimBackend
 from formctl.controller import Controller, ControllerParams
 from formctl.differentiator import ORDER
 from formctl.disturbance import Disturbance
-from formctl.errors import InputError
+from formctl.errors import InputError, RunError
 from formctl.planning import Planner, formation_offsets
 from formctl.recorder import Recorder
 from formctl.scenario import Scenario
@@ -167,7 +167,8 @@ def recorder(batch: Batch, keep: bool = True, block: int = 256) -> Recorder:
 class LoopResult:
     """What a closed loop produced: the recorder (metrics, time series) and the divergence state.
 
-    ticks: ticks completed; interrupted: the loop was stopped early; tick_times: (ticks,) [s].
+    ticks: ticks completed; interrupted: the loop was stopped early; tick_times: (ticks,) [s];
+    error: the backend's `RunError` that ended the loop (only with ``keep_errors``).
     """
 
     recorder: Recorder
@@ -175,6 +176,7 @@ class LoopResult:
     ticks: int
     interrupted: bool
     tick_times: Array
+    error: RunError | None = None
 
     def summary(self) -> list[dict[str, object]]:
         c = self.controller
@@ -191,14 +193,20 @@ def run_loop(
     ticks: int,
     progress: Progress | None = None,
     should_stop: Callable[[], bool] | None = None,
+    keep_errors: bool = False,
 ) -> LoopResult:
     """Run the closed loop for ``ticks`` control periods on any backend, one tick at a time;
-    ``backend.close()`` always runs. Order per tick: plan → control → step → record."""
+    ``backend.close()`` always runs. Order per tick: plan → control → step → record.
+
+    With ``keep_errors`` a `RunError` from the backend (a robot link failed, poses were lost)
+    ends the loop like an interrupt and is returned in `LoopResult.error` with everything
+    recorded up to it; otherwise it propagates."""
     planner = batch.planner
     controller = Controller(batch.params, batch.initial.shape[1])
     times = np.zeros(ticks)
     k = 0
     interrupted = False
+    error: RunError | None = None
     try:
         obs = backend.reset()
         planner.reset(obs.poses[:, 0, 0], obs.poses[:, 0, 1])
@@ -227,10 +235,14 @@ def run_loop(
                 break
     except KeyboardInterrupt:
         interrupted = True
+    except RunError as exc:
+        if not keep_errors:
+            raise
+        interrupted, error = True, exc
     finally:
         backend.close()
     rec.flush()
-    return LoopResult(rec, controller, k, interrupted, times[:k])
+    return LoopResult(rec, controller, k, interrupted, times[:k], error)
 
 
 def run_fused(
