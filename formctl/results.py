@@ -14,6 +14,7 @@ never a half-written CSV that looks finished. Readers (the report) treat a folde
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import re
@@ -98,6 +99,29 @@ class ResultFolder:
             f.write(json.dumps(obj, default=_json) + "\n")
             f.flush()
             os.fsync(f.fileno())
+
+    def read_lines(self, name: str) -> list[Any]:
+        """The JSON lines of ``name`` (a sweep ledger), oldest first. A torn last line — the
+        process was killed while appending it — is cut off the file, so that the next
+        `append_line` starts on a line of its own; unreadable complete lines are skipped."""
+        path = self.path / name
+        if not path.exists():
+            return []
+        data = path.read_bytes()
+        entries: list[Any] = []
+        end = 0
+        for line in data.splitlines(keepends=True):
+            if not line.endswith(b"\n"):
+                break
+            end += len(line)
+            with contextlib.suppress(ValueError):
+                entries.append(json.loads(line))
+        if end < len(data):
+            with open(path, "r+b") as f:
+                f.truncate(end)
+                f.flush()
+                os.fsync(f.fileno())
+        return entries
 
     def finish(self) -> None:
         """Mark the folder complete (removes INCOMPLETE)."""

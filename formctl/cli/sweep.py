@@ -1,0 +1,341 @@
+"""`formctl sweep`: parameter studies of the adaptive contour (see `formctl.sweep`)."""
+
+from __future__ import annotations
+
+import json
+import signal
+import sys
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from types import FrameType
+from typing import Annotated, Any
+
+import pandas as pd
+import typer
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+from rich.table import Table
+
+from formctl import sweep_analysis
+from formctl.cli import app, err, fail, handles_errors, out
+from formctl.cli.run import DEFAULT_SCENARIO, SetOption, load
+from formctl.errors import InputError
+from formctl.sweep import (
+    DEFAULT_BATCH,
+    SweepOutcome,
+    SweepSpec,
+    build_spec,
+    open_executor,
+    resume_spec,
+    run_sweep,
+    short_name,
+)
+
+TABLE_MAX = 45  # 1-D sweeps with at most this many points print a table
+HEADERS = {"path_deviation_max_m": "path max [m]", "formation_error_max_pct": "form. max [%]"}
+
+
+@contextmanager
+def _sigterm_interrupts() -> Iterator[None]:
+    """SIGTERM behaves like Ctrl-C for the duration: the sweep stops, keeps what finished."""
+
+    def handler(signum: int, frame: FrameType | None) -> None:
+        raise KeyboardInterrupt
+
+    try:
+        previous = signal.signal(signal.SIGTERM, handler)
+    except ValueError:  # not the main thread
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+class _Reporter:
+    """Progress: a rich bar on a terminal, a plain line per finished batch otherwise."""
+
+    def __init__(self, label: str, enabled: bool = True):
+        self.label = label
+        self.enabled = enabled
+        self.bar: Progress | None = None
+        self.start = time.monotonic()
+        self.first: float | None = None
+        self.last_line = -1.0
+
+    def __enter__(self) -> _Reporter:
+        if self.enabled and err.is_terminal:
+            self.bar = Progress(
+                TextColumn(f"sweep {self.label}"),
+                BarColumn(),
+                MofNCompleteColumn(),
+                TextColumn("points"),
+                TextColumn("{task.fields[rate]}"),
+                TimeRemainingColumn(),
+                console=err,
+                transient=True,
+            )
+            self.bar.__enter__()
+            self.task = self.bar.add_task("sweep", total=None, rate="")
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        if self.bar is not None:
+            self.bar.__exit__(*exc)
+
+    def __call__(self, done: float, total: int) -> None:
+        if self.first is None:
+            self.first, self.start = done, time.monotonic()
+        elapsed = time.monotonic() - self.start
+        rate = (done - self.first) / elapsed if elapsed > 0 else 0.0
+        if self.bar is not None:
+            self.bar.update(self.task, completed=done, total=total, rate=f"{rate:.1f}/s")
+            return
+        if not self.enabled or done != int(done) or done <= max(self.last_line, self.first):
+            return
+        self.last_line = done
+        eta = (total - done) / rate if rate > 0 else float("nan")
+        eta_text = f", ETA {eta:.0f} s" if rate > 0 and done < total else ""
+        err.print(
+            f"sweep {self.label}: {int(done)}/{total} points ({100 * done / max(total, 1):.0f} %), "
+            f"{rate:.1f} points/s{eta_text}",
+            markup=False,
+        )
+
+
+def _fmt(value: Any, unit: str = "") -> str:
+    if value is None or (isinstance(value, float) and value != value):
+        return "—"
+    if isinstance(value, float):
+        return f"{value:.3g}{unit}"
+    return f"{value}{unit}"
+
+
+def _table(outcome: SweepOutcome, spec: SweepSpec, metric: str) -> Table | None:
+    """value | adaptive metrics | verdict | baseline metrics, for short 1-D sweeps."""
+    if len(spec.params) != 1 or spec.points > TABLE_MAX:
+        return None
+    df = pd.read_csv(outcome.folder / sweep_analysis.POINTS_CSV)
+    if df.empty:
+        return None
+    param = spec.params[0]
+    cols = sweep_analysis.shown_metrics(metric)
+    names = [v for v in sweep_analysis.VARIANT_ORDER if (df["variant"] == v).any()]
+    aggs = {n: sweep_analysis.per_point(df, spec, n, metric).set_index("point") for n in names}
+    table = Table(
+        title=f"{spec.base.name} — steady regime t ≥ {spec.base.time.settle:g} s"
+        + (f", mean of {len(spec.seeds)} seeds" if len(spec.seeds) > 1 else "")
+    )
+    table.add_column(short_name(param), justify="right")
+    for n in names:
+        for c in cols:
+            prefix = "" if n == names[0] else f"{n} "
+            table.add_column(prefix + HEADERS.get(c, c), justify="right")
+        if n == names[0]:
+            table.add_column(f"{n}", no_wrap=True)
+    first = aggs[names[0]]
+    for point in first.index:
+        cells = [_fmt(first.loc[point, param])]
+        for n in names:
+            a = aggs[n]
+            if point not in a.index:
+                cells += ["—"] * (len(cols) + (n == names[0]))
+                continue
+            r = a.loc[point]
+            cells += [_fmt(r[f"{c}_mean"]) for c in cols]
+            if n != names[0]:
+                continue
+            if r["diverged"]:
+                at = df[(df["point"] == point) & (df["variant"] == n)]["diverged_at_s"].min()
+                cells.append(f"diverged {at:.2f} s")
+            else:
+                cells.append("PASS" if r["pass"] else "FAIL")
+        table.add_row(*cells)
+    return table
+
+
+def _interval_text(iv: dict[str, float] | None, param: str, edge: dict[str, bool] | None) -> str:
+    if iv is None:
+        return "none"
+    text = f"{iv['low']:.4g} ≤ {param} ≤ {iv['high']:.4g}"
+    ends = [w for w in ("low", "high") if edge and edge.get(w)]
+    if ends:
+        text += f" (reaches the grid's {' and '.join(ends)} end)"
+    return text
+
+
+def _report(outcome: SweepOutcome, spec: SweepSpec) -> None:
+    s = outcome.summary
+    metric = s["metric"]
+    table = _table(outcome, spec, metric)
+    if table is not None:
+        out.print(table)
+    variants = "adaptive + baseline" if spec.baseline else "adaptive only"
+    seeds = len(spec.seeds)
+    out.print(
+        f"{spec.base.name} — {' × '.join(spec.params)}: {spec.points} points × {seeds} "
+        f"seed{'s' if seeds > 1 else ''}, {variants}, metric {metric}",
+        markup=False,
+    )
+    lines: list[tuple[str, str]] = []
+    if len(spec.params) == 1:
+        p = spec.params[0]
+        lines.append(
+            (
+                "stable (no divergence)",
+                _interval_text(s["stable_interval"], p, s.get("stable_at_grid_edge")),
+            )
+        )
+        if s["predicted_bound"] is not None:
+            d = spec.base.controller.differentiator
+            lines.append(
+                (
+                    "predicted discrete bound",
+                    f"{p} ≥ {s['predicted_bound'][p]:.4g} (dt {spec.base.time.dt:g} s, "
+                    f"{d.kind} τ {d.tau:g} s)",
+                )
+            )
+        crit = s["criteria"]
+        fe, pd_ = crit["formation_error_pct"], crit["path_deviation_m"]
+        lines.append(
+            (
+                f"criteria met (≤ {fe:g} %, ≤ {pd_:g} m)",
+                _interval_text(s["pass_interval"], p, None),
+            )
+        )
+    elif s["predicted_bound"] is not None:
+        lines.append(
+            (
+                "predicted discrete bound",
+                f"controller.mu ≥ {s['predicted_bound']['controller.mu']:.4g} at the base dt",
+            )
+        )
+    best = s["best"]
+    if best is not None:
+        where = ", ".join(f"{p} = {_fmt(best[p])}" for p in spec.params)
+        what = ", ".join(f"{c} {_fmt(best.get(c))}" for c in sweep_analysis.shown_metrics(metric))
+        lines.append(("best", f"{where}: {what}"))
+    else:
+        lines.append(("best", "none (every point diverged)"))
+    lines.append(("diverged", f"{s['diverged']} of {spec.points} points"))
+    width = max(len(k) for k, _ in lines)
+    for k, v in lines:
+        out.print(f"  {k:<{width}}  {v}", markup=False)
+    if s["plots"]:
+        out.print(f"  {'figures':<{width}}  {', '.join(s['plots'])}", markup=False)
+    out.print(f"results: {outcome.folder}", markup=False)
+
+
+@app.command()
+@handles_errors
+def sweep(
+    params: Annotated[
+        list[str] | None,
+        typer.Argument(
+            help="swept fields: mu | dt | spacing | speed | noise | scale | any dotted field, "
+            "optionally =values: 0.01,0.05 | start:stop:count | logspace(a,b,count)",
+            show_default=False,
+        ),
+    ] = None,
+    scenario: Annotated[
+        Path | None,
+        typer.Option("--scenario", help="base scenario (default scenarios/column3.yaml)"),
+    ] = None,
+    set_: SetOption = None,
+    values: Annotated[
+        str | None, typer.Option("--values", help="values of the one parameter named without '='")
+    ] = None,
+    seeds: Annotated[
+        int | None, typer.Option("--seeds", help="noise seeds per point: seed, seed+1, … [1]")
+    ] = None,
+    baseline: Annotated[
+        bool | None,
+        typer.Option("--baseline/--no-baseline", help="also run each point without Θ [baseline]"),
+    ] = None,
+    workers: Annotated[
+        int | None, typer.Option("--workers", help="run batches in N local processes")
+    ] = None,
+    scheduler: Annotated[
+        str | None, typer.Option("--scheduler", help="Dask scheduler address, e.g. tcp://host:8786")
+    ] = None,
+    resume: Annotated[
+        Path | None, typer.Option("--resume", help="finish an interrupted sweep folder")
+    ] = None,
+    metric: Annotated[
+        str, typer.Option("--metric", help="judge points by this metric (lower is better)")
+    ] = sweep_analysis.DEFAULT_METRIC,
+    batch_size: Annotated[
+        int | None, typer.Option("--batch-size", help=f"scenarios per batch [{DEFAULT_BATCH}]")
+    ] = None,
+    out_dir: Annotated[Path, typer.Option("--out", help="results root")] = Path("results"),
+    plots: Annotated[bool, typer.Option("--plots/--no-plots", help="write the PNG figures")] = True,
+    as_json: Annotated[bool, typer.Option("--json", help="print the summary as JSON")] = False,
+    yes: Annotated[bool, typer.Option("--yes", help="allow more than 1,000,000 runs")] = False,
+) -> None:
+    """Sweep scenario fields over a grid; report the stable interval, the best value, the
+    predicted discrete bound of μ, and write points.csv, figures and summary.json."""
+    sweep_analysis.check_metric(metric)
+    tokens = list(params or [])
+    resumed = None
+    if resume is not None:
+        spec, folder, doc = resume_spec(resume, scenario, set_, tokens, values, seeds, baseline)
+        if batch_size is not None and batch_size != spec.batch_size:
+            raise InputError(
+                f"--batch-size {batch_size}: {resume} was planned with {spec.batch_size}; "
+                "a resume keeps the plan"
+            )
+        if folder.complete:
+            err.print(f"{resume}: already complete, nothing to run", markup=False)
+            _finish_output(_existing(folder.path, spec), spec, as_json)
+            return
+        resumed = (folder, doc)
+    else:
+        base = load(scenario, set_)
+        source = {"file": str(scenario or DEFAULT_SCENARIO), "set": list(set_ or [])}
+        spec = build_spec(
+            base,
+            tokens,
+            values,
+            seeds=1 if seeds is None else seeds,
+            baseline=True if baseline is None else baseline,
+            batch_size=DEFAULT_BATCH if batch_size is None else batch_size,
+            yes=yes,
+            source=source,
+        )
+    with (
+        _sigterm_interrupts(),
+        open_executor(workers, scheduler) as executor,
+        _Reporter(spec.label) as reporter,
+    ):
+        outcome = run_sweep(spec, out_dir, executor, reporter, resumed, plots, metric)
+    if outcome.error is not None:
+        err.print(
+            f"stopped: {outcome.summary['runs_done']} of {outcome.summary['runs_total']} runs "
+            f"kept in {outcome.folder}; finish with: formctl sweep --resume {outcome.folder}",
+            markup=False,
+        )
+        raise fail(outcome.error)
+    if outcome.status != "complete":
+        err.print(
+            f"interrupted: {outcome.summary['runs_done']} of {outcome.summary['runs_total']} runs "
+            f"kept in {outcome.folder}; finish with: formctl sweep --resume {outcome.folder}",
+            markup=False,
+        )
+        if as_json:
+            sys.stdout.write(json.dumps(outcome.summary, indent=2) + "\n")
+        raise typer.Exit(130)
+    _finish_output(outcome, spec, as_json)
+
+
+def _existing(folder: Path, spec: SweepSpec) -> SweepOutcome:
+    summary = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
+    return SweepOutcome(folder, summary, str(summary.get("status", "complete")))
+
+
+def _finish_output(outcome: SweepOutcome, spec: SweepSpec, as_json: bool) -> None:
+    if as_json:
+        sys.stdout.write(json.dumps(outcome.summary, indent=2) + "\n")
+    else:
+        _report(outcome, spec)

@@ -1,0 +1,378 @@
+"""What a sweep found: ``points.csv``, per-point aggregates, the stable interval, the best value,
+the predicted discrete bound, the figures and ``summary.json``.
+
+Definitions (documented in docs/sweep.md):
+
+* **per point** — the rows of one variant at one grid point, over seeds. A point is *diverged*
+  when any seed diverged; its metric aggregates (mean, p5, p95, worst) use the seeds that did
+  not, so a diverged run never poisons a mean. A point *passes* when every seed passes.
+* **stable interval** (1-D numeric sweeps) — sorting the points by value, the longest run of
+  consecutive non-diverged points that contains the best point; ``{"low", "high"}`` are its end
+  values. The ``pass_interval`` is the same for points meeting both criteria.
+* **best** — the non-diverged point with the smallest mean of the chosen metric (lower is
+  better for every metric offered).
+* **predicted bound** — for sweeps of ``controller.mu``: `formctl.controller.stability_bound`
+  for the base scenario's dt and differentiator, the smallest μ the discrete fast contour
+  tolerates.
+
+Everything here reads the primary variant ("adaptive"; "baseline" only if no adaptive row exists)
+unless told otherwise.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any, cast
+
+import numpy as np
+import pandas as pd
+
+import formctl
+from formctl.controller import stability_bound
+from formctl.errors import InputError
+from formctl.results import SUMMARY, ResultFolder
+
+if TYPE_CHECKING:
+    from formctl.sweep import SweepSpec
+
+#: Metrics a sweep can be judged by (lower is better for all of them).
+METRICS = (
+    "path_deviation_max_m",
+    "path_deviation_rms_m",
+    "formation_error_max_pct",
+    "formation_error_rms_pct",
+    "formation_error_max_m",
+    "formation_error_rms_m",
+    "interdistance_error_max_pct",
+    "interdistance_error_max_m",
+    "leader_tracking_error_max_m",
+    "settle_time_s",
+    "theta_residual_v_max",
+    "theta_residual_omega_max",
+    "theta_residual_v_rms",
+    "theta_residual_omega_rms",
+)
+DEFAULT_METRIC = "path_deviation_max_m"
+CRITERIA = {
+    "path_deviation_max_m": "path_deviation_m",
+    "formation_error_max_pct": "formation_error_pct",
+}
+VARIANT_ORDER = ("adaptive", "baseline")
+POINTS_CSV = "points.csv"
+
+
+def check_metric(metric: str) -> None:
+    """Raise `InputError` unless ``metric`` is one of `METRICS` (with a did-you-mean)."""
+    if metric not in METRICS:
+        import difflib
+
+        hint = difflib.get_close_matches(metric, METRICS, n=1)
+        raise InputError(
+            f"--metric {metric}: unknown metric"
+            + (f" (did you mean '{hint[0]}'?)" if hint else f"; one of {', '.join(METRICS)}")
+        )
+
+
+def shown_metrics(metric: str) -> list[str]:
+    """The metric, then the paper's two criteria metrics."""
+    return list(dict.fromkeys([metric, "path_deviation_max_m", "formation_error_max_pct"]))
+
+
+def _cell(value: Any) -> Any:
+    """A CSV cell for a swept value: scalars as they are, lists and mappings as JSON-ish text."""
+    return value if isinstance(value, int | float | str | bool) or value is None else str(value)
+
+
+def points_frame(rows: Sequence[dict[str, Any]], spec: SweepSpec) -> pd.DataFrame:
+    """points.csv: one row per point × seed × variant, sorted; columns point, seed, variant,
+    the swept fields, then the metrics in `LoopResult.summary` order."""
+    lead = ["point", "seed", "variant", *spec.params]
+    if not rows:
+        return pd.DataFrame(columns=lead)
+    df = pd.DataFrame(
+        [{k: _cell(v) if k in spec.params else v for k, v in r.items()} for r in rows]
+    )
+    rank = {v: i for i, v in enumerate(VARIANT_ORDER)}
+    df["_v"] = df["variant"].map(lambda v: rank.get(v, len(rank)))
+    df = df.sort_values(["point", "seed", "_v"], kind="stable").drop(columns="_v")
+    rest = [c for c in df.columns if c not in lead]
+    return df[lead + rest].reset_index(drop=True)
+
+
+def primary_variant(df: pd.DataFrame) -> str:
+    if "variant" in df and bool((df["variant"] == "adaptive").any()):
+        return "adaptive"
+    return "baseline"
+
+
+def per_point(df: pd.DataFrame, spec: SweepSpec, variant: str, metric: str) -> pd.DataFrame:
+    """One row per finished point of ``variant``: the swept values (as given), ``runs``,
+    ``diverged`` (any seed), ``pass`` (all seeds), and for each shown metric its
+    ``_mean``/``_p5``/``_p95``/``_worst`` over the non-diverged seeds (NaN when none)."""
+    values = dict(enumerate(spec.assignments()))
+    cols = shown_metrics(metric)
+    sub = df[df["variant"] == variant] if len(df) else df
+    out = []
+    for key, g in sub.groupby("point", sort=True):
+        point = int(cast(int, key))
+        alive = g[~g["diverged"].astype(bool)]
+        row: dict[str, Any] = {"point": point, **values[point]}
+        row["runs"] = len(g)
+        row["diverged"] = bool(g["diverged"].astype(bool).any())
+        row["pass"] = bool(g["pass"].astype(bool).all()) and len(g) == len(spec.seeds)
+        for c in cols:
+            x: np.ndarray = (
+                pd.to_numeric(alive[c], errors="coerce").dropna().to_numpy(float)
+                if c in alive
+                else np.array([])
+            )
+            if len(x):
+                row[f"{c}_mean"] = float(np.mean(x))
+                row[f"{c}_p5"] = float(np.percentile(x, 5))
+                row[f"{c}_p95"] = float(np.percentile(x, 95))
+                row[f"{c}_worst"] = float(np.max(x))
+            else:
+                row.update({f"{c}_{s}": np.nan for s in ("mean", "p5", "p95", "worst")})
+        out.append(row)
+    return pd.DataFrame(out)
+
+
+def numeric_axis(values: Sequence[Any]) -> bool:
+    return all(isinstance(v, int | float) and not isinstance(v, bool) for v in values)
+
+
+def log_axis(param: str, values: Sequence[Any]) -> bool:
+    """Log scale for μ, and for positive values spread over a factor ≥ 4 that are closer to
+    evenly spaced in log than in linear terms (0.005, 0.01, 0.02, 0.04)."""
+    if not numeric_axis(values) or len(values) < 2 or min(values) <= 0:
+        return False
+    v = np.unique(np.asarray(values, float))
+    ratio = v[-1] / v[0]
+    if param == "controller.mu" and ratio > 3:
+        return True
+    if len(v) < 3 or ratio < 4:
+        return False
+    lin, log = np.diff(v), np.diff(np.log(v))
+    return bool(np.std(log) / np.mean(log) < np.std(lin) / np.mean(lin))
+
+
+def _run_around(ok: np.ndarray, anchor: int) -> tuple[int, int]:
+    lo = hi = anchor
+    while lo > 0 and ok[lo - 1]:
+        lo -= 1
+    while hi < len(ok) - 1 and ok[hi + 1]:
+        hi += 1
+    return lo, hi
+
+
+def best_point(agg: pd.DataFrame, metric: str, require_pass: bool = False) -> int | None:
+    """Row index (in ``agg``) of the non-diverged point with the lowest mean metric."""
+    if agg.empty:
+        return None
+    score = agg[f"{metric}_mean"].where(~agg["diverged"])
+    if require_pass:
+        score = score.where(agg["pass"])
+    if score.notna().sum() == 0:
+        return None
+    return int(cast(int, score.idxmin()))
+
+
+def interval(agg: pd.DataFrame, param: str, metric: str, by: str) -> dict[str, float] | None:
+    """1-D: the run of consecutive points (in value order) that are ``by`` ("stable" or "pass")
+    around the best such point → {"low", "high"}; None when there is none or values are not
+    numbers."""
+    if agg.empty or not numeric_axis(list(agg[param])):
+        return None
+    a = agg.sort_values(param, kind="stable").reset_index(drop=True)
+    ok = (~a["diverged"]).to_numpy() if by == "stable" else a["pass"].to_numpy(bool)
+    anchor = best_point(a, metric, require_pass=by == "pass")
+    if anchor is None:
+        return None
+    lo, hi = _run_around(ok, anchor)
+    v = a[param].to_numpy(float)
+    return {"low": float(v[lo]), "high": float(v[hi])}
+
+
+def grid_edges(agg: pd.DataFrame, param: str, stable: dict[str, float] | None) -> dict[str, bool]:
+    """Whether the stable interval reaches the grid's ends (its true end lies beyond the grid)."""
+    if stable is None or agg.empty:
+        return {"low": False, "high": False}
+    v = agg[param].astype(float)
+    return {"low": bool(stable["low"] <= v.min()), "high": bool(stable["high"] >= v.max())}
+
+
+def predicted_bound(spec: SweepSpec) -> dict[str, float] | None:
+    """{"controller.mu": μ_min} for sweeps of μ: the discrete bound for the base's dt, τ, kind."""
+    if "controller.mu" not in spec.params:
+        return None
+    b = spec.base
+    d = b.controller.differentiator
+    return {"controller.mu": float(stability_bound(b.time.dt, d.kind, d.tau))}
+
+
+def predicted_curve(spec: SweepSpec) -> list[tuple[float, float]] | None:
+    """For μ × dt (or μ × τ) grids: (other value, μ_min) pairs, one per value of the other axis."""
+    if len(spec.params) != 2 or "controller.mu" not in spec.params:
+        return None
+    other = next(p for p in spec.params if p != "controller.mu")
+    d = spec.base.controller.differentiator
+    curve = []
+    for v in spec.grid[other]:
+        if other == "time.dt":
+            curve.append((float(v), stability_bound(float(v), d.kind, d.tau)))
+        elif other == "controller.differentiator.tau":
+            curve.append((float(v), stability_bound(spec.base.time.dt, d.kind, float(v))))
+        else:
+            return None
+    return curve
+
+
+def _finite(x: Any) -> Any:
+    if isinstance(x, float | np.floating):
+        return float(x) if np.isfinite(x) else None
+    if isinstance(x, np.integer | np.bool_):
+        return x.item()
+    return x
+
+
+def _plain(obj: Any) -> Any:
+    """JSON-ready: numpy scalars → Python, NaN/inf → None, tuples → lists, recursively."""
+    if isinstance(obj, dict):
+        return {str(k): _plain(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_plain(v) for v in obj]
+    return _finite(obj)
+
+
+def write_results(
+    folder: ResultFolder,
+    spec: SweepSpec,
+    rows: Sequence[dict[str, Any]],
+    status: str,
+    created: str,
+    metric: str = DEFAULT_METRIC,
+    plots: bool = True,
+    units_done: int = 0,
+    units_total: int = 0,
+    error: str | None = None,
+) -> dict[str, Any]:
+    """Write points.csv, the figures (when ``plots``) and summary.json (last); return the
+    summary."""
+    df = points_frame(rows, spec)
+    folder.write_csv(POINTS_CSV, df)
+    variant = primary_variant(df) if len(df) else "adaptive"
+    agg = per_point(df, spec, variant, metric) if len(df) else pd.DataFrame()
+    one_d = len(spec.params) == 1
+    param = spec.params[0]
+    stable = interval(agg, param, metric, "stable") if one_d else None
+    passing = interval(agg, param, metric, "pass") if one_d else None
+    bound = predicted_bound(spec)
+    i_best = best_point(agg, metric)
+    best = None
+    if i_best is not None:
+        r = agg.loc[i_best]
+        best = {p: _finite(r[p]) for p in spec.params}
+        for c in shown_metrics(metric):
+            best[c] = _finite(r[f"{c}_mean"])
+        best["pass"] = bool(r["pass"])
+    written: list[str] = []
+    if plots and not agg.empty:
+        written = _figures(folder, spec, df, agg, metric, stable, passing, bound)
+    summary: dict[str, Any] = {
+        "formctl": formctl.__version__,
+        "sweep_dir": str(folder.path),
+        "scenario": spec.base.name,
+        "created": created,
+        "status": status,
+        "params": spec.params,
+        "grid": spec.grid,
+        "points": spec.points,
+        "seeds": len(spec.seeds),
+        "baseline": spec.baseline,
+        "fingerprint": spec.fingerprint,
+        "runs_done": units_done,
+        "runs_total": units_total,
+        "variant": variant,
+        "diverged": int(agg["diverged"].sum()) if len(agg) else 0,
+        "metric": metric,
+        "criteria": spec.base.criteria.model_dump(),
+        "stable_interval": stable,
+        "stable_at_grid_edge": grid_edges(agg, param, stable) if stable else None,
+        "pass_interval": passing,
+        "predicted_bound": bound,
+        "best": best,
+        "plots": written,
+    }
+    if error:
+        summary["error"] = error
+    summary = _plain(summary)
+    folder.write_json(SUMMARY, summary)
+    return summary
+
+
+def _figures(
+    folder: ResultFolder,
+    spec: SweepSpec,
+    df: pd.DataFrame,
+    agg: pd.DataFrame,
+    metric: str,
+    stable: dict[str, float] | None,
+    passing: dict[str, float] | None,
+    bound: dict[str, float] | None,
+) -> list[str]:
+    from formctl import sweep_plots  # matplotlib only when figures are wanted
+
+    crit = spec.base.criteria.model_dump()
+    criteria = {m: float(crit[c]) for m, c in CRITERIA.items()}
+    title = f"{spec.base.name}: sweep of {' × '.join(spec.params)}"
+    curves = {"adaptive": agg}
+    if spec.baseline and (df["variant"] == "baseline").any() and primary_variant(df) == "adaptive":
+        curves["baseline"] = per_point(df, spec, "baseline", metric)
+    written = []
+    if len(spec.params) == 1:
+        p = spec.params[0]
+        fig = sweep_plots.sweep_line(
+            curves,
+            p,
+            shown_metrics(metric),
+            criteria,
+            stable,
+            passing,
+            None if bound is None else bound["controller.mu"],
+            log_axis(p, spec.grid[p]),
+            title,
+        )
+        folder.write_figure("sweep.png", fig)
+        written.append("sweep.png")
+    elif len(spec.params) == 2:
+        px, py = spec.params
+        fig = sweep_plots.heatmap(
+            agg,
+            px,
+            py,
+            spec.grid[px],
+            spec.grid[py],
+            metric,
+            log_axis(px, spec.grid[px]),
+            log_axis(py, spec.grid[py]),
+            predicted_curve(spec),
+            title,
+        )
+        folder.write_figure("sweep.png", fig)
+        written.append("sweep.png")
+    if len(spec.seeds) > 1:
+        p = spec.params[0]
+        group = spec.params[1] if len(spec.params) == 2 else None
+        fig = sweep_plots.seed_bands(
+            curves if group is None else {"adaptive": agg},
+            p,
+            metric,
+            criteria.get(metric),
+            log_axis(p, spec.grid[p]),
+            group,
+            len(spec.seeds),
+            title,
+        )
+        folder.write_figure("seeds.png", fig)
+        written.append("seeds.png")
+    return written

@@ -1,0 +1,323 @@
+"""Figures of a sweep: per-point aggregates (`formctl.sweep_analysis.per_point`) → Figure.
+
+* `sweep_line` — 1-D: each shown metric against the swept value, adaptive and baseline, criteria
+  lines, the stable region and the criteria-met region shaded, diverged points marked ×, and the
+  predicted discrete bound of μ;
+* `heatmap` — 2-D: the metric over the grid, diverged cells marked ×, cells meeting the criteria
+  dotted, the predicted μ bound drawn across the other axis where it is known;
+* `seed_bands` — seeds > 1: mean over seeds with the p5–p95 band and the worst seed.
+
+Like `formctl.plots`, figures are `matplotlib.figure.Figure` objects (no pyplot, never shown).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from matplotlib.colors import LogNorm, Normalize
+from matplotlib.figure import Figure
+from matplotlib.ticker import FuncFormatter
+
+LABELS = {
+    "path_deviation_max_m": "path deviation, max [m]",
+    "path_deviation_rms_m": "path deviation, RMS [m]",
+    "formation_error_max_pct": "formation error, max [% of spacing]",
+    "formation_error_rms_pct": "formation error, RMS [% of spacing]",
+    "formation_error_max_m": "formation error, max [m]",
+    "formation_error_rms_m": "formation error, RMS [m]",
+    "interdistance_error_max_pct": "inter-robot distance error, max [%]",
+    "interdistance_error_max_m": "inter-robot distance error, max [m]",
+    "leader_tracking_error_max_m": "leader tracking error, max [m]",
+    "settle_time_s": "settle time [s]",
+    "theta_residual_v_max": "|Θ_v − m_v| max [m/s]",
+    "theta_residual_omega_max": "|Θ_ω − m_ω| max [rad/s]",
+    "theta_residual_v_rms": "|Θ_v − m_v| RMS [m/s]",
+    "theta_residual_omega_rms": "|Θ_ω − m_ω| RMS [rad/s]",
+}
+PARAM_LABELS = {
+    "controller.mu": "μ [s]",
+    "time.dt": "dt [s]",
+    "formation.spacing": "spacing [m]",
+    "trajectory.speed": "speed [m/s]",
+    "sensing.noise_xy": "position noise σ [m]",
+    "disturbance.scale": "disturbance scale",
+    "controller.differentiator.tau": "τ [s]",
+}
+COLORS = {"adaptive": "#1f77b4", "baseline": "#7f7f7f"}
+GROUP_COLORS = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2"]
+
+
+def _label(param: str) -> str:
+    return PARAM_LABELS.get(param, param)
+
+
+def _positions(values: Sequence[Any]) -> tuple[np.ndarray, list[str] | None]:
+    """x positions of swept values: the numbers, or 0…n−1 with tick labels for other values."""
+    if all(isinstance(v, int | float) and not isinstance(v, bool) for v in values):
+        return np.asarray(values, float), None
+    return np.arange(len(values), dtype=float), [str(v) for v in values]
+
+
+def _log_y(ax: Any) -> None:
+    """Log y axis with plain tick labels (0.001, 20) instead of 10^x / 2×10^1."""
+    ax.set_yscale("log")
+    plain = FuncFormatter(lambda v, _: f"{v:g}")
+    ax.yaxis.set_major_formatter(plain)
+    ax.yaxis.set_minor_formatter(FuncFormatter(lambda v, _: ""))
+
+
+def _positive_span(arrays: Sequence[np.ndarray]) -> bool:
+    x = np.concatenate([a[np.isfinite(a)] for a in arrays]) if arrays else np.array([])
+    return bool(len(x) and (x > 0).all() and x.max() / x.min() > 10)
+
+
+def sweep_line(
+    curves: dict[str, pd.DataFrame],
+    param: str,
+    metrics: Sequence[str],
+    criteria: dict[str, float],
+    stable: dict[str, float] | None,
+    passing: dict[str, float] | None,
+    bound: float | None,
+    log_x: bool,
+    title: str = "",
+) -> Figure:
+    """1-D sweep: one panel per metric; curves by variant ({name: per-point aggregates})."""
+    fig = Figure(figsize=(8.0, 2.7 * len(metrics) + 0.8), layout="constrained")
+    axes = fig.subplots(len(metrics), 1, sharex=True, squeeze=False)[:, 0]
+    first = next(iter(curves.values()))
+    order = np.argsort(_positions(list(first[param]))[0], kind="stable")
+    x_all, ticks = _positions(list(first[param]))
+    for ax, m in zip(axes, metrics, strict=True):
+        ys = []
+        for name, agg in curves.items():
+            x, _ = _positions(list(agg[param]))
+            o = np.argsort(x, kind="stable")
+            y = agg[f"{m}_mean"].to_numpy(float)[o]
+            ys.append(y)
+            ax.plot(
+                x[o],
+                y,
+                "o-" if name == "adaptive" else "s--",
+                ms=3,
+                lw=1.2,
+                color=COLORS.get(name, "k"),
+                label=name,
+            )
+            dv = agg["diverged"].to_numpy(bool)[o]
+            if dv.any():
+                ax.plot(
+                    x[o][dv],
+                    np.full(dv.sum(), 0.04),
+                    "x",
+                    color="#d62728",
+                    ms=6,
+                    mew=1.5,
+                    transform=ax.get_xaxis_transform(),
+                    label=f"{name} diverged" if name == "adaptive" else None,
+                )
+        if m in criteria:
+            ax.axhline(criteria[m], color="k", ls="--", lw=0.9, label=f"criterion {criteria[m]:g}")
+        if stable is not None:
+            ax.axvspan(
+                stable["low"],
+                stable["high"],
+                color="#2ca02c",
+                alpha=0.07,
+                lw=0,
+                label="stable (no divergence)",
+            )
+        if passing is not None:
+            ax.axvspan(
+                passing["low"],
+                passing["high"],
+                color="#2ca02c",
+                alpha=0.13,
+                lw=0,
+                label="criteria met",
+            )
+        if bound is not None:
+            ax.axvline(
+                bound,
+                color="#d62728",
+                ls=":",
+                lw=1.3,
+                label=f"predicted discrete bound {bound:.3g}",
+            )
+        if _positive_span(ys):
+            _log_y(ax)
+        ax.set_ylabel(LABELS.get(m, m))
+        ax.grid(alpha=0.3, which="both" if log_x else "major")
+    if log_x:
+        axes[-1].set_xscale("log")
+    if ticks is not None:
+        axes[-1].set_xticks(x_all[order], [ticks[i] for i in order])
+    axes[-1].set_xlabel(_label(param))
+    axes[0].legend(loc="best", fontsize=7, ncols=2)
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+def _edges(values: np.ndarray, log: bool) -> np.ndarray:
+    """Cell edges around sorted centres (geometric midpoints on a log axis)."""
+    v = np.log10(values) if log else values
+    if len(v) == 1:
+        e = np.array([v[0] - 0.5, v[0] + 0.5])
+    else:
+        mid = (v[1:] + v[:-1]) / 2
+        e = np.concatenate([[v[0] - (mid[0] - v[0])], mid, [v[-1] + (v[-1] - mid[-1])]])
+    return 10**e if log else e
+
+
+def heatmap(
+    agg: pd.DataFrame,
+    px: str,
+    py: str,
+    xs: Sequence[Any],
+    ys: Sequence[Any],
+    metric: str,
+    log_x: bool,
+    log_y: bool,
+    curve: list[tuple[float, float]] | None = None,
+    title: str = "",
+) -> Figure:
+    """2-D sweep: mean ``metric`` over the px × py grid (diverged cells ×, cells whose every
+    seed meets both criteria •).
+
+    curve: (py value, px value) pairs of the predicted μ bound, drawn when px or py is μ.
+    """
+    xpos, xt = _positions(list(xs))
+    ypos, yt = _positions(list(ys))
+    xo, yo = np.argsort(xpos, kind="stable"), np.argsort(ypos, kind="stable")
+    xi = {v: int(np.where(xo == i)[0][0]) for i, v in enumerate(map(repr, xs))}
+    yi = {v: int(np.where(yo == i)[0][0]) for i, v in enumerate(map(repr, ys))}
+    Z = np.full((len(ys), len(xs)), np.nan)
+    div = np.zeros_like(Z, bool)
+    ok = np.zeros_like(Z, bool)
+    for _, r in agg.iterrows():
+        j, i = xi[repr(r[px])], yi[repr(r[py])]
+        Z[i, j] = r[f"{metric}_mean"]
+        div[i, j] = bool(r["diverged"])
+        ok[i, j] = bool(r["pass"])
+    X = _edges(xpos[xo], log_x and xt is None)
+    Y = _edges(ypos[yo], log_y and yt is None)
+    fig = Figure(figsize=(8.0, 5.2), layout="constrained")
+    ax = fig.subplots()
+    finite = Z[np.isfinite(Z)]
+    norm: Normalize = (
+        LogNorm(finite.min(), finite.max())
+        if len(finite) and (finite > 0).all() and finite.max() / finite.min() > 10
+        else Normalize()
+    )
+    mesh = ax.pcolormesh(X, Y, np.ma.masked_invalid(Z), norm=norm, cmap="viridis_r", shading="flat")
+    fig.colorbar(mesh, ax=ax, label=LABELS.get(metric, metric))
+    cx, cy = xpos[xo], ypos[yo]
+    gx, gy = np.meshgrid(cx, cy)
+    if div.any():
+        ax.plot(gx[div], gy[div], "x", color="#d62728", ms=6, mew=1.5, label="diverged")
+    if ok.any():
+        ax.plot(gx[ok], gy[ok], ".", color="white", ms=4, label="criteria met")
+    if curve and xt is None and yt is None:
+        other = np.array([c[0] for c in curve])
+        mu = np.array([c[1] for c in curve])
+        o = np.argsort(other)
+        if px == "controller.mu":
+            ax.plot(mu[o], other[o], "-", color="#d62728", lw=1.5, label="predicted μ bound")
+        else:
+            ax.plot(other[o], mu[o], "-", color="#d62728", lw=1.5, label="predicted μ bound")
+    for on, axis, pos, set_scale in (
+        (log_x and xt is None, ax.xaxis, xpos, ax.set_xscale),
+        (log_y and yt is None, ax.yaxis, ypos, ax.set_yscale),
+    ):
+        if on:
+            set_scale("log")
+            if pos.max() / pos.min() < 1000:  # a few decades: 0.005, 0.01 read better than 10^x
+                axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+                axis.set_minor_formatter(FuncFormatter(lambda v, _: ""))
+                axis.set_ticks(np.unique(pos))
+    if xt is not None:
+        ax.set_xticks(cx, [xt[i] for i in xo])
+    if yt is not None:
+        ax.set_yticks(cy, [yt[i] for i in yo])
+    ax.set_xlim(X[0], X[-1])
+    ax.set_ylim(Y[0], Y[-1])
+    ax.set_xlabel(_label(px))
+    ax.set_ylabel(_label(py))
+    if div.any() or ok.any() or curve:
+        ax.legend(loc="upper right", fontsize=7, framealpha=0.8)
+    if title:
+        ax.set_title(title)
+    return fig
+
+
+def seed_bands(
+    curves: dict[str, pd.DataFrame],
+    param: str,
+    metric: str,
+    criterion: float | None,
+    log_x: bool,
+    group: str | None = None,
+    seeds: int = 0,
+    title: str = "",
+) -> Figure:
+    """Mean over seeds with the p5–p95 band and the worst seed, by variant — or, for 2-D grids,
+    one curve per value of ``group`` (adaptive variant)."""
+    fig = Figure(figsize=(8.0, 4.4), layout="constrained")
+    ax = fig.subplots()
+    series: list[tuple[str, str, pd.DataFrame]] = []
+    if group is None:
+        series = [(n, COLORS.get(n, "k"), a) for n, a in curves.items()]
+    else:
+        agg = curves["adaptive"]
+        for k, (value, g) in enumerate(agg.groupby(group, sort=True)):
+            series.append(
+                (
+                    f"{_label(group)} = {value:g}"
+                    if isinstance(value, float)
+                    else f"{group} = {value!s}",
+                    GROUP_COLORS[k % len(GROUP_COLORS)],
+                    g,
+                )
+            )
+    ticks = None
+    ys = []
+    for name, color, a in series:
+        x, ticks = _positions(list(a[param]))
+        o = np.argsort(x, kind="stable")
+        mean = a[f"{metric}_mean"].to_numpy(float)[o]
+        ys.append(mean)
+        ax.fill_between(
+            x[o],
+            a[f"{metric}_p5"].to_numpy(float)[o],
+            a[f"{metric}_p95"].to_numpy(float)[o],
+            color=color,
+            alpha=0.18,
+            lw=0,
+        )
+        ax.plot(x[o], mean, "-", color=color, lw=1.4, label=f"{name}: mean (band p5–p95)")
+        ax.plot(
+            x[o],
+            a[f"{metric}_worst"].to_numpy(float)[o],
+            ":",
+            color=color,
+            lw=1.0,
+            label=f"{name}: worst seed",
+        )
+    if criterion is not None:
+        ax.axhline(criterion, color="k", ls="--", lw=0.9, label=f"criterion {criterion:g}")
+    if log_x:
+        ax.set_xscale("log")
+    if _positive_span(ys):
+        _log_y(ax)
+    if ticks is not None:
+        ax.set_xticks(np.arange(len(ticks)), ticks)
+    ax.set_xlabel(_label(param))
+    ax.set_ylabel(LABELS.get(metric, metric))
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize=7)
+    ax.set_title((title + "\n" if title else "") + f"{seeds} seeds per point", fontsize=10)
+    return fig
