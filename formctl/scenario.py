@@ -476,7 +476,7 @@ def _literal_choices(err: Any) -> list[str]:
 
 
 def _close(word: str, choices: list[str]) -> str | None:
-    match = difflib.get_close_matches(word, choices, n=1, cutoff=0.6)
+    match = difflib.get_close_matches(word, choices, n=1, cutoff=0.5)
     return match[0] if match else None
 
 

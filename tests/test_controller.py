@@ -1,0 +1,71 @@
+"""The adaptive law: Θ → m (eq. 11), the discrete stability bound, offsets steered out."""
+
+import numpy as np
+import pytest
+
+from formctl.controller import stability_bound
+from formctl.experiment import variants_of
+from formctl.runner import simulate
+from formctl.scenario import load_scenario
+
+QUIET = ["sensing.noise_xy=0", "sensing.noise_psi=0"]
+
+
+def run(sets, baseline=False):
+    s = load_scenario(None, sets)
+    names, scen = variants_of(s, baseline)
+    r = simulate(scen)
+    return s, names, r, r.timeseries(names)
+
+
+def test_theta_converges_to_a_constant_disturbance_as_eq_11_predicts():
+    bias = ["disturbance.robots=[{v: {bias: 0.02}, omega: {bias: 0.3}}]"]
+    s, _, r, ts = run(QUIET + bias + ["time.duration=10", "time.settle=2"])
+    end = ts[ts["t"] > 9.0]
+    assert end["theta_v"].to_numpy() == pytest.approx(0.02, abs=1e-5)
+    assert end["theta_omega"].to_numpy() == pytest.approx(0.3, abs=1e-4)
+    # The fast contour is fast: within 10 μ of the start Θ has covered 95 % of m.
+    early = ts[(ts["robot"] == 0) & (ts["t"] >= 10 * s.controller.mu)].iloc[0]
+    assert early["theta_v"] > 0.95 * 0.02
+
+
+def test_without_theta_a_constant_disturbance_leaves_a_tracking_error():
+    bias = ["disturbance.robots=[{v: {bias: 0.02}, omega: {bias: 0.3}}]"]
+    _, names, r, _ = run(QUIET + bias + ["time.duration=20", "time.settle=10"], baseline=True)
+    adaptive, baseline = r.summary()
+    assert adaptive["path_deviation_max_m"] < 1e-4
+    assert baseline["formation_error_max_m"] > 0.01  # ~ m_v / a = 0.04 m of lag
+
+
+def test_stability_bound_without_filter_is_half_a_tick():
+    assert stability_bound(0.01, "difference", 0.03) == pytest.approx(0.005, rel=1e-6)
+    # A filter stage adds lag; the bound it predicts is checked against simulation below.
+    assert stability_bound(0.01, "lowpass", 0.03) > 0
+
+
+@pytest.mark.parametrize("kind", ["difference", "lowpass"])
+def test_predicted_bound_separates_stable_from_diverged(kind):
+    mu_min = stability_bound(0.01, kind, 0.03)
+    base = QUIET + [f"controller.differentiator.kind={kind}", "time.duration=6",
+                    "time.settle=3", "disturbance.robots=[{v: {bias: 0.02}, omega: {bias: 0.3}}]"]
+    stable = run(base + [f"controller.mu={mu_min * 1.25}"])[2].summary()[0]
+    unstable = run(base + [f"controller.mu={mu_min * 0.8}"])[2].summary()[0]
+    assert not stable["diverged"]
+    assert unstable["diverged"] and unstable["diverged_at_s"] < 6
+
+
+def test_lateral_and_heading_offsets_at_start_are_steered_out():
+    start = ["robots=[{initial: [0.0, 0.06, 0.5]}, {initial: [-0.2, -0.05, -0.4]}]",
+             "formation.robots=2", "disturbance.robots=[]"]
+    _, _, r, ts = run(QUIET + start + ["time.duration=30", "time.settle=20"])
+    first = ts[ts["t"] == 0.0]["formation_error"].max()
+    assert first > 0.05
+    assert r.summary()[0]["path_deviation_max_m"] < 1e-3
+    assert r.summary()[0]["formation_error_max_m"] < 1e-3
+
+
+def test_full_matrix_A_equal_to_the_diagonal_gives_the_same_run():
+    sets = ["time.duration=5", "time.settle=1"]
+    _, _, _, diag = run(sets)
+    _, _, _, full = run(sets + ["controller.A=[[0.5, 0, 0], [0, 0.5, 0], [0, 0, 1.5]]"])
+    assert np.array_equal(diag[["x", "y", "psi"]].to_numpy(), full[["x", "y", "psi"]].to_numpy())
