@@ -36,6 +36,7 @@ All arrays are batched: (B, N) per robot quantity, (B, N, 2) for u and Θ, (B, 3
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -44,7 +45,7 @@ from formctl import kernels
 from formctl.differentiator import ORDER
 from formctl.planning import References
 
-Array = NDArray[np.float64]
+Array = NDArray[Any]  # float arrays; shapes are in the docstrings
 
 
 @dataclass
@@ -114,8 +115,9 @@ class Controller:
         self.err2 = np.asarray(p.diverge_error, float) ** 2
         self.half_axle = np.ascontiguousarray(p.axle / 2.0)
         # Wheel-speed limit as a body speed [m/s]: limit [steps/s] × metres per step.
-        self.limit_ms = np.ascontiguousarray(p.wheel_limit * 2.0 * np.pi * p.wheel_radius
-                                             / p.steps_per_rev)
+        self.limit_ms = np.ascontiguousarray(
+            p.wheel_limit * 2.0 * np.pi * p.wheel_radius / p.steps_per_rev
+        )
         self.A = np.ascontiguousarray(p.A, dtype=float)
         self._tau = np.asarray(p.tau, float)
         self._dt = -1.0
@@ -134,14 +136,34 @@ class Controller:
     def step(self, poses: Array, ref: References, dt: float, t: float) -> ControlOutput:
         """One tick: measured poses (B, N, 3) [m, m, rad], references, tick length dt [s]."""
         kernels.control_tick(
-            np.ascontiguousarray(poses, dtype=float), ref.data, float(dt), float(t), self.A,
-            self.gain, self.ff, self.p.order, self.filter_gain(dt), self.theta_limit, self.err2,
-            self.half_axle, self.limit_ms, self.theta, self.prev, self.phase, self.stages,
-            self.expected, self.psi_rate, self.diverged, self.diverged_at, self.u, self.F_psi,
+            np.ascontiguousarray(poses, dtype=float),
+            ref.data,
+            float(dt),
+            float(t),
+            self.A,
+            self.gain,
+            self.ff,
+            self.p.order,
+            self.filter_gain(dt),
+            self.theta_limit,
+            self.err2,
+            self.half_axle,
+            self.limit_ms,
+            self.theta,
+            self.prev,
+            self.phase,
+            self.stages,
+            self.expected,
+            self.psi_rate,
+            self.diverged,
+            self.diverged_at,
+            self.u,
+            self.F_psi,
             self.psi_ref,
         )
-        return ControlOutput(self.u, self.theta, self.F_psi, self.psi_rate, self.psi_ref,
-                             self.diverged)
+        return ControlOutput(
+            self.u, self.theta, self.F_psi, self.psi_rate, self.psi_ref, self.diverged
+        )
 
 
 def stability_bound(dt: float, kind: str, tau: float, delay: int = 0) -> float:
@@ -157,8 +179,8 @@ def stability_bound(dt: float, kind: str, tau: float, delay: int = 0) -> float:
     a = float(np.exp(-dt / tau)) if n else 0.0
 
     def stable(g: float) -> bool:
-        lhs = np.polymul(np.array([1.0, -1.0]), np.poly(np.full(n, a)) if n else np.array([1.0]))
-        lhs = np.polymul(lhs, np.r_[1.0, np.zeros(delay)])
+        filt = np.asarray(np.poly(np.full(n, a))) if n else np.array([1.0])
+        lhs = np.polymul(np.polymul(np.array([1.0, -1.0]), filt), np.r_[1.0, np.zeros(delay)])
         rhs = g * (1 - a) ** n * np.r_[1.0, np.zeros(n)]
         poly = np.polyadd(lhs, rhs)
         return bool(np.all(np.abs(np.roots(poly)) < 1.0))

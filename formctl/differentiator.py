@@ -18,12 +18,14 @@ equations are compiled in `formctl.kernels`; `differentiate` applies them to a r
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import NDArray
 
 from formctl import kernels
 
-Array = NDArray[np.float64]
+Array = NDArray[Any]  # float arrays; shapes are in the docstrings
 
 ORDER = {"difference": 0, "lowpass": 1, "tracking": 2}
 

@@ -10,6 +10,7 @@ times, so the simulator computes a whole block of ticks and substeps at once.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -17,7 +18,7 @@ from numpy.typing import NDArray
 from formctl import kernels
 from formctl.scenario import DisturbanceConfig
 
-Array = NDArray[np.float64]
+Array = NDArray[Any]  # float arrays; shapes are in the docstrings
 
 
 @dataclass
@@ -59,8 +60,9 @@ class Disturbance:
                         ph[j, i, c, h] = term.phase
         flat = np.concatenate([a.reshape(b, -1) for a in (bias, amp, om, ph)], axis=1)
         _, first, index = np.unique(flat, axis=0, return_index=True, return_inverse=True)
-        return cls(bias[first], amp[first], om[first], ph[first],
-                   np.asarray(index, np.intp).ravel())
+        return cls(
+            bias[first], amp[first], om[first], ph[first], np.asarray(index, np.intp).ravel()
+        )
 
     def __call__(self, t: Array) -> Array:
         """m at times t: t of shape S → (*S, B, N, 2) [m/s, rad/s]."""
@@ -75,8 +77,17 @@ class Disturbance:
         b, n = self.bias.shape[:2]
         mv = np.empty((ticks, len(offsets), b, n))
         mw = np.empty_like(mv)
-        kernels.harmonics(self.bias, self.amplitude, self.omega, self.phase, float(t0), float(dt),
-                          np.asarray(offsets, float), mv, mw)
+        kernels.harmonics(
+            self.bias,
+            self.amplitude,
+            self.omega,
+            self.phase,
+            float(t0),
+            float(dt),
+            np.asarray(offsets, float),
+            mv,
+            mw,
+        )
         return mv, mw
 
     def bounds(self) -> tuple[Array, Array]:

@@ -30,7 +30,10 @@ class InputError(FormctlError):
 
 
 class ScenarioError(InputError):
-    """A scenario file or override failed validation; each problem reads ``file:line: field: msg``."""
+    """A scenario file or override failed validation.
+
+    Each problem reads ``file:line: field: message``.
+    """
 
 
 class RunError(FormctlError):

@@ -34,8 +34,25 @@ _FAST = False
 REF_X, REF_Y, REF_VX, REF_VY, REF_HEADING, REF_RATE, REF_S = range(7)
 
 # Recorder channels, rows of a (C, T, B, N) block (`formctl.recorder.CHANNELS` names them).
-(C_X, C_Y, C_PSI, C_XREF, C_YREF, C_PSIREF, C_V, C_OMEGA, C_THV, C_THW, C_MV, C_MW, C_FPSI,
- C_PSIRATE, C_SREF, C_FORM, C_PATH) = range(17)
+(
+    C_X,
+    C_Y,
+    C_PSI,
+    C_XREF,
+    C_YREF,
+    C_PSIREF,
+    C_V,
+    C_OMEGA,
+    C_THV,
+    C_THW,
+    C_MV,
+    C_MW,
+    C_FPSI,
+    C_PSIRATE,
+    C_SREF,
+    C_FORM,
+    C_PATH,
+) = range(17)
 CHANNELS = 17
 
 
@@ -46,7 +63,7 @@ def wrap(a: float) -> float:
 
 
 @njit(cache=True, fastmath=_FAST)
-def half_turn(z):  # type: ignore[no-untyped-def]
+def half_turn(z):
     """(cos z, sin z) for the small angles of one tick; series exact to 1e-12 for |z| ≤ 0.05."""
     if abs(z) > 0.05:
         return math.cos(z), math.sin(z)
@@ -55,7 +72,7 @@ def half_turn(z):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, fastmath=_FAST)
-def body_rate(px, py, ppsi, x, y, psi, c, s, dt):  # type: ignore[no-untyped-def]
+def body_rate(px, py, ppsi, x, y, psi, c, s, dt):
     """Backward difference of two poses in the robot's frame: (forward speed [m/s], heading
     rate [rad/s]) = fᵀ(ψ_mid)·Δx/dt, ψ_mid the mean heading of the step (an arc's chord).
     c, s: cos ψ and sin ψ of the newer pose (the direction of ψ_mid is rotated from them)."""
@@ -67,7 +84,7 @@ def body_rate(px, py, ppsi, x, y, psi, c, s, dt):  # type: ignore[no-untyped-def
 
 
 @njit(cache=True, fastmath=_FAST)
-def filtered_body_rates(poses, dt, order, alpha, out):  # type: ignore[no-untyped-def]
+def filtered_body_rates(poses, dt, order, alpha, out):
     """The differentiator of `control_tick` over a recorded series: poses (T, B, N, 3) →
     out (T, B, N, 2) filtered body rates (row 0 is zero: no previous pose)."""
     T, B, N = poses.shape[0], poses.shape[1], poses.shape[2]
@@ -78,8 +95,9 @@ def filtered_body_rates(poses, dt, order, alpha, out):  # type: ignore[no-untype
             out[0, b, n, 1] = 0.0
             for t in range(1, T):
                 p, q = poses[t - 1, b, n], poses[t, b, n]
-                rv, rw = body_rate(p[0], p[1], p[2], q[0], q[1], q[2], math.cos(q[2]),
-                                   math.sin(q[2]), dt)
+                rv, rw = body_rate(
+                    p[0], p[1], p[2], q[0], q[1], q[2], math.cos(q[2]), math.sin(q[2]), dt
+                )
                 for i in range(order):
                     if t == 1:
                         stages[0, i] = rv
@@ -94,7 +112,7 @@ def filtered_body_rates(poses, dt, order, alpha, out):  # type: ignore[no-untype
 
 
 @njit(cache=True, fastmath=_FAST)
-def lookup(table, delta, before, inv_ds, m, row, s):  # type: ignore[no-untyped-def]
+def lookup(table, delta, before, inv_ds, m, row, s):
     """(x, y, heading, kappa, cos heading, sin heading) at arc length s [m] on the path whose
     sample 0 is table row ``row``. Interpolating cos and sin between samples 1 mm apart errs by
     (κ·1 mm)²/8 at most: below 2e-5 even on a 0.1 m fillet."""
@@ -117,7 +135,7 @@ def lookup(table, delta, before, inv_ds, m, row, s):  # type: ignore[no-untyped-
 
 
 @njit(cache=True, fastmath=_FAST)
-def lane_distance(table, delta, before, inv_ds, m, row, px, py, s, left):  # type: ignore[no-untyped-def]
+def lane_distance(table, delta, before, inv_ds, m, row, px, py, s, left):
     """|distance| [m] of (px, py) from the lane ``left`` metres left of the path, by two Newton
     steps of the projection starting at arc length s [m]."""
     d = 0.0
@@ -132,8 +150,26 @@ def lane_distance(table, delta, before, inv_ds, m, row, px, py, s, left):  # typ
 
 
 @njit(cache=True, fastmath=_FAST)
-def block_metrics(buf, n_ticks, k0, steady, alive, spacing, crit, table, delta, before, inv_ds,  # type: ignore[no-untyped-def]
-                  m, rows, left, peak, sumsq, count, last_violation):
+def block_metrics(
+    buf,
+    n_ticks,
+    k0,
+    steady,
+    alive,
+    spacing,
+    crit,
+    table,
+    delta,
+    before,
+    inv_ds,
+    m,
+    rows,
+    left,
+    peak,
+    sumsq,
+    count,
+    last_violation,
+):
     """Evaluate the first n_ticks ticks of a recorder block in one pass (see `formctl.metrics`).
 
     buf (C, T, B, N): fills C_FORM (distance from the prescribed position) and C_PATH (distance
@@ -157,8 +193,9 @@ def block_metrics(buf, n_ticks, k0, steady, alive, spacing, crit, table, delta, 
                 x = buf[C_X, t, b, n]
                 y = buf[C_Y, t, b, n]
                 e = math.hypot(x - buf[C_XREF, t, b, n], y - buf[C_YREF, t, b, n])
-                d = lane_distance(table, delta, before, inv_ds, m, rows[b], x, y,
-                                  buf[C_SREF, t, b, n], left[b, n])
+                d = lane_distance(
+                    table, delta, before, inv_ds, m, rows[b], x, y, buf[C_SREF, t, b, n], left[b, n]
+                )
                 buf[C_FORM, t, b, n] = e
                 buf[C_PATH, t, b, n] = d
                 if n > 0 or N == 1:
@@ -179,8 +216,10 @@ def block_metrics(buf, n_ticks, k0, steady, alive, spacing, crit, table, delta, 
                     sumsq[q, b, n] += v * v
                 if n > 0:
                     actual = math.hypot(x - buf[C_X, t, b, n - 1], y - buf[C_Y, t, b, n - 1])
-                    want = math.hypot(buf[C_XREF, t, b, n] - buf[C_XREF, t, b, n - 1],
-                                      buf[C_YREF, t, b, n] - buf[C_YREF, t, b, n - 1])
+                    want = math.hypot(
+                        buf[C_XREF, t, b, n] - buf[C_XREF, t, b, n - 1],
+                        buf[C_YREF, t, b, n] - buf[C_YREF, t, b, n - 1],
+                    )
                     v = abs(actual - want)
                     if v > peak[4, b, n]:
                         peak[4, b, n] = v
@@ -190,7 +229,7 @@ def block_metrics(buf, n_ticks, k0, steady, alive, spacing, crit, table, delta, 
 
 
 @njit(cache=True, fastmath=_FAST)
-def project_leader(table, delta, before, inv_ds, m, rows, lx, ly, s_leader):  # type: ignore[no-untyped-def]
+def project_leader(table, delta, before, inv_ds, m, rows, lx, ly, s_leader):
     """One Newton step of the leader's projection on its path: s_leader (B,) updated in place."""
     for b in range(s_leader.shape[0]):
         x, y, _, _, c, sn = lookup(table, delta, before, inv_ds, m, rows[b], s_leader[b])
@@ -198,8 +237,23 @@ def project_leader(table, delta, before, inv_ds, m, rows, lx, ly, s_leader):  # 
 
 
 @njit(cache=True, fastmath=_FAST)
-def plan_tick(table, delta, before, inv_ds, m, rows, t, speed, length, forward, left,  # type: ignore[no-untyped-def]
-              lx, ly, s_leader, ref):
+def plan_tick(
+    table,
+    delta,
+    before,
+    inv_ds,
+    m,
+    rows,
+    t,
+    speed,
+    length,
+    forward,
+    left,
+    lx,
+    ly,
+    s_leader,
+    ref,
+):
     """The leader's progress from its measured position (lx, ly) (B,), then every robot's
     reference into ref (7, B, N): x, y, vx, vy, heading, heading rate, arc length."""
     project_leader(table, delta, before, inv_ds, m, rows, lx, ly, s_leader)
@@ -225,9 +279,32 @@ def plan_tick(table, delta, before, inv_ds, m, rows, t, speed, length, forward, 
 
 
 @njit(cache=True, fastmath=_FAST)
-def control_tick(poses, ref, dt, t, A, gain, ff, order, alpha, theta_lim, err2,  # type: ignore[no-untyped-def]
-                 half_axle, lim_ms, theta, prev, phase, stages, expd, psi_rate, diverged,
-                 diverged_at, u, fpsi_out, psiref_out):
+def control_tick(
+    poses,
+    ref,
+    dt,
+    t,
+    A,
+    gain,
+    ff,
+    order,
+    alpha,
+    theta_lim,
+    err2,
+    half_axle,
+    lim_ms,
+    theta,
+    prev,
+    phase,
+    stages,
+    expd,
+    psi_rate,
+    diverged,
+    diverged_at,
+    u,
+    fpsi_out,
+    psiref_out,
+):
     """One tick of the law (6) with the tuning law (12) for every robot.
 
     poses (B, N, 3) measured; ref (7, B, N); dt [s]; A (B, 3, 3); gain (B,) = μ⁻¹ or 0;
@@ -251,8 +328,9 @@ def control_tick(poses, ref, dt, t, A, gain, ff, order, alpha, theta_lim, err2, 
             sp = math.sin(psi)
             if ph > 0:
                 # Measured body velocity over the last tick: fᵀ(ψ_mid)·Δx/dt.
-                wv, ww = body_rate(prev[b, n, 0], prev[b, n, 1], prev[b, n, 2], x, y, psi, cp, sp,
-                                   dt)
+                wv, ww = body_rate(
+                    prev[b, n, 0], prev[b, n, 1], prev[b, n, 2], x, y, psi, cp, sp, dt
+                )
                 dv = expd[b, n, 0] - wv  # fᵀ(F − ẋ̂) = m − Θ, before filtering
                 dw = expd[b, n, 1] - ww
                 rw = ww
@@ -302,8 +380,13 @@ def control_tick(poses, ref, dt, t, A, gain, ff, order, alpha, theta_lim, err2, 
             u[b, n, 1] = om * k
             fpsi_out[b, n] = Fpsi
             psiref_out[b, n] = psi_ref
-            if not (abs(th_v) <= theta_lim[b, 0] and abs(th_w) <= theta_lim[b, 1]
-                    and ex * ex + ey * ey <= err2[b] and math.isfinite(v) and math.isfinite(om)):
+            if not (
+                abs(th_v) <= theta_lim[b, 0]
+                and abs(th_w) <= theta_lim[b, 1]
+                and ex * ex + ey * ey <= err2[b]
+                and math.isfinite(v)
+                and math.isfinite(om)
+            ):
                 bad = True
         if bad and not diverged[b]:
             diverged[b] = True
@@ -318,11 +401,12 @@ def control_tick(poses, ref, dt, t, A, gain, ff, order, alpha, theta_lim, err2, 
 
 
 @njit(cache=True, fastmath=_FAST)
-def integrate_tick(true, u, mv, mw, didx, h):  # type: ignore[no-untyped-def]
+def integrate_tick(true, u, mv, mw, didx, h):
     """Model (1) over one period: true poses (B, N, 3) advanced in place, u (B, N, 2) held,
-    m held on each of S sub-intervals of h [s]: mv, mw (S, U, N), variant b seeing row didx[b]. Each sub-interval is the exact
-    arc, its chord v·h·sin(ωh/2)/(ωh/2) in the direction ψ + ωh/2; the direction is carried as
-    (cos, sin) and rotated, so only the first sub-interval costs trigonometry."""
+    m held on each of S sub-intervals of h [s]: mv, mw (S, U, N), variant b seeing row didx[b].
+    Each sub-interval is the exact arc, its chord v·h·sin(ωh/2)/(ωh/2) in the direction
+    ψ + ωh/2; the direction is carried as (cos, sin) and rotated, so only the first
+    sub-interval costs trigonometry."""
     S = mv.shape[0]
     B, N = true.shape[0], true.shape[1]
     for b in range(B):
@@ -352,7 +436,7 @@ def integrate_tick(true, u, mv, mw, didx, h):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, fastmath=_FAST)
-def harmonics(bias, amp, omega, phase, t0, dt, offsets, mv, mw):  # type: ignore[no-untyped-def]
+def harmonics(bias, amp, omega, phase, t0, dt, offsets, mv, mw):
     """m at the substep midpoints of T ticks from t0 [s]: mv, mw (T, S, B, N) filled.
 
     bias (B, N, 2), amp/omega/phase (B, N, 2, K). Each term's phasor is evaluated exactly at
@@ -387,11 +471,56 @@ def harmonics(bias, amp, omega, phase, t0, dt, offsets, mv, mw):  # type: ignore
 
 
 @njit(cache=True, fastmath=_FAST)
-def sim_block(k0, ticks, dt, h, sense_every, mv, mw, didx, noise, seed_index, noise_std, true, meas,  # type: ignore[no-untyped-def]
-              table, delta, before, inv_ds, m, rows, speed, length, forward, left, s_leader, ref,
-              A, gain, ff, order, alpha, theta_lim, err2, half_axle, lim_ms,
-              theta, prev, phase, stages, expd, psi_rate, diverged, diverged_at, u, fpsi, psiref,
-              rec, rec_t, alive):
+def sim_block(
+    k0,
+    ticks,
+    dt,
+    h,
+    sense_every,
+    mv,
+    mw,
+    didx,
+    noise,
+    seed_index,
+    noise_std,
+    true,
+    meas,
+    table,
+    delta,
+    before,
+    inv_ds,
+    m,
+    rows,
+    speed,
+    length,
+    forward,
+    left,
+    s_leader,
+    ref,
+    A,
+    gain,
+    ff,
+    order,
+    alpha,
+    theta_lim,
+    err2,
+    half_axle,
+    lim_ms,
+    theta,
+    prev,
+    phase,
+    stages,
+    expd,
+    psi_rate,
+    diverged,
+    diverged_at,
+    u,
+    fpsi,
+    psiref,
+    rec,
+    rec_t,
+    alive,
+):
     """``ticks`` ticks of the simulated closed loop from tick k0, in the order of `run_loop`:
     plan → control → record → step → measure. mv, mw: (T, S, U, N) disturbances, variant b
     seeing row didx[b]; noise
@@ -403,11 +532,49 @@ def sim_block(k0, ticks, dt, h, sense_every, mv, mw, didx, noise, seed_index, no
         t = (k0 + j) * dt
         lx = meas[:, 0, 0].copy()
         ly = meas[:, 0, 1].copy()
-        plan_tick(table, delta, before, inv_ds, m, rows, t, speed, length, forward, left,
-                  lx, ly, s_leader, ref)
-        control_tick(meas, ref, dt, t, A, gain, ff, order, alpha, theta_lim, err2, half_axle,
-                     lim_ms, theta, prev, phase, stages, expd, psi_rate, diverged, diverged_at,
-                     u, fpsi, psiref)
+        plan_tick(
+            table,
+            delta,
+            before,
+            inv_ds,
+            m,
+            rows,
+            t,
+            speed,
+            length,
+            forward,
+            left,
+            lx,
+            ly,
+            s_leader,
+            ref,
+        )
+        control_tick(
+            meas,
+            ref,
+            dt,
+            t,
+            A,
+            gain,
+            ff,
+            order,
+            alpha,
+            theta_lim,
+            err2,
+            half_axle,
+            lim_ms,
+            theta,
+            prev,
+            phase,
+            stages,
+            expd,
+            psi_rate,
+            diverged,
+            diverged_at,
+            u,
+            fpsi,
+            psiref,
+        )
         rec_t[j] = t
         S = mv.shape[1]
         for b in range(B):
@@ -438,7 +605,9 @@ def sim_block(k0, ticks, dt, h, sense_every, mv, mw, didx, noise, seed_index, no
             for b in range(B):
                 for n in range(N):
                     for c in range(3):
-                        meas[b, n, c] = true[b, n, c] + noise_std[b, c] * noise[j, seed_index[b], n, c]
+                        meas[b, n, c] = (
+                            true[b, n, c] + noise_std[b, c] * noise[j, seed_index[b], n, c]
+                        )
         done = True
         for b in range(B):
             if not diverged[b]:

@@ -8,8 +8,8 @@ is integrated here *exactly* over a step in which the effective velocities v −
 held: the robot moves along a circular arc. The arc is written with ``sinc`` so that ω → 0 (a
 straight line) needs no special case.
 
-Wheel speeds are in motor steps per second, the unit of the e-puck firmware. With ``d = 2πr / steps``
-metres per step and axle length ``L``:
+Wheel speeds are in motor steps per second, the unit of the e-puck firmware. With
+``d = 2πr / steps`` metres per step and axle length ``L``:
 
     left  = (v − ω L / 2) / d,      right = (v + ω L / 2) / d.
 
@@ -22,10 +22,12 @@ Every function is vectorised: arguments broadcast against each other, typically 
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-Array = NDArray[np.float64]
+Array = NDArray[Any]  # float arrays; shapes are in the docstrings
 
 
 def step_length(wheel_radius: ArrayLike, steps_per_rev: ArrayLike = 1000) -> Array:
@@ -79,7 +81,9 @@ def saturation_scale(
     saturated. Shape: broadcast of the arguments.
     """
     d = step_length(wheel_radius, steps_per_rev)
-    peak = (np.abs(np.asarray(v, float)) + np.abs(np.asarray(omega, float)) * np.asarray(axle) / 2) / d
+    peak = (
+        np.abs(np.asarray(v, float)) + np.abs(np.asarray(omega, float)) * np.asarray(axle) / 2
+    ) / d
     limit = np.asarray(wheel_limit, float)
     with np.errstate(divide="ignore", invalid="ignore"):
         scale = np.where(peak > limit, limit / peak, 1.0)

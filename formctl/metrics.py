@@ -22,11 +22,12 @@ so sweeps need not keep time series. A variant that diverged counts only up to i
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import NDArray
 
-
-Array = NDArray[np.float64]
+Array = NDArray[Any]  # float arrays; shapes are in the docstrings
 
 
 class MetricAccumulator:

@@ -22,6 +22,8 @@ Offsets of line and wedge are stored in units of spacing, so a batch may vary ``
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -29,7 +31,7 @@ from formctl import kernels
 from formctl.scenario import FormationConfig
 from formctl.trajectory import PathTable
 
-Array = NDArray[np.float64]
+Array = NDArray[Any]  # float arrays; shapes are in the docstrings
 
 
 def formation_offsets(cfg: FormationConfig) -> Array:
@@ -95,16 +97,31 @@ class Planner:
         """Start the leader's progress at its projection on the path (from s = 0)."""
         self.s_leader = np.zeros(len(self.path_index))
         for _ in range(4):
-            kernels.project_leader(*self.table_args, self.rows, np.ascontiguousarray(leader_x),
-                                   np.ascontiguousarray(leader_y), self.s_leader)
+            kernels.project_leader(
+                *self.table_args,
+                self.rows,
+                np.ascontiguousarray(leader_x),
+                np.ascontiguousarray(leader_y),
+                self.s_leader,
+            )
 
     def plan(self, t: float, leader_x: Array, leader_y: Array) -> References:
         """Update the leader's progress from its measured position (B,) [m] and return every
         robot's reference at time t [s]."""
         ref = np.empty((7, *self.forward.shape))
-        kernels.plan_tick(*self.table_args, self.rows, float(t), self.speed, self.length,
-                          self.forward, self.left, np.ascontiguousarray(leader_x),
-                          np.ascontiguousarray(leader_y), self.s_leader, ref)
+        kernels.plan_tick(
+            *self.table_args,
+            self.rows,
+            float(t),
+            self.speed,
+            self.length,
+            self.forward,
+            self.left,
+            np.ascontiguousarray(leader_x),
+            np.ascontiguousarray(leader_y),
+            self.s_leader,
+            ref,
+        )
         return References(ref)
 
     def at_start(self) -> References:

@@ -39,7 +39,9 @@ def trajectories(ts: pd.DataFrame, path_xy: np.ndarray, title: str = "") -> Figu
             ax.plot(dr["x"], dr["y"], color=c, lw=1.0, label="leader" if r == 0 else f"robot {r}")
             if len(dr):
                 ax.plot(dr["x"].iloc[-1], dr["y"].iloc[-1], "o", color=c, ms=4)
-        ax.set_title(f"({'ab'[label] if label < 2 else label}) {_VARIANT_TITLES.get(variant, variant)}")
+        ax.set_title(
+            f"({'ab'[label] if label < 2 else label}) {_VARIANT_TITLES.get(variant, variant)}"
+        )
         ax.set_xlabel("x [m]")
         ax.set_ylabel("y [m]")
         ax.set_aspect("equal", adjustable="box")
@@ -62,8 +64,13 @@ def deviations(ts: pd.DataFrame, criterion_m: float, settle: float, title: str =
         d = ts[ts["variant"] == variant]
         for r, c in zip(robots, _colors(len(robots)), strict=True):
             dr = d[d["robot"] == r]
-            ax.plot(dr["t"], dr["formation_error"], color=c, lw=0.9,
-                    label="leader" if r == 0 else f"robot {r}")
+            ax.plot(
+                dr["t"],
+                dr["formation_error"],
+                color=c,
+                lw=0.9,
+                label="leader" if r == 0 else f"robot {r}",
+            )
         ax.axhline(criterion_m, color="k", ls="--", lw=0.8, label=f"criterion {criterion_m:g} m")
         ax.axvspan(0, settle, color="0.85", alpha=0.5, lw=0, label="settling (excluded)")
         ax.set_ylabel("e [m]")

@@ -8,6 +8,8 @@ needs memory for one block, not for the whole run.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
@@ -18,13 +20,28 @@ from formctl.metrics import MetricAccumulator
 from formctl.planning import References
 from formctl.trajectory import PathTable
 
-Array = NDArray[np.float64]
+Array = NDArray[Any]  # float arrays; shapes are in the docstrings
 
 #: Columns of timeseries.csv after t, variant, robot (units in the README). The order is the
 #: channel order of `formctl.kernels` (C_X … C_PATH), s_ref excepted.
 CHANNELS = (
-    "x", "y", "psi", "x_ref", "y_ref", "psi_ref", "v", "omega", "theta_v", "theta_omega",
-    "m_v", "m_omega", "F_psi", "psi_rate", "s_ref", "formation_error", "path_deviation",
+    "x",
+    "y",
+    "psi",
+    "x_ref",
+    "y_ref",
+    "psi_ref",
+    "v",
+    "omega",
+    "theta_v",
+    "theta_omega",
+    "m_v",
+    "m_omega",
+    "F_psi",
+    "psi_rate",
+    "s_ref",
+    "formation_error",
+    "path_deviation",
 )
 COLUMNS = tuple(c for c in CHANNELS if c != "s_ref")
 _CSV = [CHANNELS.index(c) for c in COLUMNS]
@@ -107,10 +124,26 @@ class Recorder:
         alive = self.alive[:n]
         mt = self.metrics
         p = self.paths
-        kernels.block_metrics(self.buf, n, self._k0, t >= self.settle - 1e-9, alive, mt.spacing,
-                              mt.criteria, p.table, p.delta, p.before, 1.0 / float(p.ds[0]), p.M,
-                              self.rows, self.left, mt.peak, mt.sumsq, mt.count,
-                              mt.last_violation)
+        kernels.block_metrics(
+            self.buf,
+            n,
+            self._k0,
+            t >= self.settle - 1e-9,
+            alive,
+            mt.spacing,
+            mt.criteria,
+            p.table,
+            p.delta,
+            p.before,
+            1.0 / float(p.ds[0]),
+            p.M,
+            self.rows,
+            self.left,
+            mt.peak,
+            mt.sumsq,
+            mt.count,
+            mt.last_violation,
+        )
         mt.ticks_seen = self._k0 + n
         if self.keep:
             self._blocks.append((t.copy(), alive.copy(), self.buf[_CSV, :n].copy()))

@@ -29,6 +29,8 @@ import pandas as pd
 from formctl.errors import RunError
 
 INCOMPLETE = "INCOMPLETE"
+_UMASK = os.umask(0)
+os.umask(_UMASK)
 SUMMARY = "summary.json"
 
 
@@ -41,6 +43,18 @@ class ResultFolder:
 
     def __init__(self, path: Path):
         self.path = path
+
+    @classmethod
+    def fixed(cls, root: str | Path, *parts: str) -> ResultFolder:
+        """Open ``root/<parts…>/`` under a fixed name, creating it; for outputs that are rebuilt
+        in place from the other folders (``results/report/``). No INCOMPLETE marker: each file
+        is still written atomically, and a reader never sees a half-written one."""
+        path = Path(root).joinpath(*(_slug(p) for p in parts))
+        try:
+            path.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise RunError(f"{path}: cannot create the folder: {exc.strerror}") from None
+        return cls(path)
 
     @classmethod
     def create(cls, root: str | Path, *parts: str, now: datetime | None = None) -> ResultFolder:
@@ -61,12 +75,13 @@ class ResultFolder:
             raise RunError(f"{base}: cannot create the results folder: {exc.strerror}") from None
         raise RunError(f"{base}: too many folders with the stamp {stamp}")
 
-    def _atomic(self, name: str, write: Callable[[IO[Any]], None], binary: bool = False) -> Path:
+    def _atomic(self, name: str, write: Callable[[IO[Any]], object], binary: bool = False) -> Path:
         target = self.path / name
         target.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; results are for sharing
         try:
-            with os.fdopen(fd, "wb" if binary else "w", **({} if binary else {"newline": ""})) as f:
+            with os.fdopen(fd, "wb" if binary else "w", newline=None if binary else "") as f:
                 write(f)
                 f.flush()
                 os.fsync(f.fileno())
@@ -80,8 +95,14 @@ class ResultFolder:
     def write_text(self, name: str, text: str) -> Path:
         return self._atomic(name, lambda f: f.write(text))
 
+    def write_bytes(self, name: str, data: bytes) -> Path:
+        def write(f: IO[Any]) -> None:
+            f.write(data)
+
+        return self._atomic(name, write, binary=True)
+
     def write_json(self, name: str, obj: Any) -> Path:
-        return self.write_text(name, json.dumps(obj, indent=2, sort_keys=False, default=_json) + "\n")
+        return self.write_text(name, json.dumps(obj, indent=2, default=_json) + "\n")
 
     def write_csv(self, name: str, df: pd.DataFrame) -> Path:
         return self._atomic(name, lambda f: df.to_csv(f, index=False, float_format="%.9g"))
@@ -89,7 +110,8 @@ class ResultFolder:
     def write_figure(self, name: str, fig: Any) -> Path:
         """Save a matplotlib Figure as PNG (no timestamp metadata: same input, same bytes)."""
         return self._atomic(
-            name, lambda f: fig.savefig(f, format="png", dpi=110, metadata={"Software": None}),
+            name,
+            lambda f: fig.savefig(f, format="png", dpi=110, metadata={"Software": None}),
             binary=True,
         )
 
@@ -99,6 +121,16 @@ class ResultFolder:
             f.write(json.dumps(obj, default=_json) + "\n")
             f.flush()
             os.fsync(f.fileno())
+
+    def remove_except(self, under: str, keep: set[str]) -> None:
+        """Delete the files in ``<folder>/<under>/`` whose names are not in ``keep`` (stale
+        figures of a rebuilt report); sub-folders and other places are never touched."""
+        sub = self.path / under
+        if not sub.is_dir():
+            return
+        for p in sub.iterdir():
+            if p.is_file() and p.name not in keep:
+                p.unlink(missing_ok=True)
 
     def read_lines(self, name: str) -> list[Any]:
         """The JSON lines of ``name`` (a sweep ledger), oldest first. A torn last line — the

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -26,10 +27,10 @@ from formctl.disturbance import Disturbance
 from formctl.errors import InputError, RunError
 from formctl.planning import Planner, formation_offsets
 from formctl.recorder import Recorder
-from formctl.scenario import Scenario
+from formctl.scenario import Scenario, TrajectoryConfig
 from formctl.trajectory import PathTable
 
-Array = NDArray[np.float64]
+Array = NDArray[Any]  # float arrays; shapes are in the docstrings
 
 Progress = Callable[[int, int], None]
 
@@ -78,8 +79,8 @@ def build_batch(scenarios: list[Scenario]) -> Batch:
         raise InputError("scenarios of one batch must share robots, dt, duration and substeps")
     n = scenarios[0].formation.robots
     geo: dict[str, int] = {}
-    configs = []
-    index = []
+    configs: list[TrajectoryConfig] = []
+    index: list[int] = []
     for s in scenarios:
         key = _geometry_key(s)
         if key not in geo:
@@ -267,14 +268,50 @@ def run_fused(
             n = min(ticks - k, sim.block - (k - sim.block_start), rec.block - rec.n)
             j = k - sim.block_start
             done = kernels.sim_block(
-                k, n, dt, sim.h, sim.sense_every, sim.mv[j:], sim.mw[j:],
-                sim.disturbance.index, sim.noise[j:],
-                sim.seed_index, sim.seed_std, sim.true, sim.meas, *planner.table_args, planner.rows, planner.speed,
-                planner.length, planner.forward, planner.left, planner.s_leader, ref,
-                c.A, c.gain, c.ff, c.p.order, alpha, c.theta_limit, c.err2, c.half_axle,
-                c.limit_ms, c.theta, c.prev, c.phase, c.stages, c.expected, c.psi_rate,
-                c.diverged, c.diverged_at, c.u, c.F_psi, c.psi_ref,
-                rec.buf[:, rec.n :], rec.t[rec.n :], rec.alive[rec.n :],
+                k,
+                n,
+                dt,
+                sim.h,
+                sim.sense_every,
+                sim.mv[j:],
+                sim.mw[j:],
+                sim.disturbance.index,
+                sim.noise[j:],
+                sim.seed_index,
+                sim.seed_std,
+                sim.true,
+                sim.meas,
+                *planner.table_args,
+                planner.rows,
+                planner.speed,
+                planner.length,
+                planner.forward,
+                planner.left,
+                planner.s_leader,
+                ref,
+                c.A,
+                c.gain,
+                c.ff,
+                c.p.order,
+                alpha,
+                c.theta_limit,
+                c.err2,
+                c.half_axle,
+                c.limit_ms,
+                c.theta,
+                c.prev,
+                c.phase,
+                c.stages,
+                c.expected,
+                c.psi_rate,
+                c.diverged,
+                c.diverged_at,
+                c.u,
+                c.F_psi,
+                c.psi_ref,
+                rec.buf[:, rec.n :],
+                rec.t[rec.n :],
+                rec.alive[rec.n :],
             )
             rec.n += done
             if rec.n == rec.block:
@@ -297,8 +334,9 @@ def simulate(
     """Simulate scenarios that share `shape_key` as one batch."""
     batch = build_batch(scenarios)
     sim = simulator(batch)
-    return run_fused(batch, sim, recorder(batch, keep, sim.block), scenarios[0].time.ticks,
-                     progress)
+    return run_fused(
+        batch, sim, recorder(batch, keep, sim.block), scenarios[0].time.ticks, progress
+    )
 
 
 def warm_up() -> None:

@@ -92,7 +92,9 @@ class TrajectoryConfig(_Model):
             need = 2 if self.kind == "polyline" else 3
             pts = self.points or []
             if len(pts) < need:
-                raise ValueError(f"points: a {self.kind} needs at least {need} points, got {len(pts)}")
+                raise ValueError(
+                    f"points: a {self.kind} needs at least {need} points, got {len(pts)}"
+                )
             for a, b in zip(pts, pts[1:], strict=False):
                 if a == b:
                     raise ValueError(f"points: repeated consecutive point {list(a)}")
@@ -246,8 +248,8 @@ class ControllerConfig(_Model):
     def A_matrix(self) -> list[list[float]]:
         """A as a 3×3 nested list."""
         if isinstance(self.A[0], list):
-            return [list(map(float, r)) for r in self.A]  # type: ignore[arg-type]
-        d = [float(a) for a in self.A]  # type: ignore[arg-type]
+            return [[float(x) for x in r] for r in self.A]
+        d = [float(a) for a in self.A]
         return [[d[0], 0.0, 0.0], [0.0, d[1], 0.0], [0.0, 0.0, d[2]]]
 
 
@@ -451,7 +453,7 @@ class ScenarioSource:
             sub = re.match(r"^([a-z_]+): ", msg)
             if sub and sub.group(1) in _fields_of(loc):
                 loc = (*loc, sub.group(1))
-                msg = msg[sub.end():]
+                msg = msg[sub.end() :]
             field = ".".join(map(str, loc)) or "(top level)"
             line = f"{self.where(loc)}: {field}: {msg}"
             if line not in seen:
@@ -467,7 +469,9 @@ def _line_number(problem: str) -> int:
 
 def _clean_loc(loc: tuple[Any, ...]) -> tuple[Any, ...]:
     """Drop pydantic's union-member tags (``list[float]``, ``tuple[...]``) from a location."""
-    return tuple(p for p in loc if not (isinstance(p, str) and ("[" in p or p.startswith("function"))))
+    return tuple(
+        p for p in loc if not (isinstance(p, str) and ("[" in p or p.startswith("function")))
+    )
 
 
 def _literal_choices(err: Any) -> list[str]:
@@ -511,7 +515,9 @@ def _model_of(annotation: Any) -> Any:
 
 def load_scenario(path: str | Path | None = None, overrides: list[str] | None = None) -> Scenario:
     """Load, override and validate a scenario file (``None``: the built-in defaults)."""
-    src = ScenarioSource.from_file(path) if path is not None else ScenarioSource({}, "<defaults>", {})
+    src = (
+        ScenarioSource.from_file(path) if path is not None else ScenarioSource({}, "<defaults>", {})
+    )
     for assignment in overrides or []:
         src.override(assignment)
     return src.validate()

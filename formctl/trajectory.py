@@ -22,6 +22,7 @@ Path kinds:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -29,7 +30,7 @@ from scipy.interpolate import CubicSpline
 
 from formctl.scenario import TrajectoryConfig
 
-Array = NDArray[np.float64]
+Array = NDArray[Any]  # float arrays; shapes are in the docstrings
 
 _DENSE = 0.0002  # dense sampling step before resampling [m]
 _GRID = 0.001  # arc-length grid of the lookup table [m]
@@ -126,8 +127,12 @@ class PathTable:
             lengths[p] = ds * (n - 1)
             pre = ds * np.arange(-n_before, 0)
             post = ds * np.arange(1, m - n - n_before + 1)
-            table[p, :, 0] = np.concatenate([x[0] + pre * np.cos(h[0]), x, x[-1] + post * np.cos(h[-1])])
-            table[p, :, 1] = np.concatenate([y[0] + pre * np.sin(h[0]), y, y[-1] + post * np.sin(h[-1])])
+            table[p, :, 0] = np.concatenate(
+                [x[0] + pre * np.cos(h[0]), x, x[-1] + post * np.cos(h[-1])]
+            )
+            table[p, :, 1] = np.concatenate(
+                [y[0] + pre * np.sin(h[0]), y, y[-1] + post * np.sin(h[-1])]
+            )
             table[p, :, 2] = np.concatenate([np.full(n_before, h[0]), h, np.full(len(post), h[-1])])
             table[p, :, 3] = np.concatenate([np.zeros(n_before), k, np.zeros(len(post))])
             table[p, :, 4] = np.cos(table[p, :, 2])
@@ -151,7 +156,7 @@ class PathTable:
         return out[..., 0], out[..., 1], out[..., 2], out[..., 3]
 
     def lookup(self, s: Array, rows: Array) -> Array:
-        """(…, 6) table rows (see the class) interpolated at arc lengths s, from path rows `rows`."""
+        """(…, 6) table rows (see the class) at arc lengths s, on the paths starting at `rows`."""
         u = (s + self.before) * (1.0 / self.ds[0])
         u = np.minimum(np.maximum(u, 0.0), self.M - 2.0)
         i = u.astype(np.intp)

@@ -27,17 +27,36 @@ def write(tmp_path, text):
 
 CASES = [
     # (replace this, with this) in column3.yaml, expected fragments of the error line
-    ("  mu: 0.05 ", "  mux: 0.05 ", [f"x.yaml:{line_of('  mu: 0.05 ')}:", "controller.mux",
-                                           "did you mean 'mu'"]),
-    ("  mu: 0.05 ", "  mu: -0.05 ", [f"x.yaml:{line_of('  mu: 0.05 ')}:", "controller.mu",
-                                            "greater than 0"]),
-    ("  dt: 0.01 ", "  dt: fast ", [f"x.yaml:{line_of('  dt: 0.01 ')}:", "time.dt", "valid number"]),
-    ("  A: [0.5, 0.5, 1.5] ", "  A: [0.5, 1.5] ", [f"x.yaml:{line_of('  A: [0.5')}:", "controller.A",
-                                                        "3x3"]),
-    ("  kind: sinusoid ", "  kind: sinusiod ", [f"x.yaml:{line_of('  kind: sinusoid ')}:", "trajectory.kind",
-                                                "did you mean 'sinusoid'"]),
-    ("  kind: sinusoid ", "  points: []\n  kind: polyline ",
-     ["trajectory.points", "at least 2 points"]),
+    (
+        "  mu: 0.05 ",
+        "  mux: 0.05 ",
+        [f"x.yaml:{line_of('  mu: 0.05 ')}:", "controller.mux", "did you mean 'mu'"],
+    ),
+    (
+        "  mu: 0.05 ",
+        "  mu: -0.05 ",
+        [f"x.yaml:{line_of('  mu: 0.05 ')}:", "controller.mu", "greater than 0"],
+    ),
+    (
+        "  dt: 0.01 ",
+        "  dt: fast ",
+        [f"x.yaml:{line_of('  dt: 0.01 ')}:", "time.dt", "valid number"],
+    ),
+    (
+        "  A: [0.5, 0.5, 1.5] ",
+        "  A: [0.5, 1.5] ",
+        [f"x.yaml:{line_of('  A: [0.5')}:", "controller.A", "3x3"],
+    ),
+    (
+        "  kind: sinusoid ",
+        "  kind: sinusiod ",
+        [f"x.yaml:{line_of('  kind: sinusoid ')}:", "trajectory.kind", "did you mean 'sinusoid'"],
+    ),
+    (
+        "  kind: sinusoid ",
+        "  points: []\n  kind: polyline ",
+        ["trajectory.points", "at least 2 points"],
+    ),
     ("  robots: 3 ", "  robots: 4 ", ["disturbance.robots", "3 entries for 4 robots"]),
     ("  mu: 0.05 ", "  mu: [0.05\n", ["x.yaml:", "malformed YAML"]),
 ]
@@ -61,12 +80,30 @@ def test_bad_scenario_is_one_clear_line_and_exit_2(tmp_path, old, new, expected)
 def test_missing_file_and_bad_override(tmp_path):
     res = runner.invoke(app, ["run", str(tmp_path / "nope.yaml"), "--out", str(tmp_path / "r")])
     assert res.exit_code == 2 and "nope.yaml: no such file" in res.stderr
-    res = runner.invoke(app, ["run", str(ROOT / "scenarios" / "column3.yaml"), "--set",
-                              "controller.mu=-1", "--out", str(tmp_path / "r")])
+    res = runner.invoke(
+        app,
+        [
+            "run",
+            str(ROOT / "scenarios" / "column3.yaml"),
+            "--set",
+            "controller.mu=-1",
+            "--out",
+            str(tmp_path / "r"),
+        ],
+    )
     assert res.exit_code == 2
     assert "--set controller.mu=-1: controller.mu: Input should be greater than 0" in res.stderr
-    res = runner.invoke(app, ["run", str(ROOT / "scenarios" / "column3.yaml"), "--set",
-                              "controller.nu=1", "--out", str(tmp_path / "r")])
+    res = runner.invoke(
+        app,
+        [
+            "run",
+            str(ROOT / "scenarios" / "column3.yaml"),
+            "--set",
+            "controller.nu=1",
+            "--out",
+            str(tmp_path / "r"),
+        ],
+    )
     assert res.exit_code == 2 and "did you mean 'mu'" in res.stderr
     assert not (tmp_path / "r").exists()
 
@@ -89,5 +126,6 @@ def test_schema_describes_the_format():
     schema = json.loads(res.stdout)
     assert res.exit_code == 0 and schema["title"] == "formctl scenario"
     assert {"time", "trajectory", "formation", "controller", "criteria"} <= set(
-        schema["properties"])
+        schema["properties"]
+    )
     assert schema["additionalProperties"] is False

@@ -46,8 +46,12 @@ def test_stability_bound_without_filter_is_half_a_tick():
 @pytest.mark.parametrize("kind", ["difference", "lowpass"])
 def test_predicted_bound_separates_stable_from_diverged(kind):
     mu_min = stability_bound(0.01, kind, 0.03)
-    base = QUIET + [f"controller.differentiator.kind={kind}", "time.duration=6",
-                    "time.settle=3", "disturbance.robots=[{v: {bias: 0.02}, omega: {bias: 0.3}}]"]
+    base = QUIET + [
+        f"controller.differentiator.kind={kind}",
+        "time.duration=6",
+        "time.settle=3",
+        "disturbance.robots=[{v: {bias: 0.02}, omega: {bias: 0.3}}]",
+    ]
     stable = run(base + [f"controller.mu={mu_min * 1.25}"])[2].summary()[0]
     unstable = run(base + [f"controller.mu={mu_min * 0.8}"])[2].summary()[0]
     assert not stable["diverged"]
@@ -55,8 +59,11 @@ def test_predicted_bound_separates_stable_from_diverged(kind):
 
 
 def test_lateral_and_heading_offsets_at_start_are_steered_out():
-    start = ["robots=[{initial: [0.0, 0.06, 0.5]}, {initial: [-0.2, -0.05, -0.4]}]",
-             "formation.robots=2", "disturbance.robots=[]"]
+    start = [
+        "robots=[{initial: [0.0, 0.06, 0.5]}, {initial: [-0.2, -0.05, -0.4]}]",
+        "formation.robots=2",
+        "disturbance.robots=[]",
+    ]
     _, _, r, ts = run(QUIET + start + ["time.duration=30", "time.settle=20"])
     first = ts[ts["t"] == 0.0]["formation_error"].max()
     assert first > 0.05

@@ -57,8 +57,9 @@ def test_arc_step_is_exact_against_fine_euler():
         ep = ep + w * 1000 * h
     assert np.allclose([ax, ay, ap], [ex, ey, ep], atol=1e-6)
     # A circle closes on itself: radius v/ω, one revolution in 2π/ω.
-    cx, cy, cp = arc_step(np.zeros(1), np.zeros(1), np.zeros(1), np.array([0.1]),
-                          np.array([1.0]), 2 * np.pi)
+    cx, cy, cp = arc_step(
+        np.zeros(1), np.zeros(1), np.zeros(1), np.array([0.1]), np.array([1.0]), 2 * np.pi
+    )
     assert np.allclose([cx[0], cy[0]], [0, 0], atol=1e-12)
 
 

@@ -43,17 +43,41 @@ def test_paper_claims_hold_with_theta_and_fail_without(scenario, tmp_path):
 
 
 def test_run_folder_holds_every_file_and_is_never_reused(tmp_path):
-    res = cli("run", SCENARIOS / "column3.yaml", "--out", tmp_path,
-              "--set", "time.duration=6", "--set", "time.settle=2")
+    res = cli(
+        "run",
+        SCENARIOS / "column3.yaml",
+        "--out",
+        tmp_path,
+        "--set",
+        "time.duration=6",
+        "--set",
+        "time.settle=2",
+    )
     assert res.exit_code == 0, res.output
     assert "PASS" in res.stdout and "FAIL" in res.stdout
-    res2 = cli("run", SCENARIOS / "column3.yaml", "--out", tmp_path, "--no-plots",
-               "--set", "time.duration=6", "--set", "time.settle=2")
+    res2 = cli(
+        "run",
+        SCENARIOS / "column3.yaml",
+        "--out",
+        tmp_path,
+        "--no-plots",
+        "--set",
+        "time.duration=6",
+        "--set",
+        "time.settle=2",
+    )
     folders = sorted((tmp_path / "column3").iterdir())
     assert res2.exit_code == 0 and len(folders) == 2
     files = {p.name for p in folders[0].iterdir()}
-    assert files == {"scenario.yaml", "timeseries.csv", "metrics.csv", "summary.json",
-                     "fig2_trajectories.png", "fig3a_deviations.png", "fig3b_heading_theta.png"}
+    assert files == {
+        "scenario.yaml",
+        "timeseries.csv",
+        "metrics.csv",
+        "summary.json",
+        "fig2_trajectories.png",
+        "fig3a_deviations.png",
+        "fig3b_heading_theta.png",
+    }
     ts = pd.read_csv(folders[0] / "timeseries.csv")
     assert list(ts.columns[:3]) == ["t", "variant", "robot"]
     assert len(ts) == 2 * 3 * 600 and ts["t"].dtype == float
@@ -69,8 +93,20 @@ def test_run_folder_holds_every_file_and_is_never_reused(tmp_path):
 
 def test_same_scenario_and_seed_give_the_same_bytes(tmp_path):
     for out in ("a", "b"):
-        assert cli("run", SCENARIOS / "column3.yaml", "--no-plots", "--out", tmp_path / out,
-                   "--set", "time.duration=8", "--set", "time.settle=2").exit_code == 0
+        assert (
+            cli(
+                "run",
+                SCENARIOS / "column3.yaml",
+                "--no-plots",
+                "--out",
+                tmp_path / out,
+                "--set",
+                "time.duration=8",
+                "--set",
+                "time.settle=2",
+            ).exit_code
+            == 0
+        )
     a, b = (next((tmp_path / o / "column3").iterdir()) for o in ("a", "b"))
     for name in ("timeseries.csv", "metrics.csv", "scenario.yaml"):
         assert (a / name).read_bytes() == (b / name).read_bytes(), name
@@ -80,8 +116,14 @@ def test_same_scenario_and_seed_give_the_same_bytes(tmp_path):
 
 
 def test_overrides_reach_the_run(tmp_path):
-    doc = run_json("column3.yaml", tmp_path, "controller.mu=0.1", "disturbance.scale=2",
-                   "time.duration=20", "time.settle=10")
+    doc = run_json(
+        "column3.yaml",
+        tmp_path,
+        "controller.mu=0.1",
+        "disturbance.scale=2",
+        "time.duration=20",
+        "time.settle=10",
+    )
     folder = Path(doc["run_dir"])
     s = load_scenario(folder / "scenario.yaml")
     assert s.controller.mu == 0.1 and s.disturbance.scale == 2
@@ -89,17 +131,29 @@ def test_overrides_reach_the_run(tmp_path):
 
 
 def test_divergence_is_a_result_not_a_crash(tmp_path):
-    doc = run_json("column3.yaml", tmp_path, "controller.mu=0.0005", "time.duration=6",
-                   "time.settle=2")
+    doc = run_json(
+        "column3.yaml", tmp_path, "controller.mu=0.0005", "time.duration=6", "time.settle=2"
+    )
     a = doc["variants"]["adaptive"]
     assert a["diverged"] and not a["pass"] and 0 < a["diverged_at_s"] < 6
     assert not doc["variants"]["baseline"]["diverged"]
     ts = pd.read_csv(Path(doc["run_dir"]) / "timeseries.csv")
     assert np.isfinite(ts.select_dtypes("number").to_numpy()).all()
     assert ts[ts["variant"] == "adaptive"]["t"].max() < a["diverged_at_s"]
-    checked = cli("run", SCENARIOS / "column3.yaml", "--no-plots", "--check", "--out", tmp_path,
-                  "--set", "controller.mu=0.0005", "--set", "time.duration=6",
-                  "--set", "time.settle=2")
+    checked = cli(
+        "run",
+        SCENARIOS / "column3.yaml",
+        "--no-plots",
+        "--check",
+        "--out",
+        tmp_path,
+        "--set",
+        "controller.mu=0.0005",
+        "--set",
+        "time.duration=6",
+        "--set",
+        "time.settle=2",
+    )
     assert checked.exit_code == 1
 
 
@@ -121,8 +175,9 @@ def test_per_tick_loop_and_fused_loop_agree_bit_for_bit():
 def test_batch_of_variants_equals_separate_runs():
     s = load_scenario(SCENARIOS / "column3.yaml", ["time.duration=4", "time.settle=1"])
     mus = [0.03, 0.05, 0.2]
-    scen = [s.model_copy(update={"controller": s.controller.model_copy(update={"mu": m})})
-            for m in mus]
+    scen = [
+        s.model_copy(update={"controller": s.controller.model_copy(update={"mu": m})}) for m in mus
+    ]
     together = simulate(scen, keep=False).summary()
     for sc, row in zip(scen, together, strict=True):
         alone = simulate([sc], keep=False).summary()[0]

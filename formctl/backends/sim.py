@@ -17,6 +17,8 @@ blocks of ticks at once, so the per-tick cost is a handful of array operations.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -24,7 +26,7 @@ from formctl import kernels
 from formctl.backends.base import Observation
 from formctl.disturbance import Disturbance
 
-Array = NDArray[np.float64]
+Array = NDArray[Any]  # float arrays; shapes are in the docstrings
 
 
 class SimBackend:
@@ -86,8 +88,9 @@ class SimBackend:
         """Disturbances of the next block of ticks at their substep midpoints, (T, S, B, N), and
         the noise of the measurements after each of its steps, (T, B, N, 3)."""
         self.block_start = self.k
-        self.mv, self.mw = self.disturbance.block(self.k * self.dt, self.dt, self._offsets,
-                                                  self.block)
+        self.mv, self.mw = self.disturbance.block(
+            self.k * self.dt, self.dt, self._offsets, self.block
+        )
         self.noise = self._draw(self.block)
 
     def advance(self, ticks: int) -> None:
@@ -100,8 +103,9 @@ class SimBackend:
         """Apply u (B, N, 2) [m/s, rad/s] for one period; return the poses at the next tick."""
         j = self.k - self.block_start
         didx = self.disturbance.index
-        kernels.integrate_tick(self.true, np.ascontiguousarray(u, dtype=float), self.mv[j],
-                               self.mw[j], didx, self.h)
+        kernels.integrate_tick(
+            self.true, np.ascontiguousarray(u, dtype=float), self.mv[j], self.mw[j], didx, self.h
+        )
         m = np.stack([self.mv[j].mean(axis=0), self.mw[j].mean(axis=0)], axis=-1)[didx]
         if (self.k + 1) % self.sense_every == 0:
             self.meas = self.true + self._scaled(self.noise[j])
@@ -109,9 +113,13 @@ class SimBackend:
         return self._observe(m)
 
     def _observe(self, m: Array | None) -> Observation:
-        return Observation(t=self.k * self.dt, poses=self.meas.copy(),
-                           fresh=np.ones((self.batch, self.robots), bool), m=m,
-                           true_poses=self.true.copy())
+        return Observation(
+            t=self.k * self.dt,
+            poses=self.meas.copy(),
+            fresh=np.ones((self.batch, self.robots), bool),
+            m=m,
+            true_poses=self.true.copy(),
+        )
 
     def close(self) -> None:
         """Nothing to stop in a simulation."""

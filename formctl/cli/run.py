@@ -34,8 +34,12 @@ def _progress_callback(enabled: bool) -> tuple[Any, Any]:
     if not enabled or not err.is_terminal:
         return None, None
     bar = Progress(
-        TextColumn("simulating"), BarColumn(), TextColumn("{task.percentage:>3.0f}%"),
-        TimeRemainingColumn(), console=err, transient=True,
+        TextColumn("simulating"),
+        BarColumn(),
+        TextColumn("{task.percentage:>3.0f}%"),
+        TimeRemainingColumn(),
+        console=err,
+        transient=True,
     )
     task = bar.add_task("run", total=1.0)
 
@@ -72,7 +76,9 @@ def comparison_table(summary: dict[str, Any]) -> Table:
     """metric | adaptive | baseline | criterion | verdict."""
     variants = summary["variants"]
     names = list(variants)
-    table = Table(title=f"{summary['scenario']} — steady regime t ≥ {summary['parameters']['settle']:g} s")
+    table = Table(
+        title=f"{summary['scenario']} — steady regime t ≥ {summary['parameters']['settle']:g} s"
+    )
     table.add_column("metric")
     for n in names:
         table.add_column(n, justify="right")
@@ -118,16 +124,22 @@ def run(
         outcome = run_experiment(s, out_dir, baseline=baseline, plots=plots)
     summary = outcome.summary
     if as_json:
-        keys = ("formation_error_max_pct", "formation_error_rms_pct", "path_deviation_max_m",
-                "path_deviation_rms_m", "interdistance_error_max_pct", "settle_time_s",
-                "diverged", "diverged_at_s", "pass")
+        keys = (
+            "formation_error_max_pct",
+            "formation_error_rms_pct",
+            "path_deviation_max_m",
+            "path_deviation_rms_m",
+            "interdistance_error_max_pct",
+            "settle_time_s",
+            "diverged",
+            "diverged_at_s",
+            "pass",
+        )
         doc = {
             "run_dir": str(outcome.folder),
             "scenario": summary["scenario"],
             "criteria": summary["criteria"],
-            "variants": {
-                n: {k: v.get(k) for k in keys} for n, v in summary["variants"].items()
-            },
+            "variants": {n: {k: v.get(k) for k in keys} for n, v in summary["variants"].items()},
         }
         sys.stdout.write(json.dumps(doc, indent=2) + "\n")
     else:
@@ -153,7 +165,8 @@ def validate(
         mw = max(b["m_omega_max"] for b in bounds)
         err.print(
             f"{path}: ok — {s.name}: {s.formation.robots} robots, {s.formation.kind}, "
-            f"{s.trajectory.kind}, {s.time.duration:g} s at dt={s.time.dt:g} s, mu={s.controller.mu:g}; "
+            f"{s.trajectory.kind}, {s.time.duration:g} s at dt={s.time.dt:g} s, "
+            f"mu={s.controller.mu:g}; "
             f"|m_v| ≤ {mv:.3g} m/s, |m_ω| ≤ {mw:.3g} rad/s",
             markup=False,
         )
