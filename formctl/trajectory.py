@@ -26,7 +26,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.interpolate import CubicSpline
 
 from formctl.scenario import TrajectoryConfig
 
@@ -46,6 +45,8 @@ def dense_points(cfg: TrajectoryConfig) -> Array:
         return np.column_stack([x, cfg.amplitude * np.sin(2 * np.pi * x / cfg.wavelength)])
     pts = np.asarray(cfg.points, float)
     if cfg.kind == "spline":
+        from scipy.interpolate import CubicSpline  # imported here: 0.5 s that other paths skip
+
         chord = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
         spline = CubicSpline(chord, pts, bc_type="natural")
         # Oversample: the spline's arc length exceeds its chord length.
