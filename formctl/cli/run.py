@@ -124,8 +124,10 @@ def run(
         outcome = run_experiment(s, out_dir, baseline=baseline, plots=plots)
     summary = outcome.summary
     if summary["status"] == "interrupted":
-        err.print(f"interrupted: results up to the interrupt in {outcome.folder} (marked "
-                  "INCOMPLETE)", markup=False)
+        err.print(
+            f"interrupted: results up to the interrupt in {outcome.folder} (marked INCOMPLETE)",
+            markup=False,
+        )
         raise typer.Exit(130)
     if as_json:
         keys = (
