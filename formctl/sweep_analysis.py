@@ -106,35 +106,33 @@ def primary_variant(df: pd.DataFrame) -> str:
 
 
 def per_point(df: pd.DataFrame, spec: SweepSpec, variant: str, metric: str) -> pd.DataFrame:
-    """One row per finished point of ``variant``: the swept values (as given), ``runs``,
-    ``diverged`` (any seed), ``pass`` (all seeds), and for each shown metric its
+    """One row per finished point of ``variant``: ``point``, the swept values (as given),
+    ``runs``, ``diverged`` (any seed), ``pass`` (all seeds), and for each shown metric its
     ``_mean``/``_p5``/``_p95``/``_worst`` over the non-diverged seeds (NaN when none)."""
-    values = dict(enumerate(spec.assignments()))
-    cols = shown_metrics(metric)
     sub = df[df["variant"] == variant] if len(df) else df
-    out = []
-    for key, g in sub.groupby("point", sort=True):
-        point = int(cast(int, key))
-        alive = g[~g["diverged"].astype(bool)]
-        row: dict[str, Any] = {"point": point, **values[point]}
-        row["runs"] = len(g)
-        row["diverged"] = bool(g["diverged"].astype(bool).any())
-        row["pass"] = bool(g["pass"].astype(bool).all()) and len(g) == len(spec.seeds)
-        for c in cols:
-            x: np.ndarray = (
-                pd.to_numeric(alive[c], errors="coerce").dropna().to_numpy(float)
-                if c in alive
-                else np.array([])
-            )
-            if len(x):
-                row[f"{c}_mean"] = float(np.mean(x))
-                row[f"{c}_p5"] = float(np.percentile(x, 5))
-                row[f"{c}_p95"] = float(np.percentile(x, 95))
-                row[f"{c}_worst"] = float(np.max(x))
-            else:
-                row.update({f"{c}_{s}": np.nan for s in ("mean", "p5", "p95", "worst")})
-        out.append(row)
-    return pd.DataFrame(out)
+    if sub.empty:
+        return pd.DataFrame(columns=["point", *spec.params, "runs", "diverged", "pass"])
+    point = sub["point"].astype(int)
+    diverged = sub["diverged"].astype(bool)
+    by = diverged.groupby(point, sort=True)
+    out = pd.DataFrame({"runs": by.size(), "diverged": by.any()})
+    passed = sub["pass"].astype(bool).groupby(point, sort=True).all()
+    out["pass"] = passed & (out["runs"] == len(spec.seeds))
+    for c in shown_metrics(metric):
+        x = pd.to_numeric(sub[c], errors="coerce").where(~diverged) if c in sub else None
+        if x is None:
+            out[[f"{c}_{k}" for k in ("mean", "p5", "p95", "worst")]] = np.nan
+            continue
+        g = x.groupby(point, sort=True)
+        out[f"{c}_mean"] = g.mean()
+        out[f"{c}_p5"] = g.quantile(0.05)
+        out[f"{c}_p95"] = g.quantile(0.95)
+        out[f"{c}_worst"] = g.max()
+    values = list(spec.assignments())
+    swept = pd.DataFrame([values[i] for i in out.index], index=out.index, columns=spec.params)
+    out = pd.concat([swept, out], axis=1)
+    out.insert(0, "point", out.index.to_numpy())
+    return out.reset_index(drop=True)
 
 
 def numeric_axis(values: Sequence[Any]) -> bool:

@@ -193,13 +193,14 @@ def heatmap(
     xpos, xt = _positions(list(xs))
     ypos, yt = _positions(list(ys))
     xo, yo = np.argsort(xpos, kind="stable"), np.argsort(ypos, kind="stable")
-    xi = {v: int(np.where(xo == i)[0][0]) for i, v in enumerate(map(repr, xs))}
-    yi = {v: int(np.where(yo == i)[0][0]) for i, v in enumerate(map(repr, ys))}
+    # Grid index of a value → its column/row once sorted; point = ix·len(ys) + iy (px slowest).
+    col, row = np.argsort(xo), np.argsort(yo)
     Z = np.full((len(ys), len(xs)), np.nan)
     div = np.zeros_like(Z, bool)
     ok = np.zeros_like(Z, bool)
     for _, r in agg.iterrows():
-        j, i = xi[repr(r[px])], yi[repr(r[py])]
+        ix, iy = divmod(int(r["point"]), len(ys))
+        j, i = col[ix], row[iy]
         Z[i, j] = r[f"{metric}_mean"]
         div[i, j] = bool(r["diverged"])
         ok[i, j] = bool(r["pass"])

@@ -14,17 +14,9 @@ from formctl import sweep_analysis
 from formctl.errors import InputError
 from formctl.results import INCOMPLETE, ResultFolder
 from formctl.scenario import load_scenario
-from formctl.sweep import (
-    LEDGER,
-    build_spec,
-    open_executor,
-    parse_values,
-    plan,
-    read_ledger,
-    resolve_param,
-    resume_spec,
-    run_sweep,
-)
+from formctl.sweep import LEDGER, build_spec, plan, read_ledger, resume_spec, run_sweep
+from formctl.sweep_exec import open_executor
+from formctl.sweep_grid import parse_values, resolve_param
 
 ROOT = Path(__file__).resolve().parents[1]
 COLUMN3 = ROOT / "scenarios" / "column3.yaml"
@@ -258,16 +250,16 @@ def test_mu_sweep_records_divergence_and_writes_the_contract(base, tmp_path):
         assert col in df.columns
     assert len(df) == 4 * 2
     assert list(df["variant"][:2]) == ["adaptive", "baseline"]
-    ad = df[df["variant"] == "adaptive"].set_index("controller.mu")
+    ad = {r["controller.mu"]: r for r in df[df["variant"] == "adaptive"].to_dict("records")}
     # μ far below dt's bound diverges: recorded, with its time, metrics left empty, no crash.
-    assert bool(ad.loc[0.0003, "diverged"]) and ad.loc[0.0003, "diverged_at_s"] > 0
-    assert np.isnan(ad.loc[0.0003, "path_deviation_max_m"])
-    assert not bool(ad.loc[0.0003, "pass"])
+    assert ad[0.0003]["diverged"] and ad[0.0003]["diverged_at_s"] > 0
+    assert np.isnan(ad[0.0003]["path_deviation_max_m"])
+    assert not ad[0.0003]["pass"]
     # The paper's μ is stable and better than a sluggish contour.
-    assert not ad.loc[[0.02, 0.05, 1.0], "diverged"].astype(bool).any()
-    assert ad.loc[0.05, "path_deviation_max_m"] < ad.loc[1.0, "path_deviation_max_m"]
+    assert not any(ad[mu]["diverged"] for mu in (0.02, 0.05, 1.0))
+    assert ad[0.05]["path_deviation_max_m"] < ad[1.0]["path_deviation_max_m"]
     base_rows = df[df["variant"] == "baseline"]
-    assert (base_rows["path_deviation_max_m"] > ad.loc[0.05, "path_deviation_max_m"]).all()
+    assert (base_rows["path_deviation_max_m"] > ad[0.05]["path_deviation_max_m"]).all()
 
     s = json.loads((folder / "summary.json").read_text())
     for key in (
@@ -294,7 +286,7 @@ def test_mu_sweep_records_divergence_and_writes_the_contract(base, tmp_path):
     assert 0.0003 < s["predicted_bound"]["controller.mu"] < 0.02
     assert s["best"]["controller.mu"] in (0.02, 0.05)
     assert s["best"]["path_deviation_max_m"] == pytest.approx(
-        ad.loc[s["best"]["controller.mu"], "path_deviation_max_m"], rel=1e-6
+        ad[s["best"]["controller.mu"]]["path_deviation_max_m"], rel=1e-6
     )
 
     ledger = [json.loads(line) for line in (folder / LEDGER).read_text().splitlines()]

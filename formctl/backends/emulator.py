@@ -23,7 +23,7 @@ Faults (`Fault`) are injected per robot after a number of answered requests: ``s
 (commands still obeyed, no answer), ``short`` (half an answer), ``garbage`` (random bytes instead
 of the answer), ``delay`` (the answer comes late, the firmware stalls meanwhile), ``drop`` (the
 connection is closed; a socket robot accepts a new one, a pty is gone), and ``tracker-off`` (the
-tracker stops publishing after ``after`` publications).
+tracker stops publishing after ``after`` publications counted from the first robot connection).
 
 Time is host monotonic seconds. Every thread stops when `Emulator.stop` is called (also through
 the context manager) and is a daemon, so a forgotten emulator never keeps a process alive.
@@ -66,8 +66,8 @@ SUBSTEP = 0.005
 @dataclass
 class Fault:
     """A fault on robot ``robot`` (None: every robot) starting after ``after`` answered requests
-    (tracker-off: after ``after`` publications) and lasting ``count`` requests (None: for good;
-    a drop defaults to once). ``seconds``: the extra delay of a ``delay`` fault [s]."""
+    (tracker-off: ``after`` publications since a host first connected) and lasting ``count``
+    requests (None: for good; a drop defaults to once). ``seconds``: a ``delay`` fault's [s]."""
 
     kind: FaultKind
     robot: int | None = None
@@ -598,18 +598,21 @@ class Emulator:
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         period = 1.0 / cfg.rate
         next_t = time.monotonic()
+        since_connect = 0  # tracker-off faults count from the host's first connection
         try:
             while not self._stop.wait(max(0.0, next_t - time.monotonic())):
                 next_t += period
                 now = time.monotonic()
                 entries = []
                 for i, robot in enumerate(self.robots):
-                    if any(f.active(i, self.published) for f in off):
+                    if any(f.active(i, since_connect) for f in off):
                         continue
                     x, y, psi = robot.pose(now)
                     nx, ny, npsi = rng.normal(0.0, [cfg.noise_xy, cfg.noise_xy, cfg.noise_psi])
                     entries.append({"id": ids[i], "x": x + nx, "y": y + ny, "theta": psi + npsi})
                 self.published += 1
+                if any(r.connections for r in self.robots):
+                    since_connect += 1
                 stamp = time.time()
                 messages = (
                     [{"t": stamp, "robots": entries}]

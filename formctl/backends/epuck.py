@@ -851,6 +851,17 @@ class EpuckBackend:
 
     # -- reporting ----------------------------------------------------------------------------
 
+    @property
+    def pose_loss(self) -> str | None:
+        """Why the robots are stopped for lost poses at the moment (None: poses are fresh)."""
+        if self._lost_since is None:
+            return None
+        return (
+            f"poses from {self.source.spec if self.source else '?'} lost at "
+            f"t = {self._lost_since - self._t0:.2f} s (stale after {self.cfg.stale_after:g} s); "
+            "robots stopped"
+        )
+
     def link_table(self) -> dict[str, list[Any]]:
         """Per tick and robot: commanded wheels, link latency, counts, battery (link.csv)."""
         cols = list(zip(*self.rows, strict=True)) if self.rows else [()] * len(_LINK_COLUMNS)

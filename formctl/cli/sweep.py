@@ -21,16 +21,9 @@ from formctl import sweep_analysis
 from formctl.cli import app, err, fail, handles_errors, out
 from formctl.cli.run import DEFAULT_SCENARIO, SetOption, load
 from formctl.errors import InputError
-from formctl.sweep import (
-    DEFAULT_BATCH,
-    SweepOutcome,
-    SweepSpec,
-    build_spec,
-    open_executor,
-    resume_spec,
-    run_sweep,
-    short_name,
-)
+from formctl.sweep import DEFAULT_BATCH, SweepOutcome, SweepSpec, build_spec, resume_spec, run_sweep
+from formctl.sweep_exec import open_executor
+from formctl.sweep_grid import short_name
 
 TABLE_MAX = 45  # 1-D sweeps with at most this many points print a table
 HEADERS = {"path_deviation_max_m": "path max [m]", "formation_error_max_pct": "form. max [%]"}

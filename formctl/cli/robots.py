@@ -1,0 +1,454 @@
+"""`formctl drive` (real e-puck robots) and `formctl emulate` (the fake e-puck2 firmware)."""
+
+from __future__ import annotations
+
+import json
+import signal
+import sys
+import time
+from pathlib import Path
+from types import FrameType
+from typing import Annotated, Any
+
+import numpy as np
+import pandas as pd
+import typer
+from pydantic import ValidationError
+from rich.table import Table
+
+from formctl.backends.emulator import Emulator, TrackerConfig, parse_fault
+from formctl.backends.epuck import DriveConfig, EpuckBackend, list_ports
+from formctl.backends.poses import parse_pose_spec
+from formctl.cli import app, err, handles_errors, out
+from formctl.cli.run import DEFAULT_SCENARIO, SetOption, comparison_table
+from formctl.controller import stability_bound
+from formctl.disturbance import Disturbance
+from formctl.errors import InputError, RunError
+from formctl.experiment import variants_of, write_run
+from formctl.results import ResultFolder
+from formctl.runner import build_batch, recorder, run_loop, warm_up
+from formctl.scenario import Scenario, load_scenario, scenario_with
+
+NO_WATCHDOG = (
+    "The e-puck firmware has no watchdog: a robot whose link dies, or whose host exits without "
+    "a stop, keeps driving at its last speed. formctl sends zero speeds when a port opens, when "
+    "the run ends, on Ctrl-C, on SIGTERM, on any error, when poses go stale and when commands "
+    "expire, and reopens a failed link once to do so; a kill -9, a power cut of the host or a "
+    "link that cannot be reopened leave the robots driving. Keep a hand near the robots."
+)
+MAX_SERIAL_RATE = 50.0
+"""The highest control rate a serial e-puck sustains (epuck.md: 10–50 Hz) [Hz]."""
+SERIAL_RATE = 20.0
+"""The rate used when the scenario asks for more than `MAX_SERIAL_RATE` [Hz]."""
+
+
+def _note(line: str) -> None:
+    err.print(f"note: {line}", markup=False)
+
+
+def _with_robots(s: Scenario, n: int) -> Scenario:
+    """``s`` with ``n`` robots (per-robot disturbances cut to fit, robot entries too)."""
+    if n == s.formation.robots:
+        return s
+    dist = [d.model_dump(mode="json") for d in s.disturbance.robots]
+    if len(dist) not in (0, 1, n):
+        dist = dist[:n] if len(dist) > n else dist[:1]
+    robots = [r.model_dump(mode="json") for r in s.robots[:n]]
+    return scenario_with(s, {"formation.robots": n, "disturbance.robots": dist, "robots": robots})
+
+
+def load_robot_scenario(path: Path | None, sets: list[str] | None, robots: int | None) -> Scenario:
+    """The scenario to drive or emulate: a file, or column3 cut to ``robots`` (default 1)."""
+    s = load_scenario(DEFAULT_SCENARIO if path is None else path, sets or [])
+    if path is None:
+        s = _with_robots(s, robots or 1)
+    elif robots is not None and robots != s.formation.robots:
+        s = _with_robots(s, robots)
+    return s
+
+
+def _timing(s: Scenario, rate: float | None, duration: float | None) -> Scenario:
+    """The scenario at the drive's rate and duration (settle kept inside the run)."""
+    changes: dict[str, Any] = {}
+    if rate is not None:
+        if not 0 < rate <= 200:
+            raise InputError(f"--rate {rate:g}: expected a rate in (0, 200] Hz")
+        changes["time.dt"] = 1.0 / rate
+    elif 1.0 / s.time.dt > MAX_SERIAL_RATE:
+        _note(
+            f"{s.name} runs at {1 / s.time.dt:g} Hz, beyond what a serial e-puck sustains; "
+            f"driving at {SERIAL_RATE:g} Hz (--rate to change)"
+        )
+        changes["time.dt"] = 1.0 / SERIAL_RATE
+    if duration is not None:
+        changes["time.duration"] = duration
+    total = changes.get("time.duration", s.time.duration)
+    if s.time.settle >= total:
+        changes["time.settle"] = total / 2
+        _note(f"settle time cut to {total / 2:g} s to fit the {total:g} s run")
+    return scenario_with(s, changes) if changes else s
+
+
+def _check_mu(s: Scenario) -> None:
+    c = s.controller
+    if not c.adaptive:
+        return
+    bound = stability_bound(s.time.dt, c.differentiator.kind, c.differentiator.tau, delay=1)
+    if c.mu < 1.5 * bound:
+        _note(
+            f"controller.mu = {c.mu:g} s leaves little margin at {1 / s.time.dt:g} Hz: with one "
+            f"tick of link delay the fast contour is unstable below mu = {bound:.3g} s "
+            f"(try --set controller.mu={3 * bound:.2g})"
+        )
+
+
+def _ports(s: Scenario, given: list[str] | None) -> list[str]:
+    n = s.formation.robots
+    if given:
+        if len(given) != n:
+            raise InputError(f"{len(given)} --port for {n} robots: give one per robot, in order")
+        return list(given)
+    missing = [i for i in range(n) if s.robot(i).port is None]
+    if missing:
+        raise InputError(
+            *[
+                f"robot {i} has no port: set robots[{i}].port in the scenario or give --port"
+                for i in missing
+            ]
+        )
+    return [str(s.robot(i).port) for i in range(n)]
+
+
+class _Stop:
+    """SIGINT/SIGTERM → a stop flag read by the loop at each tick (no write is cut in half);
+    a second signal raises KeyboardInterrupt at once (the backend still sends zeros)."""
+
+    def __init__(self) -> None:
+        self.signal: str | None = None
+        self._old: dict[int, Any] = {}
+
+    def _handle(self, signum: int, _frame: FrameType | None) -> None:
+        if self.signal is not None:
+            raise KeyboardInterrupt
+        self.signal = signal.Signals(signum).name
+        err.print(f"{self.signal}: stopping the robots…", markup=False)
+
+    def __enter__(self) -> _Stop:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            self._old[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+
+    def __call__(self) -> bool:
+        return self.signal is not None
+
+
+def _list_ports() -> None:
+    table = Table(title="serial ports")
+    for col in ("device", "VID:PID", "role", "description"):
+        table.add_column(col)
+    ports = list_ports()
+    for p in ports:
+        table.add_row(p.device, p.vid_pid, p.role, p.description)
+    out.print(table)
+    if not ports:
+        out.print("no serial ports found", markup=False)
+
+
+def _link_lines(summary: dict[str, Any]) -> list[str]:
+    s = summary
+    lines = [
+        f"{s['ticks']} ticks at {s['rate_hz']:g} Hz, missed deadlines {s['missed_deadlines']}, "
+        f"commands expired {s['commands_expired']}, stale-pose stops {s['stale_pose_stops']}"
+    ]
+    for i, link in enumerate(s["links"]):
+        lines.append(
+            f"robot {i} {link['port']}: {link['requests']} requests, {link['timeouts']} timeouts, "
+            f"{link['corrupt']} corrupt, {link['retries']} retries, battery {link['battery']}"
+        )
+    if s["latency_ms_median"] is not None:
+        lines.append(
+            f"latency median {s['latency_ms_median']:.2f} ms, max {s['latency_ms_max']:.2f} ms"
+        )
+    return lines
+
+
+@app.command(help=f"Drive real e-puck robots with the controller of `formctl run`. {NO_WATCHDOG}")
+@handles_errors
+def drive(
+    scenario: Annotated[
+        Path | None,
+        typer.Argument(
+            help="scenario YAML (default: scenarios/column3.yaml, one robot per --port)"
+        ),
+    ] = None,
+    set_: SetOption = None,
+    port: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--port",
+            "-p",
+            help="serial port or pyserial URL, once per robot in order "
+            "(default: robots[i].port of the scenario)",
+        ),
+    ] = None,
+    poses: Annotated[
+        str | None,
+        typer.Option(
+            "--poses",
+            help="pose source: odom (default), udp://HOST:PORT (loopback "
+            "unless HOST is given), file:PATH or - (JSON lines on stdin)",
+        ),
+    ] = None,
+    allow: Annotated[
+        list[str] | None, typer.Option("--allow", help="accept UDP poses only from this address")
+    ] = None,
+    duration: Annotated[float | None, typer.Option("--duration", help="run length [s]")] = None,
+    rate: Annotated[
+        float | None,
+        typer.Option(
+            "--rate",
+            help=f"control rate [Hz] (default: the scenario's, at most "
+            f"{MAX_SERIAL_RATE:g}; else {SERIAL_RATE:g})",
+        ),
+    ] = None,
+    model: Annotated[
+        str | None, typer.Option("--model", help="epuck2 (binary, default) or epuck1 (ASCII)")
+    ] = None,
+    dry_run: Annotated[
+        bool, typer.Option("--dry-run", help="run the loop but send no motor command (zeros only)")
+    ] = False,
+    cmd_timeout: Annotated[
+        float | None, typer.Option(help="brake when no control output came for this long [s]")
+    ] = None,
+    stale_after: Annotated[
+        float | None, typer.Option(help="a pose older than this is lost [s] (default 0.3)")
+    ] = None,
+    lost_abort: Annotated[
+        float | None, typer.Option(help="stop the run when poses stay lost this long [s]")
+    ] = None,
+    link_timeout: Annotated[float | None, typer.Option(help="wait for one reply [s]")] = None,
+    retries: Annotated[int | None, typer.Option(help="extra attempts after a bad reply")] = None,
+    plots: Annotated[bool, typer.Option("--plots/--no-plots", help="write the PNG figures")] = True,
+    out_dir: Annotated[Path, typer.Option("--out", help="results root")] = Path("results"),
+    list_ports_: Annotated[
+        bool, typer.Option("--list-ports", help="list serial ports with VID:PID and exit")
+    ] = False,
+) -> None:
+    if list_ports_:
+        _list_ports()
+        return
+    given: dict[str, Any] = {
+        "poses": poses,
+        "allow": allow,
+        "model": model,
+        "cmd_timeout": cmd_timeout,
+        "stale_after": stale_after,
+        "lost_abort": lost_abort,
+        "link_timeout": link_timeout,
+        "retries": retries,
+    }
+    try:
+        cfg = DriveConfig(dry_run=dry_run, **{k: v for k, v in given.items() if v is not None})
+    except ValidationError as exc:
+        raise InputError(
+            *[f"--{str(e['loc'][0]).replace('_', '-')}: {e['msg']}" for e in exc.errors()]
+        ) from None
+    parse_pose_spec(cfg.poses)
+    s = load_robot_scenario(scenario, set_, len(port) if port and scenario is None else None)
+    s = _timing(s, rate, duration)
+    ports = _ports(s, port)
+    _check_mu(s)
+    names, scenarios = variants_of(s, baseline=False)
+    batch = build_batch(scenarios)
+    warm_up()  # compile (or load) the kernels now, not during the first real-time tick
+    backend = EpuckBackend(
+        [s.robot(i) for i in range(s.formation.robots)],
+        ports,
+        batch.initial[0],
+        s.time.dt,
+        cfg,
+        notice=_note,
+    )
+    ticks = s.time.ticks
+    rec = recorder(batch, keep=True)
+    err.print(
+        f"driving {s.formation.robots} robot(s) for {s.time.duration:g} s at "
+        f"{1 / s.time.dt:g} Hz, poses: {cfg.poses}{' (dry run)' if dry_run else ''}; "
+        "Ctrl-C stops the robots",
+        markup=False,
+    )
+    last = [time.monotonic()]
+
+    def progress(k: int, total: int) -> None:
+        now = time.monotonic()
+        if now - last[0] >= 5.0:
+            last[0] = now
+            err.print(f"tick {k}/{total}, missed deadlines {backend.missed}", markup=False)
+
+    with _Stop() as stop:
+        try:
+            result = run_loop(
+                batch, backend, rec, ticks, progress, should_stop=stop, keep_errors=True
+            )
+        finally:
+            backend.close()
+    failure = result.error
+    if failure is None and backend.pose_loss is not None:
+        # the loop ended (the controller gave up) while the robots stood still for lost poses
+        failure = RunError(backend.pose_loss)
+    if result.ticks == 0:
+        if failure is not None:
+            raise failure
+        raise RunError("the run ended before its first tick; nothing was recorded")
+    folder = ResultFolder.create(out_dir, s.name)
+    folder.write_csv("link.csv", pd.DataFrame(backend.link_table()))
+    extra: dict[str, Any] = {"robots": backend.summary()}
+    if failure is not None:
+        extra.update(status="failed", error=failure.problems)
+    elif stop.signal is not None:
+        extra.update(status="interrupted", signal=stop.signal)
+    summary = write_run(folder, s, result, names, backend="robots", plots=plots, extra=extra)
+    out.print(comparison_table(summary))
+    for line in _link_lines(extra["robots"]):
+        out.print(line, markup=False)
+    out.print(f"results: {folder.path}", markup=False)
+    if failure is not None:
+        raise failure
+    if stop.signal is not None or result.interrupted:
+        err.print("interrupted: robots stopped, results up to the interrupt kept", markup=False)
+        raise typer.Exit(130)
+
+
+# ----------------------------------------------------------------------------------------------
+
+
+@app.command(
+    help="Serve emulated e-puck2 robots (the firmware's bytes) on loopback sockets or ptys, "
+    "for rehearsing `formctl drive` without hardware. Like the real firmware, an emulated robot "
+    "keeps its last speed when its link drops."
+)
+@handles_errors
+def emulate(
+    scenario: Annotated[
+        Path | None,
+        typer.Argument(
+            help="scenario whose robots, start poses and disturbances to emulate "
+            "(default: scenarios/column3.yaml)"
+        ),
+    ] = None,
+    set_: SetOption = None,
+    robots: Annotated[int | None, typer.Option("--robots", "-n", help="number of robots")] = None,
+    listen: Annotated[
+        str, typer.Option(help="first robot's socket://127.0.0.1:PORT; robot i gets PORT+i")
+    ] = "socket://127.0.0.1:7777",
+    pty_: Annotated[bool, typer.Option("--pty", help="serve on pseudo-terminals instead")] = False,
+    tracker: Annotated[
+        str | None,
+        typer.Option(
+            help="publish true poses (with the scenario's sensing noise) as UDP JSON to "
+            "udp://127.0.0.1:PORT, like a camera tracker"
+        ),
+    ] = None,
+    tracker_rate: Annotated[float, typer.Option(help="tracker rate [Hz]")] = 50.0,
+    batch_form: Annotated[
+        bool, typer.Option("--batch", help="one datagram for all robots instead of one each")
+    ] = False,
+    disturb: Annotated[
+        bool, typer.Option("--disturb/--no-disturb", help="apply the scenario's disturbances")
+    ] = True,
+    fault: Annotated[
+        list[str] | None,
+        typer.Option(
+            help="inject a fault: KIND[:robot=I][:after=N][:count=N][:seconds=S], KIND "
+            "one of silence, short, garbage, delay, drop, tracker-off"
+        ),
+    ] = None,
+    duration: Annotated[
+        float | None, typer.Option(help="stop after this long [s] (default: until Ctrl-C)")
+    ] = None,
+    status: Annotated[
+        Path | None, typer.Option(help="write each robot's final state as JSON to this file")
+    ] = None,
+    seed: Annotated[int, typer.Option(help="seed of the tracker noise and garbage bytes")] = 0,
+) -> None:
+    s = load_robot_scenario(scenario, set_, robots)
+    n = s.formation.robots
+    faults = [parse_fault(f) for f in fault or []]
+    port = 0
+    if not pty_:
+        if not listen.startswith("socket://"):
+            raise InputError(f"--listen {listen}: expected socket://127.0.0.1:PORT")
+        host, _, port_s = listen.removeprefix("socket://").rpartition(":")
+        if host not in ("127.0.0.1", "localhost") or not port_s.isdigit():
+            raise InputError(f"--listen {listen}: the emulator listens on 127.0.0.1 only")
+        port = int(port_s)
+    track = None
+    if tracker is not None:
+        spec = parse_pose_spec(tracker)
+        if spec.kind != "udp" or not spec.port:
+            raise InputError(f"--tracker {tracker}: expected udp://127.0.0.1:PORT")
+        track = TrackerConfig(
+            host=spec.host or "127.0.0.1",
+            port=spec.port,
+            rate=tracker_rate,
+            noise_xy=s.sensing.noise_xy,
+            noise_psi=s.sensing.noise_psi,
+            batch=batch_form,
+            ids=[
+                i if s.robot(i).tracker_id is None else int(s.robot(i).tracker_id or 0)
+                for i in range(n)
+            ],
+            seed=seed,
+        )
+    disturbance = None
+    if disturb and s.disturbance.robots:
+        dist = Disturbance.build([s.disturbance], n)
+
+        def disturbance(t: float) -> Any:
+            return dist(np.asarray(t))[0]
+
+    initial = build_batch([s]).initial[0]
+    r0 = s.robot(0)
+    emu = Emulator(
+        n,
+        transport="pty" if pty_ else "socket",
+        port=port,
+        poses=initial,
+        wheel_radius=r0.wheel_radius,
+        axle=r0.axle,
+        steps_per_rev=r0.steps_per_rev,
+        disturbance=disturbance,
+        faults=faults,
+        tracker=track,
+        seed=seed,
+    )
+    emu.start()
+    try:
+        for i, url in enumerate(emu.urls):
+            out.print(f"robot {i}: {url}", markup=False)
+        if track is not None:
+            out.print(
+                f"tracker: udp://{track.host}:{track.port} at {track.rate:g} Hz", markup=False
+            )
+        sys.stdout.flush()
+        with _Stop() as stop:
+            deadline = None if duration is None else time.monotonic() + duration
+            while not stop() and (deadline is None or time.monotonic() < deadline):
+                emu.wait(0.1)
+    finally:
+        emu.stop()
+    states = emu.status()
+    for st in states:
+        x, y, psi = st["pose"]
+        out.print(
+            f"robot {st['robot']}: last speeds {st['speeds'][0]} {st['speeds'][1]} steps/s, "
+            f"{st['frames']} frames, {st['requests']} requests, {st['connections']} connection(s)"
+            f"{', link dropped' if st['dropped'] else ''}, pose ({x:.3f}, {y:.3f}, {psi:.3f})",
+            markup=False,
+        )
+    if status is not None:
+        status.write_text(json.dumps(states, indent=2) + "\n")

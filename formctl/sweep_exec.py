@@ -1,0 +1,193 @@
+"""Running sweep batches: one batch → its rows, in any process; executors and their stopping.
+
+`run_task` simulates one `Task` (a batch of units of one shape group) without keeping time
+series and returns its rows. `execute` runs tasks in this process or on any
+`concurrent.futures.Executor` — a local ``ProcessPoolExecutor`` (``--workers``) or a Dask
+cluster's ``Client(address).get_executor()`` (``--scheduler``), both made by `open_executor`;
+the executor interface is the only seam. Dask is imported only when a scheduler is asked for.
+
+Metrics of a diverged variant are left empty in its row (they would describe only the ticks
+before it diverged); its ``diverged``, ``diverged_at_s`` and verdicts are kept.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import Executor, Future, ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from formctl.errors import InputError, RunError
+from formctl.experiment import variants_of
+from formctl.runner import simulate
+from formctl.scenario import Scenario, scenario_with
+
+
+@dataclass
+class Task:
+    """One batch: units (point index, seed, the point's field values) of one shape group."""
+
+    index: int
+    base: Scenario
+    units: list[tuple[int, int, dict[str, Any]]]
+    baseline: bool
+
+    @property
+    def points(self) -> list[int]:
+        return sorted({p for p, _, _ in self.units})
+
+
+class BatchInterrupted(KeyboardInterrupt):
+    """A batch's simulation was stopped (Ctrl-C, SIGTERM) before its last tick."""
+
+
+_KEEP_WHEN_DIVERGED = {"diverged", "diverged_at_s", "pass", "formation_pass", "path_pass"}
+
+
+def _clean(row: dict[str, object]) -> dict[str, Any]:
+    """JSON-ready metrics: numpy scalars → Python, non-finite → None, diverged → errors blank."""
+    diverged = bool(row.get("diverged"))
+    out: dict[str, Any] = {}
+    for key, value in row.items():
+        v: Any = value.item() if isinstance(value, np.generic) else value
+        if isinstance(v, float) and not math.isfinite(v):
+            v = None
+        if diverged and key not in _KEEP_WHEN_DIVERGED and not isinstance(v, bool):
+            v = None
+        out[key] = v
+    return out
+
+
+def run_task(
+    task: Task, progress: Callable[[int, int], None] | None = None
+) -> list[dict[str, Any]]:
+    """Simulate one batch (no time series kept) → its rows: point, seed, variant, the swept
+    values, then the group metrics of `LoopResult.summary`. Runs in any process."""
+    scenarios: list[Scenario] = []
+    labels: list[tuple[int, int, str, dict[str, Any]]] = []
+    for point, seed, values in task.units:
+        s = scenario_with(task.base, values)
+        if s.seed != seed:
+            s = s.model_copy(update={"seed": seed})
+        names, variants = variants_of(s, task.baseline)
+        scenarios.extend(variants)
+        labels.extend((point, seed, n, values) for n in names)
+    result = simulate(scenarios, keep=False, progress=progress)
+    if result.interrupted:
+        raise BatchInterrupted(f"batch {task.index} interrupted")
+    rows = []
+    for (point, seed, name, values), metrics in zip(labels, result.summary(), strict=True):
+        row: dict[str, Any] = {"point": point, "seed": seed, "variant": name}
+        row.update(values)
+        row.update(_clean(metrics))
+        rows.append(row)
+    return rows
+
+
+def _ignore_sigint() -> None:  # pragma: no cover - runs in pool workers
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+@contextlib.contextmanager
+def open_executor(
+    workers: int | None = None, scheduler: str | None = None
+) -> Iterator[Executor | None]:
+    """None (run in this process), a local process pool of ``workers``, or a Dask cluster.
+
+    The Dask client is imported only here, and only for ``scheduler``; connecting happens before
+    anything is written. Pool workers ignore SIGINT: the main process decides what an interrupt
+    means and stops them (`stop_executor`).
+    """
+    if workers is not None and scheduler is not None:
+        raise InputError("--workers and --scheduler exclude each other: pick one")
+    if scheduler is not None:
+        try:
+            import distributed
+        except ImportError:
+            raise InputError(
+                "--scheduler needs Dask's distributed client: pip install 'formctl[dask]'"
+            ) from None
+        try:
+            client = distributed.Client(scheduler, timeout="10s")
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise RunError(f"--scheduler {scheduler}: cannot connect: {exc}") from None
+        try:
+            yield client.get_executor(pure=False)
+        finally:
+            client.close()
+        return
+    if workers is None:
+        yield None
+        return
+    if workers < 1:
+        raise InputError(f"--workers {workers}: need at least one worker")
+    import multiprocessing
+
+    pool = ProcessPoolExecutor(
+        max_workers=workers,
+        mp_context=multiprocessing.get_context("spawn"),
+        initializer=_ignore_sigint,
+    )
+    try:
+        yield pool
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def stop_executor(executor: Executor, futures: Sequence[Future[Any]]) -> None:
+    """Cancel what has not started and stop what runs: a pool's worker processes are
+    terminated (their batches are lost and re-run on resume); Dask tasks are cancelled."""
+    for f in futures:
+        f.cancel()
+    if isinstance(executor, ProcessPoolExecutor):
+        procs = list((getattr(executor, "_processes", None) or {}).values())
+        executor.shutdown(wait=False, cancel_futures=True)
+        for p in procs:
+            p.terminate()
+        for p in procs:
+            p.join(5)
+    else:
+        executor.shutdown(wait=False)
+
+
+def execute(
+    tasks: Sequence[Task],
+    on_done: Callable[[Task, list[dict[str, Any]]], None],
+    executor: Executor | None = None,
+    progress: Callable[[float], None] | None = None,
+) -> None:
+    """Run tasks in this process (in order) or on ``executor`` (as they complete), handing each
+    finished batch to ``on_done``. ``progress(units_done_in_running_batch)`` is called during
+    in-process batches. A failed batch raises `RunError`; an interrupt propagates."""
+    if executor is None:
+        for task in tasks:
+            n = len(task.units)
+
+            def tick(k: int, total: int, n: int = n) -> None:
+                if progress is not None and k < total:  # the batch's end is on_done's to tell
+                    progress(n * k / total)
+
+            on_done(task, run_task(task, tick if progress is not None else None))
+        return
+    futures = {executor.submit(run_task, task): task for task in tasks}
+    try:
+        for fut in as_completed(futures):
+            task = futures[fut]
+            try:
+                rows = fut.result()
+            except KeyboardInterrupt:
+                raise
+            except Exception as exc:
+                raise RunError(
+                    f"batch {task.index} failed: {type(exc).__name__}: {exc}".rstrip(": ")
+                ) from None
+            on_done(task, rows)
+    except BaseException:
+        stop_executor(executor, list(futures))
+        raise

@@ -1,0 +1,346 @@
+"""`formctl drive` end to end against the emulated e-pucks on loopback: the same runner,
+controller and results as `formctl run`, zero speeds at the robots on every way out.
+
+Runs are short (2–3 s of real time at 20 Hz); assertions are on counts, states and recorded
+metrics, never on how long something took.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from typer.testing import CliRunner
+
+from formctl.backends.emulator import Emulator, Fault, TrackerConfig
+from formctl.cli import app
+from formctl.disturbance import Disturbance
+from formctl.runner import build_batch
+from formctl.scenario import load_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENARIO = str(ROOT / "scenarios" / "epuck3.yaml")
+FORMCTL = str(Path(sys.executable).parent / "formctl")
+
+
+def free_udp_port() -> int:
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    return port
+
+
+def free_tcp_ports(n: int) -> int:
+    """A base port with n free consecutive TCP ports after it (probed; loopback only)."""
+    for _ in range(50):
+        probe = socket.socket()
+        probe.bind(("127.0.0.1", 0))
+        base = probe.getsockname()[1]
+        probe.close()
+        if base + n >= 65535:
+            continue
+        socks = []
+        try:
+            for i in range(n):
+                s = socket.socket()
+                socks.append(s)
+                s.bind(("127.0.0.1", base + i))
+            return base
+        except OSError:
+            continue
+        finally:
+            for s in socks:
+                s.close()
+    raise RuntimeError("no free consecutive ports")
+
+
+def wait_for(cond, timeout=10.0) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if cond():
+            return True
+        time.sleep(0.02)
+    return bool(cond())
+
+
+def stopped(emu: Emulator) -> bool:
+    """Every emulated robot ends at zero speed (polled: the zero frames are already sent)."""
+    return wait_for(lambda: all(r.speeds == (0, 0) for r in emu.robots), timeout=5.0)
+
+
+def emulator_for(sets: list[str], tracker_port: int | None = None, faults=()) -> Emulator:
+    """The emulated robots of epuck3 (start poses, disturbances), with the tracker optional."""
+    s = load_scenario(SCENARIO, sets)
+    n = s.formation.robots
+    dist = Disturbance.build([s.disturbance], n)
+    tracker = None
+    if tracker_port is not None:
+        tracker = TrackerConfig(
+            port=tracker_port,
+            rate=50,
+            noise_xy=s.sensing.noise_xy,
+            noise_psi=s.sensing.noise_psi,
+            ids=[s.robot(i).tracker_id or i for i in range(n)],
+        )
+    return Emulator(
+        n,
+        poses=build_batch([s]).initial[0],
+        disturbance=lambda t: dist(np.asarray(t))[0],
+        tracker=tracker,
+        faults=list(faults),
+    )
+
+
+def drive(emu: Emulator, out: Path, *extra: str):
+    args = ["drive", SCENARIO, "--out", str(out), "--no-plots"]
+    for url in emu.urls:
+        args += ["-p", url]
+    return CliRunner().invoke(app, args + list(extra))
+
+
+def run_folder(out: Path) -> Path:
+    (folder,) = (out / "epuck3").iterdir()
+    return folder
+
+
+# ----------------------------------------------------------------------------------------------
+# Normal end, and the paper's comparison on the emulated robots
+
+
+DISTURBED = ["disturbance.scale=2"]
+
+
+@pytest.fixture(scope="module")
+def adaptive_and_baseline(tmp_path_factory):
+    """Two 3 s drives of the three-robot column under twice epuck3's disturbance, poses from the
+    emulated tracker: with Θ and without."""
+    runs = {}
+    for name, sets in (("adaptive", []), ("baseline", ["controller.adaptive=false"])):
+        out = tmp_path_factory.mktemp(name)
+        port = free_udp_port()
+        with emulator_for(DISTURBED + sets, tracker_port=port) as emu:
+            set_args = [a for s in DISTURBED + sets for a in ("--set", s)]
+            result = drive(
+                emu, out, "--poses", f"udp://127.0.0.1:{port}", "--duration", "3", *set_args
+            )
+            runs[name] = (
+                result,
+                run_folder(out) if result.exit_code == 0 else None,
+                [r.speeds for r in emu.robots] if stopped(emu) else "moving",
+                emu.robots[0].history[-1],
+            )
+    return runs
+
+
+def test_a_normal_drive_writes_the_run_folder_and_stops_the_robots(adaptive_and_baseline):
+    result, folder, speeds, last = adaptive_and_baseline["adaptive"]
+    assert result.exit_code == 0, result.output
+    assert speeds == [(0, 0)] * 3
+    assert last[1:] == (0, 0)  # the last command each robot received was a stop
+    summary = json.loads((folder / "summary.json").read_text())
+    assert summary["backend"] == "robots" and summary["status"] == "complete"
+    assert summary["ticks"] == summary["ticks_planned"] == 60  # 3 s at 20 Hz
+    robots = summary["robots"]
+    assert robots["ticks"] == 60 and robots["stale_pose_stops"] == 0
+    assert all(link["timeouts"] == link["corrupt"] == 0 for link in robots["links"])
+    link = pd.read_csv(folder / "link.csv")
+    assert len(link) == 60 * 3 and set(link["robot"]) == {0, 1, 2}
+    assert (link["left"].abs() <= 1000).all() and (link["right"].abs() <= 1000).all()
+    ts = pd.read_csv(folder / "timeseries.csv")
+    assert len(ts) == 60 * 3
+    assert not (folder / "INCOMPLETE").exists()
+    assert "results:" in result.output and "missed deadlines" in result.output
+
+
+def test_the_formation_follows_the_path_within_the_papers_criteria(adaptive_and_baseline):
+    # the paper: formation within 5 % of the 0.2 m spacing, path within 0.01 m (steady regime)
+    _, folder, _, _ = adaptive_and_baseline["adaptive"]
+    v = json.loads((folder / "summary.json").read_text())["variants"]["adaptive"]
+    assert v["formation_error_max_pct"] < 5.0
+    assert v["path_deviation_max_m"] < 0.01
+    assert v["pass"]
+
+
+def test_the_adaptive_contour_beats_the_baseline_under_disturbance(adaptive_and_baseline):
+    (_, fa, _, _), (rb, fb, speeds, _) = (
+        adaptive_and_baseline["adaptive"],
+        adaptive_and_baseline["baseline"],
+    )
+    assert rb.exit_code == 0, rb.output
+    assert speeds == [(0, 0)] * 3
+    a = json.loads((fa / "summary.json").read_text())["variants"]["adaptive"]
+    b = json.loads((fb / "summary.json").read_text())["variants"]["baseline"]
+    # the paper: 0.01 m with Θ against 0.05 m without; over 3 s here, at least half the error
+    assert a["path_deviation_rms_m"] * 2 < b["path_deviation_rms_m"]
+    assert a["formation_error_rms_pct"] * 2 < b["formation_error_rms_pct"]
+    assert not b["pass"]
+
+
+# ----------------------------------------------------------------------------------------------
+# Faults: every one ends with zero speeds at the robots and one clear error line
+
+
+@pytest.mark.parametrize(
+    ("fault", "message"),
+    [
+        (Fault("silence", robot=1, after=20), "3 timeouts, 0 corrupt"),
+        (Fault("short", robot=1, after=20), "0 timeouts, 3 corrupt"),
+        (Fault("garbage", robot=1, after=20), "corrupt"),
+        (Fault("delay", robot=1, after=20, seconds=0.3), "timeouts"),
+        (Fault("drop", robot=1, after=20), "link lost"),
+    ],
+    ids=lambda x: x.kind if isinstance(x, Fault) else "",
+)
+def test_a_link_fault_stops_every_robot_with_a_clear_error(tmp_path, fault, message):
+    with emulator_for([], faults=[fault]) as emu:
+        result = drive(emu, tmp_path, "--duration", "5")
+        assert stopped(emu)
+    assert result.exit_code == 3, result.output
+    errors = [line for line in result.output.splitlines() if line.startswith("error:")]
+    assert len(errors) == 1 and errors[0].startswith("error: robot 1 (socket://127.0.0.1:")
+    assert message in errors[0]
+    summary = json.loads((run_folder(tmp_path) / "summary.json").read_text())
+    assert summary["status"] == "failed" and 0 < summary["ticks"] < 100
+    assert (run_folder(tmp_path) / "INCOMPLETE").exists()
+
+
+def test_stale_poses_stop_every_robot(tmp_path):
+    port = free_udp_port()
+    with emulator_for([], tracker_port=port, faults=[Fault("tracker-off", after=60)]) as emu:
+        result = drive(
+            emu,
+            tmp_path,
+            "--poses",
+            f"udp://127.0.0.1:{port}",
+            "--duration",
+            "5",
+            "--lost-abort",
+            "0.2",
+        )
+        assert stopped(emu)
+    assert result.exit_code == 3, result.output
+    errors = [line for line in result.output.splitlines() if line.startswith("error:")]
+    assert len(errors) == 1 and "lost" in errors[0] and "robots stopped" in errors[0]
+    assert "older than 0.3 s, robots stopped" in result.output
+    summary = json.loads((run_folder(tmp_path) / "summary.json").read_text())
+    assert summary["robots"]["stale_pose_stops"] == 1
+
+
+def test_no_robot_answers(tmp_path):
+    with Emulator(1, faults=[Fault("silence")]) as emu:
+        result = drive(
+            emu,
+            tmp_path,
+            "--duration",
+            "2",
+            "--set",
+            "formation.robots=1",
+            "--set",
+            "robots=[{}]",
+            "--set",
+            "disturbance.robots=[]",
+        )
+    assert result.exit_code == 3
+    assert "selector at 8" in result.output
+    assert not (tmp_path / "epuck3").exists()  # nothing was recorded: no folder
+
+
+# ----------------------------------------------------------------------------------------------
+# Signals, in a real subprocess
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_a_signal_mid_drive_stops_the_robots_and_keeps_the_results(tmp_path, sig):
+    with emulator_for([]) as emu:
+        cmd = [FORMCTL, "drive", SCENARIO, "--out", str(tmp_path), "--no-plots", "--duration", "20"]
+        for url in emu.urls:
+            cmd += ["-p", url]
+        proc = subprocess.Popen(
+            cmd,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+            env={**os.environ, "COLUMNS": "120"},
+        )
+        try:
+            # interrupt once the robots are driving: 21 frames each is the zero frame + 20 ticks
+            assert wait_for(lambda: all(r.frames >= 21 for r in emu.robots), timeout=30)
+            assert any(r.speeds != (0, 0) for r in emu.robots)
+            proc.send_signal(sig)
+            output, _ = proc.communicate(timeout=30)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+        assert stopped(emu)
+    assert proc.returncode == 130, output
+    assert f"{sig.name}: stopping the robots" in output
+    folder = run_folder(tmp_path)
+    summary = json.loads((folder / "summary.json").read_text())
+    assert summary["status"] == "interrupted" and summary["signal"] == sig.name
+    assert 20 <= summary["ticks"] < 400
+    assert len(pd.read_csv(folder / "timeseries.csv")) == summary["ticks"] * 3
+    assert len(pd.read_csv(folder / "link.csv")) == summary["ticks"] * 3
+    assert (folder / "INCOMPLETE").exists()  # marked as not finished, by results.py's rule
+
+
+def test_drive_against_formctl_emulate(tmp_path):
+    """The two commands as a user runs them: `formctl emulate` in its own process, `formctl
+    drive --port socket://…` without a scenario (column3's leader path, odometry, 20 Hz)."""
+    base = free_tcp_ports(1)
+    status = tmp_path / "status.json"
+    emu = subprocess.Popen(
+        [
+            FORMCTL,
+            "emulate",
+            "--robots",
+            "1",
+            "--listen",
+            f"socket://127.0.0.1:{base}",
+            "--status",
+            str(status),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        cwd=ROOT,
+    )
+    try:
+        assert emu.stdout is not None
+        assert emu.stdout.readline().strip() == f"robot 0: socket://127.0.0.1:{base}"
+        result = CliRunner().invoke(
+            app,
+            [
+                "drive",
+                "--port",
+                f"socket://127.0.0.1:{base}",
+                "--duration",
+                "2",
+                "--out",
+                str(tmp_path),
+                "--no-plots",
+            ],
+        )
+        emu.send_signal(signal.SIGINT)
+        emu_out, _ = emu.communicate(timeout=20)
+    finally:
+        if emu.poll() is None:
+            emu.kill()
+            emu.wait()
+    assert result.exit_code == 0, result.output
+    assert "driving at 20 Hz" in result.output  # column3 is a 100 Hz simulation scenario
+    (folder,) = (tmp_path / "column3").iterdir()
+    assert json.loads((folder / "summary.json").read_text())["robots"]["ticks"] == 40
+    state = json.loads(status.read_text())
+    assert state[0]["speeds"] == [0, 0] and state[0]["frames"] >= 40
+    assert "robot 0: last speeds 0 0 steps/s" in emu_out

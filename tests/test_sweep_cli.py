@@ -1,0 +1,226 @@
+"""`formctl sweep` as a user runs it: output, files, bad input, kills and resumes."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+from typer.testing import CliRunner
+
+from formctl.cli import app
+
+ROOT = Path(__file__).resolve().parents[1]
+COLUMN3 = ROOT / "scenarios" / "column3.yaml"
+SHORT = ["--set", "time.duration=6", "--set", "time.settle=3"]
+
+runner = CliRunner()
+
+
+def sweep(out: Path, *args: str):
+    return runner.invoke(
+        app, ["sweep", *args, "--scenario", str(COLUMN3), *SHORT, "--out", str(out)]
+    )
+
+
+def only_folder(out: Path) -> Path:
+    (folder,) = [p for p in (out / "sweeps").glob("*/*") if p.is_dir()]
+    return folder
+
+
+def test_mu_sweep_prints_interval_bound_and_best(tmp_path):
+    r = sweep(tmp_path, "mu", "--values", "0.0003,0.01,0.05,1")
+    assert r.exit_code == 0, r.output
+    text = r.stdout
+    for phrase in (
+        "stable (no divergence)",
+        "predicted discrete bound",
+        "criteria met",
+        "best",
+        "diverged",
+        "1 of 4 points",
+        "results:",
+    ):
+        assert phrase in text
+    assert "0.01 ≤ controller.mu ≤ 1" in text
+    folder = only_folder(tmp_path)
+    assert folder.parent.name == "column3-mu"
+    assert (folder / "sweep.png").stat().st_size > 0
+    assert not (folder / "INCOMPLETE").exists()
+
+
+def test_json_summary_has_the_issue_keys(tmp_path):
+    r = sweep(tmp_path, "mu=0.0003,0.01,0.05,1", "--json", "--no-plots")
+    assert r.exit_code == 0, r.output
+    s = json.loads(r.stdout)
+    assert s["sweep_dir"] == str(only_folder(tmp_path))
+    assert s["points"] == 4 and s["diverged"] == 1 and s["params"] == ["controller.mu"]
+    assert set(s["stable_interval"]) == {"low", "high"}
+    assert {"controller.mu", "path_deviation_max_m", "formation_error_max_pct"} <= set(s["best"])
+    assert s["plots"] == []
+    assert s == json.loads((only_folder(tmp_path) / "summary.json").read_text())
+
+
+def test_two_parameters_give_a_heat_map(tmp_path):
+    r = sweep(tmp_path, "controller.mu=logspace(-3,0,4)", "time.dt=0.01,0.02", "--json")
+    assert r.exit_code == 0, r.output
+    s = json.loads(r.stdout)
+    folder = only_folder(tmp_path)
+    assert folder.parent.name == "column3-mu-dt"
+    assert s["plots"] == ["sweep.png"] and (folder / "sweep.png").exists()
+    assert s["stable_interval"] is None and s["points"] == 8
+    df = pd.read_csv(folder / "points.csv")
+    assert list(df.columns[:5]) == ["point", "seed", "variant", "controller.mu", "time.dt"]
+
+
+def test_seeds_give_a_band_and_one_row_per_seed(tmp_path):
+    r = sweep(tmp_path, "scale=0.5,1", "--seeds", "3", "--json")
+    assert r.exit_code == 0, r.output
+    s = json.loads(r.stdout)
+    folder = only_folder(tmp_path)
+    assert s["seeds"] == 3 and "seeds.png" in s["plots"] and (folder / "seeds.png").exists()
+    df = pd.read_csv(folder / "points.csv")
+    assert len(df) == 2 * 3 * 2
+    assert sorted(set(df["seed"])) == [1, 2, 3]  # column3's seed 1, then 2, 3
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["controller.mux=0.1"], "did you mean 'controller.mu'?"),
+        (["mue"], "did you mean 'mu'?"),
+        (["mu=abc"], "valid number"),
+        (["mu=0.1,"], "empty item"),
+        (["mu=0:1:0"], "whole number"),
+        (["mu=logspace(-3,0)"], "logspace needs"),
+        ([], "no parameter to sweep"),
+        (["mu=logspace(-3,0,2000000)"], "pass --yes"),
+        (["mu", "--metric", "path_dev"], "unknown metric"),
+        (["mu", "--seeds", "0"], "at least one seed"),
+        (["mu", "--workers", "2", "--scheduler", "tcp://127.0.0.1:9"], "exclude each other"),
+        (["mu", "--resume", "nowhere"], "no such folder"),
+    ],
+)
+def test_bad_input_is_one_line_exit_2_and_nothing_written(tmp_path, args, message):
+    out = tmp_path / "results"
+    r = sweep(out, *args)
+    assert r.exit_code == 2, r.output
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ") and message in lines[0], lines
+    assert not out.exists()
+
+
+def test_scheduler_without_dask_is_a_clear_message(tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "distributed", None)
+    r = sweep(tmp_path / "results", "mu=0.05", "--scheduler", "tcp://127.0.0.1:9")
+    assert r.exit_code == 2
+    assert "pip install 'formctl[dask]'" in r.stderr
+    assert not (tmp_path / "results").exists()
+
+
+def test_scheduler_path_through_the_cli(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(
+        processes=False, n_workers=1, threads_per_worker=1, dashboard_address=None
+    ) as cluster:
+        r = sweep(
+            tmp_path,
+            "mu=0.0005,0.05",
+            "--no-plots",
+            "--batch-size",
+            "2",
+            "--scheduler",
+            cluster.scheduler_address,
+            "--json",
+        )
+    assert r.exit_code == 0, r.output
+    assert json.loads(r.stdout)["status"] == "complete"
+
+
+# Run the real CLI in a child process, each batch held back a little so that a signal can land
+# mid-sweep: the test patches nothing in formctl itself, only slows the child's batches.
+CHILD = """
+import sys, time
+import formctl.sweep_exec as sweep_exec
+_run = sweep_exec.run_task
+def slow(task, progress=None):
+    rows = _run(task, progress)
+    time.sleep(0.25)
+    return rows
+sweep_exec.run_task = slow
+from formctl.cli import main
+sys.argv = ["formctl", *sys.argv[1:]]
+main()
+"""
+GRID = ["mu=0.0005,0.002,0.005,0.01,0.02,0.05", "scale=0.5,1", "--batch-size", "2", "--no-plots"]
+
+
+def _start_and_signal(out: Path, sig: int) -> tuple[subprocess.Popen[str], Path]:
+    args = ["sweep", *GRID, "--scenario", str(COLUMN3), *SHORT, "--out", str(out)]
+    proc = subprocess.Popen(
+        [sys.executable, "-c", CHILD, *args],
+        cwd=ROOT,
+        text=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
+    deadline = time.monotonic() + 120  # a safety net for a wedged child, not a measurement
+    while time.monotonic() < deadline:
+        ledgers = list((out / "sweeps").glob("*/*/ledger.jsonl"))
+        if ledgers and ledgers[0].read_text().count("\n") >= 2:  # two whole lines
+            proc.send_signal(sig)
+            return proc, ledgers[0].parent
+        if proc.poll() is not None:
+            pytest.fail(f"the sweep ended before the signal: {proc.communicate()}")
+        time.sleep(0.02)
+    proc.kill()
+    pytest.fail("the sweep never finished two batches")
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory) -> bytes:
+    """points.csv of the same sweep, uninterrupted."""
+    out = tmp_path_factory.mktemp("reference")
+    r = sweep(out, *GRID)
+    assert r.exit_code == 0, r.output
+    return (only_folder(out) / "points.csv").read_bytes()
+
+
+def test_sigkill_then_resume_gives_identical_results(tmp_path, reference):
+    proc, folder = _start_and_signal(tmp_path, signal.SIGKILL)
+    proc.communicate()
+    assert proc.returncode == -signal.SIGKILL
+    assert (folder / "INCOMPLETE").exists() and not (folder / "summary.json").exists()
+    kept = len((folder / "ledger.jsonl").read_text().splitlines())
+    assert 2 <= kept < 12
+    r = runner.invoke(app, ["sweep", "--resume", str(folder), "--json"])
+    assert r.exit_code == 0, r.output
+    assert json.loads(r.stdout)["status"] == "complete"
+    assert not (folder / "INCOMPLETE").exists()
+    assert (folder / "points.csv").read_bytes() == reference
+    assert len((folder / "ledger.jsonl").read_text().splitlines()) == 12
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_interrupt_keeps_finished_batches_and_resumes(tmp_path, reference, sig):
+    proc, folder = _start_and_signal(tmp_path, sig)
+    _, stderr = proc.communicate()
+    assert proc.returncode == 130, stderr
+    assert f"formctl sweep --resume {folder}" in stderr
+    s = json.loads((folder / "summary.json").read_text())
+    assert s["status"] == "interrupted" and 2 <= s["runs_done"] < 12
+    assert (folder / "INCOMPLETE").exists()
+    assert len(pd.read_csv(folder / "points.csv")) == 2 * s["runs_done"]
+
+    changed = runner.invoke(app, ["sweep", "mu=0.01,0.05", "--resume", str(folder)])
+    assert changed.exit_code == 2 and "differs" in changed.stderr
+    r = runner.invoke(app, ["sweep", "mu", "scale", "--resume", str(folder), "--json"])
+    assert r.exit_code == 0, r.output
+    assert (folder / "points.csv").read_bytes() == reference
+    again = runner.invoke(app, ["sweep", "--resume", str(folder)])
+    assert again.exit_code == 0 and "already complete" in again.stderr
