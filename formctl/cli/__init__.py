@@ -59,6 +59,7 @@ def handles_errors(fn: F) -> F:
 # Command modules register themselves on import.
 from formctl.cli import run as _run  # noqa: E402,F401
 from formctl.cli import sweep as _sweep  # noqa: E402,F401
+from formctl.cli import report as _report  # noqa: E402,F401
 from formctl.cli import robots as _robots  # noqa: E402,F401
 
 

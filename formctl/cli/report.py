@@ -1,0 +1,160 @@
+"""`formctl report`: one self-contained page (and Markdown) of every run and sweep in results/.
+
+formctl report                           # results/ → results/report/index.html + report.md
+formctl report results/column3 results/sweeps/column3-mu    # a chosen subset
+formctl report --compare RUN_A RUN_B     # → results/report/compare.html + compare.md
+formctl report --format md               # Markdown only
+formctl report --json                    # the index as JSON on stdout, nothing written
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from enum import StrEnum
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.markup import escape
+from rich.table import Table
+
+from formctl.cli import app, err, handles_errors, out
+from formctl.errors import InputError
+from formctl.report import (
+    Entry,
+    RunEntry,
+    SweepEntry,
+    compare,
+    compare_json,
+    index_json,
+    scan,
+)
+from formctl.report_sections import compare_blocks, exact, report_blocks, write_outputs
+
+
+class Format(StrEnum):
+    html = "html"
+    md = "md"
+    both = "both"
+
+
+STYLE = {
+    "PASS": "green",
+    "FAIL": "red",
+    "DIVERGED": "yellow",
+    "INCOMPLETE": "magenta",
+    "INTERRUPTED": "magenta",
+    "UNREADABLE": "dim",
+    "UNKNOWN": "dim",
+}
+
+
+def _verdict(e: Entry) -> str:
+    v = e.overall if isinstance(e, RunEntry | SweepEntry) else "UNREADABLE"
+    if e.state == "unreadable":
+        v = "UNREADABLE"
+    return f"[{STYLE.get(v, 'default')}]{v}[/]"
+
+
+def _summary_table(entries: list[Entry]) -> Table:
+    runs = sum(isinstance(e, RunEntry) and e.state != "unreadable" for e in entries)
+    sweeps = sum(isinstance(e, SweepEntry) and e.state != "unreadable" for e in entries)
+    bad = sum(e.state == "unreadable" for e in entries)
+    t = Table(title=f"{runs} runs, {sweeps} sweeps, {bad} unreadable (newest first)")
+    t.add_column("date", no_wrap=True)
+    t.add_column("folder", no_wrap=True)
+    t.add_column("verdict", no_wrap=True)
+    t.add_column("note", min_width=16)
+    for e in entries:
+        when = e.created.strftime("%Y-%m-%d %H:%M") if e.created else "—"
+        note = e.reason
+        if isinstance(e, RunEntry) and e.state == "complete":
+            imp = e.improvement()["path_deviation"]
+            note = f"path deviation {imp:.3g}× smaller than baseline" if imp else ""
+        kind = "sweep " if isinstance(e, SweepEntry) else ""
+        t.add_row(when, escape(f"{kind}{e.name}"), _verdict(e), escape(note))
+    return t
+
+
+@app.command()
+@handles_errors
+def report(
+    paths: Annotated[
+        list[Path] | None,
+        typer.Argument(help="run or sweep folders, or folders holding them (default: results/)"),
+    ] = None,
+    compare_: Annotated[
+        bool, typer.Option("--compare", help="compare the given runs side by side")
+    ] = False,
+    format_: Annotated[
+        Format, typer.Option("--format", help="html (self-contained), md (+ PNGs) or both")
+    ] = Format.both,
+    as_json: Annotated[
+        bool, typer.Option("--json", help="print the index (or comparison) as JSON; write nothing")
+    ] = False,
+    out_dir: Annotated[
+        Path | None, typer.Option("--out", help="report folder (default: <results>/report)")
+    ] = None,
+    results: Annotated[
+        Path, typer.Option("--results", help="results root scanned when no path is given")
+    ] = Path("results"),
+    regenerate: Annotated[
+        bool,
+        typer.Option(
+            "--regenerate/--no-regenerate",
+            help="draw figures a run folder lacks from its timeseries.csv",
+        ),
+    ] = True,
+    title: Annotated[str, typer.Option("--title", help="title of the page")] = "formctl report",
+) -> None:
+    """Build the report of runs and sweeps: index with verdicts, per-run and per-sweep sections."""
+    roots = list(paths) if paths else [results]
+    if not paths and not results.exists():
+        raise InputError(f"{results}: no such folder — run `formctl run` first, or give folders")
+    target = out_dir if out_dir is not None else results / "report"
+    formats = ("html", "md") if format_ is Format.both else (format_.value,)
+    if compare_:
+        if not paths:
+            raise InputError("--compare needs the run folders to compare")
+        ordered: list[Entry] = []  # in the order given (A, B, …), each path newest first
+        for p in paths:
+            ordered += [
+                e for e in scan([p], exclude=[target]) if e.path not in {o.path for o in ordered}
+            ]
+        c = compare(ordered)
+        if as_json:
+            sys.stdout.write(json.dumps(compare_json(c), indent=2) + "\n")
+            return
+        written = write_outputs(
+            compare_blocks(c, target),
+            target,
+            "formctl report — compare",
+            "compare.html",
+            "compare.md",
+            "compare-figures",
+            formats,
+        )
+        t = Table(title=f"{len(c.differences)} scenario fields differ")
+        t.add_column("field")
+        for lab, e in zip(c.labels, c.runs, strict=True):
+            t.add_column(escape(f"{lab}: {e.name}"))
+        for k, vals in c.differences:
+            t.add_row(escape(k), *[escape(exact(v)) for v in vals])
+        out.print(t)
+        for p in written:
+            out.print(f"written: {p}", markup=False)
+        return
+    entries = scan(roots, exclude=[target])
+    if as_json:
+        sys.stdout.write(json.dumps(index_json(entries, roots), indent=2) + "\n")
+        return
+    if not entries:
+        err.print(
+            f"warning: no run or sweep folders under {', '.join(map(str, roots))}", markup=False
+        )
+    blocks = report_blocks(entries, roots, target, title, regenerate=regenerate)
+    written = write_outputs(blocks, target, title, "index.html", "report.md", "figures", formats)
+    out.print(_summary_table(entries))
+    for p in written:
+        out.print(f"written: {p}", markup=False)
