@@ -83,8 +83,7 @@ def metrics_table(result: LoopResult, names: list[str]) -> pd.DataFrame:
             for key, arr in per.items():
                 row[key] = float(arr[b, i])
             rows.append(row)
-        group = {"variant": name, "robot": "group"}
-        group.update({k: v for k, v in summary[b].items()})
+        group: dict[str, Any] = {"variant": name, "robot": "group", **summary[b]}
         rows.append(group)
     return pd.DataFrame(rows)
 

@@ -8,6 +8,7 @@ error's fixed exit code.
 
 from __future__ import annotations
 
+import signal
 import sys
 from collections.abc import Callable
 from functools import wraps
@@ -45,6 +46,8 @@ def handles_errors(fn: F) -> F:
 
     @wraps(fn)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
+        # SIGTERM ends a command like Ctrl-C does: through the same clean-up paths.
+        previous = _on_sigterm(_terminate)
         try:
             return fn(*args, **kwargs)
         except FormctlError as exc:
@@ -52,15 +55,31 @@ def handles_errors(fn: F) -> F:
         except KeyboardInterrupt:
             err.print("interrupted", markup=False)
             raise typer.Exit(130) from None
+        finally:
+            if previous is not None:
+                _on_sigterm(previous)
 
     return wrapper  # type: ignore[return-value]
 
 
+def _terminate(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
+def _on_sigterm(handler: Any) -> Any:
+    """Install a SIGTERM handler; returns the previous one, or None where signals cannot be
+    handled (outside the main thread)."""
+    try:
+        return signal.signal(signal.SIGTERM, handler)
+    except ValueError:
+        return None
+
+
 # Command modules register themselves on import.
-from formctl.cli import run as _run  # noqa: E402,F401
-from formctl.cli import sweep as _sweep  # noqa: E402,F401
 from formctl.cli import report as _report  # noqa: E402,F401
 from formctl.cli import robots as _robots  # noqa: E402,F401
+from formctl.cli import run as _run  # noqa: E402,F401
+from formctl.cli import sweep as _sweep  # noqa: E402,F401
 
 
 def main() -> None:
