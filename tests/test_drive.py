@@ -180,9 +180,9 @@ def test_the_adaptive_contour_beats_the_baseline_under_disturbance(adaptive_and_
     assert speeds == [(0, 0)] * 3
     a = json.loads((fa / "summary.json").read_text())["variants"]["adaptive"]
     b = json.loads((fb / "summary.json").read_text())["variants"]["baseline"]
-    # the paper: 0.01 m with Θ against 0.05 m without; over 3 s here, at least half the error
-    assert a["path_deviation_rms_m"] * 2 < b["path_deviation_rms_m"]
-    assert a["formation_error_rms_pct"] * 2 < b["formation_error_rms_pct"]
+    # the paper: 0.01 m with Θ against 0.05 m without (5×); over 3 s here, at least 3×
+    assert a["path_deviation_rms_m"] * 3 < b["path_deviation_rms_m"]
+    assert a["formation_error_rms_pct"] * 3 < b["formation_error_rms_pct"]
     assert not b["pass"]
 
 
@@ -274,7 +274,11 @@ def test_a_signal_mid_drive_stops_the_robots_and_keeps_the_results(tmp_path, sig
         )
         try:
             # interrupt once the robots are driving: 21 frames each is the zero frame + 20 ticks
-            assert wait_for(lambda: all(r.frames >= 21 for r in emu.robots), timeout=30)
+            driving = wait_for(
+                lambda: proc.poll() is not None or all(r.frames >= 21 for r in emu.robots),
+                timeout=60,
+            )
+            assert driving and proc.poll() is None, proc.communicate(timeout=30)[0]
             assert any(r.speeds != (0, 0) for r in emu.robots)
             proc.send_signal(sig)
             output, _ = proc.communicate(timeout=30)

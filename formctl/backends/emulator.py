@@ -15,9 +15,12 @@ the firmware of ``shared/docs/epuck.md``:
 
 The body moves by model (1), ẋ = f(x)(u − m(t)), integrated with `formctl.kinematics.arc_step`
 in substeps of at most 5 ms, u from the wheel speeds and the emulator's own geometry; m(t) is an
-optional disturbance callable. The step counters follow the commanded wheels (stepper motors), so
-odometry does not see the disturbance; the optional tracker does: it publishes the true poses,
-with Gaussian noise, as UDP JSON datagrams to a loopback address, like an overhead camera would.
+optional disturbance callable whose clock starts at the robot's first motion command (so a run
+sees m from its own t = 0, as in simulation) and which acts only while the wheels turn (a robot
+standing at zero speed does not slip). The step counters follow the commanded wheels (stepper
+motors), so odometry does not see the disturbance; the optional tracker does: it publishes the
+true poses, with Gaussian noise, as UDP JSON datagrams to a loopback address, like an overhead
+camera would.
 
 Faults (`Fault`) are injected per robot after a number of answered requests: ``silence``
 (commands still obeyed, no answer), ``short`` (half an answer), ``garbage`` (random bytes instead
@@ -142,6 +145,7 @@ class EmulatedRobot:
         self.raw = bytearray()
         """The last 64 KiB the robot received, as bytes."""
         self._start = start
+        self._moved = False
         self._t = start
         self._m = disturbance
         self.lock = threading.RLock()
@@ -152,8 +156,9 @@ class EmulatedRobot:
             while self._t < now:
                 h = min(SUBSTEP, now - self._t)
                 v, w = wheels_to_unicycle(self.left, self.right, self.r, self.axle, self.spr)
-                if self._m is not None:
-                    m = np.asarray(self._m(self._t + h / 2 - self._start), float).reshape(-1, 2)
+                if self._m is not None and (self.left or self.right):
+                    t = self._t + h / 2 - self._start
+                    m = np.asarray(self._m(t), float).reshape(-1, 2)
                     v, w = v - m[self.index, 0], w - m[self.index, 1]
                 x, y, psi = arc_step(
                     np.array(self.x), np.array(self.y), np.array(self.psi), v, w, h
@@ -168,6 +173,9 @@ class EmulatedRobot:
         lim = proto.FIRMWARE_SPEED_LIMIT
         with self.lock:
             self.advance(now)
+            if not self._moved and (left or right):
+                self._moved = True
+                self._start = now  # the disturbance's t = 0 is the first motion command
             self.left, self.right = max(-lim, min(lim, left)), max(-lim, min(lim, right))
             self.history.append((now, self.left, self.right))
 
