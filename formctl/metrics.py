@@ -13,7 +13,11 @@ measured ones otherwise, and only in the steady regime t ≥ ``time.settle``):
 * **path deviation** of robot i: distance from its lane (the path, or the parallel curve at its
   lateral offset), found by projecting p_i on the lane.
 * **settle time**: the time after which the group formation error and path deviation stay within
-  the criteria to the end of the run (evaluated over the whole run, transient included).
+  the criteria to the end of the run (evaluated over the whole run, transient included); none
+  for a diverged variant or one that never settles.
+
+A variant with no tick in the steady regime (a run stopped before ``time.settle``) has no metrics
+(None) and does not pass.
 * **Θ residual**: |Θ − m| per channel, how well the fast contour tracks the disturbance (eq. 11).
 
 Maxima and RMS are accumulated block by block (`MetricAccumulator`, one compiled pass per block),
@@ -71,7 +75,7 @@ class MetricAccumulator:
         for b in range(len(self.spacing)):
             sp = float(self.spacing[b])
             d = bool(diverged[b])
-            settled = self.last_violation[b] < self.ticks_seen - 1
+            settled = (not d) and self.last_violation[b] < self.ticks_seen - 1
             ad = bool(adaptive[b])
             fe_pct = 100 * float(form_peak[b]) / sp
             row: dict[str, object] = {
@@ -93,8 +97,13 @@ class MetricAccumulator:
                 "diverged": d,
                 "diverged_at_s": float(diverged_at[b]) if d else None,
             }
-            formation_pass = (not d) and fe_pct <= self.criteria[b, 0]
-            path_pass = (not d) and float(path_peak[b]) <= self.criteria[b, 1]
+            if self.count[b] == 0:  # stopped before the steady regime: nothing to judge
+                for key in row:
+                    if key.endswith(("_m", "_pct")) or key.startswith("theta_residual"):
+                        row[key] = None
+            judged = self.count[b] > 0 and not d
+            formation_pass = judged and fe_pct <= self.criteria[b, 0]
+            path_pass = judged and float(path_peak[b]) <= self.criteria[b, 1]
             row["formation_pass"] = bool(formation_pass)
             row["path_pass"] = bool(path_pass)
             row["pass"] = bool(formation_pass and path_pass)

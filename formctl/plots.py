@@ -23,12 +23,23 @@ def _colors(n: int) -> list[str]:
 
 
 def trajectories(ts: pd.DataFrame, path_xy: np.ndarray, title: str = "") -> Figure:
-    """Fig. 2: robot paths per variant over the prescribed path (path_xy: (M, 2) [m])."""
+    """Fig. 2: robot paths per variant over the prescribed path (path_xy: (M, 2) [m]).
+
+    One panel per variant, stacked, in true proportions (equal axes), sized to the path and the
+    robots' tracks so that a long flat path does not leave a page of white.
+    """
     variants = [v for v in ("baseline", "adaptive") if v in set(ts["variant"])] or sorted(
         set(ts["variant"])
     )
-    fig = Figure(figsize=(6.0 * len(variants), 4.2), layout="constrained")
-    axes = fig.subplots(1, len(variants), squeeze=False)[0]
+    xs = np.concatenate([path_xy[:, 0], ts["x"].to_numpy()])
+    ys = np.concatenate([path_xy[:, 1], ts["y"].to_numpy()])
+    pad = 0.05 * max(np.ptp(xs), np.ptp(ys), 0.2)
+    xlim = (xs.min() - pad, xs.max() + pad)
+    ylim = (ys.min() - pad, ys.max() + pad)
+    width = 9.0
+    panel = float(np.clip(width * 0.85 * (ylim[1] - ylim[0]) / (xlim[1] - xlim[0]), 1.6, 6.0))
+    fig = Figure(figsize=(width, len(variants) * (panel + 0.7) + 0.5), layout="constrained")
+    axes = fig.subplots(len(variants), 1, squeeze=False)[:, 0]
     robots = sorted(set(ts["robot"]))
     colors = _colors(len(robots))
     for ax, (label, variant) in zip(axes, enumerate(variants), strict=True):
@@ -39,14 +50,15 @@ def trajectories(ts: pd.DataFrame, path_xy: np.ndarray, title: str = "") -> Figu
             ax.plot(dr["x"], dr["y"], color=c, lw=1.0, label="leader" if r == 0 else f"robot {r}")
             if len(dr):
                 ax.plot(dr["x"].iloc[-1], dr["y"].iloc[-1], "o", color=c, ms=4)
-        ax.set_title(
-            f"({'ab'[label] if label < 2 else label}) {_VARIANT_TITLES.get(variant, variant)}"
-        )
-        ax.set_xlabel("x [m]")
-        ax.set_ylabel("y [m]")
+        letter = "ab"[label] if label < 2 else str(label)
+        ax.set_title(f"({letter}) {_VARIANT_TITLES.get(variant, variant)}", fontsize=10)
+        ax.set_xlim(*xlim)
+        ax.set_ylim(*ylim)
         ax.set_aspect("equal", adjustable="box")
+        ax.set_ylabel("y [m]")
         ax.grid(alpha=0.3)
-    axes[0].legend(loc="best", fontsize=8)
+    axes[-1].set_xlabel("x [m]")
+    axes[0].legend(loc="upper right", fontsize=8, ncols=min(len(robots) + 1, 4))
     if title:
         fig.suptitle(title)
     return fig
