@@ -3,13 +3,9 @@
 from __future__ import annotations
 
 import json
-import signal
 import sys
 import time
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
-from types import FrameType
 from typing import Annotated, Any
 
 import pandas as pd
@@ -27,24 +23,6 @@ from formctl.sweep_grid import short_name
 
 TABLE_MAX = 45  # 1-D sweeps with at most this many points print a table
 HEADERS = {"path_deviation_max_m": "path max [m]", "formation_error_max_pct": "form. max [%]"}
-
-
-@contextmanager
-def _sigterm_interrupts() -> Iterator[None]:
-    """SIGTERM behaves like Ctrl-C for the duration: the sweep stops, keeps what finished."""
-
-    def handler(signum: int, frame: FrameType | None) -> None:
-        raise KeyboardInterrupt
-
-    try:
-        previous = signal.signal(signal.SIGTERM, handler)
-    except ValueError:  # not the main thread
-        yield
-        return
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, previous)
 
 
 class _Reporter:
@@ -297,11 +275,8 @@ def sweep(
             yes=yes,
             source=source,
         )
-    with (
-        _sigterm_interrupts(),
-        open_executor(workers, scheduler) as executor,
-        _Reporter(spec.label) as reporter,
-    ):
+    # SIGTERM arrives as KeyboardInterrupt (`handles_errors`): run_sweep keeps what finished.
+    with open_executor(workers, scheduler) as executor, _Reporter(spec.label) as reporter:
         outcome = run_sweep(spec, out_dir, executor, reporter, resumed, plots, metric)
     if outcome.error is not None:
         err.print(
