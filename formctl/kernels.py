@@ -91,6 +91,7 @@ def filtered_body_rates(poses, dt, order, alpha, out):
     stages = np.zeros((2, max(order, 1)))
     for b in range(B):
         for n in range(N):
+            stages[:] = 0.0
             out[0, b, n, 0] = 0.0
             out[0, b, n, 1] = 0.0
             for t in range(1, T):
@@ -99,12 +100,8 @@ def filtered_body_rates(poses, dt, order, alpha, out):
                     p[0], p[1], p[2], q[0], q[1], q[2], math.cos(q[2]), math.sin(q[2]), dt
                 )
                 for i in range(order):
-                    if t == 1:
-                        stages[0, i] = rv
-                        stages[1, i] = rw
-                    else:
-                        stages[0, i] += alpha * (rv - stages[0, i])
-                        stages[1, i] += alpha * (rw - stages[1, i])
+                    stages[0, i] += alpha * (rv - stages[0, i])
+                    stages[1, i] += alpha * (rw - stages[1, i])
                     rv = stages[0, i]
                     rw = stages[1, i]
                 out[t, b, n, 0] = rv
@@ -311,7 +308,7 @@ def control_tick(
     ff (B,) 1/0 feedforward; order: filter stages; alpha (B,) stage gain 1 − e^{−dt/τ};
     theta_lim (B, 2); err2 (B,) squared divergence error [m²]; half_axle, lim_ms (B, N) [m, m/s].
     State, updated in place: theta (B, N, 2), prev (B, N, 3), phase (1,) int (0: no previous
-    pose, 1: filters not started, 2: running), stages (3, max(order, 1), B, N), expd (B, N, 2)
+    pose yet, then 2), stages (zero at the start) (3, max(order, 1), B, N), expd (B, N, 2)
     = fᵀF realised by the last command, psi_rate (B, N), diverged (B,), diverged_at (B,).
     Outputs: u (B, N, 2), fpsi_out (B, N) desired heading rate, psiref_out (B, N).
     """
@@ -335,15 +332,10 @@ def control_tick(
                 dw = expd[b, n, 1] - ww
                 rw = ww
                 a = alpha[b]
-                for i in range(order):
-                    if ph == 1:
-                        stages[0, i, b, n] = dv
-                        stages[1, i, b, n] = dw
-                        stages[2, i, b, n] = rw
-                    else:
-                        stages[0, i, b, n] += a * (dv - stages[0, i, b, n])
-                        stages[1, i, b, n] += a * (dw - stages[1, i, b, n])
-                        stages[2, i, b, n] += a * (rw - stages[2, i, b, n])
+                for i in range(order):  # stages start at zero: no first-sample kick
+                    stages[0, i, b, n] += a * (dv - stages[0, i, b, n])
+                    stages[1, i, b, n] += a * (dw - stages[1, i, b, n])
+                    stages[2, i, b, n] += a * (rw - stages[2, i, b, n])
                     dv = stages[0, i, b, n]
                     dw = stages[1, i, b, n]
                     rw = stages[2, i, b, n]

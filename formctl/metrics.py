@@ -16,8 +16,8 @@ measured ones otherwise, and only in the steady regime t ≥ ``time.settle``):
   the criteria to the end of the run (evaluated over the whole run, transient included); none
   for a diverged variant or one that never settles.
 
-A variant with no tick in the steady regime (a run stopped before ``time.settle``) has no metrics
-(None) and does not pass.
+A variant with no tick in the steady regime (a run stopped before ``time.settle``) or that
+diverged has no error metrics (None) and does not pass; a diverged one has ``diverged_at_s``.
 * **Θ residual**: |Θ − m| per channel, how well the fast contour tracks the disturbance (eq. 11).
 
 Maxima and RMS are accumulated block by block (`MetricAccumulator`, one compiled pass per block),
@@ -97,7 +97,9 @@ class MetricAccumulator:
                 "diverged": d,
                 "diverged_at_s": float(diverged_at[b]) if d else None,
             }
-            if self.count[b] == 0:  # stopped before the steady regime: nothing to judge
+            if self.count[b] == 0 or d:
+                # Stopped before the steady regime, or diverged: the errors until then say
+                # nothing about the steady regime, and a mean over points must not see them.
                 for key in row:
                     if key.endswith(("_m", "_pct")) or key.startswith("theta_residual"):
                         row[key] = None

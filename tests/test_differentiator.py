@@ -48,5 +48,5 @@ def test_heading_rate_through_the_wrap():
     poses = np.zeros((ticks, 1, 1, 3))
     psi = 3.0 + 0.5 * np.arange(ticks) * DT  # crosses π
     poses[:, 0, 0, 2] = np.angle(np.exp(1j * psi))  # wrapped measurements
-    est = differentiate(poses, DT, "lowpass", TAU)[10:, 0, 0, 1]
+    est = differentiate(poses, DT, "lowpass", TAU)[300:, 0, 0, 1]  # past the start-up (10 τ)
     assert np.allclose(est, 0.5, atol=1e-9)
