@@ -10,11 +10,12 @@ on the backward difference:
 * ``tracking`` — two stages, critically damped: the discrete form of the second-order tracking
   differentiator z̈ = (x − z)/τ² − 2ż/τ, whose velocity estimate is ż (order 2).
 
-Each stage is y_k = y_{k−1} + α (x_k − y_{k−1}) with α = 1 − exp(−dt/τ), exact for a held input and
-valid for a varying dt (real-time ticks). Stages start at zero, so a first noisy difference never enters (12) unfiltered; the
-start-up transient lasts a few τ. The controller passes the other side of the comparison
-in (12) through the same stages, so both carry the same lag (see `formctl.controller`). The
-equations are compiled in `formctl.kernels`; `differentiate` applies them to a recorded series.
+Each stage is y_k = y_{k−1} + α (x_k − y_{k−1}) with α = 1 − exp(−dt/τ), exact for a held input
+and valid for a varying dt (real-time ticks). Stages start at zero, so a first noisy difference
+never enters (12) unfiltered; the start-up transient lasts a few τ. The controller passes the
+other side of the comparison in (12) through the same stages, so both carry the same lag (see
+`formctl.controller`). The equations are compiled in `formctl.kernels`; `differentiate` applies
+them to a recorded series.
 """
 
 from __future__ import annotations
