@@ -211,6 +211,8 @@ def test_a_link_fault_stops_every_robot_with_a_clear_error(tmp_path, fault, mess
     assert message in errors[0]
     summary = json.loads((run_folder(tmp_path) / "summary.json").read_text())
     assert summary["status"] == "failed" and 0 < summary["ticks"] < 100
+    if fault.kind != "delay":  # a 0.3 s reply stalls the loop past cmd_timeout: it may brake
+        assert summary["robots"]["commands_expired"] == 0  # the stop came, not the watchdog
     assert (run_folder(tmp_path) / "INCOMPLETE").exists()
 
 

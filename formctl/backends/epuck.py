@@ -734,13 +734,16 @@ class EpuckBackend:
     def step(self, u: NDArray[np.float64]) -> Observation:
         """Send u (1, N, 2) [m/s, rad/s] now, wait for the next deadline, return the poses.
 
-        Robots are stopped (and the error re-raised) on any exception.
+        Robots are stopped (and the error re-raised) on any exception; the backend then needs
+        a new `reset`.
         """
         if not self._armed or self._closed:
             raise RunError("the robot backend is not running (reset() first)")
         try:
             return self._step(np.asarray(u, float))
         except BaseException:
+            with self._state:
+                self._armed = False  # stopping now; the watchdog has nothing left to do
             self._stop_all()
             raise
 
