@@ -301,6 +301,9 @@ class EpuckLink:
             raise proto.CorruptReplyError(f"unexpected answer {line[:40]!r} to V")
 
         with self.lock:
+            if self._ser is None:
+                raise self._fail("port is not open")
+            self._resync()  # before any ASCII byte can be read as a half frame's payload
             try:
                 self.version = self._attempts("handshake", attempt)
             except LinkError as exc:

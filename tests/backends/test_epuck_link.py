@@ -4,6 +4,7 @@ loopback sockets (no mocks): handshake, timeouts vs corrupt replies, retries, sa
 from __future__ import annotations
 
 import math
+import os
 import time
 
 import numpy as np
@@ -222,6 +223,18 @@ def test_a_cut_frame_is_completed_before_the_stop(pty_emu):
     assert link.stop()
     assert stopped(pty_emu)
     link.close()
+
+
+def test_a_half_frame_left_by_a_dead_host_is_completed_with_zeros_first(pty_emu):
+    # a previous host died after "F7 00": the firmware waits for 18 more payload bytes, and
+    # the handshake's "\r" and "V\r" would become wheel speeds (0x560d clamped to 1100)
+    fd = os.open(pty_emu.urls[0], os.O_RDWR | os.O_NOCTTY)
+    os.write(fd, proto.encode_actuators(900, 900)[:2])
+    os.close(fd)
+    be = EpuckBackend([RobotConfig()], pty_emu.urls, np.zeros((1, 3)), 0.05, DriveConfig())
+    be.reset()
+    be.close()
+    assert [speeds for _, *speeds in pty_emu.robots[0].history] == [[0, 0]] * 3
 
 
 def test_a_dropped_socket_link_is_reopened_to_stop_the_robot():
