@@ -196,7 +196,7 @@ def test_the_adaptive_contour_beats_the_baseline_under_disturbance(adaptive_and_
         (Fault("silence", robot=1, after=20), "3 timeouts, 0 corrupt"),
         (Fault("short", robot=1, after=20), "0 timeouts, 3 corrupt"),
         (Fault("garbage", robot=1, after=20), "corrupt"),
-        (Fault("delay", robot=1, after=20, seconds=0.3), "timeouts"),
+        (Fault("delay", robot=1, after=20, seconds=0.5), "3 timeouts, 0 corrupt"),
         (Fault("drop", robot=1, after=20), "link lost"),
     ],
     ids=lambda x: x.kind if isinstance(x, Fault) else "",
@@ -211,8 +211,7 @@ def test_a_link_fault_stops_every_robot_with_a_clear_error(tmp_path, fault, mess
     assert message in errors[0]
     summary = json.loads((run_folder(tmp_path) / "summary.json").read_text())
     assert summary["status"] == "failed" and 0 < summary["ticks"] < 100
-    if fault.kind != "delay":  # a 0.3 s reply stalls the loop past cmd_timeout: it may brake
-        assert summary["robots"]["commands_expired"] == 0  # the stop came, not the watchdog
+    assert summary["robots"]["commands_expired"] == 0  # the stop came first, not the watchdog
     assert (run_folder(tmp_path) / "INCOMPLETE").exists()
 
 

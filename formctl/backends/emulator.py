@@ -24,7 +24,7 @@ camera would.
 
 Faults (`Fault`) are injected per robot after a number of answered requests: ``silence``
 (commands still obeyed, no answer), ``short`` (half an answer), ``garbage`` (random bytes instead
-of the answer), ``delay`` (the answer comes late, the firmware stalls meanwhile), ``drop`` (the
+of the answer), ``delay`` (the answer comes late; commands are still obeyed), ``drop`` (the
 connection is closed; a socket robot accepts a new one, a pty is gone), and ``tracker-off`` (the
 tracker stops publishing after ``after`` publications counted from the first robot connection).
 
@@ -514,8 +514,13 @@ class Emulator:
     def _session(self, i: int, conn: _Conn) -> None:
         robot = self.robots[i]
         parser = FirmwareParser()
+        late: deque[tuple[float, bytes]] = deque()  # delayed answers, in order: (due, bytes)
         while not self._stop.is_set():
-            data = conn.recv(0.05)
+            now = time.monotonic()
+            while late and late[0][0] <= now:
+                conn.send(late.popleft()[1])
+            wait = 0.05 if not late else min(0.05, max(0.0, late[0][0] - now))
+            data = conn.recv(wait)
             if data is None:
                 return
             robot.raw += data
@@ -526,7 +531,7 @@ class Emulator:
                     continue
                 n = robot.requests
                 robot.requests += 1
-                if not self._answer(i, n, conn, reply):
+                if not self._answer(i, n, conn, reply, late):
                     return
 
     def _handle(self, robot: EmulatedRobot, event: tuple[Any, ...]) -> bytes | None:
@@ -574,8 +579,13 @@ class Emulator:
             return b"d\r\n"
         return proto.NOT_FOUND_REPLY + b"\r\n"
 
-    def _answer(self, i: int, n: int, conn: _Conn, reply: bytes) -> bool:
-        """Send ``reply`` to request ``n`` through the active faults; False when dropped."""
+    def _answer(
+        self, i: int, n: int, conn: _Conn, reply: bytes, late: deque[tuple[float, bytes]]
+    ) -> bool:
+        """Send ``reply`` to request ``n`` through the active faults; False when dropped.
+
+        A delayed answer is queued in ``late``; the robot keeps obeying commands meanwhile, and
+        answers leave in order (a later one waits for a delayed one before it)."""
         for f in self.faults:
             if f.kind == "tracker-off" or not f.active(i, n):
                 continue
@@ -591,8 +601,12 @@ class Emulator:
                 size = int(self._rng.integers(1, 2 * proto.REPLY_LEN))
                 reply = self._rng.integers(0, 256, size).astype(np.uint8).tobytes()
             elif f.kind == "delay":
-                self._stop.wait(f.seconds)
-        conn.send(reply)
+                late.append((time.monotonic() + f.seconds, reply))
+                return True
+        if late:
+            late.append((late[-1][0], reply))
+        else:
+            conn.send(reply)
         return True
 
     # -- tracker ------------------------------------------------------------------------------
