@@ -23,6 +23,7 @@ request ``F8 00`` at the deadline. Exchanges with different robots run in parall
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import math
 import os
@@ -727,6 +728,7 @@ class EpuckBackend:
             self._last_command = now
             self._braked = False
             self._armed = True
+        atexit.register(self.close)  # a caller that forgets close() still stops the robots
         if self._watchdog is None:
             self._watchdog = threading.Thread(
                 target=self._watch, name="formctl-watchdog", daemon=True
@@ -840,6 +842,7 @@ class EpuckBackend:
         if self._closed:
             return
         self._closed = True
+        atexit.unregister(self.close)
         with self._state:
             self._armed = False
         self._quit.set()

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import math
 import os
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -383,6 +385,28 @@ def test_first_poses_must_arrive():
             be.reset()
         assert emu.robots[0].speeds == (0, 0)
         be.close()
+
+
+def test_a_process_that_forgets_close_still_stops_its_robots():
+    script = (
+        "import sys, numpy as np\n"
+        "from formctl.backends.epuck import EpuckBackend\n"
+        "from formctl.scenario import RobotConfig\n"
+        "be = EpuckBackend([RobotConfig()], [sys.argv[1]], np.zeros((1, 3)), 0.05)\n"
+        "be.reset()\n"
+        "be.step(np.array([[[0.05, 0.0]]]))\n"
+        "print(flush=True)\n"
+        "# exits without be.close()\n"
+    )
+    with Emulator(1, transport="pty") as emu:
+        proc = subprocess.run(
+            [sys.executable, "-c", script, emu.urls[0]], capture_output=True, text=True, timeout=60
+        )
+        assert proc.returncode == 0, proc.stderr
+        assert stopped(emu)
+        speeds = [tuple(h[1:]) for h in emu.robots[0].history]
+        ramp = round(0.025 / D)  # 0.5 m/s² for one 50 ms tick
+        assert speeds == [(0, 0), (ramp, ramp), (0, 0)]  # open, drive, and the exit's stop
 
 
 def test_cmd_timeout_must_exceed_the_period():
