@@ -7,7 +7,8 @@
 # Units: metres, seconds, radians, hertz; wheel speeds in steps/s. `formctl schema` lists every
 # field with its default. The pose source is chosen on the command line (--poses): odom (default,
 # each robot dead-reckons from its start pose below), udp://HOST:PORT (an overhead tracker) or -.
-name: epuck3
+name: epuck3                 # results go to results/epuck3/<timestamp>/
+# description: shown in summaries and the report
 description: Three e-puck2 robots in column along a table-top sinusoid, 20 Hz over serial links.
 seed: 1                      # seed of the pose noise (simulation and emulated tracker only)
 

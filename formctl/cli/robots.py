@@ -373,10 +373,14 @@ def emulate(
     status: Annotated[
         Path | None, typer.Option(help="write each robot's final state as JSON to this file")
     ] = None,
-    seed: Annotated[int, typer.Option(help="seed of the tracker noise and garbage bytes")] = 0,
+    seed: Annotated[
+        int | None,
+        typer.Option(help="seed of the tracker noise and garbage bytes (default: the scenario's)"),
+    ] = None,
 ) -> None:
     s = load_robot_scenario(scenario, set_, robots)
     n = s.formation.robots
+    seed = s.seed if seed is None else seed
     faults = [parse_fault(f) for f in fault or []]
     port = 0
     if not pty_:
