@@ -133,13 +133,9 @@ class Controller:
             self.alpha = -np.expm1(-dt / self._tau)
         return self.alpha
 
-    def step(self, poses: Array, ref: References, dt: float, t: float) -> ControlOutput:
-        """One tick: measured poses (B, N, 3) [m, m, rad], references, tick length dt [s]."""
-        kernels.control_tick(
-            np.ascontiguousarray(poses, dtype=float),
-            ref.data,
-            float(dt),
-            float(t),
+    def gains(self, dt: float) -> kernels.Gains:
+        """The parameters as `kernels.control_tick` takes them, for a tick of dt [s]."""
+        return kernels.Gains(
             self.A,
             self.gain,
             self.ff,
@@ -149,6 +145,11 @@ class Controller:
             self.err2,
             self.half_axle,
             self.limit_ms,
+        )
+
+    def state(self) -> kernels.ControlState:
+        """The state arrays, updated in place by the kernels."""
+        return kernels.ControlState(
             self.theta,
             self.prev,
             self.phase,
@@ -161,6 +162,11 @@ class Controller:
             self.F_psi,
             self.psi_ref,
         )
+
+    def step(self, poses: Array, ref: References, dt: float, t: float) -> ControlOutput:
+        """One tick: measured poses (B, N, 3) [m, m, rad], references, tick length dt [s]."""
+        poses = np.ascontiguousarray(poses, dtype=float)
+        kernels.control_tick(poses, ref.data, float(dt), float(t), self.gains(dt), self.state())
         return ControlOutput(
             self.u, self.theta, self.F_psi, self.psi_rate, self.psi_ref, self.diverged
         )

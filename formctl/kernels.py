@@ -18,6 +18,7 @@ Compiled code is cached beside the sources after its first use.
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
 import numpy as np
 from numba import njit
@@ -54,6 +55,18 @@ REF_X, REF_Y, REF_VX, REF_VY, REF_HEADING, REF_RATE, REF_S = range(7)
     C_PATH,
 ) = range(17)
 CHANNELS = 17
+
+#: A stacked path table (`formctl.trajectory.PathTable`): rows (R, 6), their differences,
+#: padding ahead of s = 0 [m], 1/ds [1/m], samples per path.
+PathArrays = namedtuple("PathArrays", "table delta before inv_ds m")
+#: The planner's batched inputs (`formctl.planning.Planner`), s_leader updated in place.
+PlanArrays = namedtuple("PlanArrays", "rows speed length forward left s_leader")
+#: The controller's parameters (`control_tick` documents each).
+Gains = namedtuple("Gains", "A gain ff order alpha theta_lim err2 half_axle lim_ms")
+#: The controller's state and per-tick outputs, updated in place.
+ControlState = namedtuple(
+    "ControlState", "theta prev phase stages expd psi_rate diverged diverged_at u fpsi psiref"
+)
 
 
 @njit(cache=True, fastmath=_FAST)
@@ -109,15 +122,16 @@ def filtered_body_rates(poses, dt, order, alpha, out):
 
 
 @njit(cache=True, fastmath=_FAST)
-def lookup(table, delta, before, inv_ds, m, row, s):
+def lookup(path, row, s):
     """(x, y, heading, kappa, cos heading, sin heading) at arc length s [m] on the path whose
-    sample 0 is table row ``row``. Interpolating cos and sin between samples 1 mm apart errs by
-    (κ·1 mm)²/8 at most: below 2e-5 even on a 0.1 m fillet."""
-    u = (s + before) * inv_ds
+    sample 0 is row ``row`` of the `PathArrays` ``path``. Interpolating cos and sin between
+    samples 1 mm apart errs by (κ·1 mm)²/8 at most: below 2e-5 even on a 0.1 m fillet."""
+    table, delta = path.table, path.delta
+    u = (s + path.before) * path.inv_ds
     if u < 0.0:
         u = 0.0
-    elif u > m - 2.0:
-        u = m - 2.0
+    elif u > path.m - 2.0:
+        u = path.m - 2.0
     i = int(u)
     w = u - i
     j = row + i
@@ -132,12 +146,12 @@ def lookup(table, delta, before, inv_ds, m, row, s):
 
 
 @njit(cache=True, fastmath=_FAST)
-def lane_distance(table, delta, before, inv_ds, m, row, px, py, s, left):
+def lane_distance(path, row, px, py, s, left):
     """|distance| [m] of (px, py) from the lane ``left`` metres left of the path, by two Newton
     steps of the projection starting at arc length s [m]."""
     d = 0.0
     for _ in range(2):
-        x, y, _, k, c, sn = lookup(table, delta, before, inv_ds, m, row, s)
+        x, y, _, k, c, sn = lookup(path, row, s)
         qx = x - left * sn
         qy = y + left * c
         along = (px - qx) * c + (py - qy) * sn
@@ -155,11 +169,7 @@ def block_metrics(
     alive,
     spacing,
     crit,
-    table,
-    delta,
-    before,
-    inv_ds,
-    m,
+    path,
     rows,
     left,
     peak,
@@ -190,9 +200,7 @@ def block_metrics(
                 x = buf[C_X, t, b, n]
                 y = buf[C_Y, t, b, n]
                 e = math.hypot(x - buf[C_XREF, t, b, n], y - buf[C_YREF, t, b, n])
-                d = lane_distance(
-                    table, delta, before, inv_ds, m, rows[b], x, y, buf[C_SREF, t, b, n], left[b, n]
-                )
+                d = lane_distance(path, rows[b], x, y, buf[C_SREF, t, b, n], left[b, n])
                 buf[C_FORM, t, b, n] = e
                 buf[C_PATH, t, b, n] = d
                 if n > 0 or N == 1:
@@ -226,34 +234,20 @@ def block_metrics(
 
 
 @njit(cache=True, fastmath=_FAST)
-def project_leader(table, delta, before, inv_ds, m, rows, lx, ly, s_leader):
+def project_leader(path, rows, lx, ly, s_leader):
     """One Newton step of the leader's projection on its path: s_leader (B,) updated in place."""
     for b in range(s_leader.shape[0]):
-        x, y, _, _, c, sn = lookup(table, delta, before, inv_ds, m, rows[b], s_leader[b])
+        x, y, _, _, c, sn = lookup(path, rows[b], s_leader[b])
         s_leader[b] += (lx[b] - x) * c + (ly[b] - y) * sn
 
 
 @njit(cache=True, fastmath=_FAST)
-def plan_tick(
-    table,
-    delta,
-    before,
-    inv_ds,
-    m,
-    rows,
-    t,
-    speed,
-    length,
-    forward,
-    left,
-    lx,
-    ly,
-    s_leader,
-    ref,
-):
+def plan_tick(path, plan, t, lx, ly, ref):
     """The leader's progress from its measured position (lx, ly) (B,), then every robot's
-    reference into ref (7, B, N): x, y, vx, vy, heading, heading rate, arc length."""
-    project_leader(table, delta, before, inv_ds, m, rows, lx, ly, s_leader)
+    reference into ref (7, B, N): x, y, vx, vy, heading, heading rate, arc length.
+    path: `PathArrays`; plan: `PlanArrays` (its s_leader is updated)."""
+    rows, speed, length, forward, left, s_leader = plan
+    project_leader(path, rows, lx, ly, s_leader)
     B, N = forward.shape
     for b in range(B):
         st = speed[b] * t
@@ -263,7 +257,7 @@ def plan_tick(
             rate = 0.0
         for n in range(N):
             s = (st if n == 0 else s_leader[b]) + forward[b, n]
-            x, y, h, k, c, sn = lookup(table, delta, before, inv_ds, m, rows[b], s)
+            x, y, h, k, c, sn = lookup(path, rows[b], s)
             lf = left[b, n]
             lane = rate * (1.0 - k * lf)
             ref[0, b, n] = x - lf * sn
@@ -276,42 +270,21 @@ def plan_tick(
 
 
 @njit(cache=True, fastmath=_FAST)
-def control_tick(
-    poses,
-    ref,
-    dt,
-    t,
-    A,
-    gain,
-    ff,
-    order,
-    alpha,
-    theta_lim,
-    err2,
-    half_axle,
-    lim_ms,
-    theta,
-    prev,
-    phase,
-    stages,
-    expd,
-    psi_rate,
-    diverged,
-    diverged_at,
-    u,
-    fpsi_out,
-    psiref_out,
-):
+def control_tick(poses, ref, dt, t, gains, state):
     """One tick of the law (6) with the tuning law (12) for every robot.
 
-    poses (B, N, 3) measured; ref (7, B, N); dt [s]; A (B, 3, 3); gain (B,) = μ⁻¹ or 0;
+    poses (B, N, 3) measured; ref (7, B, N); dt [s]. `Gains`: A (B, 3, 3); gain (B,) = μ⁻¹ or 0;
     ff (B,) 1/0 feedforward; order: filter stages; alpha (B,) stage gain 1 − e^{−dt/τ};
     theta_lim (B, 2); err2 (B,) squared divergence error [m²]; half_axle, lim_ms (B, N) [m, m/s].
-    State, updated in place: theta (B, N, 2), prev (B, N, 3), phase (1,) int (0: no previous
-    pose yet, then 2), stages (zero at the start) (3, max(order, 1), B, N), expd (B, N, 2)
+    `ControlState`, updated in place: theta (B, N, 2), prev (B, N, 3), phase (1,) int (0: no
+    previous pose yet, then 2), stages (zero at the start) (3, max(order, 1), B, N), expd (B, N, 2)
     = fᵀF realised by the last command, psi_rate (B, N), diverged (B,), diverged_at (B,).
-    Outputs: u (B, N, 2), fpsi_out (B, N) desired heading rate, psiref_out (B, N).
+    Outputs: u (B, N, 2), fpsi (B, N) desired heading rate, psiref (B, N).
     """
+    A, gain, ff, order, alpha, theta_lim, err2, half_axle, lim_ms = gains
+    theta, prev, phase, stages, expd, psi_rate, diverged, diverged_at, u, fpsi_out, psiref_out = (
+        state
+    )
     B, N = poses.shape[0], poses.shape[1]
     ph = phase[0]
     for b in range(B):
@@ -477,38 +450,11 @@ def sim_block(
     noise_std,
     true,
     meas,
-    table,
-    delta,
-    before,
-    inv_ds,
-    m,
-    rows,
-    speed,
-    length,
-    forward,
-    left,
-    s_leader,
+    path,
+    plan,
     ref,
-    A,
-    gain,
-    ff,
-    order,
-    alpha,
-    theta_lim,
-    err2,
-    half_axle,
-    lim_ms,
-    theta,
-    prev,
-    phase,
-    stages,
-    expd,
-    psi_rate,
-    diverged,
-    diverged_at,
-    u,
-    fpsi,
-    psiref,
+    gains,
+    state,
     rec,
     rec_t,
     alive,
@@ -518,55 +464,23 @@ def sim_block(
     seeing row didx[b]; noise
     (T, seeds, N, 3) standard normal draws for the measurement after each step, variant b using
     stream seed_index[b] scaled by noise_std (B, 3). Records into rec (C, T, B, N), rec_t (T,),
-    alive (T, B). Returns the number of ticks done (fewer when every variant diverged)."""
+    alive (T, B). Returns the number of ticks done (fewer when every variant diverged).
+    path, plan, gains, state: as `plan_tick` and `control_tick` take them."""
     B, N = true.shape[0], true.shape[1]
+    theta, diverged, u, fpsi, psiref = (
+        state.theta,
+        state.diverged,
+        state.u,
+        state.fpsi,
+        state.psiref,
+    )
+    psi_rate = state.psi_rate
     for j in range(ticks):
         t = (k0 + j) * dt
         lx = meas[:, 0, 0].copy()
         ly = meas[:, 0, 1].copy()
-        plan_tick(
-            table,
-            delta,
-            before,
-            inv_ds,
-            m,
-            rows,
-            t,
-            speed,
-            length,
-            forward,
-            left,
-            lx,
-            ly,
-            s_leader,
-            ref,
-        )
-        control_tick(
-            meas,
-            ref,
-            dt,
-            t,
-            A,
-            gain,
-            ff,
-            order,
-            alpha,
-            theta_lim,
-            err2,
-            half_axle,
-            lim_ms,
-            theta,
-            prev,
-            phase,
-            stages,
-            expd,
-            psi_rate,
-            diverged,
-            diverged_at,
-            u,
-            fpsi,
-            psiref,
-        )
+        plan_tick(path, plan, t, lx, ly, ref)
+        control_tick(meas, ref, dt, t, gains, state)
         rec_t[j] = t
         S = mv.shape[1]
         for b in range(B):

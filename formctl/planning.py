@@ -85,41 +85,32 @@ class Planner:
         self.speed = np.asarray(speed, float)
         self.length = paths.length[self.path_index]
         self.rows = paths.rows(self.path_index)
+        self._path = paths.kernel_args()
         self.s_leader = np.zeros(len(self.path_index))
 
-    @property
-    def table_args(self) -> tuple[Array, Array, float, float, int]:
-        """The path table as the kernels take it."""
-        p = self.paths
-        return p.table, p.delta, p.before, 1.0 / float(p.ds[0]), p.M
+    def kernel_plan(self) -> kernels.PlanArrays:
+        """The planner's arrays as `kernels.plan_tick` takes them (s_leader updated in place)."""
+        return kernels.PlanArrays(
+            self.rows, self.speed, self.length, self.forward, self.left, self.s_leader
+        )
 
     def reset(self, leader_x: Array, leader_y: Array) -> None:
         """Start the leader's progress at its projection on the path (from s = 0)."""
         self.s_leader = np.zeros(len(self.path_index))
+        lx, ly = np.ascontiguousarray(leader_x), np.ascontiguousarray(leader_y)
         for _ in range(4):
-            kernels.project_leader(
-                *self.table_args,
-                self.rows,
-                np.ascontiguousarray(leader_x),
-                np.ascontiguousarray(leader_y),
-                self.s_leader,
-            )
+            kernels.project_leader(self._path, self.rows, lx, ly, self.s_leader)
 
     def plan(self, t: float, leader_x: Array, leader_y: Array) -> References:
         """Update the leader's progress from its measured position (B,) [m] and return every
         robot's reference at time t [s]."""
         ref = np.empty((7, *self.forward.shape))
         kernels.plan_tick(
-            *self.table_args,
-            self.rows,
+            self._path,
+            self.kernel_plan(),
             float(t),
-            self.speed,
-            self.length,
-            self.forward,
-            self.left,
             np.ascontiguousarray(leader_x),
             np.ascontiguousarray(leader_y),
-            self.s_leader,
             ref,
         )
         return References(ref)

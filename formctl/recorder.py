@@ -123,27 +123,11 @@ class Recorder:
         t = self.t[:n]
         alive = self.alive[:n]
         mt = self.metrics
-        p = self.paths
         kernels.block_metrics(
-            self.buf,
-            n,
-            self._k0,
-            t >= self.settle - 1e-9,
-            alive,
-            mt.spacing,
-            mt.criteria,
-            p.table,
-            p.delta,
-            p.before,
-            1.0 / float(p.ds[0]),
-            p.M,
-            self.rows,
-            self.left,
-            mt.peak,
-            mt.sumsq,
-            mt.count,
+            self.buf, n, self._k0, t >= self.settle - 1e-9, alive, mt.spacing, mt.criteria,
+            self.paths.kernel_args(), self.rows, self.left, mt.peak, mt.sumsq, mt.count,
             mt.last_violation,
-        )
+        )  # fmt: skip
         mt.ticks_seen = self._k0 + n
         if self.keep:
             self._blocks.append((t.copy(), alive.copy(), self.buf[_CSV, :n].copy()))

@@ -257,7 +257,7 @@ def run_fused(
     planner = batch.planner
     c = Controller(batch.params, batch.initial.shape[1])
     dt = sim.dt
-    alpha = c.filter_gain(dt)
+    gains, state = c.gains(dt), c.state()
     k = 0
     interrupted = False
     try:
@@ -268,51 +268,11 @@ def run_fused(
             n = min(ticks - k, sim.block - (k - sim.block_start), rec.block - rec.n)
             j = k - sim.block_start
             done = kernels.sim_block(
-                k,
-                n,
-                dt,
-                sim.h,
-                sim.sense_every,
-                sim.mv[j:],
-                sim.mw[j:],
-                sim.disturbance.index,
-                sim.noise[j:],
-                sim.seed_index,
-                sim.seed_std,
-                sim.true,
-                sim.meas,
-                *planner.table_args,
-                planner.rows,
-                planner.speed,
-                planner.length,
-                planner.forward,
-                planner.left,
-                planner.s_leader,
-                ref,
-                c.A,
-                c.gain,
-                c.ff,
-                c.p.order,
-                alpha,
-                c.theta_limit,
-                c.err2,
-                c.half_axle,
-                c.limit_ms,
-                c.theta,
-                c.prev,
-                c.phase,
-                c.stages,
-                c.expected,
-                c.psi_rate,
-                c.diverged,
-                c.diverged_at,
-                c.u,
-                c.F_psi,
-                c.psi_ref,
-                rec.buf[:, rec.n :],
-                rec.t[rec.n :],
-                rec.alive[rec.n :],
-            )
+                k, n, dt, sim.h, sim.sense_every, sim.mv[j:], sim.mw[j:], sim.disturbance.index,
+                sim.noise[j:], sim.seed_index, sim.seed_std, sim.true, sim.meas,
+                batch.paths.kernel_args(), planner.kernel_plan(), ref, gains, state,
+                rec.buf[:, rec.n :], rec.t[rec.n :], rec.alive[rec.n :],
+            )  # fmt: skip
             rec.n += done
             if rec.n == rec.block:
                 rec.flush()

@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from formctl import kernels
 from formctl.scenario import TrajectoryConfig
 
 Array = NDArray[Any]  # float arrays; shapes are in the docstrings
@@ -142,6 +143,12 @@ class PathTable:
         delta = np.zeros_like(flat)
         delta[:-1] = flat[1:] - flat[:-1]
         return cls(flat, delta, lengths, np.full(len(raw), ds), n_before * ds, m)
+
+    def kernel_args(self) -> kernels.PathArrays:
+        """The table as the compiled kernels take it."""
+        return kernels.PathArrays(
+            self.table, self.delta, self.before, 1.0 / float(self.ds[0]), self.M
+        )
 
     def rows(self, path: Array | int) -> Array:
         """Row offset of each path's sample 0 (at s = −before), shaped like ``path``."""
