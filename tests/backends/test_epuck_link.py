@@ -406,7 +406,8 @@ def test_a_process_that_forgets_close_still_stops_its_robots():
         assert stopped(emu)
         speeds = [tuple(h[1:]) for h in emu.robots[0].history]
         ramp = round(0.025 / D)  # 0.5 m/s² for one 50 ms tick
-        assert speeds == [(0, 0), (ramp, ramp), (0, 0)]  # open, drive, and the exit's stop
+        # open, drive, then the exit's stop (and the watchdog's, if the exit took > 0.5 s)
+        assert speeds[:2] == [(0, 0), (ramp, ramp)] and set(speeds[2:]) == {(0, 0)}
 
 
 def test_cmd_timeout_must_exceed_the_period():
