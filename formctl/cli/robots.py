@@ -303,6 +303,9 @@ def drive(
     if result.ticks == 0:
         if failure is not None:
             raise failure
+        if stop.signal is not None or result.interrupted:
+            err.print("interrupted before the first tick: robots stopped", markup=False)
+            raise typer.Exit(130)
         raise RunError("the run ended before its first tick; nothing was recorded")
     folder = ResultFolder.create(out_dir, s.name)
     folder.write_csv("link.csv", pd.DataFrame(backend.link_table()))
