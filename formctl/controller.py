@@ -25,6 +25,8 @@ Choices formctl makes, where the paper leaves room:
 * **Saturation and anti-windup.** u is scaled at the wheel-speed limit keeping its curvature
   (`formctl.kinematics.saturate`). The F "realised" by a saturated command is the one with
   fᵀF = u_applied − Θ, so (12) keeps estimating m − Θ and Θ does not wind up while saturated.
+  The same holds for whatever the backend actually applied (`Controller.applied`: a real robot
+  held at zero, rate-limited, rounded to whole steps). While a pose is stale, (12) pauses.
 * **Discrete stability.** Euler steps give Θ_{k+1} = Θ_k + (dt/μ)·H(z)(m − Θ_k) with H the filter;
   `stability_bound` computes the smallest stable μ for a dt and differentiator. A variant whose
   |Θ| passes ``theta_limit``, whose tracking error passes ``diverge_error`` or whose state is not
@@ -103,7 +105,8 @@ class Controller:
         shape = (b, robots)
         self.theta = np.zeros((b, robots, 2))
         self.prev = np.zeros((b, robots, 3))
-        self.phase = np.zeros(1, np.int64)
+        self.prev_ok = np.zeros(shape, bool)  # no previous pose yet
+        self.fresh = np.ones(shape, bool)
         self.stages = np.zeros((3, max(p.order, 1), b, robots))
         self.expected = np.zeros((b, robots, 2))  # fᵀF realised by the last command
         self.psi_rate = np.zeros(shape)
@@ -152,7 +155,7 @@ class Controller:
         return kernels.ControlState(
             self.theta,
             self.prev,
-            self.phase,
+            self.prev_ok,
             self.stages,
             self.expected,
             self.psi_rate,
@@ -161,15 +164,26 @@ class Controller:
             self.u,
             self.F_psi,
             self.psi_ref,
+            self.fresh,
         )
 
-    def step(self, poses: Array, ref: References, dt: float, t: float) -> ControlOutput:
-        """One tick: measured poses (B, N, 3) [m, m, rad], references, tick length dt [s]."""
+    def step(
+        self, poses: Array, ref: References, dt: float, t: float, fresh: Array | None = None
+    ) -> ControlOutput:
+        """One tick: measured poses (B, N, 3) [m, m, rad], references, tick length dt [s];
+        fresh (B, N): which poses are fresh (default all)."""
         poses = np.ascontiguousarray(poses, dtype=float)
+        self.fresh[...] = True if fresh is None else fresh
         kernels.control_tick(poses, ref.data, float(dt), float(t), self.gains(dt), self.state())
         return ControlOutput(
             self.u, self.theta, self.F_psi, self.psi_rate, self.psi_ref, self.diverged
         )
+
+    def applied(self, u: Array) -> None:
+        """The backend applied u (B, N, 2) instead of the command computed (a robot stopped,
+        rate-limited, rounded to whole steps): (12) compares the measured motion with the F that
+        u realises, u − Θ, so Θ does not wind up while the robots are held."""
+        np.subtract(u, self.theta, out=self.expected)
 
 
 def stability_bound(dt: float, kind: str, tau: float, delay: int = 0) -> float:

@@ -65,7 +65,8 @@ PlanArrays = namedtuple("PlanArrays", "rows speed length forward left s_leader")
 Gains = namedtuple("Gains", "A gain ff order alpha theta_lim err2 half_axle lim_ms")
 #: The controller's state and per-tick outputs, updated in place.
 ControlState = namedtuple(
-    "ControlState", "theta prev phase stages expd psi_rate diverged diverged_at u fpsi psiref"
+    "ControlState",
+    "theta prev prev_ok stages expd psi_rate diverged diverged_at u fpsi psiref fresh",
 )
 
 
@@ -276,17 +277,18 @@ def control_tick(poses, ref, dt, t, gains, state):
     poses (B, N, 3) measured; ref (7, B, N); dt [s]. `Gains`: A (B, 3, 3); gain (B,) = μ⁻¹ or 0;
     ff (B,) 1/0 feedforward; order: filter stages; alpha (B,) stage gain 1 − e^{−dt/τ};
     theta_lim (B, 2); err2 (B,) squared divergence error [m²]; half_axle, lim_ms (B, N) [m, m/s].
-    `ControlState`, updated in place: theta (B, N, 2), prev (B, N, 3), phase (1,) int (0: no
-    previous pose yet, then 2), stages (zero at the start) (3, max(order, 1), B, N), expd (B, N, 2)
-    = fᵀF realised by the last command, psi_rate (B, N), diverged (B,), diverged_at (B,).
+    `ControlState`, updated in place: theta (B, N, 2), prev (B, N, 3) the previous pose and
+    prev_ok (B, N) whether it was fresh, stages (zero at the start) (3, max(order, 1), B, N),
+    expd (B, N, 2) = fᵀF realised by the last command, psi_rate (B, N), diverged (B,),
+    diverged_at (B,); fresh (B, N), input: whether this tick's pose is fresh. Where it is not
+    (a lost pose on real robots), or the previous one was not, the tuning law (12) and the
+    differentiator pause: a difference involving a stale pose measures nothing.
     Outputs: u (B, N, 2), fpsi (B, N) desired heading rate, psiref (B, N).
     """
     A, gain, ff, order, alpha, theta_lim, err2, half_axle, lim_ms = gains
-    theta, prev, phase, stages, expd, psi_rate, diverged, diverged_at, u, fpsi_out, psiref_out = (
-        state
-    )
+    theta, prev, prev_ok, stages, expd, psi_rate, diverged, diverged_at = state[:8]
+    u, fpsi_out, psiref_out, fresh = state[8:]
     B, N = poses.shape[0], poses.shape[1]
-    ph = phase[0]
     for b in range(B):
         bad = False
         g = gain[b] * dt
@@ -296,7 +298,7 @@ def control_tick(poses, ref, dt, t, gains, state):
             psi = poses[b, n, 2]
             cp = math.cos(psi)
             sp = math.sin(psi)
-            if ph > 0:
+            if prev_ok[b, n] and fresh[b, n]:
                 # Measured body velocity over the last tick: fᵀ(ψ_mid)·Δx/dt.
                 wv, ww = body_rate(
                     prev[b, n, 0], prev[b, n, 1], prev[b, n, 2], x, y, psi, cp, sp, dt
@@ -318,6 +320,7 @@ def control_tick(poses, ref, dt, t, gains, state):
             prev[b, n, 0] = x
             prev[b, n, 1] = y
             prev[b, n, 2] = psi
+            prev_ok[b, n] = fresh[b, n]
 
             ex = ref[0, b, n] - x
             ey = ref[1, b, n] - y
@@ -362,7 +365,6 @@ def control_tick(poses, ref, dt, t, gains, state):
                 u[b, n, 1] = 0.0
             expd[b, n, 0] = u[b, n, 0] - theta[b, n, 0]
             expd[b, n, 1] = u[b, n, 1] - theta[b, n, 1]
-    phase[0] = 2 if ph > 0 else 1
 
 
 @njit(cache=True, fastmath=_FAST)

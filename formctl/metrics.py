@@ -52,6 +52,7 @@ class MetricAccumulator:
         self.count = np.zeros(batch, np.int64)
         self.last_violation = np.full(batch, -1, np.int64)
         self.ticks_seen = 0
+        self.m_known = True  # False when the backend cannot know m (real robots)
 
     def _rms(self, q: int) -> Array:
         return np.sqrt(self.sumsq[q] / np.maximum(self.count, 1)[:, None])
@@ -76,7 +77,7 @@ class MetricAccumulator:
             sp = float(self.spacing[b])
             d = bool(diverged[b])
             settled = (not d) and self.last_violation[b] < self.ticks_seen - 1
-            ad = bool(adaptive[b])
+            ad = bool(adaptive[b]) and self.m_known
             fe_pct = 100 * float(form_peak[b]) / sp
             row: dict[str, object] = {
                 "formation_error_max_m": float(form_peak[b]),

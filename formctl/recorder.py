@@ -106,6 +106,7 @@ class Recorder:
         b[kernels.C_THV : kernels.C_THW + 1, j] = np.moveaxis(out.theta, -1, 0)
         if m is None:
             b[kernels.C_MV : kernels.C_MW + 1, j] = np.nan
+            self.metrics.m_known = False
         else:
             b[kernels.C_MV : kernels.C_MW + 1, j] = np.moveaxis(m, -1, 0)
         b[kernels.C_FPSI, j] = out.F_psi

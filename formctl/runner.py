@@ -219,12 +219,15 @@ def run_loop(
                 interrupted = True
                 break
             t = obs.t
-            # Real robots: the measured tick interval; simulation: the exact period.
-            dt = t - t_prev if (k and backend.realtime) else nominal
+            # Real robots: the measured tick interval (a late tick counts at most twice the
+            # period, so one hiccup cannot make dt/μ jump); simulation: the exact period.
+            dt = min(t - t_prev, 2 * nominal) if (k and backend.realtime) else nominal
             ref = planner.plan(t, obs.poses[:, 0, 0], obs.poses[:, 0, 1])
-            out = controller.step(obs.poses, ref, dt, t)
+            out = controller.step(obs.poses, ref, dt, t, obs.fresh)
             poses = obs.true_poses if obs.true_poses is not None else obs.poses
             nxt = backend.step(out.u)
+            if nxt.applied is not None:
+                controller.applied(nxt.applied)
             rec.record(t, poses, ref, out, nxt.m)
             times[k] = t
             t_prev = t

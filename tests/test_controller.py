@@ -76,3 +76,38 @@ def test_full_matrix_A_equal_to_the_diagonal_gives_the_same_run():
     _, _, _, diag = run(sets)
     _, _, _, full = run(sets + ["controller.A=[[0.5, 0, 0], [0, 0.5, 0], [0, 0, 1.5]]"])
     assert np.array_equal(diag[["x", "y", "psi"]].to_numpy(), full[["x", "y", "psi"]].to_numpy())
+
+
+def _one_robot_controller():
+    from formctl.controller import Controller
+    from formctl.runner import build_batch
+
+    s = load_scenario(None, QUIET + ["formation.robots=1", "time.duration=2", "time.settle=1"])
+    batch = build_batch([s])
+    c = Controller(batch.params, 1)
+    batch.planner.reset(batch.initial[:, 0, 0], batch.initial[:, 0, 1])
+    return batch, c
+
+
+def test_stale_poses_pause_the_tuning_law():
+    batch, c = _one_robot_controller()
+    pose = batch.initial.copy()
+    ref = batch.planner.plan(0.0, pose[:, 0, 0], pose[:, 0, 1])
+    c.step(pose, ref, 0.01, 0.0)
+    moved = pose + np.array([0.0005, 0.0, 0.0])  # a motion unlike the command: Θ would react
+    c.step(moved, ref, 0.01, 0.01, fresh=np.zeros((1, 1), bool))
+    assert np.all(c.theta == 0.0)
+    c.step(moved, ref, 0.01, 0.02)  # first fresh pose after a stale one: still no difference
+    assert np.all(c.theta == 0.0)
+    c.step(moved + np.array([0.0005, 0.0, 0.0]), ref, 0.01, 0.03)
+    assert np.any(c.theta != 0.0)
+
+
+def test_what_the_backend_applied_is_what_12_compares_with():
+    batch, c = _one_robot_controller()
+    pose = batch.initial.copy()
+    ref = batch.planner.plan(0.0, pose[:, 0, 0], pose[:, 0, 1])
+    c.step(pose, ref, 0.01, 0.0)
+    c.applied(np.zeros((1, 1, 2)))  # the robot was held at zero ...
+    c.step(pose, ref, 0.01, 0.01)  # ... and did not move: nothing to adapt to
+    assert np.all(c.theta == 0.0)

@@ -29,6 +29,8 @@ class Observation:
     fresh: (B, N) bool, False where the pose is stale or lost (real robots).
     m: (B, N, 2) true disturbance over the last period [m/s, rad/s], or None when unknown.
     true_poses: (B, N, 3) noise-free poses when the backend knows them (simulator), else None.
+    applied: (B, N, 2) the command actually applied over the last period when it differs from
+    the one given to `step` (real robots: stopped, rate-limited, whole steps), else None.
     """
 
     t: float
@@ -36,6 +38,7 @@ class Observation:
     fresh: NDArray[np.bool_]
     m: NDArray[np.float64] | None = None
     true_poses: NDArray[np.float64] | None = None
+    applied: NDArray[np.float64] | None = None
 
 
 class Backend(Protocol):

@@ -50,7 +50,7 @@ from formctl.backends.poses import (
     open_pose_source,
 )
 from formctl.errors import InputError, RunError
-from formctl.kinematics import saturate, unicycle_to_wheels
+from formctl.kinematics import saturate, unicycle_to_wheels, wheels_to_unicycle
 from formctl.scenario import RobotConfig
 
 Array = NDArray[np.float64]
@@ -832,7 +832,14 @@ class EpuckBackend:
                     self.missed,
                 )
             )
-        return Observation(now - self._t0, reading.poses[None], reading.fresh[None])
+        # What the robots were actually asked to do (zero when stopped or dry), for (12).
+        if self.cfg.dry_run:
+            applied = np.zeros((self.robots, 2))
+        else:
+            applied = np.column_stack(wheels_to_unicycle(left, right, **self._geometry))
+        return Observation(
+            now - self._t0, reading.poses[None], reading.fresh[None], applied=applied[None]
+        )
 
     def close(self) -> None:
         """Stop every robot (zeros, best effort) and release ports, threads and the pose source.
