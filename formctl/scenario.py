@@ -272,6 +272,37 @@ class CriteriaConfig(_Model):
     path_deviation_m: PositiveFloat = Field(0.01, description="max path deviation [m]")
 
 
+class DriveConfig(_Model):
+    """Options of the real-robot loop (`formctl drive`); command-line options override them."""
+
+    model: Literal["epuck2", "epuck1"] = Field(
+        default="epuck2", description="epuck2: binary advanced sercom v2; epuck1: ASCII commands"
+    )
+    poses: str = Field(
+        default="odom", description="pose source: odom | udp://HOST:PORT | file:PATH | -"
+    )
+    allow: list[str] | None = Field(
+        default=None, description="UDP sender addresses accepted (None: any)"
+    )
+    stale_after: PositiveFloat = Field(
+        default=0.3, description="a pose older than this is lost [s]"
+    )
+    lost_abort: NonNegativeFloat = Field(
+        default=1.0, description="poses may stay lost (robots stopped) this long, then abort [s]"
+    )
+    first_pose_timeout: PositiveFloat = Field(
+        default=3.0, description="wait at most this long for every robot's first pose [s]"
+    )
+    cmd_timeout: PositiveFloat = Field(
+        default=0.5, description="no fresh control output for this long: brake to zero [s]"
+    )
+    link_timeout: PositiveFloat = Field(default=0.1, description="wait for one reply [s]")
+    retries: int = Field(default=2, ge=0, le=10, description="extra attempts after a bad reply")
+    accel_v: PositiveFloat = Field(default=0.5, description="|dv/dt| limit [m/s^2]")
+    accel_omega: PositiveFloat = Field(default=10.0, description="|dω/dt| limit [rad/s^2]")
+    dry_run: bool = Field(default=False, description="send no motor command but zero speeds")
+
+
 class Scenario(_Model):
     """One experiment: trajectory, formation, robots, disturbances, controller, criteria."""
 
@@ -288,6 +319,7 @@ class Scenario(_Model):
     controller: ControllerConfig = Field(default_factory=ControllerConfig)
     sensing: SensingConfig = Field(default_factory=SensingConfig)
     criteria: CriteriaConfig = Field(default_factory=CriteriaConfig)
+    drive: DriveConfig = Field(default_factory=DriveConfig)
 
     @model_validator(mode="after")
     def _per_robot_lengths(self) -> Scenario:

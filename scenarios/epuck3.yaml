@@ -5,8 +5,8 @@
 # `formctl drive scenarios/epuck3.yaml --poses udp://127.0.0.1:5005 -p socket://127.0.0.1:7777
 #  -p socket://127.0.0.1:7778 -p socket://127.0.0.1:7779`.
 # Units: metres, seconds, radians, hertz; wheel speeds in steps/s. `formctl schema` lists every
-# field with its default. The pose source is chosen on the command line (--poses): odom (default,
-# each robot dead-reckons from its start pose below), udp://HOST:PORT (an overhead tracker) or -.
+# field with its default. The pose source and the link settings are in `drive:` at the end; the
+# command line (--poses, --cmd-timeout, ...) overrides them.
 name: epuck3                 # results go to results/epuck3/<timestamp>/
 # description: shown in summaries and the report
 description: Three e-puck2 robots in column along a table-top sinusoid, 20 Hz over serial links.
@@ -78,3 +78,15 @@ sensing:                     # pose noise of `formctl run` and of the emulated t
 criteria:                    # the paper's claims, checked for t >= time.settle
   formation_error_pct: 5.0   # max formation error [% of spacing]
   path_deviation_m: 0.01     # max deviation from the path [m]
+
+drive:                       # the real-robot loop (`formctl drive`); command-line options override
+  model: epuck2              # epuck2 (binary advanced sercom v2) | epuck1 (ASCII commands)
+  poses: odom                # odom (each robot dead-reckons from its start pose) |
+                             # udp://HOST:PORT (an overhead tracker) | file:PATH | - (stdin)
+  stale_after: 0.3           # a pose older than this is lost: robots stopped [s]
+  lost_abort: 1.0            # poses lost for this long end the run [s]
+  cmd_timeout: 0.5           # no fresh control output for this long: brake to zero [s]
+  link_timeout: 0.1          # wait for one reply [s]
+  retries: 2                 # extra attempts after a missing or corrupt reply
+  accel_v: 0.5               # |dv/dt| limit [m/s^2]
+  accel_omega: 10.0          # |domega/dt| limit [rad/s^2]

@@ -349,3 +349,17 @@ def test_drive_against_formctl_emulate(tmp_path):
     state = json.loads(status.read_text())
     assert state[0]["speeds"] == [0, 0] and state[0]["frames"] >= 40
     assert "robot 0: last speeds 0 0 steps/s" in emu_out
+
+
+def test_the_scenarios_drive_section_is_read_and_validated():
+    """drive.poses and friends come from the scenario; bad values are exit 2, before any port."""
+    res = CliRunner().invoke(
+        app, ["drive", "--port", "socket://127.0.0.1:9", "--set", "drive.poses=bogus"]
+    )
+    assert res.exit_code == 2 and "'bogus'" in res.stderr
+    res = CliRunner().invoke(
+        app, ["drive", "--port", "socket://127.0.0.1:9", "--set", "drive.cmd_timeout=-1"]
+    )
+    assert res.exit_code == 2 and "drive.cmd_timeout: Input should be greater than 0" in res.stderr
+    s = load_scenario(Path(__file__).resolve().parents[1] / "scenarios" / "epuck3.yaml")
+    assert s.drive.poses == "odom" and s.drive.stale_after == 0.3

@@ -32,18 +32,16 @@ import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 import serial  # pyserial
 import serial.tools.list_ports
 from numpy.typing import ArrayLike, NDArray
-from pydantic import BaseModel, ConfigDict, Field, NonNegativeFloat, PositiveFloat
 
 from formctl.backends import epuck_protocol as proto
 from formctl.backends.base import Observation
 from formctl.backends.poses import (
-    STALE_AFTER,
     OdometrySource,
     PoseReading,
     PoseSource,
@@ -51,7 +49,7 @@ from formctl.backends.poses import (
 )
 from formctl.errors import InputError, RunError
 from formctl.kinematics import saturate, unicycle_to_wheels, wheels_to_unicycle
-from formctl.scenario import RobotConfig
+from formctl.scenario import DriveConfig, RobotConfig
 
 Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -61,39 +59,6 @@ ROBOT_VID_PID = (0x0483, 0x5740)
 PROGRAMMER_VID_PID = (0x1D50, 0x6018)
 """USB id of the e-puck2's on-board programmer (a GDB port and a serial monitor: not the robot)."""
 BAUDRATE = 115200
-
-
-class DriveConfig(BaseModel):
-    """Options of the real-robot loop (every default of ``formctl drive`` lives here)."""
-
-    model_config = ConfigDict(extra="forbid")
-
-    model: Literal["epuck2", "epuck1"] = Field(
-        default="epuck2", description="epuck2: binary advanced sercom v2; epuck1: ASCII commands"
-    )
-    poses: str = Field(
-        default="odom", description="pose source: odom | udp://HOST:PORT | file:PATH | -"
-    )
-    allow: list[str] | None = Field(
-        default=None, description="UDP sender addresses accepted (None: any)"
-    )
-    stale_after: PositiveFloat = Field(
-        default=STALE_AFTER, description="a pose older than this is lost [s]"
-    )
-    lost_abort: NonNegativeFloat = Field(
-        default=1.0, description="poses may stay lost (robots stopped) this long, then abort [s]"
-    )
-    first_pose_timeout: PositiveFloat = Field(
-        default=3.0, description="wait at most this long for every robot's first pose [s]"
-    )
-    cmd_timeout: PositiveFloat = Field(
-        default=0.5, description="no fresh control output for this long: brake to zero [s]"
-    )
-    link_timeout: PositiveFloat = Field(default=0.1, description="wait for one reply [s]")
-    retries: int = Field(default=2, ge=0, le=10, description="extra attempts after a bad reply")
-    accel_v: PositiveFloat = Field(default=0.5, description="|dv/dt| limit [m/s^2]")
-    accel_omega: PositiveFloat = Field(default=10.0, description="|dω/dt| limit [rad/s^2]")
-    dry_run: bool = Field(default=False, description="send no motor command but zero speeds")
 
 
 # ----------------------------------------------------------------------------------------------

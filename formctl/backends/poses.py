@@ -39,11 +39,12 @@ from numpy.typing import ArrayLike, NDArray
 from formctl.backends.epuck_protocol import Unwrapper
 from formctl.errors import InputError, RunError
 from formctl.kinematics import step_length
+from formctl.scenario import DriveConfig
 
 Array = NDArray[np.float64]
 
-STALE_AFTER = 0.3
-"""Default age [s] beyond which a pose is lost."""
+STALE_AFTER: float = DriveConfig.model_fields["stale_after"].default
+"""Default age [s] beyond which a pose is lost (the scenario's ``drive.stale_after``)."""
 MAX_MESSAGE = 16384
 """Largest accepted datagram or line [bytes]; longer ones are counted as oversized."""
 _MAX_READS = 10000

@@ -199,8 +199,8 @@ def drive(
         str | None,
         typer.Option(
             "--poses",
-            help="pose source: odom (default), udp://HOST:PORT (loopback "
-            "unless HOST is given), file:PATH or - (JSON lines on stdin)",
+            help="pose source: odom, udp://HOST:PORT (loopback unless HOST is given), "
+            "file:PATH or - (JSON lines on stdin); default: the scenario's drive.poses (odom)",
         ),
     ] = None,
     allow: Annotated[
@@ -251,14 +251,18 @@ def drive(
         "link_timeout": link_timeout,
         "retries": retries,
     }
+    s = load_robot_scenario(scenario, set_, len(port) if port and scenario is None else None)
+    # The scenario's drive section holds the defaults; options given here override them.
+    options = {k: v for k, v in given.items() if v is not None}
+    if dry_run:
+        options["dry_run"] = True
     try:
-        cfg = DriveConfig(dry_run=dry_run, **{k: v for k, v in given.items() if v is not None})
+        cfg = DriveConfig.model_validate({**s.drive.model_dump(), **options})
     except ValidationError as exc:
         raise InputError(
             *[f"--{str(e['loc'][0]).replace('_', '-')}: {e['msg']}" for e in exc.errors()]
         ) from None
     parse_pose_spec(cfg.poses)
-    s = load_robot_scenario(scenario, set_, len(port) if port and scenario is None else None)
     s = _timing(s, rate, duration)
     ports = _ports(s, port)
     _check_mu(s)
