@@ -123,16 +123,17 @@ def filtered_body_rates(poses, dt, order, alpha, out):
 
 
 @njit(cache=True, fastmath=_FAST)
-def lookup(path, row, s):
+def lookup(table, delta, before, inv_ds, m, row, s):
     """(x, y, heading, kappa, cos heading, sin heading) at arc length s [m] on the path whose
-    sample 0 is row ``row`` of the `PathArrays` ``path``. Interpolating cos and sin between
-    samples 1 mm apart errs by (κ·1 mm)²/8 at most: below 2e-5 even on a 0.1 m fillet."""
-    table, delta = path.table, path.delta
-    u = (s + path.before) * path.inv_ds
+    sample 0 is row ``row`` of the table (the fields of `PathArrays`, passed one by one: arrays
+    taken out of a tuple inside a hot loop cost a reference count each time). Interpolating cos
+    and sin between samples 1 mm apart errs by (κ·1 mm)²/8 at most: below 2e-5 even on a 0.1 m
+    fillet."""
+    u = (s + before) * inv_ds
     if u < 0.0:
         u = 0.0
-    elif u > path.m - 2.0:
-        u = path.m - 2.0
+    elif u > m - 2.0:
+        u = m - 2.0
     i = int(u)
     w = u - i
     j = row + i
@@ -147,12 +148,12 @@ def lookup(path, row, s):
 
 
 @njit(cache=True, fastmath=_FAST)
-def lane_distance(path, row, px, py, s, left):
+def lane_distance(table, delta, before, inv_ds, m, row, px, py, s, left):
     """|distance| [m] of (px, py) from the lane ``left`` metres left of the path, by two Newton
     steps of the projection starting at arc length s [m]."""
     d = 0.0
     for _ in range(2):
-        x, y, _, k, c, sn = lookup(path, row, s)
+        x, y, _, k, c, sn = lookup(table, delta, before, inv_ds, m, row, s)
         qx = x - left * sn
         qy = y + left * c
         along = (px - qx) * c + (py - qy) * sn
@@ -188,6 +189,7 @@ def block_metrics(
     last_violation (B,): last tick (from k0) at which the group broke a criterion, transient
     included.
     """
+    table, delta, before, inv_ds, m = path
     B, N = buf.shape[2], buf.shape[3]
     for t in range(n_ticks):
         for b in range(B):
@@ -201,7 +203,9 @@ def block_metrics(
                 x = buf[C_X, t, b, n]
                 y = buf[C_Y, t, b, n]
                 e = math.hypot(x - buf[C_XREF, t, b, n], y - buf[C_YREF, t, b, n])
-                d = lane_distance(path, rows[b], x, y, buf[C_SREF, t, b, n], left[b, n])
+                d = lane_distance(
+                    table, delta, before, inv_ds, m, rows[b], x, y, buf[C_SREF, t, b, n], left[b, n]
+                )
                 buf[C_FORM, t, b, n] = e
                 buf[C_PATH, t, b, n] = d
                 if n > 0 or N == 1:
@@ -237,8 +241,9 @@ def block_metrics(
 @njit(cache=True, fastmath=_FAST)
 def project_leader(path, rows, lx, ly, s_leader):
     """One Newton step of the leader's projection on its path: s_leader (B,) updated in place."""
+    table, delta, before, inv_ds, m = path
     for b in range(s_leader.shape[0]):
-        x, y, _, _, c, sn = lookup(path, rows[b], s_leader[b])
+        x, y, _, _, c, sn = lookup(table, delta, before, inv_ds, m, rows[b], s_leader[b])
         s_leader[b] += (lx[b] - x) * c + (ly[b] - y) * sn
 
 
@@ -248,6 +253,7 @@ def plan_tick(path, plan, t, lx, ly, ref):
     reference into ref (7, B, N): x, y, vx, vy, heading, heading rate, arc length.
     path: `PathArrays`; plan: `PlanArrays` (its s_leader is updated)."""
     rows, speed, length, forward, left, s_leader = plan
+    table, delta, before, inv_ds, m = path
     project_leader(path, rows, lx, ly, s_leader)
     B, N = forward.shape
     for b in range(B):
@@ -258,7 +264,7 @@ def plan_tick(path, plan, t, lx, ly, ref):
             rate = 0.0
         for n in range(N):
             s = (st if n == 0 else s_leader[b]) + forward[b, n]
-            x, y, h, k, c, sn = lookup(path, rows[b], s)
+            x, y, h, k, c, sn = lookup(table, delta, before, inv_ds, m, rows[b], s)
             lf = left[b, n]
             lane = rate * (1.0 - k * lf)
             ref[0, b, n] = x - lf * sn
