@@ -15,6 +15,8 @@ Both are evaluated in the steady regime and written to a new results folder:
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from contextlib import AbstractContextManager, nullcontext
 from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
@@ -142,13 +144,19 @@ def run_experiment(
     baseline: bool = True,
     plots: bool = True,
     progress: Progress | None = None,
+    writing: Callable[[], AbstractContextManager[object]] = nullcontext,
 ) -> RunOutcome:
-    """Validate-time checks done, simulate and write one run; returns its folder and summary."""
+    """Validate-time checks done, simulate and write one run; returns its folder and summary.
+
+    ``writing`` guards the writing of the folder (the CLI passes one that holds Ctrl-C and
+    SIGTERM until the files are complete, so a finished simulation is not thrown away).
+    """
     names, scenarios = variants_of(scenario, baseline)
     build_batch(scenarios)  # fail on bad geometry before a folder exists
     result = simulate(scenarios, keep=True, progress=progress)
-    folder = ResultFolder.create(root, scenario.name)
-    summary = write_run(folder, scenario, result, names, plots=plots)
+    with writing():
+        folder = ResultFolder.create(root, scenario.name)
+        summary = write_run(folder, scenario, result, names, plots=plots)
     return RunOutcome(folder.path, summary)
 
 

@@ -182,3 +182,21 @@ def test_batch_of_variants_equals_separate_runs():
     for sc, row in zip(scen, together, strict=True):
         alone = simulate([sc], keep=False).summary()[0]
         assert alone == row
+
+
+def test_interrupts_are_held_while_the_results_folder_is_written():
+    import os
+    import signal
+
+    from formctl.cli import InterruptsHeld
+
+    before = signal.getsignal(signal.SIGTERM)
+    holder = InterruptsHeld("the test")
+    with holder:
+        os.kill(os.getpid(), signal.SIGTERM)  # held: the block goes on
+        done = True
+    assert done and holder.held == [signal.SIGTERM]
+    assert signal.getsignal(signal.SIGTERM) is before
+    with pytest.raises(KeyboardInterrupt), InterruptsHeld("the test"):
+        os.kill(os.getpid(), signal.SIGTERM)
+        os.kill(os.getpid(), signal.SIGTERM)  # a second one abandons the block

@@ -66,6 +66,37 @@ def _terminate(signum: int, frame: object) -> None:
     raise KeyboardInterrupt
 
 
+class InterruptsHeld:
+    """Holds Ctrl-C and SIGTERM while a block completes (a second one interrupts at once).
+
+    ``with holder:`` … then ``holder.held`` says whether an interrupt arrived meanwhile; the
+    caller finishes cleanly and exits 130 itself.
+    """
+
+    def __init__(self, what: str):
+        self.what = what
+        self.held: list[int] = []
+        self._previous: list[Any] = []
+
+    def _hold(self, signum: int, frame: object) -> None:
+        if self.held:
+            raise KeyboardInterrupt
+        self.held.append(signum)
+        err.print(f"finishing {self.what} first (interrupt again to abandon it)", markup=False)
+
+    def __enter__(self) -> InterruptsHeld:
+        try:
+            self._previous = [signal.signal(s, self._hold) for s in (signal.SIGINT, signal.SIGTERM)]
+        except ValueError:  # not the main thread: nothing to hold
+            self._previous = []
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._previous:
+            signal.signal(signal.SIGINT, self._previous[0])
+            signal.signal(signal.SIGTERM, self._previous[1])
+
+
 def _on_sigterm(handler: Any) -> Any:
     """Install a SIGTERM handler; returns the previous one, or None where signals cannot be
     handled (outside the main thread)."""

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import sys
 from pathlib import Path
@@ -11,7 +12,7 @@ import typer
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
-from formctl.cli import app, err, handles_errors, out
+from formctl.cli import InterruptsHeld, app, err, handles_errors, out
 from formctl.experiment import run_experiment
 from formctl.scenario import Scenario, json_schema, load_scenario
 
@@ -117,11 +118,15 @@ def run(
     """Simulate a scenario with and without the adaptive contour and judge both."""
     s = load(scenario, set_)
     bar, update = _progress_callback(not as_json)
-    if bar is not None:
-        with bar:
-            outcome = run_experiment(s, out_dir, baseline=baseline, plots=plots, progress=update)
-    else:
-        outcome = run_experiment(s, out_dir, baseline=baseline, plots=plots)
+
+    holder = InterruptsHeld("the results folder")
+    with bar if bar is not None else contextlib.nullcontext():
+        outcome = run_experiment(
+            s, out_dir, baseline=baseline, plots=plots, progress=update, writing=lambda: holder
+        )
+    if holder.held:
+        err.print(f"interrupted after the results were written: {outcome.folder}", markup=False)
+        raise typer.Exit(130)
     summary = outcome.summary
     if summary["status"] == "interrupted":
         err.print(
