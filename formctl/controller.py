@@ -44,7 +44,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from formctl import kernels
-from formctl.differentiator import ORDER
+from formctl.differentiator import ORDER, stage_gain
 from formctl.planning import References
 
 Array = NDArray[Any]  # float arrays; shapes are in the docstrings
@@ -133,7 +133,7 @@ class Controller:
         """Stage gain α = 1 − e^{−dt/τ} (B,) of the differentiator filters for a tick of dt [s]."""
         if dt != self._dt:  # real-time ticks vary; simulated ones don't
             self._dt = dt
-            self.alpha = -np.expm1(-dt / self._tau)
+            self.alpha = stage_gain(dt, self._tau)
         return self.alpha
 
     def gains(self, dt: float) -> kernels.Gains:

@@ -32,9 +32,10 @@ Array = NDArray[Any]  # float arrays; shapes are in the docstrings
 ORDER = {"difference": 0, "lowpass": 1, "tracking": 2}
 
 
-def stage_gain(dt: float, tau: float) -> float:
-    """α = 1 − e^{−dt/τ} of one first-order stage (exact for an input held over dt)."""
-    return float(-np.expm1(-dt / tau))
+def stage_gain(dt: float, tau: Any) -> Any:
+    """α = 1 − e^{−dt/τ} of one first-order stage (exact for an input held over dt); τ [s] a
+    number or an array (one per variant)."""
+    return -np.expm1(-dt / np.asarray(tau, float)) if np.ndim(tau) else float(-np.expm1(-dt / tau))
 
 
 def differentiate(poses: Array, dt: float, kind: str, tau: float) -> Array:

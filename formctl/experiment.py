@@ -22,7 +22,6 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pandas as pd
 
 import formctl
@@ -158,15 +157,3 @@ def run_experiment(
         folder = ResultFolder.create(root, scenario.name)
         summary = write_run(folder, scenario, result, names, plots=plots)
     return RunOutcome(folder.path, summary)
-
-
-def group_metrics(summary: dict[str, Any]) -> dict[str, dict[str, Any]]:
-    """The ``variants`` block of a summary (for the CLI and the report)."""
-    return dict(summary.get("variants", {}))
-
-
-def finite_or_none(x: Any) -> Any:
-    """JSON-friendly: NaN/inf → None."""
-    if isinstance(x, float) and not np.isfinite(x):
-        return None
-    return x

@@ -374,12 +374,42 @@ def control_tick(poses, ref, dt, t, gains, state):
 
 
 @njit(cache=True, fastmath=_FAST)
+def arc(x, y, psi, c, s, v, w, h):
+    """Model (1) over h [s] with the effective velocities v [m/s], ω = w [rad/s] held: the exact
+    arc, its chord v·h·sin(ωh/2)/(ωh/2) in the direction ψ + ωh/2. The heading's (cos, sin) =
+    (c, s) is carried along and rotated, so consecutive arcs cost no trigonometry.
+    Returns (x, y, psi, c, s) after the arc."""
+    half = 0.5 * h * w
+    ch, sh = half_turn(half)
+    ratio = sh / half if half != 0.0 else 1.0
+    chord = v * h * ratio
+    cm = c * ch - s * sh  # cos(ψ + ωh/2)
+    sm = s * ch + c * sh
+    return (
+        x + chord * cm,
+        y + chord * sm,
+        psi + 2.0 * half,
+        cm * ch - sm * sh,  # cos(ψ + ωh)
+        sm * ch + cm * sh,
+    )
+
+
+@njit(cache=True, fastmath=_FAST)
+def arc_steps(x, y, psi, v, w, h, out):
+    """`arc` over flat arrays x, y, psi, v, w (n,); new poses into out (3, n)."""
+    for i in range(x.shape[0]):
+        p = psi[i]
+        nx, ny, np_, _, _ = arc(x[i], y[i], p, math.cos(p), math.sin(p), v[i], w[i], h)
+        out[0, i] = nx
+        out[1, i] = ny
+        out[2, i] = np_
+
+
+@njit(cache=True, fastmath=_FAST)
 def integrate_tick(true, u, mv, mw, didx, h):
     """Model (1) over one period: true poses (B, N, 3) advanced in place, u (B, N, 2) held,
     m held on each of S sub-intervals of h [s]: mv, mw (S, U, N), variant b seeing row didx[b].
-    Each sub-interval is the exact arc, its chord v·h·sin(ωh/2)/(ωh/2) in the direction
-    ψ + ωh/2; the direction is carried as (cos, sin) and rotated, so only the first
-    sub-interval costs trigonometry."""
+    Each sub-interval is one exact `arc`; only the first costs trigonometry."""
     S = mv.shape[0]
     B, N = true.shape[0], true.shape[1]
     for b in range(B):
@@ -391,18 +421,9 @@ def integrate_tick(true, u, mv, mw, didx, h):
             c = math.cos(psi)
             s = math.sin(psi)
             for i in range(S):
-                ve = u[b, n, 0] - mv[i, d, n]
-                half = 0.5 * h * (u[b, n, 1] - mw[i, d, n])
-                ch, sh = half_turn(half)
-                ratio = sh / half if half != 0.0 else 1.0
-                chord = ve * h * ratio
-                cm = c * ch - s * sh  # cos(ψ + ωh/2)
-                sm = s * ch + c * sh
-                x += chord * cm
-                y += chord * sm
-                c = cm * ch - sm * sh  # cos(ψ + ωh)
-                s = sm * ch + cm * sh
-                psi += 2.0 * half
+                x, y, psi, c, s = arc(
+                    x, y, psi, c, s, u[b, n, 0] - mv[i, d, n], u[b, n, 1] - mw[i, d, n], h
+                )
             true[b, n, 0] = x
             true[b, n, 1] = y
             true[b, n, 2] = psi

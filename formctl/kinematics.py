@@ -5,8 +5,8 @@ Model (1) of the paper, for one robot,
     ẋ = f(x)(u − m(t)),   f(x) = [[cos ψ, 0], [sin ψ, 0], [0, 1]],   u = [v, ω],
 
 is integrated here *exactly* over a step in which the effective velocities v − m_v and ω − m_ω are
-held: the robot moves along a circular arc. The arc is written with ``sinc`` so that ω → 0 (a
-straight line) needs no special case.
+held: the robot moves along a circular arc (`arc_step`, computed by the compiled
+`formctl.kernels.arc` that the simulator uses too).
 
 Wheel speeds are in motor steps per second, the unit of the e-puck firmware. With
 ``d = 2πr / steps`` metres per step and axle length ``L``:
@@ -26,6 +26,8 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+from formctl import kernels
 
 Array = NDArray[Any]  # float arrays; shapes are in the docstrings
 
@@ -107,30 +109,16 @@ def saturate(
 
 
 def arc_step(
-    x: Array, y: Array, psi: Array, v: Array, omega: Array, h: float
+    x: ArrayLike, y: ArrayLike, psi: ArrayLike, v: ArrayLike, omega: ArrayLike, h: float
 ) -> tuple[Array, Array, Array]:
     """Advance poses over ``h`` seconds with velocities (v, ω) held: the exact solution of (1).
 
-    x, y [m], psi [rad], v [m/s], omega [rad/s]; all of one shape. Returns new (x, y, psi).
+    x, y [m], psi [rad], v [m/s], omega [rad/s] broadcast together. Returns new (x, y, psi).
+    The equation is `formctl.kernels.arc`, the one the simulator integrates with.
     """
-    half = (0.5 * h) * omega
-    # The chord of an arc of angle ωh is v·h·sin(ωh/2)/(ωh/2). For |ωh/2| ≤ 0.1 the series
-    # 1 − z²/6 + z⁴/120 is exact to 2e-10 and cheaper; larger angles take the closed form.
-    z2 = half * half
-    if z2.max(initial=0.0) <= 0.01:
-        ratio = 1.0 - z2 * (1.0 / 6.0 - z2 * (1.0 / 120.0))
-    else:
-        ratio = np.sinc(half / np.pi)
-    chord = (v * h) * ratio
-    mid = psi + half
-    return x + chord * np.cos(mid), y + chord * np.sin(mid), psi + 2.0 * half
-
-
-_TWO_PI = 2.0 * np.pi
-_INV_TWO_PI = 1.0 / _TWO_PI
-
-
-def wrap_angle(a: ArrayLike) -> Array:
-    """Wrap angles to [−π, π] [rad] (a − 2π·round(a / 2π); ±π both stand for the half turn)."""
-    a = np.asarray(a, float)
-    return a - _TWO_PI * np.rint(a * _INV_TWO_PI)
+    arrays = np.broadcast_arrays(*(np.asarray(a, float) for a in (x, y, psi, v, omega)))
+    flat = [np.ascontiguousarray(a).ravel() for a in arrays]
+    out = np.empty((3, flat[0].size))
+    kernels.arc_steps(flat[0], flat[1], flat[2], flat[3], flat[4], float(h), out)
+    shape = arrays[0].shape
+    return out[0].reshape(shape), out[1].reshape(shape), out[2].reshape(shape)

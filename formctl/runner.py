@@ -313,3 +313,6 @@ def warm_up() -> None:
     from formctl.differentiator import differentiate
 
     differentiate(np.zeros((3, 1, 1, 3)), 0.01, "lowpass", 0.03)
+    from formctl.kinematics import arc_step
+
+    arc_step(0.0, 0.0, 0.0, 0.1, 0.1, 0.01)

@@ -3,13 +3,13 @@
 import numpy as np
 import pytest
 
+from formctl.kernels import wrap
 from formctl.kinematics import (
     arc_step,
     saturate,
     step_length,
     unicycle_to_wheels,
     wheels_to_unicycle,
-    wrap_angle,
 )
 
 R, L = 0.0205, 0.053  # e-puck2 wheel radius and axle [m]
@@ -64,6 +64,6 @@ def test_arc_step_is_exact_against_fine_euler():
 
 
 def test_wrap_angle():
-    assert wrap_angle(np.array([3 * np.pi / 2, -3 * np.pi / 2, 0.1, 7.0])) == pytest.approx(
+    assert [wrap(a) for a in (3 * np.pi / 2, -3 * np.pi / 2, 0.1, 7.0)] == pytest.approx(
         [-np.pi / 2, np.pi / 2, 0.1, 7.0 - 2 * np.pi]
     )

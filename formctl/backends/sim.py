@@ -2,7 +2,7 @@
 
 Within one control period the command u is held (zero-order hold, as a velocity command is). The
 period is cut into ``substeps`` intervals; on each the disturbance m(t) is held at its value at the
-interval's midpoint and the unicycle moves along the exact arc of (1) (`kinematics.arc_step`), so
+interval's midpoint and the unicycle moves along the exact arc of (1) (`kernels.arc`), so
 the only integration error is that of holding m over dt/substeps.
 
 The simulator offers the per-tick `Backend` interface (`step`) and, for speed, the data of whole
@@ -62,7 +62,7 @@ class SimBackend:
         )[:, None, :]  # (B, 1, 3)
         self.seed_std = np.ascontiguousarray(self.noise_std[:, 0, :])  # (B, 3)
         self._seeds, index = np.unique(np.asarray(seeds), return_inverse=True)
-        self.seed_index = self._seed_index = np.asarray(index, np.intp).ravel()
+        self.seed_index = np.asarray(index, np.intp).ravel()
         self._offsets = (np.arange(substeps) + 0.5) * self.h
         # Ticks per block: bounded so that a block of a large batch stays within ~100 MB.
         self.block = int(np.clip(400_000 // (self.batch * self.robots), 16, 256))
@@ -82,7 +82,7 @@ class SimBackend:
 
     def _scaled(self, draws: Array) -> Array:
         """Noise of every variant from per-seed draws: (B, N, 3) [m, m, rad]."""
-        return draws[self._seed_index] * self.noise_std
+        return draws[self.seed_index] * self.noise_std
 
     def _fill(self) -> None:
         """Disturbances of the next block of ticks at their substep midpoints, (T, S, B, N), and
