@@ -418,7 +418,7 @@ def main() -> None:
     )
     si, pb = grid["stable_interval"], grid["predicted_bound"]["controller.mu"]
     print(
-        f"column3 μ sweep: stable {si['low']:.4g} ≤ μ ≤ {si['high']:.4g}, predicted discrete "
+        f"column3 μ sweep: stable {si['low']:.4g} ≤ μ ≤ {si['high']:.4g}, predicted "
         f"bound μ ≥ {pb:.4g}, {grid['diverged']} of {grid['points']} points diverged"
     )
 

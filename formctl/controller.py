@@ -28,20 +28,21 @@ Choices formctl makes, where the paper leaves room:
   The same holds for whatever the backend actually applied (`Controller.applied`: a real robot
   held at zero, rate-limited, rounded to whole steps). While a pose is stale, (12) pauses.
 * **Discrete stability.** Euler steps give Θ_{k+1} = Θ_k + (dt/μ)·H(z)(m − Θ_k) with H the filter;
-  `stability_bound` computes the smallest stable μ for a dt, differentiator, delay (command +
-  pose, in ticks) and motor lag. A variant whose
+  `formctl.stability.stability_bound` computes the smallest stable μ for a dt, differentiator,
+  delay (command + pose, in ticks) and motor lag, and `formctl.stability.noise_bound` the
+  larger one the sensor noise sets. A variant whose
   |Θ| passes ``theta_limit``, whose tracking error passes ``diverge_error`` or whose state is not
   finite is marked diverged at that tick and stops (zero command).
 
-* **Latency compensation** (``predict``, beyond the paper). With D = command + pose delay
-  ticks, the velocity measured at tick k was produced by the command sent at k − 1 − D, so the
-  error (12) sees is m − Θ_{k−1−D}: the delay sits inside the fast contour and shrinks its
-  stable range (`stability_bound`). A Smith predictor takes it out: (12) compares the measured
-  velocity with that old command less the *current* Θ, u_{k−1−D} − Θ_k − ẋ̂ = m − Θ_k on the
-  model, so the contour is the undelayed one; and the law (6) acts on the measured pose carried
-  forward by model (1) over the D commands already sent (m estimated by Θ), the state at which
-  the new command will arrive. The reference is not advanced: with the default feedforward the
-  target lags by command_delay × speed along the path (6 mm at 0.1 s and 0.06 m/s).
+* **Latency compensation** (``predict``, beyond the paper). With D = command + pose delay ticks,
+  the velocity measured at tick k was produced by the command sent at k − 1 − D, so the error (12)
+  sees is m − Θ_{k−1−D}: the delay sits inside the fast contour and shrinks its stable range
+  (`formctl.stability.stability_bound`). A Smith predictor takes it out: (12) compares the
+  measured velocity with that old command less the *current* Θ, u_{k−1−D} − Θ_k − ẋ̂ = m − Θ_k on
+  the model, so the contour is the undelayed one; and the law (6) acts on the measured pose
+  carried forward by model (1) over the D commands already sent (m estimated by Θ), the state at
+  which the new command will arrive. The reference is not advanced: with the default feedforward
+  the target lags by command_delay × speed along the path (6 mm at 0.1 s and 0.06 m/s).
 
 All arrays are batched: (B, N) per robot quantity, (B, N, 2) for u and Θ, (B, 3, 3) for A.
 """
@@ -55,7 +56,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from formctl import kernels
-from formctl.differentiator import ORDER, stage_gain
+from formctl.differentiator import stage_gain
 from formctl.planning import References
 
 Array = NDArray[Any]  # float arrays; shapes are in the docstrings
@@ -207,41 +208,3 @@ class Controller:
         u realises, u − Θ, so Θ does not wind up while the robots are held."""
         np.subtract(u, self.theta, out=self.expected)
         self.hist[(self.tick[0] - 1) % len(self.hist)] = u
-
-
-def stability_bound(dt: float, kind: str, tau: float, delay: int = 0, lag: float = 0.0) -> float:
-    """Smallest μ [s] for which the discrete fast contour is stable.
-
-    With Euler steps, a differentiator of ``ORDER[kind]`` first-order stages (pole a = e^{−dt/τ}),
-    ``delay`` extra ticks of latency (command + pose delay) and a first-order motor lag of
-    ``lag`` [s] (pole b = e^{−dt/lag}; a tick at the lag's mean speed gives the zero
-    (1 − β)z + β − b, β = (lag/dt)(1 − b)), Θ obeys
-        (z − 1)·(z − a)^n·(z − b)·z^delay + g·(1 − a)^n·z^n·((1 − β)z + β − b) = 0,   g = dt/μ,
-    and is stable while every root lies inside the unit circle. The bound g* is found by bisection;
-    μ_min = dt/g*. Without filter, delay or lag g* = 2 (μ_min = dt/2).
-    """
-    n = ORDER[kind]
-    a = float(np.exp(-dt / tau)) if n else 0.0
-    b = float(np.exp(-dt / lag)) if lag > 0 else 0.0
-    beta = lag / dt * (1.0 - b) if lag > 0 else 0.0
-    filt = np.asarray(np.poly(np.full(n, a))) if n else np.array([1.0])
-    lhs = np.polymul(np.polymul(np.array([1.0, -1.0]), filt), np.r_[1.0, np.zeros(delay)])
-    if lag > 0:
-        lhs = np.polymul(lhs, np.array([1.0, -b]))
-
-    def stable(g: float) -> bool:
-        rhs = g * (1 - a) ** n * np.r_[1.0, np.zeros(n)]
-        if lag > 0:
-            rhs = np.polymul(rhs, np.array([1.0 - beta, beta - b]))
-        poly = np.polyadd(lhs, rhs)
-        return bool(np.all(np.abs(np.roots(poly)) < 1.0))
-
-    lo, hi = 1e-6, 2.0
-    if stable(hi):
-        hi = 4.0
-        while stable(hi) and hi < 1e6:
-            hi *= 2
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if stable(mid) else (lo, mid)
-    return dt / lo

@@ -1,5 +1,5 @@
 """The plant beyond model (1), batched: the ``plant:`` section of B scenarios as the arrays of
-the compiled `formctl.kernels.plant_tick`, and the discrete stability bound of a scenario.
+the compiled `formctl.kernels.plant_tick`, and the stability bound of a scenario (`mu_bound`).
 
 What each term does, in the order a command meets them (the kernel's docstring has the
 equations): the link delays it by ``command_delay``; the robot turns it into wheel speeds,
@@ -23,9 +23,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from formctl import kernels
-from formctl.controller import stability_bound
 from formctl.disturbance import Disturbance
 from formctl.scenario import ChannelDisturbance, FormationConfig, Scenario
+from formctl.stability import Loop, Noise, noise_bound, stability_bound
 
 Array = NDArray[Any]  # float arrays; shapes are in the docstrings
 
@@ -161,14 +161,46 @@ class PlantRun:
 
 
 def mu_bound(s: Scenario) -> float:
-    """Smallest stable μ [s] of the fast contour for scenario ``s``: its dt and differentiator,
-    the plant's command and pose delays in ticks, and its motor lag; with
-    ``controller.predict`` the delays leave the loop (`formctl.controller.stability_bound`)."""
+    """Smallest μ [s] at which scenario ``s``'s fast contour works (`formctl.stability`): the
+    root-locus edge for its dt and differentiator, the plant's command and pose delays in
+    ticks and its motor lag (with ``controller.predict`` the delays leave the loop), raised to
+    where its noise keeps |Θ| inside ``controller.theta_limit`` (`noise_of`)."""
     c = s.controller
     dc, dp = s.plant.delay_ticks(s.time.dt)
+    if c.predict:
+        dc = dp = 0
     d = c.differentiator
-    delay = 0 if c.predict else dc + dp
-    return stability_bound(s.time.dt, d.kind, d.tau, delay=delay, lag=s.plant.actuator_tau)
+    lag = s.plant.actuator_tau
+    edge = stability_bound(s.time.dt, d.kind, d.tau, delay=dc + dp, lag=lag)
+    loop = Loop.of(s.time.dt, d.kind, d.tau, command=dc, pose=dp, lag=lag)
+    return noise_bound(edge, s.time.dt, loop, noise_of(s))
+
+
+def noise_of(s: Scenario) -> Noise:
+    """What drives scenario ``s``'s Θ − m besides m: the camera's pose noise (held between
+    frames), the wheels' noise and their rounding to ``wheel_quantum`` (uniform: std q/√12)
+    as body velocities of the robot where they are largest, the peak |m| (eq. 2, scale
+    applied), ``theta_limit`` and the run's robot-ticks."""
+    n = s.formation.robots
+    p = s.plant
+    wheel = math.sqrt(p.wheel_noise**2 + p.wheel_quantum**2 / 12.0)  # [steps/s] per wheel
+    v = w = 0.0
+    for i in range(n):
+        r = s.robot(i)
+        mps = 2.0 * math.pi * r.wheel_radius / r.steps_per_rev
+        v = max(v, mps * wheel / math.sqrt(2.0))  # (l + r)/2 of two independent wheels
+        w = max(w, mps * wheel / (math.sqrt(2.0) * r.axle / 2.0))  # (r − l)/(2·L/2)
+    bounds = s.disturbance.bounds(n)
+    rate = s.sensing.rate
+    hold = 1 if rate is None else max(int(round(1.0 / (rate * s.time.dt))), 1)
+    return Noise(
+        pose=(s.sensing.noise_xy, s.sensing.noise_psi),
+        velocity=(v, w),
+        hold=hold,
+        m_max=(max(b["m_v_max"] for b in bounds), max(b["m_omega_max"] for b in bounds)),
+        limit=(float(s.controller.theta_limit[0]), float(s.controller.theta_limit[1])),
+        samples=s.time.ticks * n,
+    )
 
 
 class RobotPlant:

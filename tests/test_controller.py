@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from formctl.controller import stability_bound
 from formctl.experiments.run import variants_of
 from formctl.loop.runner import simulate
 from formctl.scenario import load_scenario
+from formctl.stability import stability_bound
 
 QUIET = ["sensing.noise_xy=0", "sensing.noise_psi=0"]
 

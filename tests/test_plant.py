@@ -9,11 +9,11 @@ import math
 import numpy as np
 import pytest
 
-from formctl.controller import stability_bound
 from formctl.disturbance import Disturbance
 from formctl.loop.runner import build_batch, recorder, run_loop, simulate, simulator
 from formctl.plant import mu_bound
 from formctl.scenario import load_scenario
+from formctl.stability import stability_bound, unstable
 
 MPS = 2 * math.pi * 0.0205 / 1000  # metres per wheel step of an e-puck2
 
@@ -163,17 +163,23 @@ def test_the_fused_loop_and_the_per_tick_loop_agree_with_a_plant():
 
 def _oscillates(s) -> bool:
     """Whether the fast contour of scenario s diverges or settles into a limit cycle
-    (|Θ_ω − m_ω| RMS above 1 rad/s, twice the disturbance's amplitude)."""
+    (`formctl.stability.unstable`)."""
     g = simulate([s], keep=False).summary()[0]
-    return bool(g["diverged"]) or not g["theta_residual_omega_rms"] < 1.0
+    return unstable(g["diverged"], g["theta_residual_omega_rms"])
 
 
-@pytest.mark.parametrize("delay", [0.02, 0.05])
-def test_the_delayed_fast_contour_turns_unstable_within_25_percent_of_the_bound(delay):
+@pytest.mark.parametrize("delay", [0.0, 0.02, 0.05])
+def test_the_fast_contour_turns_unstable_within_25_percent_of_the_bound(delay):
+    """With delay the root locus sets the edge; without, the pose noise does (column3's 0.5 mm
+    and 3 mrad per frame drive |Θ_v| past its 0.5 m/s limit at 2.9× the root-locus edge)."""
     base = ["time.duration=20", "time.settle=10", f"plant.command_delay={delay}"]
     s = load_scenario("scenarios/column3.yaml", base)
     bound = mu_bound(s)
-    assert bound > 10 * stability_bound(0.01, "lowpass", 0.03)  # the delay dominates
+    root_locus = stability_bound(0.01, "lowpass", 0.03, delay=round(delay / 0.01))
+    if delay:
+        assert bound == pytest.approx(root_locus, rel=0.05)  # the delay dominates the noise
+    else:
+        assert bound > 2 * root_locus
     assert not _oscillates(
         load_scenario("scenarios/column3.yaml", [*base, f"controller.mu={1.25 * bound}"])
     )

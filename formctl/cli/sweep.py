@@ -180,7 +180,7 @@ def _report(outcome: SweepOutcome, spec: SweepSpec) -> None:
         p = spec.params[0]
         lines.append(
             (
-                "stable (no divergence)",
+                "stable (no divergence, no cycle)",
                 _interval_text(s["stable_interval"], p, s.get("stable_at_grid_edge")),
             )
         )
@@ -188,9 +188,9 @@ def _report(outcome: SweepOutcome, spec: SweepSpec) -> None:
             d = spec.base.controller.differentiator
             lines.append(
                 (
-                    "predicted discrete bound",
+                    "predicted bound",
                     f"{p} ≥ {s['predicted_bound'][p]:.4g} (dt {spec.base.time.dt:g} s, "
-                    f"{d.kind} τ {d.tau:g} s)",
+                    f"{d.kind} τ {d.tau:g} s, delays, lag and noise)",
                 )
             )
         crit = s["criteria"]
@@ -204,8 +204,8 @@ def _report(outcome: SweepOutcome, spec: SweepSpec) -> None:
     elif s["predicted_bound"] is not None:
         lines.append(
             (
-                "predicted discrete bound",
-                f"controller.mu ≥ {s['predicted_bound']['controller.mu']:.4g} at the base dt",
+                "predicted bound",
+                f"controller.mu ≥ {s['predicted_bound']['controller.mu']:.4g} for the base",
             )
         )
     best = s["best"]
@@ -216,6 +216,8 @@ def _report(outcome: SweepOutcome, spec: SweepSpec) -> None:
     else:
         lines.append(("best", "none (every point diverged)"))
     lines.append(("diverged", f"{s['diverged']} of {spec.points} points"))
+    if s.get("limit_cycles"):
+        lines.append(("limit cycle", f"{s['limit_cycles']} of {spec.points} points (not diverged)"))
     width = max(len(k) for k, _ in lines)
     for k, v in lines:
         out.print(f"  {k:<{width}}  {v}", markup=False)
@@ -287,7 +289,7 @@ def sweep(
     ] = 0.01,
 ) -> None:
     """Sweep scenario fields over a grid; report the stable interval, the best value, the
-    predicted discrete bound of μ, and write points.csv, figures and summary.json. With --edge
+    predicted bound of μ, and write points.csv, figures and summary.json. With --edge
     (or 'mu=edge') find the stability edge by batched bisection instead of a grid."""
     sweep_analysis.check_metric(metric)
     if backend is not None:  # the base scenario carries the choice: resumes and batches see it

@@ -2,7 +2,7 @@
 
 * `sweep_line` — 1-D: each shown metric against the swept value, adaptive and baseline, criteria
   lines, the stable region and the criteria-met region shaded, diverged points marked ×, and the
-  predicted discrete bound of μ;
+  predicted bound of μ;
 * `heatmap` — 2-D: the metric over the grid, diverged cells marked ×, cells meeting the criteria
   dotted, the predicted μ bound drawn across the other axis where it is known;
 * `seed_bands` — seeds > 1: mean over seeds with the p5–p95 band and the worst seed.
@@ -117,6 +117,11 @@ def sweep_line(
                 label=name,
             )
             dv = agg["diverged"].to_numpy(bool)[o]
+            cy = agg["limit_cycle"].to_numpy(bool)[o] if "limit_cycle" in agg else dv & False
+            if cy.any():
+                ax.plot(x[o][cy], np.full(cy.sum(), 0.04), "o", mfc="none", color="#ff7f0e",
+                        ms=5, mew=1.2, transform=ax.get_xaxis_transform(),
+                        label=f"{name} limit cycle" if name == "adaptive" else None)  # fmt: skip
             if dv.any():
                 ax.plot(
                     x[o][dv],
@@ -137,7 +142,7 @@ def sweep_line(
                 color="#2ca02c",
                 alpha=0.07,
                 lw=0,
-                label="stable (no divergence)",
+                label="stable (no divergence, no limit cycle)",
             )
         if passing is not None:
             ax.axvspan(
@@ -154,7 +159,7 @@ def sweep_line(
                 color="#d62728",
                 ls=":",
                 lw=1.3,
-                label=f"predicted discrete bound {bound:.3g}",
+                label=f"predicted bound {bound:.3g}",
             )
         if _positive_span(ys):
             _log_y(ax)
@@ -195,8 +200,8 @@ def heatmap(
     curve: list[tuple[float, float]] | None = None,
     title: str = "",
 ) -> Figure:
-    """2-D sweep: mean ``metric`` over the px × py grid (diverged cells ×, cells whose every
-    seed meets both criteria •).
+    """2-D sweep: mean ``metric`` over the px × py grid (diverged cells ×, limit cycles ○
+    (`formctl.stability.limit_cycle`), cells whose every seed meets both criteria •).
 
     curve: (py value, px value) pairs of the predicted μ bound, drawn when px or py is μ.
     """
@@ -207,12 +212,14 @@ def heatmap(
     col, row = np.argsort(xo), np.argsort(yo)
     Z = np.full((len(ys), len(xs)), np.nan)
     div = np.zeros_like(Z, bool)
+    cyc = np.zeros_like(Z, bool)
     ok = np.zeros_like(Z, bool)
     for _, r in agg.iterrows():
         ix, iy = divmod(int(r["point"]), len(ys))
         j, i = col[ix], row[iy]
         Z[i, j] = r[f"{metric}_mean"]
         div[i, j] = bool(r["diverged"])
+        cyc[i, j] = bool(r.get("limit_cycle", False))
         ok[i, j] = bool(r["pass"])
     X = _edges(xpos[xo], log_x and xt is None)
     Y = _edges(ypos[yo], log_y and yt is None)
@@ -230,8 +237,12 @@ def heatmap(
     gx, gy = np.meshgrid(cx, cy)
     if div.any():
         ax.plot(gx[div], gy[div], "x", color="#d62728", ms=6, mew=1.5, label="diverged")
+    if cyc.any():
+        ax.plot(gx[cyc], gy[cyc], "o", mfc="none", color="#ff7f0e", ms=5, mew=1.2,
+                label="limit cycle")  # fmt: skip
     if ok.any():
-        ax.plot(gx[ok], gy[ok], ".", color="white", ms=4, label="criteria met")
+        ax.plot(gx[ok], gy[ok], ".", color="white", mec="0.3", mew=0.3, ms=5,
+                label="criteria met")  # fmt: skip
     if curve and xt is None and yt is None:
         other = np.array([c[0] for c in curve])
         mu = np.array([c[1] for c in curve])
@@ -258,7 +269,7 @@ def heatmap(
     ax.set_ylim(Y[0], Y[-1])
     ax.set_xlabel(_label(px))
     ax.set_ylabel(_label(py))
-    if div.any() or ok.any() or curve:
+    if div.any() or cyc.any() or ok.any() or curve:
         ax.legend(fontsize=7, **OUTSIDE)
     if title:
         ax.set_title(title)

@@ -294,6 +294,7 @@ class SweepSummary(_Doc):
     runs_total: int | None = None
     variant: str | None = None
     diverged: int | None = None
+    limit_cycles: int | None = Field(None, description="points in a limit cycle, not diverged")
     metric: str = DEFAULT_METRIC
     criteria: dict[str, float] | None = None
     stable_interval: dict[str, Any] | None = None

@@ -1,5 +1,5 @@
 """What a sweep found: ``points.csv``, per-point aggregates, the stable interval, the best value,
-the predicted discrete bound, the figures and ``summary.json``.
+the predicted bound, the figures and ``summary.json``.
 
 Definitions (documented in docs/sweep.md):
 
@@ -7,13 +7,14 @@ Definitions (documented in docs/sweep.md):
   when any seed diverged; its metric aggregates (mean, p5, p95, worst) use the seeds that did
   not, so a diverged run never poisons a mean. A point *passes* when every seed passes.
 * **stable interval** (1-D numeric sweeps) — sorting the points by value, the longest run of
-  consecutive non-diverged points that contains the best point; ``{"low", "high"}`` are its end
+  consecutive points neither diverged nor in a limit cycle (`formctl.stability.unstable`)
+  that contains the best point; ``{"low", "high"}`` are its end
   values. The ``pass_interval`` is the same for points meeting both criteria.
 * **best** — the non-diverged point with the smallest mean of the chosen metric (lower is
   better for every metric offered).
-* **predicted bound** — for sweeps of ``controller.mu``: `formctl.controller.stability_bound`
-  for the base scenario's dt and differentiator, the smallest μ the discrete fast contour
-  tolerates.
+* **predicted bound** — for sweeps of ``controller.mu``: `formctl.plant.mu_bound` of the base
+  scenario, the smallest μ at which the discrete fast contour is stable and its noise keeps
+  |Θ| inside the limit (`formctl.stability`).
 
 Everything here reads the primary variant ("adaptive"; "baseline" only if no adaptive row exists)
 unless told otherwise.
@@ -28,13 +29,13 @@ import numpy as np
 import pandas as pd
 
 import formctl
-from formctl.controller import stability_bound
 from formctl.errors import InputError
 from formctl.plant import mu_bound
 from formctl.results import provenance
 from formctl.results.schema import DEFAULT_METRIC, JUDGED, METRICS, SweepSummary, jsonable
 from formctl.results.store import SUMMARY, ResultFolder
 from formctl.scenario import scenario_with
+from formctl.stability import limit_cycle
 from formctl.sweep.spec import SweepSpec
 
 VARIANT_ORDER = ("adaptive", "baseline")
@@ -90,7 +91,8 @@ def primary_variant(df: pd.DataFrame) -> str:
 
 def per_point(df: pd.DataFrame, spec: SweepSpec, variant: str, metric: str) -> pd.DataFrame:
     """One row per finished point of ``variant``: ``point``, the swept values (as given),
-    ``runs``, ``diverged`` (any seed), ``pass`` (all seeds), and for each shown metric its
+    ``runs``, ``diverged`` (any seed), ``limit_cycle`` (any seed cycles, none diverged:
+    `formctl.stability.limit_cycle`), ``pass`` (all seeds), and for each shown metric its
     ``_mean``/``_p5``/``_p95``/``_worst`` over the non-diverged seeds (NaN when none)."""
     sub = df[df["variant"] == variant] if len(df) else df
     if sub.empty:
@@ -99,6 +101,11 @@ def per_point(df: pd.DataFrame, spec: SweepSpec, variant: str, metric: str) -> p
     diverged = sub["diverged"].astype(bool)
     by = diverged.groupby(point, sort=True)
     out = pd.DataFrame({"runs": by.size(), "diverged": by.any()})
+    residual = sub.get("theta_residual_omega_rms")
+    cycles = sub["diverged"].astype(bool) & False
+    if residual is not None:
+        cycles = pd.Series([limit_cycle(r) for r in residual], index=sub.index)
+    out["limit_cycle"] = cycles.groupby(point, sort=True).any() & ~out["diverged"]
     passed = sub["pass"].astype(bool).groupby(point, sort=True).all()
     out["pass"] = passed & (out["runs"] == len(spec.seeds))
     for c in shown_metrics(metric):
@@ -165,7 +172,10 @@ def interval(agg: pd.DataFrame, param: str, metric: str, by: str) -> dict[str, f
     if agg.empty or not numeric_axis(list(agg[param])):
         return None
     a = agg.sort_values(param, kind="stable").reset_index(drop=True)
-    ok = (~a["diverged"]).to_numpy() if by == "stable" else a["pass"].to_numpy(bool)
+    if by == "stable":
+        ok = (~(a["diverged"] | a.get("limit_cycle", False))).to_numpy(bool)
+    else:
+        ok = a["pass"].to_numpy(bool)
     anchor = best_point(a, metric, require_pass=by == "pass")
     if anchor is None:
         return None
@@ -183,27 +193,23 @@ def grid_edges(agg: pd.DataFrame, param: str, stable: dict[str, float] | None) -
 
 
 def predicted_bound(spec: SweepSpec) -> dict[str, float] | None:
-    """{"controller.mu": μ_min} for sweeps of μ: the discrete bound for the base's dt, τ, kind."""
+    """{"controller.mu": μ_min} for sweeps of μ: `mu_bound` of the base scenario."""
     if "controller.mu" not in spec.params:
         return None
     return {"controller.mu": float(mu_bound(spec.base))}
 
 
 def predicted_curve(spec: SweepSpec) -> list[tuple[float, float]] | None:
-    """For μ × dt (or μ × τ) grids: (other value, μ_min) pairs, one per value of the other axis."""
+    """For μ × one other axis (dt, τ, a plant term, the noise, the disturbance scale, …):
+    (other value, μ_min) pairs, `mu_bound` of the base with that value, one per value."""
     if len(spec.params) != 2 or "controller.mu" not in spec.params:
         return None
     other = next(p for p in spec.params if p != "controller.mu")
-    d = spec.base.controller.differentiator
     curve = []
     for v in spec.grid[other]:
-        if other == "time.dt":
-            curve.append((float(v), stability_bound(float(v), d.kind, d.tau)))
-        elif other == "controller.differentiator.tau":
-            curve.append((float(v), stability_bound(spec.base.time.dt, d.kind, float(v))))
-        elif other.startswith("plant.") or other == "controller.predict":
+        try:
             curve.append((float(v), mu_bound(scenario_with(spec.base, {other: v}))))
-        else:
+        except (InputError, TypeError, ValueError):  # an axis that is not a number: no curve
             return None
     return curve
 
@@ -276,6 +282,7 @@ def write_results(
         "runs_total": units_total,
         "variant": variant,
         "diverged": int(agg["diverged"].sum()) if len(agg) else 0,
+        "limit_cycles": int(agg["limit_cycle"].sum()) if "limit_cycle" in agg else 0,
         "metric": metric,
         "criteria": spec.base.criteria.model_dump(),
         "stable_interval": stable,

@@ -11,10 +11,13 @@ point together: one batched simulation per shape group (`formctl.sweep.plan.pack
 bracket. For μ from 10⁻⁴ to 1 at rtol 1 %: 9 start runs and 7 halvings, 16 runs per edge,
 against the 10⁴ points of a grid that places it as finely.
 
-Verdict of a value (over every seed): ``diverge`` — no seed diverged; ``pass`` — every seed met
-both criteria (which has two edges for μ: too fast diverges or fails, too slow lags). The edge
-is reported at the bracket's end that meets the criterion, with the bracket; a point whose start
-values all agree has no edge (``edges: []``, ``everywhere`` says which verdict).
+Verdict of a value (over every seed): ``stable`` (the default) — no seed diverged or settled into
+a limit cycle (`formctl.stability.unstable`: past the root-locus edge a loop with delay often
+cycles at the wheel-speed limit instead of tripping the detector); ``diverge`` — no seed diverged
+(the detector alone); ``pass`` — every seed met both criteria (which has two edges for μ: too fast
+diverges or fails, too slow lags). The edge is reported at the bracket's end that meets the
+criterion, with the bracket; a point whose start values all agree has no edge (``edges: []``,
+``everywhere`` says which verdict).
 
 Only the adaptive variant runs (the baseline has no Θ, and so no μ). Resumable like any sweep:
 the rounds are a pure function of the spec and of the results so far, batches are numbered in
@@ -31,11 +34,12 @@ from dataclasses import dataclass
 from typing import Any
 
 from formctl.errors import InputError
+from formctl.stability import unstable
 from formctl.sweep.exec import Task, execute
 from formctl.sweep.grid import parse_values, resolve_param
 
 #: Verdicts an edge can be found on.
-CRITERIA = ("diverge", "pass")
+CRITERIA = ("stable", "diverge", "pass")
 #: Start values of an edge parameter named without values (``mu --edge``, ``mu=edge``).
 DEFAULT_START = {"controller.mu": "logspace(-4,0,9)"}
 RTOL_RANGE = (1e-6, 0.5)
@@ -49,7 +53,7 @@ class EdgeSearch:
 
     param: str
     start: tuple[float, ...]
-    criterion: str = "diverge"
+    criterion: str = "stable"
     rtol: float = 0.01
 
     @property
@@ -125,8 +129,8 @@ def split_edge(
     The edge parameter is the one given as ``param=edge`` (``mu=edge``), else, with ``edge``
     (``--edge``), ``controller.mu``; its values, when given (``mu=logspace(-4,0,9) --edge``),
     are the start values, else `DEFAULT_START`. With ``--edge`` a token ``pass`` or
-    ``diverge`` names the verdict (``--edge pass``)."""
-    criterion = "diverge"
+    ``diverge`` or ``stable`` names the verdict (``--edge pass``)."""
+    criterion = "stable"
     rest: list[str] = []
     for t in tokens:
         if edge and t.strip() in CRITERIA:
@@ -173,6 +177,8 @@ class PointEdges:
 
 def verdict(rows: Sequence[dict[str, Any]], criterion: str) -> bool:
     """Whether a value meets ``criterion`` over its rows (one per seed)."""
+    if criterion == "stable":
+        return not any(unstable(r["diverged"], r.get("theta_residual_omega_rms")) for r in rows)
     if criterion == "diverge":
         return not any(bool(r["diverged"]) for r in rows)
     return all(bool(r["pass"]) for r in rows)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import signal
 import subprocess
 import sys
@@ -38,8 +39,8 @@ def test_mu_sweep_prints_interval_bound_and_best(tmp_path):
     assert r.exit_code == 0, r.output
     text = r.stdout
     for phrase in (
-        "stable (no divergence)",
-        "predicted discrete bound",
+        "stable (no divergence, no cycle)",
+        "predicted bound",
         "criteria met",
         "best",
         "diverged",
@@ -239,8 +240,10 @@ def test_edge_through_the_cli(tmp_path):
     assert s["plots"] == ["edge.png"] and s["runs_done"] == point["runs"] < 41
     assert s["provenance"]["formctl"] == s["formctl"]  # an edge sweep records what made it too
     text = sweep(tmp_path, "mu=edge", "scale=0.5,1", "--no-plots").stdout
-    assert "edge of controller.mu (diverge, rtol 0.01) × disturbance.scale" in text
-    assert text.count("predicted bound 0.0008257") == 2
+    assert "edge of controller.mu (stable, rtol 0.01) × disturbance.scale" in text
+    # the noise edge depends on the peak |m|: half the disturbance leaves |Θ| more room
+    bounds = [float(b) for b in re.findall(r"predicted bound ([0-9.e-]+)", text)]
+    assert len(bounds) == 2 and 0.0008257 < bounds[0] < bounds[1]
     bad = sweep(tmp_path / "bad", "mu", "--edge", "--rtol", "0")
     assert bad.exit_code == 2 and "--rtol 0.0" in bad.stderr
     assert not (tmp_path / "bad").exists()

@@ -9,8 +9,9 @@ import math
 import pandas as pd
 import pytest
 
-from formctl.controller import stability_bound
 from formctl.errors import InputError
+from formctl.plant import mu_bound
+from formctl.stability import stability_bound
 from formctl.sweep.edge import split_edge
 from formctl.sweep.edge_run import run_edge_sweep
 from formctl.sweep.run import LEDGER, run_sweep
@@ -41,7 +42,11 @@ def test_edge_agrees_with_a_grid_in_a_few_percent_of_its_runs(base, tmp_path, sp
     assert lo < low and hi > below  # the two brackets of the edge overlap
     assert abs(hi / low - 1) <= 0.023 + 0.01
     assert (outcome.folder / "edge.png").stat().st_size > 0
-    assert point["predicted"] == pytest.approx(stability_bound(0.01, "lowpass", 0.03))
+    # The prediction is the noise edge (`formctl.stability.noise_bound`), far above the
+    # root-locus one, and the measured edge lies within 25 % of it.
+    assert point["predicted"] == pytest.approx(mu_bound(base))
+    assert point["predicted"] > 2 * stability_bound(0.01, "lowpass", 0.03)
+    assert abs(e["value"] / point["predicted"] - 1) <= 0.25
 
 
 def test_without_noise_the_edge_is_the_discrete_bound(base, tmp_path, spec_of):

@@ -1,0 +1,114 @@
+"""formctl.stability: the noise theory of the fast contour against closed forms, a Monte Carlo
+of the recursion it models, and the simulator; the limit-cycle line."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from formctl.loop.runner import simulate
+from formctl.plant import mu_bound, noise_of
+from formctl.scenario import load_scenario
+from formctl.stability import (
+    LIMIT_CYCLE_RMS,
+    Loop,
+    Noise,
+    _white_variance,
+    limit_cycle,
+    noise_bound,
+    noise_rms,
+    stability_bound,
+    unstable,
+)
+
+DT, TAU = 0.01, 0.03
+
+
+def test_the_variance_of_an_ar1_process_is_one_over_one_minus_a_squared():
+    for a in (0.0, 0.5, 0.9, 0.999):
+        assert _white_variance(np.array([1.0, 0.0]), np.array([1.0, -a])) == pytest.approx(
+            1.0 / (1.0 - a * a), rel=1e-9
+        )
+    # a pure gain and a two-tap moving average: d², and 1 + 1
+    assert _white_variance(np.array([3.0]), np.array([1.0])) == pytest.approx(9.0)
+    assert _white_variance(np.array([1.0, 1.0]), np.array([1.0, 0.0])) == pytest.approx(2.0)
+
+
+def _recursion(mu: float, delay: int, ticks: int, seed: int = 0) -> float:
+    """The fast contour as formctl.kernels runs it, one channel, m constant, white pose noise
+    of unit std: at tick k the filter sees the error Θ − m left by tick k − 1 − delay, less the
+    noise's difference over dt; one low-pass stage; Θ += (dt/μ)·filtered. The std of Θ − m
+    after a 2000-tick start."""
+    a = math.exp(-DT / TAU)
+    nu = np.random.default_rng(seed).normal(0.0, 1.0, ticks + 1)
+    e = np.zeros(ticks + 1)  # e[k + 1]: the error after tick k
+    s, g = 0.0, DT / mu
+    for k in range(ticks):
+        seen = e[k - delay] if k >= delay else 0.0
+        s += (1 - a) * (-seen - (nu[k + 1] - nu[k]) / DT - s)
+        e[k + 1] = e[k] + g * s
+    return float(e[2000:].std())
+
+
+@pytest.mark.parametrize(("mu", "delay"), [(0.0015, 0), (0.005, 0), (0.05, 0), (0.03, 2)])
+def test_the_noise_gain_matches_a_monte_carlo_of_the_recursion(mu, delay):
+    """Linear theory against 60,000 ticks of the recursion it describes: within 3 % (the
+    sampling error of a standard deviation over ~60,000 correlated samples is ~1 %)."""
+    loop = Loop.of(DT, "lowpass", TAU, command=delay)
+    theory = loop.rms(DT / mu, loop.pose)
+    assert _recursion(mu, delay, 60_000) == pytest.approx(theory, rel=0.03)
+
+
+def test_the_noise_gain_is_unbounded_at_the_root_locus_edge_and_falls_with_mu():
+    edge = stability_bound(DT, "lowpass", TAU)
+    loop = Loop.of(DT, "lowpass", TAU)
+    assert math.isinf(loop.rms(DT / (0.99 * edge), loop.pose))
+    gains = [loop.rms(DT / (f * edge), loop.pose) for f in (1.01, 1.5, 3, 10, 100)]
+    assert gains == sorted(gains, reverse=True) and gains[0] > 30 * gains[-1]
+    # far from the edge Θ averages the differentiated noise over μ: σ_e ∝ 1/μ
+    assert gains[-2] / gains[-1] == pytest.approx(10, rel=0.1)
+
+
+def test_the_noise_bound_is_the_root_locus_without_noise_and_moves_up_with_it():
+    edge = stability_bound(DT, "lowpass", TAU)
+    loop = Loop.of(DT, "lowpass", TAU)
+    quiet = Noise((0.0, 0.0), (0.0, 0.0), 1, (0.035, 0.45), (0.5, 10.0), 18_000)
+    assert noise_bound(edge, DT, loop, quiet) == edge
+    bounds = [
+        noise_bound(edge, DT, loop, Noise((xy, 0.003), (0, 0), 1, (0.035, 0.45), (0.5, 10), 18_000))
+        for xy in (0.0001, 0.0005, 0.002)
+    ]
+    assert edge < bounds[0] < bounds[1] < bounds[2]
+    # at the bound the expected extreme of |Θ_v| is the limit: 0.035 + √(2 ln N)·σ_v = 0.5
+    n = Noise((0.0005, 0.003), (0, 0), 1, (0.035, 0.45), (0.5, 10), 18_000)
+    sigma_v, _ = noise_rms(bounds[1], DT, loop, n)
+    assert 0.035 + n.extreme * sigma_v == pytest.approx(0.5, rel=0.01)
+    # a disturbance as large as the limit leaves no room at any μ
+    full = Noise((0.0005, 0.003), (0, 0), 1, (0.5, 0.45), (0.5, 10), 18_000)
+    assert math.isinf(noise_bound(edge, DT, loop, full))
+
+
+def test_column3s_noise_sets_its_edge_and_the_simulator_agrees_with_the_theory():
+    """column3 (0.5 mm, 3 mrad): the noise bound is 2.9× the root-locus one; a run at twice
+    the bound has the Θ_v error RMS the theory gives, within 15 % (m's own slow variation
+    and the nonlinear projection of the pose difference account for the rest)."""
+    s = load_scenario("scenarios/column3.yaml", ["time.duration=20", "time.settle=5"])
+    bound = mu_bound(s)
+    assert bound == pytest.approx(2.9 * stability_bound(DT, "lowpass", TAU), rel=0.1)
+    mu = 2 * bound
+    run = load_scenario(
+        "scenarios/column3.yaml", ["time.duration=20", "time.settle=5", f"controller.mu={mu}"]
+    )
+    (g,) = simulate([run], keep=False).summary()
+    loop = Loop.of(DT, "lowpass", TAU)
+    sigma_v, sigma_w = noise_rms(mu, DT, loop, noise_of(run))
+    assert g["theta_residual_v_rms"] == pytest.approx(sigma_v, rel=0.15)
+    assert g["theta_residual_omega_rms"] == pytest.approx(sigma_w, rel=0.15)
+
+
+def test_a_run_cycles_above_the_limit_cycle_rms_and_is_unstable_when_either_holds():
+    assert not limit_cycle(None) and not limit_cycle(float("nan")) and not limit_cycle("x")
+    assert not limit_cycle(LIMIT_CYCLE_RMS) and limit_cycle(LIMIT_CYCLE_RMS * 1.01)
+    assert unstable(True, None) and unstable(False, 3.0) and not unstable(False, 0.5)
