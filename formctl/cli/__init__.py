@@ -39,7 +39,7 @@ COMMANDS: tuple[tuple[str, str, str], ...] = (
     ("sweep", "formctl.cli.sweep", "Sweep scenario fields over a grid; find the stable interval."),
     ("report", "formctl.cli.report", "Build the HTML or Markdown report of runs and sweeps."),
     ("drive", "formctl.cli.robots", "Drive real e-puck robots with the controller of `run`."),
-    ("emulate", "formctl.cli.robots", "Serve emulated e-puck2 robots for `drive` to talk to."),
+    ("emulate", "formctl.cli.emulate", "Serve emulated e-puck2 robots for `drive` to talk to."),
     ("track", "formctl.cli.track", "Track robots with an overhead camera; send their poses."),
     ("export", "formctl.cli.export", "Export a run to MCAP, rosbag2, Parquet or a wide CSV."),
     (
