@@ -131,8 +131,8 @@ def drive_timing(
 
 def check_mu(s: Scenario, notice: Notice) -> None:
     """A notice when μ leaves little margin over the fast contour's bound with the plant's
-    command and pose delays (at least one tick of link delay) and motor lag
-    (`formctl.plant.mu_bound`)."""
+    command and pose delays (at least one tick of link delay), motor lag and the scenario's
+    sensor noise (`formctl.plant.mu_bound`)."""
     c = s.controller
     if not c.adaptive:
         return
@@ -143,6 +143,7 @@ def check_mu(s: Scenario, notice: Notice) -> None:
     bound = mu_bound(s)
     if c.mu < 1.5 * bound:
         what = "with latency compensation" if c.predict else f"with {dc + dp} tick(s) of delay"
+        what += " and the scenario's sensing noise"
         notice(
             f"controller.mu = {c.mu:g} s leaves little margin at {1 / s.time.dt:g} Hz: {what} "
             f"the fast contour is unstable below mu = {bound:.3g} s "
