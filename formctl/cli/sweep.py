@@ -162,6 +162,12 @@ def _interval_text(iv: dict[str, float] | None, param: str, edge: dict[str, bool
     return text
 
 
+def _bound_text(bound: float | None, param: str) -> str:
+    if bound is None:
+        return "none: the disturbance's peak |m| leaves |Θ| no room inside controller.theta_limit"
+    return f"{param} ≥ {bound:.4g}"
+
+
 def _report(outcome: SweepOutcome, spec: SweepSpec) -> None:
     s = outcome.summary
     metric = s["metric"]
@@ -189,8 +195,8 @@ def _report(outcome: SweepOutcome, spec: SweepSpec) -> None:
             lines.append(
                 (
                     "predicted bound",
-                    f"{p} ≥ {s['predicted_bound'][p]:.4g} (dt {spec.base.time.dt:g} s, "
-                    f"{d.kind} τ {d.tau:g} s, delays, lag and noise)",
+                    _bound_text(s["predicted_bound"][p], p)
+                    + f" (dt {spec.base.time.dt:g} s, {d.kind} τ {d.tau:g} s, delays, lag, noise)",
                 )
             )
         crit = s["criteria"]
@@ -205,7 +211,8 @@ def _report(outcome: SweepOutcome, spec: SweepSpec) -> None:
         lines.append(
             (
                 "predicted bound",
-                f"controller.mu ≥ {s['predicted_bound']['controller.mu']:.4g} for the base",
+                _bound_text(s["predicted_bound"]["controller.mu"], "controller.mu")
+                + " for the base",
             )
         )
     best = s["best"]

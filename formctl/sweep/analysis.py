@@ -192,11 +192,13 @@ def grid_edges(agg: pd.DataFrame, param: str, stable: dict[str, float] | None) -
     return {"low": bool(stable["low"] <= v.min()), "high": bool(stable["high"] >= v.max())}
 
 
-def predicted_bound(spec: SweepSpec) -> dict[str, float] | None:
-    """{"controller.mu": μ_min} for sweeps of μ: `mu_bound` of the base scenario."""
+def predicted_bound(spec: SweepSpec) -> dict[str, float | None] | None:
+    """{"controller.mu": μ_min} for sweeps of μ: `mu_bound` of the base scenario; μ_min None
+    when no μ works (the disturbance's peak |m| leaves |Θ| no room inside its limit)."""
     if "controller.mu" not in spec.params:
         return None
-    return {"controller.mu": float(mu_bound(spec.base))}
+    bound = float(mu_bound(spec.base))
+    return {"controller.mu": bound if np.isfinite(bound) else None}
 
 
 def predicted_curve(spec: SweepSpec) -> list[tuple[float, float]] | None:
@@ -208,9 +210,11 @@ def predicted_curve(spec: SweepSpec) -> list[tuple[float, float]] | None:
     curve = []
     for v in spec.grid[other]:
         try:
-            curve.append((float(v), mu_bound(scenario_with(spec.base, {other: v}))))
+            bound = mu_bound(scenario_with(spec.base, {other: v}))
         except (InputError, TypeError, ValueError):  # an axis that is not a number: no curve
             return None
+        if np.isfinite(bound):  # where no μ works there is no bound to draw
+            curve.append((float(v), bound))
     return curve
 
 
@@ -307,7 +311,7 @@ def _figures(
     metric: str,
     stable: dict[str, float] | None,
     passing: dict[str, float] | None,
-    bound: dict[str, float] | None,
+    bound: dict[str, float | None] | None,
 ) -> list[str]:
     from formctl.figures import sweep as sweep_plots  # matplotlib only when figures are wanted
 

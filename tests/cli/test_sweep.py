@@ -247,3 +247,12 @@ def test_edge_through_the_cli(tmp_path):
     bad = sweep(tmp_path / "bad", "mu", "--edge", "--rtol", "0")
     assert bad.exit_code == 2 and "--rtol 0.0" in bad.stderr
     assert not (tmp_path / "bad").exists()
+
+
+def test_a_disturbance_beyond_the_theta_limit_has_no_predicted_bound(tmp_path):
+    """scale 20: peak |m_v| = 0.7 m/s > theta_limit 0.5 m/s, so no μ keeps |Θ| inside it."""
+    r = sweep(tmp_path, "mu", "--values", "0.01,0.1", "--set", "disturbance.scale=20")
+    assert r.exit_code == 0, r.output
+    assert "predicted bound" in r.stdout and "none: the disturbance's peak |m|" in r.stdout
+    s = json.loads((only_folder(tmp_path) / "summary.json").read_text())
+    assert s["predicted_bound"] == {"controller.mu": None} and s["diverged"] == 2
