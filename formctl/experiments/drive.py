@@ -141,6 +141,12 @@ def check_mu(s: Scenario, notice: Notice) -> None:
         s = scenario_with(s, {"plant.command_delay": s.time.dt})
         dc = 1
     bound = mu_bound(s)
+    if not math.isfinite(bound):
+        notice(
+            "no controller.mu keeps |Theta| inside controller.theta_limit: the scenario's "
+            "disturbance peak |m| reaches it (see docs/plant.md)"
+        )
+        return
     if c.mu < 1.5 * bound:
         what = "with latency compensation" if c.predict else f"with {dc + dp} tick(s) of delay"
         what += " and the scenario's sensing noise"
