@@ -156,7 +156,7 @@ def half_turn(z):
 # ==============================================================================================
 
 
-@njit(cache=_CACHE, fastmath=_FAST)
+@njit(cache=_CACHE, fastmath=_FAST, inline="always")
 def lookup(table, delta, before, inv_ds, m, row, s):
     """(x, y, heading, kappa, cos heading, sin heading) at arc length s [m] on the path whose
     sample 0 is row ``row`` of the table (the fields of `PathArrays`, passed one by one: arrays
@@ -200,28 +200,36 @@ def plan_tick(path, plan, t, lx, ly, ref):
     """The leader's progress from its measured position (lx, ly) (B,), then every robot's
     reference into ref (7, B, N): x, y, vx, vy, heading, heading rate, arc length.
     path: `PathArrays`; plan: `PlanArrays` (its s_leader is updated)."""
+    for b in range(plan.forward.shape[0]):
+        plan_variant(path, plan, b, t, lx[b], ly[b], ref)
+
+
+@njit(cache=_CACHE, fastmath=_FAST, inline="always")
+def plan_variant(path, plan, b, t, lx, ly, ref):
+    """`plan_tick` for variant b alone, its leader measured at (lx, ly) [m]: one Newton step of
+    the leader's projection (as `project_leader`), then its robots' references into ref[:, b]."""
     rows, speed, length, forward, left, s_leader = plan
     table, delta, before, inv_ds, m = path.table, path.delta, path.before, path.inv_ds, path.m
-    project_leader(path, rows, lx, ly, s_leader)
-    B, N = forward.shape
-    for b in range(B):
-        st = speed[b] * t
-        rate = speed[b]
-        if st >= length[b]:
-            st = length[b]
-            rate = 0.0
-        for n in range(N):
-            s = (st if n == 0 else s_leader[b]) + forward[b, n]
-            x, y, h, k, c, sn = lookup(table, delta, before, inv_ds, m, rows[b], s)
-            lf = left[b, n]
-            lane = rate * (1.0 - k * lf)
-            ref[REF_X, b, n] = x - lf * sn
-            ref[REF_Y, b, n] = y + lf * c
-            ref[REF_VX, b, n] = lane * c
-            ref[REF_VY, b, n] = lane * sn
-            ref[REF_HEADING, b, n] = h
-            ref[REF_RATE, b, n] = k * rate
-            ref[REF_S, b, n] = s
+    x, y, _, _, c, sn = lookup(table, delta, before, inv_ds, m, rows[b], s_leader[b])
+    s_leader[b] += (lx - x) * c + (ly - y) * sn
+    N = forward.shape[1]
+    st = speed[b] * t
+    rate = speed[b]
+    if st >= length[b]:
+        st = length[b]
+        rate = 0.0
+    for n in range(N):
+        s = (st if n == 0 else s_leader[b]) + forward[b, n]
+        x, y, h, k, c, sn = lookup(table, delta, before, inv_ds, m, rows[b], s)
+        lf = left[b, n]
+        lane = rate * (1.0 - k * lf)
+        ref[REF_X, b, n] = x - lf * sn
+        ref[REF_Y, b, n] = y + lf * c
+        ref[REF_VX, b, n] = lane * c
+        ref[REF_VY, b, n] = lane * sn
+        ref[REF_HEADING, b, n] = h
+        ref[REF_RATE, b, n] = k * rate
+        ref[REF_S, b, n] = s
 
 
 # ==============================================================================================
@@ -366,112 +374,115 @@ def control_tick(poses, ref, dt, t, gains, state):
     loop); and the law (6) acts on the measured pose carried forward by model (1) over the
     lead commands already sent and not yet seen, with m estimated by Θ.
     """
+    B = poses.shape[0]
+    k_now = state.tick[0]
+    for b in range(B):
+        control_variant(poses, ref, dt, t, gains, state, b, k_now)
+    state.tick[0] = k_now + 1
+
+
+@njit(cache=_CACHE, fastmath=_FAST, inline="always")
+def control_variant(poses, ref, dt, t, gains, state, b, k_now):
+    """`control_tick` for variant b alone at tick k_now (``state.tick`` is left as it is)."""
     A, gain, ff, order, alpha, theta_lim, err2, half_axle, lim_ms, predict, lead = gains
     theta, prev, prev_ok, stages, expd, psi_rate, diverged, diverged_at = state[:8]
-    u, fpsi_out, psiref_out, fresh, hist, tick = state[8:]
-    B, N = poses.shape[0], poses.shape[1]
+    u, fpsi_out, psiref_out, fresh, hist, _ = state[8:]
+    N = poses.shape[1]
     R = hist.shape[0]
-    k_now = tick[0]
-    for b in range(B):
-        bad = False
-        g = gain[b] * dt
-        pred = predict[b] > 0.0
-        D = lead[b]
-        for n in range(N):
-            x = poses[b, n, 0]
-            y = poses[b, n, 1]
-            psi = poses[b, n, 2]
-            cp = math.cos(psi)
-            sp = math.sin(psi)
-            if prev_ok[b, n] and fresh[b, n]:
-                # Measured body velocity over the last tick: fᵀ(ψ_mid)·Δx/dt.
-                wv, ww = body_rate(
-                    prev[b, n, 0], prev[b, n, 1], prev[b, n, 2], x, y, psi, cp, sp, dt
-                )
-                if pred:
-                    j = k_now - 1 - D
-                    sv = hist[j % R, b, n, 0] if j >= 0 else 0.0
-                    sw = hist[j % R, b, n, 1] if j >= 0 else 0.0
-                    dv = sv - theta[b, n, 0] - wv
-                    dw = sw - theta[b, n, 1] - ww
-                else:
-                    dv = expd[b, n, 0] - wv  # fᵀ(F − ẋ̂) = m − Θ, before filtering
-                    dw = expd[b, n, 1] - ww
-                rw = ww
-                a = alpha[b]
-                for i in range(order):  # stages start at zero: no first-sample kick
-                    stages[0, i, b, n] += a * (dv - stages[0, i, b, n])
-                    stages[1, i, b, n] += a * (dw - stages[1, i, b, n])
-                    stages[2, i, b, n] += a * (rw - stages[2, i, b, n])
-                    dv = stages[0, i, b, n]
-                    dw = stages[1, i, b, n]
-                    rw = stages[2, i, b, n]
-                psi_rate[b, n] = rw
-                theta[b, n, 0] += g * dv
-                theta[b, n, 1] += g * dw
-            prev[b, n, 0] = x
-            prev[b, n, 1] = y
-            prev[b, n, 2] = psi
-            prev_ok[b, n] = fresh[b, n]
-            if pred and D > 0:
-                for i in range(D):
-                    j = k_now - D + i
-                    if j >= 0:
-                        x, y, psi, cp, sp = arc(
-                            x,
-                            y,
-                            psi,
-                            cp,
-                            sp,
-                            hist[j % R, b, n, 0] - theta[b, n, 0],
-                            hist[j % R, b, n, 1] - theta[b, n, 1],
-                            dt,
-                        )
-
-            ex = ref[REF_X, b, n] - x
-            ey = ref[REF_Y, b, n] - y
-            Fx = ref[REF_VX, b, n] * ff[b] + A[b, 0, 0] * ex + A[b, 0, 1] * ey
-            Fy = ref[REF_VY, b, n] * ff[b] + A[b, 1, 0] * ex + A[b, 1, 1] * ey
-            if ff[b] > 0.0 and Fx * Fx + Fy * Fy > 1e-6:
-                psi_ref = math.atan2(Fy, Fx)
+    bad = False
+    g = gain[b] * dt
+    pred = predict[b] > 0.0
+    D = lead[b]
+    for n in range(N):
+        x = poses[b, n, 0]
+        y = poses[b, n, 1]
+        psi = poses[b, n, 2]
+        cp = math.cos(psi)
+        sp = math.sin(psi)
+        if prev_ok[b, n] and fresh[b, n]:
+            # Measured body velocity over the last tick: fᵀ(ψ_mid)·Δx/dt.
+            wv, ww = body_rate(prev[b, n, 0], prev[b, n, 1], prev[b, n, 2], x, y, psi, cp, sp, dt)
+            if pred:
+                j = k_now - 1 - D
+                sv = hist[j % R, b, n, 0] if j >= 0 else 0.0
+                sw = hist[j % R, b, n, 1] if j >= 0 else 0.0
+                dv = sv - theta[b, n, 0] - wv
+                dw = sw - theta[b, n, 1] - ww
             else:
-                psi_ref = ref[REF_HEADING, b, n]
-            epsi = wrap(psi_ref - psi)
-            Fx += A[b, 0, 2] * epsi
-            Fy += A[b, 1, 2] * epsi
-            Fpsi = (
-                ref[REF_RATE, b, n] * ff[b] + A[b, 2, 0] * ex + A[b, 2, 1] * ey + A[b, 2, 2] * epsi
-            )
+                dv = expd[b, n, 0] - wv  # fᵀ(F − ẋ̂) = m − Θ, before filtering
+                dw = expd[b, n, 1] - ww
+            rw = ww
+            a = alpha[b]
+            for i in range(order):  # stages start at zero: no first-sample kick
+                stages[0, i, b, n] += a * (dv - stages[0, i, b, n])
+                stages[1, i, b, n] += a * (dw - stages[1, i, b, n])
+                stages[2, i, b, n] += a * (rw - stages[2, i, b, n])
+                dv = stages[0, i, b, n]
+                dw = stages[1, i, b, n]
+                rw = stages[2, i, b, n]
+            psi_rate[b, n] = rw
+            theta[b, n, 0] += g * dv
+            theta[b, n, 1] += g * dw
+        prev[b, n, 0] = x
+        prev[b, n, 1] = y
+        prev[b, n, 2] = psi
+        prev_ok[b, n] = fresh[b, n]
+        if pred and D > 0:
+            for i in range(D):
+                j = k_now - D + i
+                if j >= 0:
+                    x, y, psi, cp, sp = arc(
+                        x,
+                        y,
+                        psi,
+                        cp,
+                        sp,
+                        hist[j % R, b, n, 0] - theta[b, n, 0],
+                        hist[j % R, b, n, 1] - theta[b, n, 1],
+                        dt,
+                    )
 
-            th_v = theta[b, n, 0]
-            th_w = theta[b, n, 1]
-            v = cp * Fx + sp * Fy + th_v
-            om = Fpsi + th_w
-            k = saturation(v, om, half_axle[b, n], lim_ms[b, n])
-            u[b, n, 0] = v * k
-            u[b, n, 1] = om * k
-            fpsi_out[b, n] = Fpsi
-            psiref_out[b, n] = psi_ref
-            if not (
-                abs(th_v) <= theta_lim[b, 0]
-                and abs(th_w) <= theta_lim[b, 1]
-                and ex * ex + ey * ey <= err2[b]
-                and math.isfinite(v)
-                and math.isfinite(om)
-            ):
-                bad = True
-        if bad and not diverged[b]:
-            diverged[b] = True
-            diverged_at[b] = t
-        for n in range(N):
-            if diverged[b]:
-                u[b, n, 0] = 0.0
-                u[b, n, 1] = 0.0
-            expd[b, n, 0] = u[b, n, 0] - theta[b, n, 0]
-            expd[b, n, 1] = u[b, n, 1] - theta[b, n, 1]
-            hist[k_now % R, b, n, 0] = u[b, n, 0]
-            hist[k_now % R, b, n, 1] = u[b, n, 1]
-    tick[0] = k_now + 1
+        ex = ref[REF_X, b, n] - x
+        ey = ref[REF_Y, b, n] - y
+        Fx = ref[REF_VX, b, n] * ff[b] + A[b, 0, 0] * ex + A[b, 0, 1] * ey
+        Fy = ref[REF_VY, b, n] * ff[b] + A[b, 1, 0] * ex + A[b, 1, 1] * ey
+        if ff[b] > 0.0 and Fx * Fx + Fy * Fy > 1e-6:
+            psi_ref = math.atan2(Fy, Fx)
+        else:
+            psi_ref = ref[REF_HEADING, b, n]
+        epsi = wrap(psi_ref - psi)
+        Fx += A[b, 0, 2] * epsi
+        Fy += A[b, 1, 2] * epsi
+        Fpsi = ref[REF_RATE, b, n] * ff[b] + A[b, 2, 0] * ex + A[b, 2, 1] * ey + A[b, 2, 2] * epsi
+
+        th_v = theta[b, n, 0]
+        th_w = theta[b, n, 1]
+        v = cp * Fx + sp * Fy + th_v
+        om = Fpsi + th_w
+        k = saturation(v, om, half_axle[b, n], lim_ms[b, n])
+        u[b, n, 0] = v * k
+        u[b, n, 1] = om * k
+        fpsi_out[b, n] = Fpsi
+        psiref_out[b, n] = psi_ref
+        if not (
+            abs(th_v) <= theta_lim[b, 0]
+            and abs(th_w) <= theta_lim[b, 1]
+            and ex * ex + ey * ey <= err2[b]
+            and math.isfinite(v)
+            and math.isfinite(om)
+        ):
+            bad = True
+    if bad and not diverged[b]:
+        diverged[b] = True
+        diverged_at[b] = t
+    for n in range(N):
+        if diverged[b]:
+            u[b, n, 0] = 0.0
+            u[b, n, 1] = 0.0
+        expd[b, n, 0] = u[b, n, 0] - theta[b, n, 0]
+        expd[b, n, 1] = u[b, n, 1] - theta[b, n, 1]
+        hist[k_now % R, b, n, 0] = u[b, n, 0]
+        hist[k_now % R, b, n, 1] = u[b, n, 1]
 
 
 # ==============================================================================================
@@ -530,23 +541,28 @@ def integrate_tick(true, u, mv, mw, didx, h):
     """Model (1) over one period: true poses (B, N, 3) advanced in place, u (B, N, 2) held,
     m held on each of S sub-intervals of h [s]: mv, mw (S, U, N), variant b seeing row didx[b].
     Each sub-interval is one exact `arc`; only the first costs trigonometry."""
+    for b in range(true.shape[0]):
+        integrate_variant(true, u, mv, mw, didx[b], h, b)
+
+
+@njit(cache=_CACHE, fastmath=_FAST, inline="always")
+def integrate_variant(true, u, mv, mw, d, h, b):
+    """`integrate_tick` for variant b alone, seeing disturbance row d."""
     S = mv.shape[0]
-    B, N = true.shape[0], true.shape[1]
-    for b in range(B):
-        d = didx[b]
-        for n in range(N):
-            x = true[b, n, 0]
-            y = true[b, n, 1]
-            psi = true[b, n, 2]
-            c = math.cos(psi)
-            s = math.sin(psi)
-            for i in range(S):
-                x, y, psi, c, s = arc(
-                    x, y, psi, c, s, u[b, n, 0] - mv[i, d, n], u[b, n, 1] - mw[i, d, n], h
-                )
-            true[b, n, 0] = x
-            true[b, n, 1] = y
-            true[b, n, 2] = psi
+    N = true.shape[1]
+    for n in range(N):
+        x = true[b, n, 0]
+        y = true[b, n, 1]
+        psi = true[b, n, 2]
+        c = math.cos(psi)
+        s = math.sin(psi)
+        for i in range(S):
+            x, y, psi, c, s = arc(
+                x, y, psi, c, s, u[b, n, 0] - mv[i, d, n], u[b, n, 1] - mw[i, d, n], h
+            )
+        true[b, n, 0] = x
+        true[b, n, 1] = y
+        true[b, n, 2] = psi
 
 
 # ==============================================================================================
@@ -663,7 +679,7 @@ def plant_tick(k, u, true, meas, mv, mw, didx, h, sense, noise, seed_index, nois
 # ==============================================================================================
 
 
-@njit(cache=_CACHE, fastmath=_FAST)
+@njit(cache=_CACHE, fastmath=_FAST, inline="always")
 def lane_distance(table, delta, before, inv_ds, m, row, px, py, s, left):
     """|distance| [m] of (px, py) from the lane ``left`` metres left of the path, by two Newton
     steps of the projection starting at arc length s [m]."""
@@ -678,7 +694,7 @@ def lane_distance(table, delta, before, inv_ds, m, row, px, py, s, left):
     return abs(d)
 
 
-@njit(cache=_CACHE, fastmath=_FAST)
+@njit(cache=_CACHE, fastmath=_FAST, inline="always")
 def knot_distance(table, knots, k0, k1, px, py, left):
     """Exact distance [m] of (px, py) from the whole lane ``left`` metres left of a sharp
     polyline: the lane is straight between consecutive knot rows knots[k0:k1] (the lookup
@@ -706,7 +722,7 @@ def knot_distance(table, knots, k0, k1, px, py, left):
     return best
 
 
-@njit(cache=_CACHE, fastmath=_FAST)
+@njit(cache=_CACHE, fastmath=_FAST, inline="always")
 def path_distance(path, row, px, py, s, left):
     """Distance [m] of (px, py) from its lane on the path whose sample 0 is ``row``: exact over
     the whole lane for a sharp polyline (`knot_distance`), else `lane_distance` (Newton from
@@ -734,46 +750,58 @@ def tick_metrics(
     error, 1 path deviation, 2 |Θ_v − m_v|, 3 |Θ_ω − m_ω|, 4 the inter-robot distance error of
     neighbours (n−1, n) at index n; count (B,); last_violation (B,): last tick at which the
     group broke a criterion, transient included. spacing (B,); crit (B, 2)."""
-    B, N = x.shape[0], x.shape[1]
-    for b in range(B):
-        worst_form = 0.0
-        worst_path = 0.0
-        alive = live[b]
-        counted = alive and counted_tick
-        if counted:
-            count[b] += 1
-        for n in range(N):
-            px = x[b, n]
-            py = y[b, n]
-            e = math.hypot(px - xr[b, n], py - yr[b, n])
-            d = path_distance(path, rows[b], px, py, sref[b, n], left[b, n])
-            form[b, n] = e
-            pathd[b, n] = d
-            if n > 0 or N == 1:
-                worst_form = max(worst_form, e)
-            worst_path = max(worst_path, d)
-            if not counted:
-                continue
-            r_v = abs(thv[b, n] - mv[b, n])
-            r_w = abs(thw[b, n] - mw[b, n])
-            if not math.isfinite(r_v):  # m unknown (real robots)
-                r_v = 0.0
-                r_w = 0.0
-            vals = (e, d, r_v, r_w)
-            for q in range(4):
-                v = vals[q]
-                if v > peak[q, b, n]:
-                    peak[q, b, n] = v
-                sumsq[q, b, n] += v * v
-            if n > 0:
-                actual = math.hypot(px - x[b, n - 1], py - y[b, n - 1])
-                want = math.hypot(xr[b, n] - xr[b, n - 1], yr[b, n] - yr[b, n - 1])
-                v = abs(actual - want)
-                if v > peak[4, b, n]:
-                    peak[4, b, n] = v
-                sumsq[4, b, n] += v * v
-        if alive and (100.0 * worst_form / spacing[b] > crit[b, 0] or worst_path > crit[b, 1]):
-            last_violation[b] = k
+    for b in range(x.shape[0]):
+        metrics_variant(
+            b, k, counted_tick, x, y, xr, yr, sref, thv, thw, mv, mw, live, spacing, crit, path,
+            rows, left, peak, sumsq, count, last_violation, form, pathd,
+        )  # fmt: skip
+
+
+@njit(cache=_CACHE, fastmath=_FAST, inline="always")
+def metrics_variant(
+    b, k, counted_tick, x, y, xr, yr, sref, thv, thw, mv, mw, live, spacing, crit, path, rows,
+    left, peak, sumsq, count, last_violation, form, pathd,
+):  # fmt: skip
+    """`tick_metrics` for variant b alone."""
+    N = x.shape[1]
+    worst_form = 0.0
+    worst_path = 0.0
+    alive = live[b]
+    counted = alive and counted_tick
+    if counted:
+        count[b] += 1
+    for n in range(N):
+        px = x[b, n]
+        py = y[b, n]
+        e = math.hypot(px - xr[b, n], py - yr[b, n])
+        d = path_distance(path, rows[b], px, py, sref[b, n], left[b, n])
+        form[b, n] = e
+        pathd[b, n] = d
+        if n > 0 or N == 1:
+            worst_form = max(worst_form, e)
+        worst_path = max(worst_path, d)
+        if not counted:
+            continue
+        r_v = abs(thv[b, n] - mv[b, n])
+        r_w = abs(thw[b, n] - mw[b, n])
+        if not math.isfinite(r_v):  # m unknown (real robots)
+            r_v = 0.0
+            r_w = 0.0
+        vals = (e, d, r_v, r_w)
+        for q in range(4):
+            v = vals[q]
+            if v > peak[q, b, n]:
+                peak[q, b, n] = v
+            sumsq[q, b, n] += v * v
+        if n > 0:
+            actual = math.hypot(px - x[b, n - 1], py - y[b, n - 1])
+            want = math.hypot(xr[b, n] - xr[b, n - 1], yr[b, n] - yr[b, n - 1])
+            v = abs(actual - want)
+            if v > peak[4, b, n]:
+                peak[4, b, n] = v
+            sumsq[4, b, n] += v * v
+    if alive and (100.0 * worst_form / spacing[b] > crit[b, 0] or worst_path > crit[b, 1]):
+        last_violation[b] = k
 
 
 @njit(cache=_CACHE, fastmath=_FAST)
@@ -798,7 +826,71 @@ def block_metrics(
 # ==============================================================================================
 
 
-@njit(cache=_CACHE, fastmath=_FAST)
+@njit(cache=_CACHE, fastmath=_FAST, nogil=True, _nrt=False)
+def sweep_block(
+    k0, ticks, dt, h, sense_every, mv, mw, didx, noise, seed_index, noise_std, true, meas, path,
+    plan, ref, gains, state, acc,
+):  # fmt: skip
+    """`sim_block` without time series on the ideal plant, variant by variant: each live
+    variant runs the block's ticks in a row (its state stays in the core's cache) and stops at
+    the tick it diverges; a variant that diverged before the block is skipped. Every step of a
+    tick is that of `sim_block` (`plan_variant`, `control_variant`, `metrics_variant`,
+    `integrate_variant`, the measurement) and the variants share nothing but read-only inputs,
+    so the metrics are bit-identical; only a diverged variant's poses after its divergence are
+    not computed, which a sweep never reads. Returns the ticks done: ``ticks``, or fewer when
+    every variant diverged (the last divergence's tick + 1, as `sim_block`).
+
+    Compiled without numba's reference counting (``_nrt=False``; it allocates nothing, and its
+    callers hold every array for the call): with it, the arrays unpacked from the argument
+    tuples at each per-variant step cost two atomic operations each, about a third of the tick
+    (perf: ``nrt_atomic_add``). The per-variant steps and the path lookups are inlined
+    (``inline="always"``) so that they are lowered the same way."""
+    B, N = true.shape[0], true.shape[1]
+    theta, diverged, u = state.theta, state.diverged, state.u
+    tick0 = state.tick[0]
+    S = mv.shape[1]
+    x, y, thv, thw = true[:, :, 0], true[:, :, 1], theta[:, :, 0], theta[:, :, 1]
+    rx, ry, rs = ref[REF_X], ref[REF_Y], ref[REF_S]
+    done = 0
+    for b in range(B):
+        if diverged[b]:
+            continue
+        d = didx[b]
+        for j in range(ticks):
+            t = (k0 + j) * dt
+            plan_variant(path, plan, b, t, meas[b, 0, 0], meas[b, 0, 1], ref)
+            control_variant(meas, ref, dt, t, gains, state, b, tick0 + j)
+            acc.live[b] = not diverged[b]
+            for n in range(N):
+                sv = 0.0
+                sw = 0.0
+                for i in range(S):
+                    sv += mv[j, i, d, n]
+                    sw += mw[j, i, d, n]
+                acc.mv[b, n] = sv / S
+                acc.mw[b, n] = sw / S
+            metrics_variant(
+                b, k0 + j, t >= acc.settle - 1e-9, x, y, rx, ry, rs, thv,
+                thw, acc.mv, acc.mw, acc.live, acc.spacing, acc.crit, path, acc.rows, acc.left,
+                acc.peak, acc.sumsq, acc.count, acc.last_violation, acc.form, acc.path,
+            )  # fmt: skip
+            integrate_variant(true, u, mv[j], mw[j], d, h, b)
+            if (k0 + j + 1) % sense_every == 0:
+                for n in range(N):
+                    for c in range(3):
+                        meas[b, n, c] = (
+                            true[b, n, c] + noise_std[b, c] * noise[j, seed_index[b], n, c]
+                        )
+            if diverged[b]:
+                done = max(done, j + 1)
+                break
+        else:
+            done = ticks
+    state.tick[0] = tick0 + done
+    return done
+
+
+@njit(cache=_CACHE, fastmath=_FAST, nogil=True)
 def sim_block(
     k0,
     ticks,
@@ -835,7 +927,14 @@ def sim_block(
     (inactive: model (1) exactly, `integrate_tick`; active: `plant_tick`). Without ``keep``
     nothing is recorded: each tick's metrics are accumulated in place into ``acc``
     (`MetricArrays`, `tick_metrics`) from the very values the recorder would have held, so the
-    metrics are bit-identical and a sweep moves no time series through memory."""
+    metrics are bit-identical and a sweep moves no time series through memory; on the ideal
+    plant that case runs variant by variant (`sweep_block`). Releases the GIL: threads may run
+    blocks of different batches at once."""
+    if not keep and not plant.active:
+        return sweep_block(
+            k0, ticks, dt, h, sense_every, mv, mw, didx, noise, seed_index, noise_std, true,
+            meas, path, plan, ref, gains, state, acc,
+        )  # fmt: skip
     B, N = true.shape[0], true.shape[1]
     theta, diverged, u, fpsi, psiref = (
         state.theta,
