@@ -252,7 +252,7 @@ def sweep(
         typer.Option("--baseline/--no-baseline", help="also run each point without Θ [baseline]"),
     ] = None,
     workers: Annotated[
-        int | None, typer.Option("--workers", help="run batches in N local processes")
+        int | None, typer.Option("--workers", help="run batches in N local worker threads")
     ] = None,
     scheduler: Annotated[
         str | None, typer.Option("--scheduler", help="Dask scheduler address, e.g. tcp://host:8786")
@@ -328,7 +328,11 @@ def sweep(
         )
     compile_notice()
     # SIGTERM arrives as KeyboardInterrupt (`handles_errors`): run_sweep keeps what finished.
-    with open_executor(workers, scheduler) as executor, _Reporter(spec.label) as reporter:
+    processes = spec.base.physics.enabled  # the physics loop is Python: processes, not threads
+    with (
+        open_executor(workers, scheduler, processes) as executor,
+        _Reporter(spec.label) as reporter,
+    ):
         run = run_edge_sweep if spec.edge is not None else run_sweep
         outcome = run(spec, out_dir, executor, reporter, resumed, plots, metric)
     if outcome.error is not None:

@@ -2,9 +2,16 @@
 
 `run_task` simulates one `Task` (a batch of units of one shape group) without keeping time
 series and returns its rows. `execute` runs tasks in this process or on any
-`concurrent.futures.Executor` — a local ``ProcessPoolExecutor`` (``--workers``) or a Dask
-cluster's ``Client(address).get_executor()`` (``--scheduler``), both made by `open_executor`;
-the executor interface is the only seam. Dask is imported only when a scheduler is asked for.
+`concurrent.futures.Executor` — local worker threads (``--workers``, `WorkerThreads`), a local
+process pool (``--workers`` on the physics backend) or a Dask cluster's
+``Client(address).get_executor()`` (``--scheduler``), all made by `open_executor`; the executor
+interface is the only seam. Dask is imported only when a scheduler is asked for.
+
+Why threads. The compiled simulation (`formctl.kernels.sim_block`) releases the GIL, so N
+threads of this process simulate N batches at once, and none of them re-imports formctl and
+re-loads the compiled kernels as a spawned process does (about a second each). Only the
+Python around a batch (building its scenarios and pieces, its rows) is serialised. A process
+pool is kept for the physics backend, whose per-tick loop is Python and MuJoCo calls.
 
 Metrics of a diverged variant are left empty in its row (they would describe only the ticks
 before it diverged); its ``diverged``, ``diverged_at_s`` and verdicts are kept.
@@ -14,12 +21,14 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import threading
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import (
     CancelledError,
     Executor,
     Future,
     ProcessPoolExecutor,
+    ThreadPoolExecutor,
     as_completed,
 )
 from dataclasses import dataclass
@@ -97,6 +106,21 @@ def run_task(
     return rows
 
 
+class WorkerThreads(ThreadPoolExecutor):
+    """Threads of this process running batches (`run_task`). A thread cannot be killed: an
+    interrupt sets `stop`, which each running batch checks after every block of ticks (a few
+    milliseconds) and then ends as `BatchInterrupted`; `stop_executor` waits for that."""
+
+    def __init__(self, workers: int):
+        super().__init__(max_workers=workers, thread_name_prefix="formctl-sweep")
+        self.stop = threading.Event()
+
+    def check(self, done: int, total: int) -> None:
+        """`run_task`'s progress hook: raise `BatchInterrupted` once `stop` is set."""
+        if self.stop.is_set():
+            raise BatchInterrupted("stopped")
+
+
 def _ignore_sigint() -> None:  # pragma: no cover - runs in pool workers
     import signal
 
@@ -105,9 +129,10 @@ def _ignore_sigint() -> None:  # pragma: no cover - runs in pool workers
 
 @contextlib.contextmanager
 def open_executor(
-    workers: int | None = None, scheduler: str | None = None
+    workers: int | None = None, scheduler: str | None = None, processes: bool = False
 ) -> Iterator[Executor | None]:
-    """None (run in this process), a local process pool of ``workers``, or a Dask cluster.
+    """None (run in this process), ``workers`` threads (`WorkerThreads`; a spawned process
+    pool with ``processes``), or a Dask cluster.
 
     The Dask client is imported only here, and only for ``scheduler``; connecting happens before
     anything is written. Pool workers ignore SIGINT: the main process decides what an interrupt
@@ -143,6 +168,14 @@ def open_executor(
         return
     if workers < 1:
         raise InputError(f"--workers {workers}: need at least one worker")
+    if not processes:
+        threads = WorkerThreads(workers)
+        try:
+            yield threads
+        finally:
+            threads.stop.set()
+            threads.shutdown(wait=True, cancel_futures=True)
+        return
     import multiprocessing
 
     pool = ProcessPoolExecutor(
@@ -158,10 +191,14 @@ def open_executor(
 
 def stop_executor(executor: Executor, futures: Sequence[Future[Any]]) -> None:
     """Cancel what has not started and stop what runs: a pool's worker processes are
-    terminated (their batches are lost and re-run on resume); Dask tasks are cancelled."""
+    terminated, worker threads stopped after their current block (their batches are lost and
+    re-run on resume); Dask tasks are cancelled."""
     for f in futures:
         f.cancel()
-    if isinstance(executor, ProcessPoolExecutor):
+    if isinstance(executor, WorkerThreads):
+        executor.stop.set()
+        executor.shutdown(wait=True, cancel_futures=True)
+    elif isinstance(executor, ProcessPoolExecutor):
         procs = list((getattr(executor, "_processes", None) or {}).values())
         executor.shutdown(wait=False, cancel_futures=True)
         for p in procs:
@@ -191,13 +228,16 @@ def execute(
 
             on_done(task, run_task(task, tick if progress is not None else None))
         return
-    futures = {executor.submit(run_task, task): task for task in tasks}
+    if isinstance(executor, WorkerThreads):
+        futures = {executor.submit(run_task, task, executor.check): task for task in tasks}
+    else:
+        futures = {executor.submit(run_task, task): task for task in tasks}
     try:
         for fut in as_completed(futures):
             task = futures[fut]
             try:
                 rows = fut.result()
-            except KeyboardInterrupt:
+            except KeyboardInterrupt:  # a thread's BatchInterrupted: the sweep was stopped
                 raise
             except CancelledError:
                 raise RunError(

@@ -46,7 +46,10 @@ from formctl.sweep.grid import grid_size, parse_grid, resolve_param, short_name
 from formctl.sweep.plan import RunId, plan, point_scenario
 
 MAX_RUNS = 1_000_000  # points × seeds beyond which a sweep needs ``yes=True``
-DEFAULT_BATCH = 512  # scenarios (variants included) per batched simulation
+#: Scenarios (variants included) per batched simulation: enough to fill the compiled loop,
+#: few enough that --workers threads share the batches of one grid evenly (a batch of
+#: diverging points costs almost nothing: `formctl.kernels.sweep_block`).
+DEFAULT_BATCH = 128
 
 SWEEP_YAML = "sweep.yaml"
 

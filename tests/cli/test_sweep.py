@@ -162,8 +162,8 @@ GRID = ["mu=0.0005,0.002,0.005,0.01,0.02,0.05", "scale=0.5,1", "--batch-size", "
 BATCHES = 7
 
 
-def _start_and_signal(out: Path, sig: int) -> tuple[subprocess.Popen[str], Path]:
-    args = ["sweep", *GRID, "--scenario", str(COLUMN3), *SHORT, "--out", str(out)]
+def _start_and_signal(out: Path, sig: int, *extra: str) -> tuple[subprocess.Popen[str], Path]:
+    args = ["sweep", *GRID, "--scenario", str(COLUMN3), *SHORT, "--out", str(out), *extra]
     proc = subprocess.Popen(
         [sys.executable, "-c", CHILD, *args],
         cwd=ROOT,
@@ -208,9 +208,15 @@ def test_sigkill_then_resume_gives_identical_results(tmp_path, reference):
     assert len((folder / "ledger.jsonl").read_text().splitlines()) == BATCHES
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
-def test_interrupt_keeps_finished_batches_and_resumes(tmp_path, reference, sig):
-    proc, folder = _start_and_signal(tmp_path, sig)
+@pytest.mark.parametrize(
+    ("sig", "extra"),
+    [(signal.SIGINT, []), (signal.SIGTERM, []), (signal.SIGTERM, ["--workers", "2"])],
+    ids=["SIGINT", "SIGTERM", "SIGTERM-threads"],
+)
+def test_interrupt_keeps_finished_batches_and_resumes(tmp_path, reference, sig, extra):
+    """With --workers the threads stop after their current block; the batches they were
+    running are lost and re-run on resume, like an in-process interrupt's."""
+    proc, folder = _start_and_signal(tmp_path, sig, *extra)
     _, stderr = proc.communicate()
     assert proc.returncode == 130, stderr
     assert f"formctl sweep --resume {folder}" in stderr

@@ -78,7 +78,7 @@ def test_a_batch_too_large_for_memory_names_the_batch_size(tmp_path):
         "--set",
         "formation.spacing=0.1",
     ]
-    args += ["--set", "disturbance.robots=[]", "--no-plots"]
+    args += ["--set", "disturbance.robots=[]", "--no-plots", "--batch-size", "512"]
     line = one_error(sweep(tmp_path, *args), "of memory, over the 2 GB limit", "--batch-size")
     assert "512 result rows and a batch of 10.3 GB" in line
     assert not (tmp_path / "sweeps").exists()

@@ -12,7 +12,7 @@ import yaml
 
 from formctl.errors import InputError
 from formctl.results.store import INCOMPLETE, ResultFolder
-from formctl.sweep.exec import open_executor
+from formctl.sweep.exec import WorkerThreads, open_executor
 from formctl.sweep.run import LEDGER, read_ledger, run_sweep
 from formctl.sweep.spec import plan, resume_spec
 
@@ -152,10 +152,12 @@ def test_resume_refuses_a_changed_grid_or_scenario(base, tmp_path, spec_of, sour
         resume_spec(tmp_path)
 
 
-def test_process_pool_gives_the_same_points(base, tmp_path, spec_of):
+@pytest.mark.parametrize("processes", [False, True], ids=["threads", "processes"])
+def test_worker_pools_give_the_same_points(base, tmp_path, spec_of, processes):
     tokens = ["mu=0.0005,0.01,0.05", "dt=0.01,0.02"]
     local = run_sweep(spec_of(base, *tokens, batch_size=4), tmp_path / "a", plots=False)
-    with open_executor(workers=2) as pool:
+    with open_executor(workers=2, processes=processes) as pool:
+        assert isinstance(pool, WorkerThreads) != processes
         pooled = run_sweep(spec_of(base, *tokens, batch_size=4), tmp_path / "b", pool, plots=False)
     assert pooled.status == "complete"
     assert (local.folder / "points.csv").read_bytes() == (pooled.folder / "points.csv").read_bytes()
