@@ -43,6 +43,7 @@ import math
 import os
 from collections import namedtuple
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -54,6 +55,10 @@ _TWO_PI = 2.0 * math.pi
 # (`formctl.loop.runner`) and the fused one (`formctl.loop.fused`) would no longer give
 # bit-identical results. Divergence detection also relies on NaN and inf behaving as IEEE says.
 _FAST = False
+
+#: numba's private option that compiles a function without reference counting (`sweep_block`
+#: says why); passed as a mapping because numba's type stubs do not list it.
+_NO_REFCOUNTS: dict[str, Any] = {"_nrt": False}
 
 
 def _cache_writable() -> bool:
@@ -826,7 +831,7 @@ def block_metrics(
 # ==============================================================================================
 
 
-@njit(cache=_CACHE, fastmath=_FAST, nogil=True, _nrt=False)
+@njit(cache=_CACHE, fastmath=_FAST, nogil=True, **_NO_REFCOUNTS)
 def sweep_block(
     k0, ticks, dt, h, sense_every, mv, mw, didx, noise, seed_index, noise_std, true, meas, path,
     plan, ref, gains, state, acc,
