@@ -809,14 +809,16 @@ def metrics_variant(
         last_violation[b] = k
 
 
-@njit(cache=_CACHE, fastmath=_FAST)
+@njit(cache=_CACHE, fastmath=_FAST, **_NO_REFCOUNTS)
 def block_metrics(
     buf, n_ticks, k0, steady, alive, spacing, crit, path, rows, left, peak, sumsq, count,
     last_violation,
 ):  # fmt: skip
     """Evaluate the first n_ticks ticks of a recorder block (`formctl.loop.metrics`), one
     `tick_metrics` per tick: buf (C, T, B, N) gives the channels and takes C_FORM and C_PATH;
-    steady (T,) and alive (T, B) select the ticks that count; the rest as `tick_metrics`."""
+    steady (T,) and alive (T, B) select the ticks that count; the rest as `tick_metrics`.
+    Compiled without reference counting (like `sweep_block`): it allocates nothing, and the
+    13 views a tick takes of buf would otherwise cost more than the metrics themselves."""
     for t in range(n_ticks):
         tick_metrics(
             k0 + t, steady[t], buf[C_X, t], buf[C_Y, t], buf[C_XREF, t], buf[C_YREF, t],
@@ -895,6 +897,74 @@ def sweep_block(
     return done
 
 
+@njit(cache=_CACHE, fastmath=_FAST, nogil=True, **_NO_REFCOUNTS)
+def record_block(
+    k0, ticks, dt, h, sense_every, mv, mw, didx, noise, seed_index, noise_std, true, meas, path,
+    plan, ref, gains, state, rec, rec_t, alive,
+):  # fmt: skip
+    """`sim_block` with time series on the ideal plant, variant by variant (as `sweep_block`,
+    without reference counting, for the same reason): every variant runs all the block's ticks,
+    recorded into rec (C, T, B, N), rec_t (T,), alive (T, B) exactly as `sim_block` records
+    them. A variant that diverged keeps being simulated (its command is zero), as in the batch;
+    the ticks done are ``ticks`` unless every variant diverged, then the tick after the last
+    divergence — ticks recorded beyond it are never filled in (`Recorder.filled`), and the run
+    stops there."""
+    B, N = true.shape[0], true.shape[1]
+    theta, diverged, u = state.theta, state.diverged, state.u
+    fpsi, psiref, psi_rate = state.fpsi, state.psiref, state.psi_rate
+    tick0 = state.tick[0]
+    S = mv.shape[1]
+    done = 0
+    for j in range(ticks):
+        rec_t[j] = (k0 + j) * dt
+    for b in range(B):
+        d = didx[b]
+        end = ticks  # the tick after this variant's divergence, or the block's end
+        if diverged[b]:
+            end = 0
+        for j in range(ticks):
+            t = (k0 + j) * dt
+            plan_variant(path, plan, b, t, meas[b, 0, 0], meas[b, 0, 1], ref)
+            was = diverged[b]
+            control_variant(meas, ref, dt, t, gains, state, b, tick0 + j)
+            if diverged[b] and not was:
+                end = j + 1
+            alive[j, b] = not diverged[b]
+            for n in range(N):
+                rec[C_X, j, b, n] = true[b, n, 0]
+                rec[C_Y, j, b, n] = true[b, n, 1]
+                rec[C_PSI, j, b, n] = true[b, n, 2]
+                rec[C_XREF, j, b, n] = ref[REF_X, b, n]
+                rec[C_YREF, j, b, n] = ref[REF_Y, b, n]
+                rec[C_PSIREF, j, b, n] = psiref[b, n]
+                rec[C_V, j, b, n] = u[b, n, 0]
+                rec[C_OMEGA, j, b, n] = u[b, n, 1]
+                rec[C_THV, j, b, n] = theta[b, n, 0]
+                rec[C_THW, j, b, n] = theta[b, n, 1]
+                sv = 0.0
+                sw = 0.0
+                for i in range(S):
+                    sv += mv[j, i, d, n]
+                    sw += mw[j, i, d, n]
+                rec[C_MV, j, b, n] = sv / S
+                rec[C_MW, j, b, n] = sw / S
+                rec[C_FPSI, j, b, n] = fpsi[b, n]
+                rec[C_PSIRATE, j, b, n] = psi_rate[b, n]
+                rec[C_SREF, j, b, n] = ref[REF_S, b, n]
+            integrate_variant(true, u, mv[j], mw[j], d, h, b)
+            if (k0 + j + 1) % sense_every == 0:
+                for n in range(N):
+                    for c in range(3):
+                        meas[b, n, c] = (
+                            true[b, n, c] + noise_std[b, c] * noise[j, seed_index[b], n, c]
+                        )
+        if not diverged[b]:
+            end = ticks
+        done = max(done, end)
+    state.tick[0] = tick0 + done
+    return done
+
+
 @njit(cache=_CACHE, fastmath=_FAST, nogil=True)
 def sim_block(
     k0,
@@ -939,6 +1009,11 @@ def sim_block(
         return sweep_block(
             k0, ticks, dt, h, sense_every, mv, mw, didx, noise, seed_index, noise_std, true,
             meas, path, plan, ref, gains, state, acc,
+        )  # fmt: skip
+    if not plant.active:
+        return record_block(
+            k0, ticks, dt, h, sense_every, mv, mw, didx, noise, seed_index, noise_std, true,
+            meas, path, plan, ref, gains, state, rec, rec_t, alive,
         )  # fmt: skip
     B, N = true.shape[0], true.shape[1]
     theta, diverged, u, fpsi, psiref = (
