@@ -43,3 +43,14 @@ def stopped() -> Poll:
         return poll(lambda: all(emu.robots[i].speeds == (0, 0) for i in which), timeout)
 
     return check
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _compiled_kernels() -> None:
+    """Compile (or load) the simulation kernels once before any test, as a first `formctl run`
+    does: a test that checks a command's stderr must not meet the one-time "compiling the
+    simulation kernels" notice because it happened to be the first to need one kernel
+    (tests/cli/test_first.py checks that notice itself, with the cache state patched)."""
+    from formctl.loop.runner import warm_up
+
+    warm_up()

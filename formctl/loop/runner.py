@@ -157,6 +157,7 @@ def warm_up() -> None:
 
     s = load_scenario(None, ["time.duration=0.1", "time.settle=0.05", "formation.robots=2"])
     simulate([s], keep=False)
+    simulate([s], keep=True)
     batch = build_batch([s])
     run_loop(batch, simulator(batch), recorder(batch, False), 3)
     from formctl.differentiator import differentiate
