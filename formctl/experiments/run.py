@@ -162,14 +162,11 @@ def write_run(
     folder.write_csv("timeseries.csv", columns)
     folder.write_csv("metrics.csv", metrics_table(result, names))
     if plots:
-        import pandas as pd  # pandas and matplotlib only when figures are wanted
+        from formctl.figures.run import run_figures  # matplotlib only when figures are wanted
 
-        from formctl.figures.run import run_figures
-
-        ts = pd.DataFrame(columns)
         crit = scenario.criteria.formation_error_pct / 100 * scenario.formation.spacing
         path_xy = dense_points(scenario.trajectory)[::20]
-        figures = run_figures(ts, path_xy, crit, scenario.time.settle, scenario.name)
+        figures = run_figures(columns, path_xy, crit, scenario.time.settle, scenario.name)
         for name, fig in figures.items():
             for fmt in formats:
                 folder.write_figure(str(Path(name).with_suffix(f".{fmt}")), fig)

@@ -20,6 +20,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
+from formctl.figures.encode import write_png
 from formctl.results import schema
 
 _RUN_COLORS = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2"]
@@ -30,7 +31,7 @@ _ROBOT_STYLES = ["-", "--", ":", "-."]
 def png_bytes(fig: Figure, dpi: int = 110) -> bytes:
     """The figure as PNG bytes (no timestamp metadata: same input, same bytes)."""
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi, metadata={"Software": None})
+    write_png(fig, buf, dpi, {"Software": None})
     return buf.getvalue()
 
 

@@ -5,18 +5,23 @@
 * `heading_and_theta` — Fig. 3b: desired vs actual heading rate, and Θ against the true m.
 
 Figures are built with `matplotlib.figure.Figure` (no pyplot, no global state, no display).
-Input is the ``timeseries.csv`` table (`formctl.loop.recorder.COLUMNS`).
+Input is the ``timeseries.csv`` table (`formctl.loop.recorder.COLUMNS`): a mapping of columns
+(`formctl.results.table.Columns`, as `formctl run` holds it, no pandas) or a pandas DataFrame
+(read back by the report). Lines are thinned to the saved resolution (`formctl.figures.decimate`:
+every extremum of each pixel column kept), so that a long run costs pixels, not samples.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
-import pandas as pd
 from matplotlib.figure import Figure
 
+from formctl.figures.decimate import along_path, envelope
 from formctl.results.schema import RUN_FIGURES
+from formctl.results.store import PNG_DPI
 
 _VARIANT_TITLES = {
     "baseline": r"without $\Theta$ (baseline)",
@@ -38,21 +43,48 @@ def within(path_xy: np.ndarray, x: np.ndarray, y: np.ndarray, pad: float) -> np.
     return path_xy[inside] if inside.any() else path_xy[:0]
 
 
+class _Series:
+    """The time series table by variant and robot: numpy columns, rows picked by mask."""
+
+    def __init__(self, ts: Any):
+        self.cols = {str(k): np.asarray(ts[k]) for k in ts}
+        self.variant = self.cols["variant"].astype(str)
+        self.robot = self.cols["robot"]
+        self.variants = set(self.variant.tolist())
+        self.robots = sorted(set(self.robot.tolist()))
+
+    def ordered(self, first: Sequence[str]) -> list[str]:
+        """The variants present, in the order ``first`` gives (else sorted)."""
+        return [v for v in first if v in self.variants] or sorted(self.variants)
+
+    def rows(self, variant: str | None, robot: int) -> dict[str, np.ndarray]:
+        """The columns of one robot of one variant (``variant`` None: of any variant)."""
+        mask = self.robot == robot
+        if variant is not None:
+            mask &= self.variant == variant
+        return {k: v[mask] for k, v in self.cols.items()}
+
+
+def _line(ax: Any, t: np.ndarray, y: np.ndarray, **style: Any) -> None:
+    """y(t) drawn at the figure's pixel columns (`envelope`)."""
+    keep = envelope(t, y, round(ax.figure.get_figwidth() * PNG_DPI))
+    ax.plot(t[keep], y[keep], **style)
+
+
 def _colors(n: int) -> list[str]:
     base = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2"]
     return [base[i % len(base)] for i in range(n)]
 
 
-def trajectories(ts: pd.DataFrame, path_xy: np.ndarray, title: str = "") -> Figure:
+def trajectories(ts: Any, path_xy: np.ndarray, title: str = "") -> Figure:
     """Fig. 2: robot paths per variant over the prescribed path (path_xy: (M, 2) [m]).
 
     One panel per variant, stacked, in true proportions (equal axes), sized to the path and the
     robots' tracks so that a long flat path does not leave a page of white.
     """
-    variants = [v for v in ("baseline", "adaptive") if v in set(ts["variant"])] or sorted(
-        set(ts["variant"])
-    )
-    rx, ry = ts["x"].to_numpy(float), ts["y"].to_numpy(float)
+    series = _Series(ts)
+    variants = series.ordered(("baseline", "adaptive"))
+    rx, ry = series.cols["x"].astype(float), series.cols["y"].astype(float)
     rx, ry = rx[np.isfinite(rx)], ry[np.isfinite(ry)]
     if len(rx):
         path_xy = within(path_xy, rx, ry, 0.05 * max(np.ptp(rx), np.ptp(ry), 0.2))
@@ -63,18 +95,22 @@ def trajectories(ts: pd.DataFrame, path_xy: np.ndarray, title: str = "") -> Figu
     ylim = (ys.min() - pad, ys.max() + pad)
     width = 9.0
     panel = float(np.clip(width * 0.7 * (ylim[1] - ylim[0]) / (xlim[1] - xlim[0]), 1.6, 6.0))
-    fig = Figure(figsize=(width, len(variants) * (panel + 0.7) + 0.5), layout="constrained")
+    height = len(variants) * (panel + 0.7) + 0.5
+    fig = Figure(figsize=(width, height), layout="constrained")
+    # Half a pixel [m]: a pixel of the equal-aspect panels is at least this wide.
+    step = 0.5 * max(np.ptp(xlim) / width, np.ptp(ylim) / height) / PNG_DPI
     axes = fig.subplots(len(variants), 1, squeeze=False)[:, 0]
-    robots = sorted(set(ts["robot"]))
+    robots = series.robots
     colors = _colors(len(robots))
     for ax, (label, variant) in zip(axes, enumerate(variants), strict=True):
         ax.plot(path_xy[:, 0], path_xy[:, 1], color="0.6", lw=3, alpha=0.5, label="prescribed path")
-        d = ts[ts["variant"] == variant]
         for r, c in zip(robots, colors, strict=True):
-            dr = d[d["robot"] == r]
-            ax.plot(dr["x"], dr["y"], color=c, lw=1.0, label="leader" if r == 0 else f"robot {r}")
-            if len(dr):
-                ax.plot(dr["x"].iloc[-1], dr["y"].iloc[-1], "o", color=c, ms=4)
+            dr = series.rows(variant, r)
+            x, y = dr["x"].astype(float), dr["y"].astype(float)
+            keep = along_path(x, y, step)
+            ax.plot(x[keep], y[keep], color=c, lw=1.0, label="leader" if r == 0 else f"robot {r}")
+            if len(x):
+                ax.plot(x[-1], y[-1], "o", color=c, ms=4)
         letter = "ab"[label] if label < 2 else str(label)
         ax.set_title(f"({letter}) {_VARIANT_TITLES.get(variant, variant)}", fontsize=10)
         ax.set_xlim(*xlim)
@@ -89,21 +125,20 @@ def trajectories(ts: pd.DataFrame, path_xy: np.ndarray, title: str = "") -> Figu
     return fig
 
 
-def deviations(ts: pd.DataFrame, criterion_m: float, settle: float, title: str = "") -> Figure:
+def deviations(ts: Any, criterion_m: float, settle: float, title: str = "") -> Figure:
     """Fig. 3a: deviation e of every robot from its prescribed position [m] over time [s]."""
-    variants = [v for v in ("adaptive", "baseline") if v in set(ts["variant"])] or sorted(
-        set(ts["variant"])
-    )
+    series = _Series(ts)
+    variants = series.ordered(("adaptive", "baseline"))
     fig = Figure(figsize=(9.0, 2.6 * len(variants) + 0.6), layout="constrained")
     axes = fig.subplots(len(variants), 1, squeeze=False, sharex=True)[:, 0]
-    robots = sorted(set(ts["robot"]))
+    robots = series.robots
     for ax, variant in zip(axes, variants, strict=True):
-        d = ts[ts["variant"] == variant]
         for r, c in zip(robots, _colors(len(robots)), strict=True):
-            dr = d[d["robot"] == r]
-            ax.plot(
-                dr["t"],
-                dr["formation_error"],
+            dr = series.rows(variant, r)
+            _line(
+                ax,
+                dr["t"].astype(float),
+                dr["formation_error"].astype(float),
                 color=c,
                 lw=0.9,
                 label="leader" if r == 0 else f"robot {r}",
@@ -120,26 +155,33 @@ def deviations(ts: pd.DataFrame, criterion_m: float, settle: float, title: str =
     return fig
 
 
-def heading_and_theta(ts: pd.DataFrame, robot: int = 0, title: str = "") -> Figure:
+#: The columns of Fig. 3b.
+_FIG3B = ("t", "psi_rate", "omega", "m_omega", "F_psi", "theta_omega", "theta_v", "m_v")
+
+
+def heading_and_theta(ts: Any, robot: int = 0, title: str = "") -> Figure:
     """Fig. 3b: desired F_ψ vs measured ψ̇, and Θ vs the true disturbance m, for one robot."""
-    d = ts[(ts["variant"] == "adaptive") & (ts["robot"] == robot)]
-    if d.empty:
-        d = ts[ts["robot"] == robot]
+    series = _Series(ts)
+    d = series.rows("adaptive", robot)
+    if not len(d["t"]):
+        d = series.rows(None, robot)
+    d = {k: d[k].astype(float) for k in _FIG3B}
+    t = d["t"]
     fig = Figure(figsize=(9.0, 7.0), layout="constrained")
     ax1, ax2, ax3 = fig.subplots(3, 1, sharex=True)
-    known = bool(d["m_omega"].notna().any())  # m is known in simulation only
-    ax1.plot(d["t"], d["psi_rate"], color="0.75", lw=0.5, label=r"measured $\dot\psi$ (filtered)")
+    known = bool(np.isfinite(d["m_omega"]).any())  # m is known in simulation only
+    _line(ax1, t, d["psi_rate"], color="0.75", lw=0.5, label=r"measured $\dot\psi$ (filtered)")
     if known:  # the true rate ψ̇ = ω − m_ω of model (1)
-        ax1.plot(d["t"], d["omega"] - d["m_omega"], color="k", lw=0.9,
-                 label=r"actual $\dot\psi = \omega - m_\omega$")  # fmt: skip
-    ax1.plot(d["t"], d["F_psi"], color="#d62728", lw=1.0, ls="--", label=r"desired $F_\psi$")
+        _line(ax1, t, d["omega"] - d["m_omega"], color="k", lw=0.9,
+              label=r"actual $\dot\psi = \omega - m_\omega$")  # fmt: skip
+    _line(ax1, t, d["F_psi"], color="#d62728", lw=1.0, ls="--", label=r"desired $F_\psi$")
     ax1.set_ylabel(r"heading rate $\dot\psi$, $F_\psi$ [rad/s]")
-    ax2.plot(d["t"], d["theta_omega"], color="#1f77b4", lw=0.8, label=r"tuned $\Theta_\omega$")
-    ax3.plot(d["t"], d["theta_v"], color="#2ca02c", lw=0.8, label=r"tuned $\Theta_v$")
+    _line(ax2, t, d["theta_omega"], color="#1f77b4", lw=0.8, label=r"tuned $\Theta_\omega$")
+    _line(ax3, t, d["theta_v"], color="#2ca02c", lw=0.8, label=r"tuned $\Theta_v$")
     if known:
-        ax2.plot(d["t"], d["m_omega"], color="k", lw=1.2, ls="--", label=r"true $m_\omega$",
-                 zorder=3)  # fmt: skip
-        ax3.plot(d["t"], d["m_v"], color="k", lw=1.2, ls="--", label="true $m_v$", zorder=3)
+        _line(ax2, t, d["m_omega"], color="k", lw=1.2, ls="--", label=r"true $m_\omega$",
+              zorder=3)  # fmt: skip
+        _line(ax3, t, d["m_v"], color="k", lw=1.2, ls="--", label="true $m_v$", zorder=3)
         ax2.set_ylabel(r"$\Theta_\omega$, $m_\omega$ [rad/s]")
         ax3.set_ylabel(r"$\Theta_v$, $m_v$ [m/s]")
     else:
@@ -155,7 +197,7 @@ def heading_and_theta(ts: pd.DataFrame, robot: int = 0, title: str = "") -> Figu
 
 
 def run_figures(
-    ts: pd.DataFrame,
+    ts: Any,
     path_xy: np.ndarray,
     criterion_m: float,
     settle: float,
@@ -164,11 +206,11 @@ def run_figures(
 ) -> dict[str, Figure]:
     """The figures of one run (all of `RUN_FIGURES`, or those in ``names``), by file name.
 
-    ts: the ``timeseries.csv`` table; path_xy (P, 2) [m] points along the path; criterion_m
-    the formation criterion [m]; settle [s] the start of the steady regime. Fig. 3b shows
-    robot 1 (the first follower), or the leader when it is alone.
+    ts: the ``timeseries.csv`` table (columns or a DataFrame); path_xy (P, 2) [m] points along
+    the path; criterion_m the formation criterion [m]; settle [s] the start of the steady
+    regime. Fig. 3b shows robot 1 (the first follower), or the leader when it is alone.
     """
-    robot = 1 if ts["robot"].nunique() > 1 else 0
+    robot = 1 if len(set(np.asarray(ts["robot"]).tolist())) > 1 else 0
     makers = {
         "fig2_trajectories.png": lambda: trajectories(ts, path_xy, title),
         "fig3a_deviations.png": lambda: deviations(ts, criterion_m, settle, title),

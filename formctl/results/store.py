@@ -160,6 +160,11 @@ class ResultFolder:
         def save(f: IO[Any]) -> None:
             import matplotlib  # only for its rc_context; the figure brought matplotlib already
 
+            if fmt == "png":  # savefig's bytes in one draw instead of two
+                from formctl.figures.encode import write_png
+
+                write_png(fig, f, PNG_DPI, _FIGURE_METADATA[fmt])
+                return
             with matplotlib.rc_context({"svg.hashsalt": "formctl"}):
                 fig.savefig(f, format=fmt, dpi=PNG_DPI, metadata=_FIGURE_METADATA[fmt])
 
