@@ -5,10 +5,13 @@ The report's content is built once as a list of blocks (`Heading`, `Para`, `Tabl
 two never drift apart.
 
 * HTML: one file, inline CSS, every figure embedded as a ``data:image/png;base64`` URI (a
-  `Figure` with a ``thumb`` embeds that small copy, linked to the full-size
+  `Figure` with a ``thumb`` embeds that small copy, PNG or WebP, linked to the full-size
   file at ``href``), small data files embedded too (a `Link` with ``data``), no script — it
   opens offline, from an e-mail attachment or a USB stick, and reads the same with JavaScript
-  disabled. Collapsible parts use ``<details>``.
+  disabled. Collapsible parts use ``<details>``. A page of hundreds of runs opens at once:
+  thumbnails carry their size and load lazily (``loading="lazy"``, ``decoding="async"``), and
+  each section is laid out only when it nears the screen (``content-visibility: auto``, its
+  last size remembered; printing lays out all).
 * Markdown (GitHub flavoured): pipe tables, figures as PNG files beside the ``.md``
   (``<figdir>/<name>``), explicit ``<a id>`` anchors so the index links work on GitHub too.
 
@@ -20,6 +23,7 @@ from __future__ import annotations
 
 import base64
 import html
+import io
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import TypeAlias
@@ -179,7 +183,8 @@ figcaption { color: var(--muted); font-size: 13px; }
 code, pre { font: 12.5px/1.4 ui-monospace, SFMono-Regular, Menlo, Consolas, monospace; }
 pre { background: var(--head); border: 1px solid var(--line); padding: 10px; overflow-x: auto; }
 details { margin: 8px 0; } summary { cursor: pointer; color: #0969da; }
-@media print { a { color: inherit; } section { break-before: page; } }
+section { content-visibility: auto; contain-intrinsic-size: auto 1400px; }
+@media print { a { color: inherit; } section { break-before: page; content-visibility: visible; } }
 """
 
 
@@ -201,6 +206,24 @@ def _inline_html(c: Content) -> str:
 
 def _id(anchor: str | None) -> str:
     return f' id="{html.escape(anchor, quote=True)}"' if anchor else ""
+
+
+def _mime(image: bytes) -> str:
+    """``image/webp`` for WebP bytes (thumbnails), else ``image/png``."""
+    return "image/webp" if image[:4] == b"RIFF" and image[8:12] == b"WEBP" else "image/png"
+
+
+def _size(image: bytes) -> str:
+    """`` width="W" height="H"`` of an image [px] (read by Pillow from its header), so that the
+    page is laid out before any image is decoded; empty when unreadable."""
+    from PIL import Image, UnidentifiedImageError
+
+    try:
+        with Image.open(io.BytesIO(image)) as im:
+            w, h = im.size
+    except (UnidentifiedImageError, OSError, ValueError):
+        return ""
+    return f' width="{w}" height="{h}"'
 
 
 def _block_html(b: Block) -> str:
@@ -231,9 +254,9 @@ def _block_html(b: Block) -> str:
             data = base64.b64encode(b.thumb).decode("ascii")
             return (
                 f'<figure><a href="{html.escape(b.href, quote=True)}">'
-                f'<img class="thumb" src="data:image/png;base64,{data}" alt="{alt}" '
-                f'decoding="async"></a><figcaption>{html.escape(b.caption)} '
-                "(click for full size)</figcaption></figure>"
+                f'<img class="thumb" src="data:{_mime(b.thumb)};base64,{data}" alt="{alt}"'
+                f'{_size(b.thumb)} loading="lazy" decoding="async"></a>'
+                f"<figcaption>{html.escape(b.caption)} (click for full size)</figcaption></figure>"
             )
         data = base64.b64encode(b.png).decode("ascii")
         return (

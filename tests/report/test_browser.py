@@ -4,8 +4,8 @@ The set-up installs ``chromium`` and ``chromium-driver`` with apt-get when they 
 we are root (CI is); the test is skipped, with the reason, only where that is impossible. The
 page is opened from a copy into which the test injects a small check (the report itself holds
 no script): on ``load`` it records every image's ``naturalWidth`` and the verdict table's rows in
-a ``<pre id="formctl-check">``, which ``--dump-dom`` then prints. A screenshot is taken too and
-must not be blank.
+a ``<pre id="formctl-check">``, which ``--dump-dom`` then prints (lazy thumbnails are first
+made eager, as scrolling to them would). A screenshot is taken too and must not be blank.
 """
 
 from __future__ import annotations
@@ -29,19 +29,28 @@ BROWSERS = ("chromium", "chromium-browser", "google-chrome")
 CHECK = """<script>
 window.addEventListener("load", function () {
   var imgs = Array.prototype.slice.call(document.images);
-  var table = document.getElementById("verdicts");
-  var out = document.createElement("pre");
-  out.id = "formctl-check";
-  out.textContent = JSON.stringify({
-    images: imgs.length,
-    broken: imgs.filter(function (i) { return !(i.complete && i.naturalWidth > 0); })
-                .map(function (i) { return i.alt; }),
-    widths: imgs.map(function (i) { return i.naturalWidth; }),
-    verdictRows: table ? table.querySelectorAll("tbody tr").length : -1,
-    badges: Array.prototype.map.call(table ? table.querySelectorAll(".badge") : [],
-                                     function (b) { return b.textContent; })
+  var lazy = imgs.filter(function (i) { return i.loading === "lazy"; }).length;
+  imgs.forEach(function (i) { i.loading = "eager"; });  // as if scrolled to: load them all
+  Promise.all(imgs.map(function (i) {
+    return i.complete ? null : new Promise(function (done) {
+      i.addEventListener("load", done); i.addEventListener("error", done);
+    });
+  })).then(function () {
+    var table = document.getElementById("verdicts");
+    var out = document.createElement("pre");
+    out.id = "formctl-check";
+    out.textContent = JSON.stringify({
+      images: imgs.length,
+      lazy: lazy,
+      broken: imgs.filter(function (i) { return !(i.complete && i.naturalWidth > 0); })
+                  .map(function (i) { return i.alt; }),
+      widths: imgs.map(function (i) { return i.naturalWidth; }),
+      verdictRows: table ? table.querySelectorAll("tbody tr").length : -1,
+      badges: Array.prototype.map.call(table ? table.querySelectorAll(".badge") : [],
+                                       function (b) { return b.textContent; })
+    });
+    document.body.appendChild(out);
   });
-  document.body.appendChild(out);
 });
 </script>
 """
@@ -138,9 +147,14 @@ def test_every_image_loads_and_the_verdict_table_is_there(
     found = re.search(r'<pre id="formctl-check">(.*?)</pre>', done.stdout, re.S)
     assert found, f"the check did not run; DOM starts {done.stdout[:500]!r}"
     check: dict[str, Any] = json.loads(html.unescape(found.group(1)))
-    embedded = sum(src.startswith("data:image/png;base64,") for src in images(page))
+    srcs = images(page)
+    embedded = sum(
+        src.startswith(("data:image/png;base64,", "data:image/webp;base64,")) for src in srcs
+    )
     assert check["images"] == embedded >= 3 + 3 + 2  # run figures ×2, sweep.png, regenerated
-    assert check["broken"] == []
+    thumbs = page.count('<img class="thumb"')
+    assert thumbs >= 3 + 1 and check["lazy"] == thumbs  # thumbnails wait to be scrolled to
+    assert check["broken"] == []  # and every image, thumbnail or figure, shows once it is
     assert all(w > 100 for w in check["widths"])
     assert check["verdictRows"] == 2
     assert "PASS" in check["badges"] and "FAIL" in check["badges"]

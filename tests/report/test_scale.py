@@ -44,8 +44,15 @@ def test_two_hundred_runs_stay_under_20_mb_with_thumbnails_and_working_links(man
     page = _page(many)
     size = len(page.encode())
     assert size < 20_000_000, f"{size / 1e6:.1f} MB"
-    thumbs = re.findall(r'<a href="(file://[^"]+)"><img class="thumb" src="data:image/png', page)
+    thumbs = re.findall(r'<a href="(file://[^"]+)"><img class="thumb" src="data:image/webp', page)
     assert len(thumbs) == 3 * RUNS
+    # Opens at once: each thumbnail sized before it is decoded and loaded when scrolled to,
+    # each run's section laid out when it nears the screen.
+    tags = re.findall(r'<img class="thumb"[^>]*>', page)
+    assert all(
+        re.search(r' width="200" height="\d+" loading="lazy" decoding="async"', t) for t in tags
+    )
+    assert "section { content-visibility: auto;" in page
     for url in set(thumbs):
         assert Path(unquote(urlparse(url).path)).is_file()
     hrefs = re.findall(r'href="([^"]*)"', page)

@@ -18,9 +18,13 @@ def test_html_is_self_contained(html_report: tuple[Path, str]) -> None:
     assert "<script" not in page.lower()
     assert not re.search(r'(src|href)="(https?:)?//', page)
     srcs = images(page)
-    assert srcs and all(s.startswith("data:image/png;base64,") for s in srcs)
-    for s in srcs:
-        assert base64.b64decode(s.split(",", 1)[1])[:8] == PNG
+    assert srcs and all(s.startswith(("data:image/png;base64,", "data:image/webp;")) for s in srcs)
+    for s in srcs:  # figures as PNG, thumbnails as WebP: what their data says they are
+        data = base64.b64decode(s.split(",", 1)[1])
+        if s.startswith("data:image/png"):
+            assert data[:8] == PNG
+        else:
+            assert data[:4] == b"RIFF" and data[8:12] == b"WEBP"
 
 
 def test_html_index_and_sections(tree: Tree, html_report: tuple[Path, str]) -> None:

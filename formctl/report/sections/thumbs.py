@@ -10,7 +10,10 @@ absolute one keeps working from a copy of the page on the same machine or wherev
 folder is mounted at the same path. The page says so (`LINK_NOTE`).
 
 Thumbnails are drawn with Pillow (a dependency of matplotlib), deterministically: the same
-figure gives the same bytes.
+figure gives the same bytes. They are lossy WebP (`THUMB_QUALITY`), which every current browser
+shows: a 32-colour PNG of a figure was larger (18 kB a run against 11 kB) and lost its colours
+(the red and blue lines turned grey-green); and fewer bytes are what a page of 600 thumbnails
+costs to open.
 """
 
 from __future__ import annotations
@@ -21,6 +24,9 @@ from pathlib import Path
 
 #: Width of an embedded thumbnail [px] (a run figure is about 990 px wide).
 THUMB_WIDTH = 200
+#: WebP quality of a thumbnail (0-100; 75: lines and colours as drawn, text blurred as at any
+#: thumbnail size).
+THUMB_QUALITY = 75
 #: Files up to this size are embedded in the HTML [bytes].
 EMBED_BYTES = 256 * 1024
 #: How the page explains its links.
@@ -36,7 +42,7 @@ _MIME = {".json": "application/json", ".yaml": "text/yaml", ".csv": "text/csv"}
 
 @functools.lru_cache(maxsize=64)
 def thumbnail(png: bytes, width: int = THUMB_WIDTH) -> bytes:
-    """``png`` scaled down to ``width`` pixels (aspect kept), as PNG; unchanged if narrower.
+    """``png`` scaled down to ``width`` pixels (aspect kept), as WebP; unchanged if narrower.
     (Remembered for the same bytes: copies of a run folder share their figures.)"""
     from PIL import Image
 
@@ -45,10 +51,8 @@ def thumbnail(png: bytes, width: int = THUMB_WIDTH) -> bytes:
             return png
         height = max(1, round(im.height * width / im.width))
         small = im.convert("RGB").resize((width, height), Image.Resampling.LANCZOS)
-        mode = Image.Quantize.MEDIANCUT
-        small = small.quantize(colors=32, method=mode, dither=Image.Dither.NONE)
         out = io.BytesIO()
-        small.save(out, format="PNG", optimize=True)
+        small.save(out, format="WEBP", quality=THUMB_QUALITY, method=6)
         return out.getvalue()
 
 
