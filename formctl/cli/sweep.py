@@ -288,7 +288,8 @@ def sweep(
         typer.Option(
             "--edge",
             help="find the edge of μ (or of the 'name=edge' parameter) by bisection, per point "
-            "of the other parameters; '--edge pass' for the criteria instead of divergence",
+            "of the other parameters, where runs stop diverging or cycling at the wheel limit; "
+            "'--edge pass' for the criteria, '--edge diverge' for the divergence detector alone",
         ),
     ] = False,
     rtol: Annotated[
