@@ -38,6 +38,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from formctl.backends.epuck import protocol as proto
+from formctl.backends.epuck.emulated_links import Conn, PtyConn, SockConn
 from formctl.backends.epuck.firmware import (
     Disturbance,
     EmulatedRobot,
@@ -50,73 +51,6 @@ from formctl.errors import InputError
 from formctl.plant import RobotPlant
 
 __all__ = ["Emulator", "EmulatedRobot", "Fault", "FirmwareParser", "TrackerConfig", "parse_fault"]
-
-
-# ----------------------------------------------------------------------------------------------
-# Connections
-
-
-class _Conn:
-    """A byte pipe to the host: recv(timeout) → bytes | None (closed), send, close."""
-
-    def recv(self, timeout: float) -> bytes | None:
-        raise NotImplementedError
-
-    def send(self, data: bytes) -> None:
-        raise NotImplementedError
-
-    def close(self) -> None:
-        raise NotImplementedError
-
-
-class _SockConn(_Conn):
-    def __init__(self, sock: socket.socket) -> None:
-        self.sock = sock
-
-    def recv(self, timeout: float) -> bytes | None:
-        if not select.select([self.sock], [], [], timeout)[0]:
-            return b""
-        try:
-            data = self.sock.recv(4096)
-        except OSError:
-            return None
-        return data or None
-
-    def send(self, data: bytes) -> None:
-        with contextlib.suppress(OSError):
-            self.sock.sendall(data)
-
-    def close(self) -> None:
-        with contextlib.suppress(OSError):
-            self.sock.shutdown(socket.SHUT_RDWR)
-        self.sock.close()
-
-
-class _PtyConn(_Conn):
-    def __init__(self, master: int) -> None:
-        self.master = master
-        self.closed = False
-
-    def recv(self, timeout: float) -> bytes | None:
-        if self.closed:
-            return None
-        if not select.select([self.master], [], [], timeout)[0]:
-            return b""
-        try:
-            return os.read(self.master, 4096)
-        except OSError:  # EIO while no one holds the slave open: just nothing to read
-            time.sleep(timeout)
-            return b""
-
-    def send(self, data: bytes) -> None:
-        if not self.closed:
-            with contextlib.suppress(OSError):
-                os.write(self.master, data)
-
-    def close(self) -> None:
-        if not self.closed:
-            self.closed = True
-            os.close(self.master)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -301,9 +235,9 @@ class Emulator:
     def _serve(self, i: int) -> None:
         e = self._endpoints[i]
         while not self._stop.is_set():
-            conn: _Conn | None
+            conn: Conn | None
             if e.master is not None:
-                conn = _PtyConn(e.master)
+                conn = PtyConn(e.master)
             elif e.listener is not None:
                 if not select.select([e.listener], [], [], 0.05)[0]:
                     continue
@@ -312,20 +246,20 @@ class Emulator:
                 except OSError:
                     return
                 sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-                conn = _SockConn(sock)
+                conn = SockConn(sock)
             else:
                 return
             self.robots[i].connections += 1
             try:
                 self._session(i, conn)
             finally:
-                if isinstance(conn, _SockConn):
+                if isinstance(conn, SockConn):
                     conn.close()
-            if isinstance(conn, _PtyConn) and conn.closed:  # the pty was dropped: it is gone
+            if isinstance(conn, PtyConn) and conn.closed:  # the pty was dropped: it is gone
                 e.master = None
                 return
 
-    def _session(self, i: int, conn: _Conn) -> None:
+    def _session(self, i: int, conn: Conn) -> None:
         robot = self.robots[i]
         parser = FirmwareParser()
         late: deque[tuple[float, bytes]] = deque()  # delayed answers, in order: (due, bytes)
@@ -349,7 +283,7 @@ class Emulator:
                     return
 
     def _answer(
-        self, i: int, n: int, conn: _Conn, reply: bytes, late: deque[tuple[float, bytes]]
+        self, i: int, n: int, conn: Conn, reply: bytes, late: deque[tuple[float, bytes]]
     ) -> bool:
         """Send ``reply`` to request ``n`` through the active faults; False when dropped.
 
