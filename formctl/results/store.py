@@ -20,7 +20,7 @@ import os
 import re
 import shutil
 import tempfile
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from datetime import datetime
 from pathlib import Path
 from typing import IO, Any
@@ -190,24 +190,29 @@ class ResultFolder:
         """The JSON lines of ``name`` (a sweep ledger), oldest first. A torn last line — the
         process was killed while appending it — is cut off the file, so that the next
         `append_line` starts on a line of its own; unreadable complete lines are skipped."""
+        return list(self.iter_lines(name))
+
+    def iter_lines(self, name: str) -> Iterator[Any]:
+        """`read_lines` one line at a time, without reading the whole file at once (the torn
+        last line is cut when the iteration reaches it)."""
         path = self.path / name
         if not path.exists():
-            return []
-        data = path.read_bytes()
-        entries: list[Any] = []
+            return
         end = 0
-        for line in data.splitlines(keepends=True):
-            if not line.endswith(b"\n"):
-                break
-            end += len(line)
-            with contextlib.suppress(ValueError):
-                entries.append(json.loads(line))
-        if end < len(data):
+        torn = False
+        with open(path, "rb") as f:
+            for line in f:
+                if not line.endswith(b"\n"):
+                    torn = True
+                    break
+                end += len(line)
+                with contextlib.suppress(ValueError):
+                    yield json.loads(line)
+        if torn:
             with open(path, "r+b") as f:
                 f.truncate(end)
                 f.flush()
                 os.fsync(f.fileno())
-        return entries
 
     def finish(self) -> None:
         """Mark the folder complete (removes INCOMPLETE)."""

@@ -36,9 +36,10 @@ from formctl.results.schema import DEFAULT_METRIC, JUDGED, METRICS, SweepSummary
 from formctl.results.store import SUMMARY, ResultFolder
 from formctl.scenario import scenario_with
 from formctl.stability import limit_cycle
+from formctl.sweep.rows import VARIANT_ORDER, RowStore, cell
 from formctl.sweep.spec import SweepSpec
 
-VARIANT_ORDER = ("adaptive", "baseline")
+__all__ = ["VARIANT_ORDER", "RowStore"]
 POINTS_CSV = "points.csv"
 
 
@@ -62,20 +63,14 @@ def shown_metrics(metric: str) -> list[str]:
     return list(dict.fromkeys([metric, DEFAULT_METRIC, *JUDGED]))
 
 
-def _cell(value: Any) -> Any:
-    """A CSV cell for a swept value: scalars as they are, lists and mappings as JSON-ish text."""
-    return value if isinstance(value, int | float | str | bool) or value is None else str(value)
-
-
 def points_frame(rows: Sequence[dict[str, Any]], spec: SweepSpec) -> pd.DataFrame:
     """points.csv: one row per point × seed × variant, sorted; columns point, seed, variant,
-    the swept fields, then the metrics in `LoopResult.summary` order."""
+    the swept fields, then the metrics in `LoopResult.summary` order. (The reference
+    `RowStore.columns` is tested against; a sweep writes from its `RowStore`.)"""
     lead = ["point", "seed", "variant", *spec.params]
     if not rows:
         return pd.DataFrame(columns=lead)
-    df = pd.DataFrame(
-        [{k: _cell(v) if k in spec.params else v for k, v in r.items()} for r in rows]
-    )
+    df = pd.DataFrame([{k: cell(v) if k in spec.params else v for k, v in r.items()} for r in rows])
     rank = {v: i for i, v in enumerate(VARIANT_ORDER)}
     df["_v"] = df["variant"].map(lambda v: rank.get(v, len(rank)))
     df = df.sort_values(["point", "seed", "_v"], kind="stable").drop(columns="_v")
@@ -118,11 +113,25 @@ def per_point(df: pd.DataFrame, spec: SweepSpec, variant: str, metric: str) -> p
         out[f"{c}_p5"] = g.quantile(0.05)
         out[f"{c}_p95"] = g.quantile(0.95)
         out[f"{c}_worst"] = g.max()
-    values = list(spec.assignments())
-    swept = pd.DataFrame([values[i] for i in out.index], index=out.index, columns=spec.params)
-    out = pd.concat([swept, out], axis=1)
+    out = pd.concat([swept_values(spec, out.index.to_numpy()), out], axis=1)
     out.insert(0, "point", out.index.to_numpy())
     return out.reset_index(drop=True)
+
+
+def swept_values(spec: SweepSpec, points: np.ndarray) -> pd.DataFrame:
+    """The swept values of ``points`` (grid indices), one column per parameter, indexed by
+    point, without listing the grid's every point as dicts."""
+    cols: dict[str, list[Any]] = {}
+    stride = 1
+    for a in reversed(spec.axes):
+        k = (np.asarray(points, np.int64) // stride) % len(a.values)
+        cols[a.param] = [a.values[j] for j in k.tolist()]
+        stride *= len(a.values)
+    return pd.DataFrame({p: cols[p] for p in spec.params}, index=points)
+
+
+#: The columns of `per_point` reads.
+AGGREGATED = ("diverged", "pass", "theta_residual_omega_rms")
 
 
 def numeric_axis(values: Sequence[Any]) -> bool:
@@ -247,7 +256,7 @@ def summary_head(
 def write_results(
     folder: ResultFolder,
     spec: SweepSpec,
-    rows: Sequence[dict[str, Any]],
+    rows: RowStore,
     status: str,
     created: str,
     metric: str = DEFAULT_METRIC,
@@ -259,11 +268,17 @@ def write_results(
 ) -> dict[str, Any]:
     """Write points.csv, the figures (when ``plots``) and summary.json (last); return the
     summary. ``started``: when this process began the sweep (a resume's own start; default
-    ``created``), for the provenance."""
-    df = points_frame(rows, spec)
-    folder.write_csv(POINTS_CSV, df)
-    variant = primary_variant(df) if len(df) else "adaptive"
-    agg = per_point(df, spec, variant, metric) if len(df) else pd.DataFrame()
+    ``created``), for the provenance. ``rows``: every row, shared ones included; the aggregates
+    read only the columns they need of one variant (`RowStore.frame`)."""
+    folder.write_csv(POINTS_CSV, rows.columns(spec.params))
+    variants = rows.variants()
+    variant = "adaptive" if "adaptive" in variants or not variants else "baseline"
+    needed = [*AGGREGATED, *shown_metrics(metric)]
+    agg = (
+        per_point(rows.frame(variant, needed), spec, variant, metric)
+        if len(rows)
+        else pd.DataFrame()
+    )
     one_d = len(spec.params) == 1
     param = spec.params[0]
     stable = interval(agg, param, metric, "stable") if one_d else None
@@ -279,7 +294,7 @@ def write_results(
         best["pass"] = bool(r["pass"])
     written: list[str] = []
     if plots and not agg.empty:
-        written = _figures(folder, spec, df, agg, metric, stable, passing, bound)
+        written = _figures(folder, spec, rows, agg, metric, stable, passing, bound)
     summary: dict[str, Any] = {
         **summary_head(folder, spec, created, status, spec.baseline, started),
         "runs_done": units_done,
@@ -306,7 +321,7 @@ def write_results(
 def _figures(
     folder: ResultFolder,
     spec: SweepSpec,
-    df: pd.DataFrame,
+    rows: RowStore,
     agg: pd.DataFrame,
     metric: str,
     stable: dict[str, float] | None,
@@ -319,8 +334,10 @@ def _figures(
     criteria = {m: float(crit[c]) for m, c in JUDGED.items()}
     title = f"{spec.base.name}: sweep of {' × '.join(spec.params)}"
     curves = {"adaptive": agg}
-    if spec.baseline and (df["variant"] == "baseline").any() and primary_variant(df) == "adaptive":
-        curves["baseline"] = per_point(df, spec, "baseline", metric)
+    variants = rows.variants()
+    if spec.baseline and "baseline" in variants and "adaptive" in variants:
+        needed = [*AGGREGATED, *shown_metrics(metric)]
+        curves["baseline"] = per_point(rows.frame("baseline", needed), spec, "baseline", metric)
     written = []
     if len(spec.params) == 1:
         p = spec.params[0]

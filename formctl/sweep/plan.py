@@ -5,10 +5,10 @@ and, unless ``baseline`` is off, the baseline without Θ). Two runs whose **reso
 are identical once the fields they ignore are set aside** (`run_key`) give the same numbers, so
 only the first of them in grid order (its *owner*) is simulated; the others are *shared*: their
 rows in ``points.csv`` are copies of the owner's row with their own point, seed and swept values
-(`expand_rows`). The baseline of a μ sweep is the example: it ignores μ, so a 41-point μ sweep
-runs 42 scenarios, not 82. The ledger holds the owners' rows only; a resume re-plans and
-re-derives the shared ones, so the finished ``points.csv`` is byte-identical to a sweep that ran
-every run (tests/sweep/test_share.py holds them equal).
+(`formctl.sweep.rows.add_shared`). The baseline of a μ sweep is the example: it ignores μ, so
+a 41-point μ sweep runs 42 scenarios, not 82. The ledger holds the owners' rows only; a resume
+re-plans and re-derives the shared ones, so the finished ``points.csv`` is byte-identical to a
+sweep that ran every run (tests/sweep/test_share.py holds them equal).
 
 What a run ignores (`IGNORED`, by what the simulator reads): the scenario's ``name`` and
 ``description``, the real-robot sections (``drive``, a robot's ``port`` and ``tracker_id``),
@@ -176,25 +176,3 @@ def _cut(units: Sequence[tuple[Any, Any, Any, list[str]]], size: int) -> list[li
         chunks[-1].append(u)
         runs += k
     return chunks
-
-
-def expand_rows(
-    rows: Sequence[dict[str, Any]], spec: SweepSpec, units: set[tuple[int, int]] | None = None
-) -> list[dict[str, Any]]:
-    """The owners' rows plus a copy for every shared run of a finished unit (``units``: the
-    (point, seed) pairs of the finished batches, None for all) whose owner has a row, with its
-    own point, seed and swept values: the rows of a sweep that ran every run."""
-    shared: dict[RunId, RunId] = getattr(spec, "shared", {}) or {}
-    if not shared:
-        return list(rows)
-    by_run = {(int(r["point"]), int(r["seed"]), str(r["variant"])): r for r in rows}
-    out = list(rows)
-    for (p, seed, name), owner in shared.items():
-        row = by_run.get(owner)
-        if row is None or (units is not None and (p, seed) not in units):
-            continue
-        copy: dict[str, Any] = {"point": p, "seed": seed, "variant": name}
-        copy.update(spec.assignment(p))
-        copy.update({k: v for k, v in row.items() if k not in copy and k not in spec.params})
-        out.append(copy)
-    return out

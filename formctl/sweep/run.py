@@ -18,7 +18,7 @@ final ``points.csv`` is identical to an uninterrupted sweep's.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from concurrent.futures import Executor
 from dataclasses import dataclass
 from pathlib import Path
@@ -32,7 +32,7 @@ from formctl.results.schema import DEFAULT_METRIC
 from formctl.results.store import ResultFolder
 from formctl.sweep import analysis as sweep_analysis
 from formctl.sweep.exec import Task, execute
-from formctl.sweep.plan import expand_rows
+from formctl.sweep.rows import RowStore, add_shared
 from formctl.sweep.spec import SWEEP_YAML, SweepSpec, plan
 
 LEDGER = "ledger.jsonl"
@@ -55,22 +55,36 @@ def read_ledger(folder: ResultFolder) -> dict[int, dict[str, Any]]:
 
     An entry that is not ``{"batch": int, "units": [[point, seed], ...], "rows": [{...}, ...]}``
     is an `InputError` naming the ledger and the entry."""
+    return {entry["batch"]: entry for entry in ledger_entries(folder)}
+
+
+def ledger_entries(folder: ResultFolder) -> Iterator[dict[str, Any]]:
+    """The ledger's entries one at a time, checked as `read_ledger` checks them (a sweep of 10⁶
+    points reads its ledger without holding it)."""
     path = folder.path / LEDGER
     if not path.exists():
-        return {}
+        return
     if not path.is_file():
         raise InputError(f"{path}: not a file; the ledger of a sweep is a file of JSON lines")
     try:
-        entries = folder.read_lines(LEDGER)
+        for k, entry in enumerate(folder.iter_lines(LEDGER), 1):
+            problem = _entry_problem(entry)
+            if problem:
+                raise InputError(f"{path}: entry {k}: {problem}")
+            yield entry
     except OSError as exc:
         raise InputError(f"{path}: cannot read it: {exc.strerror or exc}") from None
-    done: dict[int, dict[str, Any]] = {}
-    for k, entry in enumerate(entries, 1):
-        problem = _entry_problem(entry)
-        if problem:
-            raise InputError(f"{path}: entry {k}: {problem}")
-        done[entry["batch"]] = entry
-    return done
+
+
+def _load(folder: ResultFolder, spec: SweepSpec) -> tuple[RowStore, dict[int, list[list[int]]]]:
+    """The ledger's rows as columns, and each finished batch's units; a batch recorded twice
+    counts once, its last entry (as `read_ledger`)."""
+    store = RowStore()
+    units: dict[int, list[list[int]]] = {}
+    for entry in ledger_entries(folder):
+        store.add(entry["batch"], entry["rows"], spec.params)
+        units[entry["batch"]] = entry["units"]
+    return store, units
 
 
 def _entry_problem(entry: Any) -> str | None:
@@ -111,24 +125,25 @@ def run_sweep(
         doc = spec.document(created)
         doc["provenance"] = provenance.collect(created) | {"finished": None}  # summary.json's
         folder.write_text(SWEEP_YAML, yaml.safe_dump(doc, sort_keys=False))
-        done: dict[int, dict[str, Any]] = {}
+        done: dict[int, list[list[int]]] = {}
+        store = RowStore()
     else:
         folder, doc = resume
         created = str(doc.get("created") or provenance.now())
-        done = read_ledger(folder)
+        store, done = _load(folder, spec)
         by_index = {t.index: t for t in tasks}
-        for i, entry in done.items():
+        for i, entry_units in done.items():
             t = by_index.get(i)
-            if t is None or [list(u[:2]) for u in t.units] != [list(u) for u in entry["units"]]:
+            if t is None or [list(u[:2]) for u in t.units] != [list(u) for u in entry_units]:
                 raise InputError(
                     f"--resume {folder.path}: {LEDGER} does not match the sweep's plan"
                 )
-            if t.rows and len(entry["rows"]) != t.rows:
+            held = store.rows_of(i)
+            if t.rows and held != t.rows:
                 raise InputError(
-                    f"--resume {folder.path}: {LEDGER}: batch {i} holds {len(entry['rows'])} "
+                    f"--resume {folder.path}: {LEDGER}: batch {i} holds {held} "
                     f"rows, its plan gives {t.rows}; the ledger is damaged"
                 )
-    rows = [r for entry in done.values() for r in entry["rows"]]
     total = sum(len(t.units) for t in tasks)
     finished = sum(len(t.units) for t in tasks if t.index in done)
     todo = [t for t in tasks if t.index not in done]
@@ -145,7 +160,7 @@ def run_sweep(
                 "rows": batch_rows,
             },
         )
-        rows.extend(batch_rows)
+        store.add(task.index, batch_rows, spec.params)
         finished += len(task.units)
         if progress is not None:
             progress(finished, total)
@@ -165,14 +180,14 @@ def run_sweep(
         status, error = "interrupted", exc
     units: set[tuple[int, int]] | None = None
     if status != "complete":  # the ledger is the record: an interrupt may split on_done
-        entries = read_ledger(folder)
-        rows = [r for entry in entries.values() for r in entry["rows"]]
-        finished = sum(len(entry["units"]) for entry in entries.values())
-        units = {(p, s) for entry in entries.values() for p, s in entry["units"]}
+        store, entries = _load(folder, spec)
+        finished = sum(len(u) for u in entries.values())
+        units = {(p, s) for u in entries.values() for p, s in u}
+    add_shared(store, spec, units)
     summary = sweep_analysis.write_results(
         folder,
         spec,
-        expand_rows(rows, spec, units),
+        store,
         status=status,
         created=created,
         metric=metric,
