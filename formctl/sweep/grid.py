@@ -183,6 +183,15 @@ def _tidy(x: float) -> float:
     return float(f"{x:.12g}")
 
 
+#: Decimal numbers whose YAML reading is Python's ``int``/``float`` of the text (no leading
+#: zeros, which YAML 1.1 reads as octal; no ``_``, ``:``, ``.inf``, no sign before a bare
+#: ``.5``): read without a YAML parse (tests/sweep/test_grid.py holds them equal to
+#: `parse_yaml_value`).
+_PLAIN_INT = re.compile(r"[-+]?(?:0|[1-9][0-9]*)")
+_PLAIN_FLOAT = re.compile(
+    r"[-+]?(?:0|[1-9][0-9]*)(?:\.[0-9]*)?(?:[eE][-+]?[0-9]+)?|\.[0-9]+(?:[eE][-+]?[0-9]+)?"
+)
+
 _LOGSPACE = re.compile(r"^logspace\((.*)\)$")
 
 
@@ -233,6 +242,12 @@ def parse_values(text: str, what: str = "values") -> list[Any]:
     for item in _split_top(text):
         if not item:
             raise InputError(f"{what}: empty item in {text!r}")
+        if _PLAIN_INT.fullmatch(item):  # a long --values list: no YAML parse per number
+            values.append(int(item))
+            continue
+        if _PLAIN_FLOAT.fullmatch(item):
+            values.append(float(item))
+            continue
         try:
             values.append(parse_yaml_value(item))
         except ScenarioError as exc:

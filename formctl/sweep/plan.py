@@ -24,6 +24,7 @@ seeds, baseline, batch size), which is what lets a resume run exactly the missin
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import re
@@ -56,6 +57,22 @@ Unit = tuple[int, int, dict[str, Any], list[str]]
 def run_key(s: Scenario) -> str:
     """Canonical JSON of what a run of ``s`` depends on (`IGNORED` left out): equal keys, equal
     results."""
+    return json.dumps(_key_doc(s), sort_keys=True, separators=(",", ":"))
+
+
+def _digests(s: Scenario, seeds: Sequence[int]) -> list[bytes]:
+    """`run_key` of ``s`` with each of ``seeds``, as 16-byte BLAKE2b digests (a sweep of 10⁶ runs
+    keeps one per owner: 16 bytes, not the few kB of the JSON), dumping ``s`` once."""
+    doc = _key_doc(s)
+    out = []
+    for seed in seeds:
+        doc["seed"] = seed
+        text = json.dumps(doc, sort_keys=True, separators=(",", ":"))
+        out.append(hashlib.blake2b(text.encode(), digest_size=16).digest())
+    return out
+
+
+def _key_doc(s: Scenario) -> dict[str, Any]:
     doc = s.model_dump(mode="json")
     for (name,) in IGNORED:
         doc.pop(name, None)
@@ -65,11 +82,14 @@ def run_key(s: Scenario) -> str:
     if not s.controller.adaptive:
         for name in NON_ADAPTIVE_IGNORED:
             doc["controller"].pop(name, None)
-    return json.dumps(doc, sort_keys=True, separators=(",", ":"))
+    return doc
 
 
-def point_scenario(base: Scenario, index: int, point: dict[str, Any]) -> Scenario:
-    """The scenario of one grid point; an invalid combination is an `InputError` naming it."""
+def point_scenario(
+    base: Scenario, index: int, point: dict[str, Any], as_value: bool = False
+) -> Scenario:
+    """The scenario of one grid point; an invalid combination is an `InputError` naming it
+    (``as_value``: a 1-D sweep's point, named as its value: ``sweep controller.mu: value -1:``)."""
     try:
         return scenario_with(base, point)
     except ScenarioError as exc:
@@ -77,31 +97,39 @@ def point_scenario(base: Scenario, index: int, point: dict[str, Any]) -> Scenari
         for key, value in point.items():
             problem = problem.removeprefix(f"--set {key}={json.dumps(value)}: ")
         problem = re.sub(r"^<[^>]*>:\d+: ", "", problem)
+        if as_value:
+            ((key, value),) = point.items()
+            raise InputError(f"sweep {key}: value {value!r}: {problem}") from None
         what = ", ".join(f"{k}={v!r}" for k, v in point.items())
         raise InputError(f"sweep point {index} ({what}): {problem}") from None
 
 
-def plan(spec: SweepSpec, share: bool = True) -> list[Task]:
+def plan(spec: SweepSpec, share: bool = True, as_values: bool = False) -> list[Task]:
     """The batches of a sweep, a pure function of the spec (resume relies on it); also sets
     ``spec.shared`` ({shared run: its owner}). ``share=False`` simulates every run (the
-    reference the sharing is tested against)."""
+    reference the sharing is tested against). Every point's scenario is validated here, one at
+    a time (none kept); ``as_values``: a 1-D sweep whose values were not checked on their own,
+    whose errors name the value (`point_scenario`)."""
     # per unit (point, seed, values): the variant names it simulates, and its shape group
     groups: dict[tuple[object, ...], list[Unit]] = {}
     # per point: robot-ticks and lanes of one run, its geometry and path-table bytes
     cost: dict[int, tuple[int, int, str, int]] = {}
-    owners: dict[str, RunId] = {}
+    owners: dict[bytes, RunId] = {}
     shared: dict[RunId, RunId] = {}
+    geometries: dict[str, str] = {}  # one string per distinct path, not one per point
     for i, point in enumerate(spec.assignments()):
-        s = point_scenario(spec.base, i, point)
+        s = point_scenario(spec.base, i, point, as_values)
         names, variants = variants_of(s, spec.baseline)
         robots = s.formation.robots
-        cost[i] = (s.time.ticks * robots, robots, geometry_key(s), budget.path_bytes(s))
+        geo = geometries.setdefault(geometry_key(s), geometry_key(s))
+        cost[i] = (s.time.ticks * robots, robots, geo, budget.path_bytes(s))
         group = groups.setdefault(shape_key(s), [])
-        for seed in spec.seeds:
+        keys = [_digests(v, spec.seeds) for v in variants]
+        for j, seed in enumerate(spec.seeds):
             mine = []
-            for name, v in zip(names, variants, strict=True):
+            for name, key_of in zip(names, keys, strict=True):
                 run = (i, seed, name)
-                key = run_key(v if v.seed == seed else v.model_copy(update={"seed": seed}))
+                key = key_of[j]
                 if share and key in owners:
                     shared[run] = owners[key]
                     continue

@@ -200,16 +200,27 @@ def build_spec(
         )
     axes = []
     parsed = parse_grid(tokens, values, stored_grid) if tokens or edge is None else []
+    # A 1-D grid's point scenarios are its values' scenarios: `plan` validates each once and
+    # names a bad one as its value, unless a duplicate (or --seeds with a seed sweep) comes
+    # first, whose error the values before it decide, checked here as before.
+    by_plan = len(parsed) == 1 and edge is None
     for param, vals in parsed:
         if not vals:
             raise InputError(f"sweep {param}: the value list is empty")
         seen: set[str] = set()
-        for v in vals:
+        twice = None
+        for k, v in enumerate(vals):
             key = json.dumps(v, sort_keys=True)
             if key in seen:
-                raise InputError(f"sweep {param}: value {v!r} appears twice")
+                twice = k
+                break
             seen.add(key)
-            _check_value(base, param, v)
+        if not by_plan or twice is not None or (seeds > 1 and param == "seed"):
+            for v in vals[: len(vals) if twice is None else twice]:
+                _check_value(base, param, v)
+            by_plan = False
+        if twice is not None:
+            raise InputError(f"sweep {param}: value {vals[twice]!r} appears twice")
         axes.append(Axis(param, tuple(vals)))
     if seeds > 1 and "seed" in [a.param for a in axes]:
         raise InputError("sweep seed: sweep the seed or use --seeds, not both")
@@ -225,7 +236,7 @@ def build_spec(
     if edge is not None:
         _check_edge(spec, edge, yes)
         return spec
-    spec.tasks = plan(spec)  # builds every point's scenario: combinations can break rules too
+    spec.tasks = plan(spec, as_values=by_plan)  # every point's scenario, validated once
     _check_budget(spec, yes)
     return spec
 

@@ -69,3 +69,23 @@ def test_value_forms():
 def test_unreadable_values_are_input_errors(text):
     with pytest.raises(InputError):
         parse_values(text, "sweep controller.mu")
+
+
+def test_plain_numbers_are_read_as_yaml_reads_them_without_a_yaml_parse():
+    """The fast path of a long --values list (`grid._PLAIN_INT`/`_PLAIN_FLOAT`) gives the
+    value (and type) `parse_yaml_value` gives, and leaves what YAML reads otherwise to YAML."""
+    import numpy as np
+
+    from formctl.scenario_yaml import parse_yaml_value
+    from formctl.sweep import grid
+
+    texts = [repr(float(v)) for v in np.logspace(-300, 300, 301)]
+    texts += ["1e5", "1E5", "+1e5", "-1.5e-3", ".5", ".5e3", "5.", "-5.", "1.e3", "+1.e3", "0."]
+    texts += ["0", "-0", "+0", "12", "+12", "-12", "1.5E+10", "1e400", "0e0", "-0.5e-3"]
+    slow = ["+.5", "-.5e3", "00.5", "010", "0x1f", "1_000", "1:30", ".inf", "1e", "true"]
+    for text in texts + slow:
+        fast = grid._PLAIN_INT.fullmatch(text) or grid._PLAIN_FLOAT.fullmatch(text)
+        assert bool(fast) == (text in texts), text
+        (value,) = grid.parse_values(text)
+        expected = parse_yaml_value(text)
+        assert type(value) is type(expected) and value == expected, (text, value, expected)
