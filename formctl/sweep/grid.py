@@ -238,7 +238,7 @@ def parse_values(text: str, what: str = "values") -> list[Any]:
         if ints:
             return [int(lo) + int(step) * i for i in range(n)]
         return [_tidy(v) for v in np.linspace(lo, hi, n)]
-    values = []
+    values: list[Any] = []
     for item in _split_top(text):
         if not item:
             raise InputError(f"{what}: empty item in {text!r}")
