@@ -5,10 +5,10 @@ and, unless ``baseline`` is off, the baseline without Θ). Two runs whose **reso
 are identical once the fields they ignore are set aside** (`run_key`) give the same numbers, so
 only the first of them in grid order (its *owner*) is simulated; the others are *shared*: their
 rows in ``points.csv`` are copies of the owner's row with their own point, seed and swept values
-(`expand_rows`). The baseline of a μ sweep is the example: it ignores μ, so a 41-point μ sweep
-runs 42 scenarios, not 82. The ledger holds the owners' rows only; a resume re-plans and
-re-derives the shared ones, so the finished ``points.csv`` is byte-identical to a sweep that ran
-every run (tests/sweep/test_share.py holds them equal).
+(`formctl.sweep.rows.add_shared`). The baseline of a μ sweep is the example: it ignores μ, so
+a 41-point μ sweep runs 42 scenarios, not 82. The ledger holds the owners' rows only; a resume
+re-plans and re-derives the shared ones, so the finished ``points.csv`` is byte-identical to a
+sweep that ran every run (tests/sweep/test_share.py holds them equal).
 
 What a run ignores (`IGNORED`, by what the simulator reads): the scenario's ``name`` and
 ``description``, the real-robot sections (``drive``, a robot's ``port`` and ``tracker_id``),
@@ -24,6 +24,7 @@ seeds, baseline, batch size), which is what lets a resume run exactly the missin
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import re
@@ -56,6 +57,22 @@ Unit = tuple[int, int, dict[str, Any], list[str]]
 def run_key(s: Scenario) -> str:
     """Canonical JSON of what a run of ``s`` depends on (`IGNORED` left out): equal keys, equal
     results."""
+    return json.dumps(_key_doc(s), sort_keys=True, separators=(",", ":"))
+
+
+def _digests(s: Scenario, seeds: Sequence[int]) -> list[bytes]:
+    """`run_key` of ``s`` with each of ``seeds``, as 16-byte BLAKE2b digests (a sweep of 10⁶ runs
+    keeps one per owner: 16 bytes, not the few kB of the JSON), dumping ``s`` once."""
+    doc = _key_doc(s)
+    out = []
+    for seed in seeds:
+        doc["seed"] = seed
+        text = json.dumps(doc, sort_keys=True, separators=(",", ":"))
+        out.append(hashlib.blake2b(text.encode(), digest_size=16).digest())
+    return out
+
+
+def _key_doc(s: Scenario) -> dict[str, Any]:
     doc = s.model_dump(mode="json")
     for (name,) in IGNORED:
         doc.pop(name, None)
@@ -65,11 +82,14 @@ def run_key(s: Scenario) -> str:
     if not s.controller.adaptive:
         for name in NON_ADAPTIVE_IGNORED:
             doc["controller"].pop(name, None)
-    return json.dumps(doc, sort_keys=True, separators=(",", ":"))
+    return doc
 
 
-def point_scenario(base: Scenario, index: int, point: dict[str, Any]) -> Scenario:
-    """The scenario of one grid point; an invalid combination is an `InputError` naming it."""
+def point_scenario(
+    base: Scenario, index: int, point: dict[str, Any], as_value: bool = False
+) -> Scenario:
+    """The scenario of one grid point; an invalid combination is an `InputError` naming it
+    (``as_value``: a 1-D sweep's point, named as its value: ``sweep controller.mu: value -1:``)."""
     try:
         return scenario_with(base, point)
     except ScenarioError as exc:
@@ -77,31 +97,39 @@ def point_scenario(base: Scenario, index: int, point: dict[str, Any]) -> Scenari
         for key, value in point.items():
             problem = problem.removeprefix(f"--set {key}={json.dumps(value)}: ")
         problem = re.sub(r"^<[^>]*>:\d+: ", "", problem)
+        if as_value:
+            ((key, value),) = point.items()
+            raise InputError(f"sweep {key}: value {value!r}: {problem}") from None
         what = ", ".join(f"{k}={v!r}" for k, v in point.items())
         raise InputError(f"sweep point {index} ({what}): {problem}") from None
 
 
-def plan(spec: SweepSpec, share: bool = True) -> list[Task]:
+def plan(spec: SweepSpec, share: bool = True, as_values: bool = False) -> list[Task]:
     """The batches of a sweep, a pure function of the spec (resume relies on it); also sets
     ``spec.shared`` ({shared run: its owner}). ``share=False`` simulates every run (the
-    reference the sharing is tested against)."""
+    reference the sharing is tested against). Every point's scenario is validated here, one at
+    a time (none kept); ``as_values``: a 1-D sweep whose values were not checked on their own,
+    whose errors name the value (`point_scenario`)."""
     # per unit (point, seed, values): the variant names it simulates, and its shape group
     groups: dict[tuple[object, ...], list[Unit]] = {}
     # per point: robot-ticks and lanes of one run, its geometry and path-table bytes
     cost: dict[int, tuple[int, int, str, int]] = {}
-    owners: dict[str, RunId] = {}
+    owners: dict[bytes, RunId] = {}
     shared: dict[RunId, RunId] = {}
+    geometries: dict[str, str] = {}  # one string per distinct path, not one per point
     for i, point in enumerate(spec.assignments()):
-        s = point_scenario(spec.base, i, point)
+        s = point_scenario(spec.base, i, point, as_values)
         names, variants = variants_of(s, spec.baseline)
         robots = s.formation.robots
-        cost[i] = (s.time.ticks * robots, robots, geometry_key(s), budget.path_bytes(s))
+        geo = geometries.setdefault(geometry_key(s), geometry_key(s))
+        cost[i] = (s.time.ticks * robots, robots, geo, budget.path_bytes(s))
         group = groups.setdefault(shape_key(s), [])
-        for seed in spec.seeds:
+        keys = [_digests(v, spec.seeds) for v in variants]
+        for j, seed in enumerate(spec.seeds):
             mine = []
-            for name, v in zip(names, variants, strict=True):
+            for name, key_of in zip(names, keys, strict=True):
                 run = (i, seed, name)
-                key = run_key(v if v.seed == seed else v.model_copy(update={"seed": seed}))
+                key = key_of[j]
                 if share and key in owners:
                     shared[run] = owners[key]
                     continue
@@ -176,25 +204,3 @@ def _cut(units: Sequence[tuple[Any, Any, Any, list[str]]], size: int) -> list[li
         chunks[-1].append(u)
         runs += k
     return chunks
-
-
-def expand_rows(
-    rows: Sequence[dict[str, Any]], spec: SweepSpec, units: set[tuple[int, int]] | None = None
-) -> list[dict[str, Any]]:
-    """The owners' rows plus a copy for every shared run of a finished unit (``units``: the
-    (point, seed) pairs of the finished batches, None for all) whose owner has a row, with its
-    own point, seed and swept values: the rows of a sweep that ran every run."""
-    shared: dict[RunId, RunId] = getattr(spec, "shared", {}) or {}
-    if not shared:
-        return list(rows)
-    by_run = {(int(r["point"]), int(r["seed"]), str(r["variant"])): r for r in rows}
-    out = list(rows)
-    for (p, seed, name), owner in shared.items():
-        row = by_run.get(owner)
-        if row is None or (units is not None and (p, seed) not in units):
-            continue
-        copy: dict[str, Any] = {"point": p, "seed": seed, "variant": name}
-        copy.update(spec.assignment(p))
-        copy.update({k: v for k, v in row.items() if k not in copy and k not in spec.params})
-        out.append(copy)
-    return out
