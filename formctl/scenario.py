@@ -20,6 +20,7 @@ from typing import Annotated, Any, Literal
 import yaml
 from pydantic import (
     AfterValidator,
+    BaseModel,
     Field,
     NonNegativeFloat,
     PositiveFloat,
@@ -397,6 +398,34 @@ def scenario_with(base: Scenario, assignments: dict[str, Any]) -> Scenario:
     for key, value in assignments.items():
         src.assign(key, value, f"{key}={json.dumps(value)}")
     return src.validate(Scenario)
+
+
+def scenario_with_checked(base: Scenario, assignments: dict[str, Any]) -> Scenario:
+    """`scenario_with` for values already validated with ``base`` (a sweep's plan validates
+    every point before a batch rebuilds it): a plain number, bool or string that replaces a
+    leaf of the same type is set by copying the models along its dotted path, without another
+    validation; anything else (a list, a section, a value validation would convert, a path
+    through a list) goes through `scenario_with`. The scenario's validators only check, never
+    rewrite, so the copy equals what validation would give."""
+    s = base
+    for key, value in assignments.items():
+        copied = _copied_leaf(s, key.split("."), value)
+        if copied is None:
+            return scenario_with(base, assignments)
+        s = copied
+    return s
+
+
+def _copied_leaf(model: Any, parts: list[str], value: Any) -> Any:
+    if not isinstance(model, BaseModel) or parts[0] not in type(model).model_fields:
+        return None
+    current = getattr(model, parts[0])
+    if len(parts) == 1:
+        if type(value) not in (int, float, bool, str) or type(current) is not type(value):
+            return None
+        return model.model_copy(update={parts[0]: value})
+    child = _copied_leaf(current, parts[1:], value)
+    return None if child is None else model.model_copy(update={parts[0]: child})
 
 
 def dump_scenario(s: Scenario) -> str:

@@ -48,6 +48,12 @@ class RobotEfficiency(_Model):
         return all(c == _unit() for c in (self.v, self.omega, self.left, self.right))
 
 
+#: The defaults `PlantConfig.efficiency_for` and `slip_for` hand out (read only, like every
+#: scenario model: formctl changes a scenario by copying it), built once rather than per robot.
+_NO_LOSS = RobotEfficiency()
+_NO_SLIP = ChannelDisturbance()
+
+
 class PlantConfig(_Model):
     """The robot the controller was not designed for (defaults: the ideal plant, model (1))."""
 
@@ -95,12 +101,12 @@ class PlantConfig(_Model):
 
     def efficiency_for(self, i: int) -> RobotEfficiency:
         if not self.efficiency:
-            return RobotEfficiency()
+            return _NO_LOSS
         return self.efficiency[0] if len(self.efficiency) == 1 else self.efficiency[i]
 
     def slip_for(self, i: int) -> ChannelDisturbance:
         if not self.slip:
-            return ChannelDisturbance()
+            return _NO_SLIP
         return self.slip[0] if len(self.slip) == 1 else self.slip[i]
 
     def ideal(self) -> bool:

@@ -38,7 +38,7 @@ from formctl.errors import InputError, RunError
 from formctl.experiments.run import backend_of, variants_of
 from formctl.loop.runner import simulate
 from formctl.results.schema import jsonable
-from formctl.scenario import Scenario, scenario_with
+from formctl.scenario import Scenario, scenario_with_checked
 
 
 @dataclass
@@ -83,7 +83,7 @@ def run_task(
     scenarios: list[Scenario] = []
     labels: list[tuple[int, int, str, dict[str, Any]]] = []
     for k, (point, seed, values) in enumerate(task.units):
-        s = scenario_with(task.base, values)
+        s = scenario_with_checked(task.base, values)  # the plan validated every point
         if s.seed != seed:
             s = s.model_copy(update={"seed": seed})
         names, variants = variants_of(s, task.baseline)
