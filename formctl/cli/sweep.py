@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import sys
 import time
 from pathlib import Path
@@ -38,12 +39,14 @@ from formctl.sweep.run import SweepOutcome, run_sweep
 from formctl.sweep.spec import DEFAULT_BATCH, SweepSpec, build_spec, resume_spec
 
 TABLE_MAX = 45  # 1-D sweeps with at most this many points print a table
+LINE_EVERY_S = 2.0  # off a terminal, progress lines at most this often [s]
 #: Narrow column names for the criteria metrics (the schema's label otherwise).
 SHORT = {"path_deviation_max_m": "path max", "formation_error_max_pct": "form. max"}
 
 
 class _Reporter:
-    """Progress: a rich bar on a terminal, a plain line per finished batch otherwise."""
+    """Progress: a rich bar on a terminal; otherwise (a log, CI) a plain line at most every
+    `LINE_EVERY_S` seconds, and the last one."""
 
     def __init__(self, label: str, enabled: bool = True):
         self.label = label
@@ -52,6 +55,7 @@ class _Reporter:
         self.start = time.monotonic()
         self.first: float | None = None
         self.last_line = -1.0
+        self.last_time = -math.inf
 
     def __enter__(self) -> _Reporter:
         if self.enabled and err.is_terminal:
@@ -83,7 +87,10 @@ class _Reporter:
             return
         if not self.enabled or done != int(done) or done <= max(self.last_line, self.first):
             return
-        self.last_line = done
+        now = time.monotonic()
+        if done < total and now - self.last_time < LINE_EVERY_S:
+            return
+        self.last_line, self.last_time = done, now
         eta = (total - done) / rate if rate > 0 else float("nan")
         eta_text = f", ETA {eta:.0f} s" if rate > 0 and done < total else ""
         err.print(
