@@ -9,7 +9,6 @@ import time
 from pathlib import Path
 from typing import Annotated, Any
 
-import pandas as pd
 import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
@@ -120,6 +119,8 @@ def _table(outcome: SweepOutcome, spec: SweepSpec, metric: str) -> Table | None:
     """value | adaptive metrics | verdict | baseline metrics, for short 1-D sweeps."""
     if len(spec.params) != 1 or spec.points > TABLE_MAX:
         return None
+    import pandas as pd
+
     df = pd.read_csv(outcome.folder / sweep_analysis.POINTS_CSV)
     if df.empty:
         return None

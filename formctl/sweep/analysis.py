@@ -23,10 +23,9 @@ unless told otherwise.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any, cast
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
-import pandas as pd
 
 import formctl
 from formctl.errors import InputError
@@ -36,8 +35,12 @@ from formctl.results.schema import DEFAULT_METRIC, JUDGED, METRICS, SweepSummary
 from formctl.results.store import SUMMARY, ResultFolder
 from formctl.scenario import scenario_with
 from formctl.stability import limit_cycle
+from formctl.sweep import aggregate
 from formctl.sweep.rows import VARIANT_ORDER, RowStore, cell
 from formctl.sweep.spec import SweepSpec
+
+if TYPE_CHECKING:  # pandas is imported where a frame is built: a --json sweep needs none
+    import pandas as pd
 
 __all__ = ["VARIANT_ORDER", "RowStore"]
 POINTS_CSV = "points.csv"
@@ -67,6 +70,8 @@ def points_frame(rows: Sequence[dict[str, Any]], spec: SweepSpec) -> pd.DataFram
     """points.csv: one row per point × seed × variant, sorted; columns point, seed, variant,
     the swept fields, then the metrics in `LoopResult.summary` order. (The reference
     `RowStore.columns` is tested against; a sweep writes from its `RowStore`.)"""
+    import pandas as pd
+
     lead = ["point", "seed", "variant", *spec.params]
     if not rows:
         return pd.DataFrame(columns=lead)
@@ -89,6 +94,8 @@ def per_point(df: pd.DataFrame, spec: SweepSpec, variant: str, metric: str) -> p
     ``runs``, ``diverged`` (any seed), ``limit_cycle`` (any seed cycles, none diverged:
     `formctl.stability.limit_cycle`), ``pass`` (all seeds), and for each shown metric its
     ``_mean``/``_p5``/``_p95``/``_worst`` over the non-diverged seeds (NaN when none)."""
+    import pandas as pd
+
     sub = df[df["variant"] == variant] if len(df) else df
     if sub.empty:
         return pd.DataFrame(columns=["point", *spec.params, "runs", "diverged", "pass"])
@@ -118,16 +125,23 @@ def per_point(df: pd.DataFrame, spec: SweepSpec, variant: str, metric: str) -> p
     return out.reset_index(drop=True)
 
 
-def swept_values(spec: SweepSpec, points: np.ndarray) -> pd.DataFrame:
-    """The swept values of ``points`` (grid indices), one column per parameter, indexed by
-    point, without listing the grid's every point as dicts."""
+def swept_columns(spec: SweepSpec, points: np.ndarray) -> dict[str, list[Any]]:
+    """The swept values of ``points`` (grid indices), one list per parameter, without listing
+    the grid's every point as dicts."""
     cols: dict[str, list[Any]] = {}
     stride = 1
     for a in reversed(spec.axes):
         k = (np.asarray(points, np.int64) // stride) % len(a.values)
         cols[a.param] = [a.values[j] for j in k.tolist()]
         stride *= len(a.values)
-    return pd.DataFrame({p: cols[p] for p in spec.params}, index=points)
+    return {p: cols[p] for p in spec.params}
+
+
+def swept_values(spec: SweepSpec, points: np.ndarray) -> pd.DataFrame:
+    """`swept_columns` as a frame indexed by point."""
+    import pandas as pd
+
+    return pd.DataFrame(swept_columns(spec, points), index=points)
 
 
 #: The columns of `per_point` reads.
@@ -273,39 +287,37 @@ def write_results(
     folder.write_csv(POINTS_CSV, rows.columns(spec.params))
     variants = rows.variants()
     variant = "adaptive" if "adaptive" in variants or not variants else "baseline"
-    needed = [*AGGREGATED, *shown_metrics(metric)]
-    agg = (
-        per_point(rows.frame(variant, needed), spec, variant, metric)
-        if len(rows)
-        else pd.DataFrame()
-    )
+    metrics = shown_metrics(metric)
+    cols = rows.arrays(variant, [*AGGREGATED, *metrics]) if len(rows) else {"point": np.zeros(0)}
+    stats = aggregate.point_stats(cols, {}, len(spec.seeds), metrics)
+    stats.values = swept_columns(spec, stats.point)
     one_d = len(spec.params) == 1
     param = spec.params[0]
-    stable = interval(agg, param, metric, "stable") if one_d else None
-    passing = interval(agg, param, metric, "pass") if one_d else None
+    stable = aggregate.interval(stats, param, metric, "stable") if one_d else None
+    passing = aggregate.interval(stats, param, metric, "pass") if one_d else None
     bound = predicted_bound(spec)
-    i_best = best_point(agg, metric)
+    i_best = aggregate.best(stats, metric)
     best = None
     if i_best is not None:
-        r = agg.loc[i_best]
-        best = {p: jsonable(r[p]) for p in spec.params}
-        for c in shown_metrics(metric):
-            best[c] = jsonable(r[f"{c}_mean"])
-        best["pass"] = bool(r["pass"])
+        best = {p: jsonable(stats.values[p][i_best]) for p in spec.params}
+        for c in metrics:
+            best[c] = jsonable(float(stats.mean[c][i_best]))
+        best["pass"] = bool(stats.passed[i_best])
     written: list[str] = []
-    if plots and not agg.empty:
+    if plots and len(stats):
+        agg = per_point(rows.frame(variant, [*AGGREGATED, *metrics]), spec, variant, metric)
         written = _figures(folder, spec, rows, agg, metric, stable, passing, bound)
     summary: dict[str, Any] = {
         **summary_head(folder, spec, created, status, spec.baseline, started),
         "runs_done": units_done,
         "runs_total": units_total,
         "variant": variant,
-        "diverged": int(agg["diverged"].sum()) if len(agg) else 0,
-        "limit_cycles": int(agg["limit_cycle"].sum()) if "limit_cycle" in agg else 0,
+        "diverged": int(stats.diverged.sum()),
+        "limit_cycles": int(stats.limit_cycle.sum()),
         "metric": metric,
         "criteria": spec.base.criteria.model_dump(),
         "stable_interval": stable,
-        "stable_at_grid_edge": grid_edges(agg, param, stable) if stable else None,
+        "stable_at_grid_edge": aggregate.grid_edges(stats, param, stable) if stable else None,
         "pass_interval": passing,
         "predicted_bound": bound,
         "best": best,

@@ -16,9 +16,8 @@ from collections.abc import Sequence
 from concurrent.futures import Executor
 from datetime import datetime
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import pandas as pd
 import yaml
 
 from formctl.errors import InputError, RunError
@@ -33,6 +32,10 @@ from formctl.sweep.run import LEDGER, Progress, SweepOutcome, read_ledger
 from formctl.sweep.spec import SWEEP_YAML, Axis, SweepSpec
 
 EDGE_PNG = "edge.png"
+
+
+if TYPE_CHECKING:  # pandas only where a frame is built
+    import pandas as pd
 
 
 def run_edge_sweep(
@@ -120,6 +123,8 @@ def run_edge_sweep(
 
 def edge_frame(rows: Sequence[dict[str, Any]], spec: SweepSpec, param: str) -> pd.DataFrame:
     """points.csv of an edge search: sorted by point, edge value, seed."""
+    import pandas as pd
+
     lead = ["point", "seed", "variant", *spec.params, param]
     if not rows:
         return pd.DataFrame(columns=lead)

@@ -225,6 +225,10 @@ class RowStore:
         exist (``point`` first) — what the per-point aggregates read."""
         import pandas as pd
 
+        return pd.DataFrame(self.arrays(variant, names))
+
+    def arrays(self, variant: str, names: Sequence[str]) -> dict[str, np.ndarray]:
+        """`frame`'s columns as numpy arrays (of the dtypes pandas would give them)."""
         point, seed, var = (self._column(c) for c in ("point", "seed", "variant"))
         order = self._order(point, seed, var)
         mine = order[var[order] == variant]
@@ -233,7 +237,7 @@ class RowStore:
         for name in names:
             if name in present and name not in cols:
                 cols[name] = self._column(name)[mine]
-        return pd.DataFrame(cols)
+        return cols
 
     def variants(self) -> set[str]:
         return {v for _, cols in self._chunks.values() for v in cols["variant"].data.tolist()}
