@@ -3,7 +3,9 @@
 A robot-step is one robot advanced by one control tick. For formctl it includes everything a
 tick does: planning, the filtered differentiator, the adaptive law, the simulator's substeps and
 the metrics. The **plain loop** only integrates unicycles (Euler) under a proportional
-go-to-point controller, vectorised over the same array widths, for the same robot-steps.
+go-to-point controller, vectorised, for the same robot-steps: for the sweep, in its fastest
+layout (formctl's batch widths, two halves or one array), so that formctl's batch size cannot
+flatter the ratio.
 
 Counted as a user meets it (issue 13): the **wall time of the whole command** — Python start-up,
 imports, loading the compiled kernels, building the scenarios, simulating, writing the folder —
@@ -334,10 +336,22 @@ def main() -> None:
     mu = ",".join(repr(v) for v in values)
     useful = args.points * robots * ticks
     lean = build_spec(base, ["mu"], values=mu, baseline=False)
-    widths = [len(t.units) * robots for t in lean.tasks]  # the command's batch widths
+    # The plain loop's best layout of the same robot-steps, whatever formctl's batch size:
+    # the command's batch widths, two halves (the layout issue 13 measured), or one array.
+    total = args.points * robots
+    layouts = {
+        "formctl's batches": [len(t.units) * robots for t in lean.tasks],
+        "two halves": [total // 2, total - total // 2],
+        "one array": [total],
+    }
 
     def plain_useful() -> float:
-        return sum(plain_loop(w, ticks, dt) for w in widths)
+        times = {k: sum(plain_loop(w, ticks, dt) for w in ws) for k, ws in layouts.items()}
+        fastest = min(times, key=lambda k: times[k])
+        plain_layout.append(f"{fastest} ({', '.join(f'{k} {v:.2f} s' for k, v in times.items())})")
+        return times[fastest]
+
+    plain_layout: list[str] = []
 
     with tempfile.TemporaryDirectory() as tmp_name:
         tmp = Path(tmp_name)
@@ -381,6 +395,7 @@ def main() -> None:
         f"  --workers 2: {inproc_s / workers_s:.2f}× in-process; Dask (2 workers): "
         f"{inproc_s / dask_s:.2f}× in-process; plain loop {p1:.2f} s before, {p2:.2f} s after"
     )
+    print(f"  plain loop: its fastest layout of the same robot-steps, {plain_layout[-1]}")
 
     (point,) = edge["edges"]
     e = point["edges"][0]
