@@ -52,7 +52,8 @@ Array = NDArray[Any]  # float arrays: polynomials in z, highest power first
 @dataclass(frozen=True)
 class Loop:
     """The fast contour's polynomials in z (highest power first): c(z) = lhs + g·rhs, and the
-    numerators of the noise transfers without their common factor g·(1 − a)^n·z^n."""
+    numerators of the noise transfers without their common factor g·(1 − a)^n·z^n; and the
+    factors they are made of (filter pole a, stages n, lag pole b and β, delay ticks)."""
 
     lhs: Array
     rhs: Array
@@ -60,6 +61,11 @@ class Loop:
     wheel: Array  # −z^{D_c}·(z − b)          (per unit of velocity noise)
     gain: float  # (1 − a)^n
     n: int
+    a: float = 0.0
+    b: float = 0.0
+    beta: float = 0.0
+    lag: bool = False
+    delay: int = 0
 
     @classmethod
     def of(
@@ -79,7 +85,50 @@ class Loop:
             rhs = np.polymul(rhs, [1.0 - beta, beta - b])
         noise_pose = -np.polymul(np.polymul([1.0, -1.0], _z(delay)), zb) / dt
         noise_wheel = -np.polymul(_z(command), zb)
-        return cls(lhs, rhs, noise_pose, noise_wheel, (1.0 - a) ** n, n)
+        gain = (1.0 - a) ** n
+        return cls(lhs, rhs, noise_pose, noise_wheel, gain, n, a, b, beta, lag > 0, delay)
+
+    @property
+    def degree(self) -> int:
+        return len(self.lhs) - 1
+
+    def _crossing_gain(self, w: Array) -> Array:
+        """G(ω) = −lhs/(gain·rhs) at z = e^{jω}, from the factors (no polynomial of degree D is
+        evaluated): c(z) has a root e^{jω} exactly when g = G(ω)."""
+        z = np.exp(1j * w)
+        num = -(z - 1.0) * (z - self.a) ** self.n * np.exp(1j * w * self.delay)
+        den = self.gain * z**self.n
+        if self.lag:
+            num = num * (z - self.b)
+            den = den * ((1.0 - self.beta) * z + self.beta - self.b)
+        return np.asarray(num / den)
+
+    def critical_gain(self) -> float:
+        """The smallest g > 0 at which a root of c(z) reaches the unit circle (every root is
+        inside for 0 < g < g*): the least positive real value of G(ω) over ω in (0, π], found
+        where Im G changes sign on a grid fine for the delay's phase (16 points per radian of
+        it, at least 2¹⁴) and refined by bisection; inf if there is none."""
+        grid = max(1 << 14, 16 * (self.delay + self.n + 2))
+        w = np.linspace(0.0, np.pi, grid + 1)[1:]
+        G = self._crossing_gain(w)
+        im = G.imag
+        cut = np.nonzero(np.signbit(im[:-1]) != np.signbit(im[1:]))[0]
+        guess = G.real[cut] - im[cut] * (G.real[cut + 1] - G.real[cut]) / (im[cut + 1] - im[cut])
+        candidates = cut[guess > 0][np.argsort(guess[guess > 0])][:4]
+        best = float(G.real[-1]) if G.real[-1] > 0 else math.inf  # ω = π: G is real there
+        for i in candidates:
+            lo, hi = float(w[i]), float(w[i + 1])
+            neg = bool(np.signbit(im[i]))
+            for _ in range(60):
+                mid = 0.5 * (lo + hi)
+                if bool(np.signbit(self._crossing_gain(np.array([mid]))[0].imag)) == neg:
+                    lo = mid
+                else:
+                    hi = mid
+            g = self._crossing_gain(np.array([0.5 * (lo + hi)]))[0]
+            if g.real > 0:
+                best = min(best, float(g.real))
+        return best
 
     def characteristic(self, g: float) -> Array:
         return np.polyadd(self.lhs, g * self.gain * self.rhs)
@@ -156,19 +205,17 @@ def _z(k: int) -> Array:
 def stability_bound(dt: float, kind: str, tau: float, delay: int = 0, lag: float = 0.0) -> float:
     """Smallest μ [s] for which the discrete fast contour is stable: every root of c(z) (module
     docstring) inside the unit circle, for dt [s], a differentiator ``kind`` with τ [s],
-    ``delay`` ticks of latency (command + pose) and a motor lag ``lag`` [s]. The bound g* on
-    g = dt/μ is found by bisection; μ_min = dt/g*. Without filter, delay or lag g* = 2
+    ``delay`` ticks of latency (command + pose) and a motor lag ``lag`` [s]: μ_min = dt/g*, g*
+    the loop's critical gain (`Loop.critical_gain`, where c(z) first has a root on the circle:
+    milliseconds even for thousands of ticks of delay). Without filter, delay or lag g* = 2
     (μ_min = dt/2)."""
-    loop = Loop.of(dt, kind, tau, command=delay, lag=lag)
-    lo, hi = 1e-6, 2.0
-    if loop.stable(hi):
-        hi = 4.0
-        while loop.stable(hi) and hi < 1e6:
-            hi *= 2
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if loop.stable(mid) else (lo, mid)
-    return dt / lo
+    return dt / Loop.of(dt, kind, tau, command=delay, lag=lag).critical_gain()
+
+
+#: Loops of higher degree (delay ticks + stages + 2) keep the root-locus edge: their noise gain
+#: (a Lyapunov sum of that order) would take seconds, and with that much delay the root locus
+#: dominates (column3: the noise moves the edge by 0.8 % at 2 ticks, 0.05 % at 10).
+NOISE_MAX_DEGREE = 64
 
 
 @dataclass(frozen=True)
@@ -212,7 +259,7 @@ def noise_bound(mu_min: float, dt: float, loop: Loop, noise: Noise) -> float:
     """Smallest μ ≥ ``mu_min`` (the root-locus edge) at which peak |m| + √(2 ln N)·σ_e stays
     inside the Θ limit in both channels (bisection in log μ to 0.1 %). μ_min itself when there
     is no noise; inf when even μ = 10³ s leaves no room (|m| at the limit)."""
-    if noise.quiet():
+    if noise.quiet() or loop.degree > NOISE_MAX_DEGREE:
         return mu_min
 
     def inside(mu: float) -> bool:

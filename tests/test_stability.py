@@ -112,3 +112,22 @@ def test_a_run_cycles_above_the_limit_cycle_rms_and_is_unstable_when_either_hold
     assert not limit_cycle(None) and not limit_cycle(float("nan")) and not limit_cycle("x")
     assert not limit_cycle(LIMIT_CYCLE_RMS) and limit_cycle(LIMIT_CYCLE_RMS * 1.01)
     assert unstable(True, None) and unstable(False, 3.0) and not unstable(False, 0.5)
+
+
+@pytest.mark.parametrize("delay", [0, 1, 2, 7, 100, 1000, 10_000])
+def test_the_root_locus_of_an_integrator_with_delay_is_the_closed_form(delay):
+    """(z − 1)·z^D + g = 0 (no filter, no lag) is stable while g < 2 sin(π / (2(2D + 1))):
+    its roots reach the circle at ω = π/(2D + 1)."""
+    g_star = 2.0 * math.sin(math.pi / (2 * (2 * delay + 1)))
+    assert stability_bound(DT, "difference", TAU, delay=delay) == pytest.approx(
+        DT / g_star, rel=1e-9
+    )
+
+
+@pytest.mark.parametrize(("kind", "tau", "lag"), [("lowpass", 0.03, 0.0), ("tracking", 0.01, 0.03)])
+@pytest.mark.parametrize("delay", [0, 3, 13])
+def test_the_critical_gain_is_where_the_roots_leave_the_circle(kind, tau, lag, delay):
+    """Against the roots themselves: stable just below g*, unstable just above."""
+    loop = Loop.of(DT, kind, tau, command=delay, lag=lag)
+    g = loop.critical_gain()
+    assert loop.stable(g * (1 - 1e-6)) and not loop.stable(g * (1 + 1e-6))
