@@ -214,7 +214,7 @@ def stability_bound(dt: float, kind: str, tau: float, delay: int = 0, lag: float
 
 #: Loops of higher degree (delay ticks + stages + 2) keep the root-locus edge: their noise gain
 #: (a Lyapunov sum of that order) would take seconds, and with that much delay the root locus
-#: dominates (column3: the noise moves the edge by 0.8 % at 2 ticks, 0.05 % at 10).
+#: dominates (column3: the noise moves the edge by 0.9 % at 2 ticks, 0.2 % at 5, none at 10).
 NOISE_MAX_DEGREE = 64
 
 
@@ -258,7 +258,8 @@ def noise_rms(mu: float, dt: float, loop: Loop, noise: Noise) -> tuple[float, fl
 def noise_bound(mu_min: float, dt: float, loop: Loop, noise: Noise) -> float:
     """Smallest μ ≥ ``mu_min`` (the root-locus edge) at which peak |m| + √(2 ln N)·σ_e stays
     inside the Θ limit in both channels (bisection in log μ to 0.1 %). μ_min itself when there
-    is no noise; inf when even μ = 10³ s leaves no room (|m| at the limit)."""
+    is no noise or it does not bind 0.1 % above μ_min; inf when even μ = 10³ s leaves no room
+    (|m| at the limit)."""
     if noise.quiet() or loop.degree > NOISE_MAX_DEGREE:
         return mu_min
 
@@ -267,8 +268,8 @@ def noise_bound(mu_min: float, dt: float, loop: Loop, noise: Noise) -> float:
         return all(noise.m_max[c] + noise.extreme * rms[c] <= noise.limit[c] for c in range(2))
 
     lo = mu_min * 1.001  # at the root-locus edge itself the noise gain is unbounded
-    if inside(lo):
-        return lo
+    if inside(lo):  # the noise does not bind within the tolerance: the root locus holds
+        return mu_min
     hi = 2.0 * lo
     while not inside(hi):
         if hi > 1e3:
