@@ -575,7 +575,7 @@ def integrate_variant(true, u, mv, mw, d, h, b):
 #
 # Link delay, wheel-speed quantisation and noise, motor lag, loss of control efficiency, lateral
 # slip, camera delay. The ideal plant never enters here: `sim_block` and `SimBackend.step` take
-# the model-(1) path (`integrate_tick`) when ``PlantArrays.active`` is false.
+# the model-(1) path (`integrate_variant`, `integrate_tick`) when ``PlantArrays.active`` is false.
 # ==============================================================================================
 
 
@@ -833,6 +833,40 @@ def block_metrics(
 # ==============================================================================================
 
 
+@njit(cache=_CACHE, fastmath=_FAST, inline="always")
+def period_m(mv, mw, j, d, n):
+    """m over tick j's period for robot n of disturbance row d: the mean of its S substeps'
+    values in mv, mw (T, S, U, N) [m/s, rad/s]."""
+    S = mv.shape[1]
+    sv = 0.0
+    sw = 0.0
+    for i in range(S):
+        sv += mv[j, i, d, n]
+        sw += mw[j, i, d, n]
+    return sv / S, sw / S
+
+
+@njit(cache=_CACHE, fastmath=_FAST, inline="always")
+def record_variant(rec, j, b, true, ref, psiref, u, theta, fpsi, psi_rate, mv, mw, d):
+    """Tick j of variant b into the recorder's buffer rec (C, T, B, N): every channel of every
+    robot (m over the period from disturbance row d)."""
+    for n in range(true.shape[1]):
+        rec[C_X, j, b, n] = true[b, n, 0]
+        rec[C_Y, j, b, n] = true[b, n, 1]
+        rec[C_PSI, j, b, n] = true[b, n, 2]
+        rec[C_XREF, j, b, n] = ref[REF_X, b, n]
+        rec[C_YREF, j, b, n] = ref[REF_Y, b, n]
+        rec[C_PSIREF, j, b, n] = psiref[b, n]
+        rec[C_V, j, b, n] = u[b, n, 0]
+        rec[C_OMEGA, j, b, n] = u[b, n, 1]
+        rec[C_THV, j, b, n] = theta[b, n, 0]
+        rec[C_THW, j, b, n] = theta[b, n, 1]
+        rec[C_MV, j, b, n], rec[C_MW, j, b, n] = period_m(mv, mw, j, d, n)
+        rec[C_FPSI, j, b, n] = fpsi[b, n]
+        rec[C_PSIRATE, j, b, n] = psi_rate[b, n]
+        rec[C_SREF, j, b, n] = ref[REF_S, b, n]
+
+
 @njit(cache=_CACHE, fastmath=_FAST, nogil=True, **_NO_REFCOUNTS)
 def sweep_block(
     k0, ticks, dt, h, sense_every, mv, mw, didx, noise, seed_index, noise_std, true, meas, path,
@@ -855,7 +889,6 @@ def sweep_block(
     B, N = true.shape[0], true.shape[1]
     theta, diverged, u = state.theta, state.diverged, state.u
     tick0 = state.tick[0]
-    S = mv.shape[1]
     x, y, thv, thw = true[:, :, 0], true[:, :, 1], theta[:, :, 0], theta[:, :, 1]
     rx, ry, rs = ref[REF_X], ref[REF_Y], ref[REF_S]
     done = 0
@@ -869,13 +902,7 @@ def sweep_block(
             control_variant(meas, ref, dt, t, gains, state, b, tick0 + j)
             acc.live[b] = not diverged[b]
             for n in range(N):
-                sv = 0.0
-                sw = 0.0
-                for i in range(S):
-                    sv += mv[j, i, d, n]
-                    sw += mw[j, i, d, n]
-                acc.mv[b, n] = sv / S
-                acc.mw[b, n] = sw / S
+                acc.mv[b, n], acc.mw[b, n] = period_m(mv, mw, j, d, n)
             metrics_variant(
                 b, k0 + j, t >= acc.settle - 1e-9, x, y, rx, ry, rs, thv,
                 thw, acc.mv, acc.mw, acc.live, acc.spacing, acc.crit, path, acc.rows, acc.left,
@@ -913,7 +940,6 @@ def record_block(
     theta, diverged, u = state.theta, state.diverged, state.u
     fpsi, psiref, psi_rate = state.fpsi, state.psiref, state.psi_rate
     tick0 = state.tick[0]
-    S = mv.shape[1]
     done = 0
     for j in range(ticks):
         rec_t[j] = (k0 + j) * dt
@@ -930,27 +956,7 @@ def record_block(
             if diverged[b] and not was:
                 end = j + 1
             alive[j, b] = not diverged[b]
-            for n in range(N):
-                rec[C_X, j, b, n] = true[b, n, 0]
-                rec[C_Y, j, b, n] = true[b, n, 1]
-                rec[C_PSI, j, b, n] = true[b, n, 2]
-                rec[C_XREF, j, b, n] = ref[REF_X, b, n]
-                rec[C_YREF, j, b, n] = ref[REF_Y, b, n]
-                rec[C_PSIREF, j, b, n] = psiref[b, n]
-                rec[C_V, j, b, n] = u[b, n, 0]
-                rec[C_OMEGA, j, b, n] = u[b, n, 1]
-                rec[C_THV, j, b, n] = theta[b, n, 0]
-                rec[C_THW, j, b, n] = theta[b, n, 1]
-                sv = 0.0
-                sw = 0.0
-                for i in range(S):
-                    sv += mv[j, i, d, n]
-                    sw += mw[j, i, d, n]
-                rec[C_MV, j, b, n] = sv / S
-                rec[C_MW, j, b, n] = sw / S
-                rec[C_FPSI, j, b, n] = fpsi[b, n]
-                rec[C_PSIRATE, j, b, n] = psi_rate[b, n]
-                rec[C_SREF, j, b, n] = ref[REF_S, b, n]
+            record_variant(rec, j, b, true, ref, psiref, u, theta, fpsi, psi_rate, mv, mw, d)
             integrate_variant(true, u, mv[j], mw[j], d, h, b)
             if (k0 + j + 1) % sense_every == 0:
                 for n in range(N):
@@ -998,12 +1004,13 @@ def sim_block(
     (T, seeds, N, 3) standard normal draws for the measurement after each step, variant b using
     stream seed_index[b] scaled by noise_std (B, 3). Records into rec (C, T, B, N), rec_t (T,),
     alive (T, B). Returns the number of ticks done (fewer when every variant diverged).
-    path, plan, gains, state: as `plan_tick` and `control_tick` take them; plant: `PlantArrays`
-    (inactive: model (1) exactly, `integrate_tick`; active: `plant_tick`). Without ``keep``
-    nothing is recorded: each tick's metrics are accumulated in place into ``acc``
-    (`MetricArrays`, `tick_metrics`) from the very values the recorder would have held, so the
-    metrics are bit-identical and a sweep moves no time series through memory; on the ideal
-    plant that case runs variant by variant (`sweep_block`). Releases the GIL: threads may run
+    path, plan, gains, state: as `plan_tick` and `control_tick` take them; plant: `PlantArrays`.
+    Without ``keep`` nothing is recorded: each tick's metrics are accumulated in place into
+    ``acc`` (`MetricArrays`, `tick_metrics`) from the very values the recorder would have held,
+    so the metrics are bit-identical and a sweep moves no time series through memory. On the
+    ideal plant (model (1) exactly) the block runs variant by variant, `sweep_block` without
+    time series and `record_block` with them; the batch loop below is the active plant's
+    (`plant_tick`). Releases the GIL: threads may run
     blocks of different batches at once."""
     if not keep and not plant.active:
         return sweep_block(
@@ -1030,18 +1037,11 @@ def sim_block(
         ly = meas[:, 0, 1].copy()
         plan_tick(path, plan, t, lx, ly, ref)
         control_tick(meas, ref, dt, t, gains, state)
-        S = mv.shape[1]
         if not keep:
             for b in range(B):
                 acc.live[b] = not diverged[b]
                 for n in range(N):
-                    sv = 0.0
-                    sw = 0.0
-                    for i in range(S):
-                        sv += mv[j, i, didx[b], n]
-                        sw += mw[j, i, didx[b], n]
-                    acc.mv[b, n] = sv / S
-                    acc.mw[b, n] = sw / S
+                    acc.mv[b, n], acc.mw[b, n] = period_m(mv, mw, j, didx[b], n)
             tick_metrics(
                 k0 + j, t >= acc.settle - 1e-9, true[:, :, 0], true[:, :, 1], ref[REF_X],
                 ref[REF_Y], ref[REF_S], theta[:, :, 0], theta[:, :, 1], acc.mv, acc.mw, acc.live,
@@ -1052,41 +1052,13 @@ def sim_block(
             rec_t[j] = t
             for b in range(B):
                 alive[j, b] = not diverged[b]
-                for n in range(N):
-                    rec[C_X, j, b, n] = true[b, n, 0]
-                    rec[C_Y, j, b, n] = true[b, n, 1]
-                    rec[C_PSI, j, b, n] = true[b, n, 2]
-                    rec[C_XREF, j, b, n] = ref[REF_X, b, n]
-                    rec[C_YREF, j, b, n] = ref[REF_Y, b, n]
-                    rec[C_PSIREF, j, b, n] = psiref[b, n]
-                    rec[C_V, j, b, n] = u[b, n, 0]
-                    rec[C_OMEGA, j, b, n] = u[b, n, 1]
-                    rec[C_THV, j, b, n] = theta[b, n, 0]
-                    rec[C_THW, j, b, n] = theta[b, n, 1]
-                    sv = 0.0
-                    sw = 0.0
-                    for i in range(S):
-                        sv += mv[j, i, didx[b], n]
-                        sw += mw[j, i, didx[b], n]
-                    rec[C_MV, j, b, n] = sv / S
-                    rec[C_MW, j, b, n] = sw / S
-                    rec[C_FPSI, j, b, n] = fpsi[b, n]
-                    rec[C_PSIRATE, j, b, n] = psi_rate[b, n]
-                    rec[C_SREF, j, b, n] = ref[REF_S, b, n]
-        if plant.active:
-            plant_tick(
-                k0 + j, u, true, meas, mv[j], mw[j], didx, h, (k0 + j + 1) % sense_every == 0,
-                noise[j], seed_index, noise_std, plant, j,
-            )  # fmt: skip
-        else:
-            integrate_tick(true, u, mv[j], mw[j], didx, h)
-        if not plant.active and (k0 + j + 1) % sense_every == 0:
-            for b in range(B):
-                for n in range(N):
-                    for c in range(3):
-                        meas[b, n, c] = (
-                            true[b, n, c] + noise_std[b, c] * noise[j, seed_index[b], n, c]
-                        )
+                record_variant(
+                    rec, j, b, true, ref, psiref, u, theta, fpsi, psi_rate, mv, mw, didx[b]
+                )
+        plant_tick(
+            k0 + j, u, true, meas, mv[j], mw[j], didx, h, (k0 + j + 1) % sense_every == 0,
+            noise[j], seed_index, noise_std, plant, j,
+        )  # fmt: skip
         done = True
         for b in range(B):
             if not diverged[b]:

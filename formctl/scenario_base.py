@@ -3,7 +3,8 @@ physical limits the sections check, each with its reason."""
 
 from __future__ import annotations
 
-from typing import Any
+from collections.abc import Sequence
+from typing import Any, TypeVar
 
 from pydantic import BaseModel, ConfigDict
 
@@ -44,3 +45,14 @@ MAX_EXTENT_M = 100.0
 MAX_COORD_M = 1_000.0
 #: Largest disturbance amplitude or bias [m/s or rad/s]: 100x an e-puck's top speed.
 MAX_DISTURBANCE = 100.0
+
+
+T = TypeVar("T")
+
+
+def per_robot(entries: Sequence[T], i: int, default: T) -> T:
+    """Robot i's entry of a per-robot list of a scenario, which holds one entry for all robots
+    or one per robot (the model's validator checks the length); ``default`` when it is empty."""
+    if not entries:
+        return default
+    return entries[0] if len(entries) == 1 else entries[i]

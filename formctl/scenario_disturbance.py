@@ -7,7 +7,7 @@ import math
 
 from pydantic import Field, NonNegativeFloat
 
-from formctl.scenario_base import MAX_DISTURBANCE
+from formctl.scenario_base import MAX_DISTURBANCE, per_robot
 from formctl.scenario_base import Model as _Model
 
 
@@ -76,6 +76,10 @@ class RobotDisturbance(_Model):
     omega: ChannelDisturbance = Field(default_factory=ChannelDisturbance)
 
 
+#: What `DisturbanceConfig.for_robot` hands out for no entries (read only, built once).
+_UNDISTURBED = RobotDisturbance()
+
+
 class DisturbanceConfig(_Model):
     """Unknown disturbances m_i(t) of model (1): wheel slip, load, battery."""
 
@@ -89,9 +93,7 @@ class DisturbanceConfig(_Model):
     )
 
     def for_robot(self, i: int) -> RobotDisturbance:
-        if not self.robots:
-            return RobotDisturbance()
-        return self.robots[0] if len(self.robots) == 1 else self.robots[i]
+        return per_robot(self.robots, i, _UNDISTURBED)
 
     def bounds(self, n: int) -> list[dict[str, float]]:
         """Eq. (2) bounds per robot, scale applied: |m_v|, |m_ω|, |ṁ_v|, |ṁ_ω|."""

@@ -9,6 +9,7 @@ from typing import Literal
 from pydantic import Field, NonNegativeFloat, PositiveFloat, field_validator
 
 from formctl.scenario_base import Model as _Model
+from formctl.scenario_base import per_robot
 
 
 class PhysicsRobot(_Model):
@@ -61,6 +62,10 @@ class CargoConfig(_Model):
     length: PositiveFloat = Field(0.08, description="tether: rope length [m]")
 
 
+#: What `PhysicsConfig.for_robot` hands out for no entries (read only, built once).
+_NOMINAL = PhysicsRobot()
+
+
 class PhysicsConfig(_Model):
     """The rigid-body backend (MuJoCo, `formctl.backends.physics`) and its physical
     disturbances; ignored by the kinematic simulator."""
@@ -84,9 +89,7 @@ class PhysicsConfig(_Model):
     cargo: CargoConfig | None = None
 
     def for_robot(self, i: int) -> PhysicsRobot:
-        if not self.robots:
-            return PhysicsRobot()
-        return self.robots[0] if len(self.robots) == 1 else self.robots[i]
+        return per_robot(self.robots, i, _NOMINAL)
 
     def disturbed(self) -> bool:
         """True when anything beyond a flat, uniform floor and nominal robots is asked for."""

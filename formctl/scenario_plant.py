@@ -15,6 +15,7 @@ from __future__ import annotations
 from pydantic import Field, NonNegativeFloat
 
 from formctl.scenario_base import Model as _Model
+from formctl.scenario_base import per_robot
 from formctl.scenario_disturbance import ChannelDisturbance
 
 #: Longest delay [s]: 10 s is 100x a Bluetooth link's worst latency; the ring buffer holds it.
@@ -100,14 +101,10 @@ class PlantConfig(_Model):
     )
 
     def efficiency_for(self, i: int) -> RobotEfficiency:
-        if not self.efficiency:
-            return _NO_LOSS
-        return self.efficiency[0] if len(self.efficiency) == 1 else self.efficiency[i]
+        return per_robot(self.efficiency, i, _NO_LOSS)
 
     def slip_for(self, i: int) -> ChannelDisturbance:
-        if not self.slip:
-            return _NO_SLIP
-        return self.slip[0] if len(self.slip) == 1 else self.slip[i]
+        return per_robot(self.slip, i, _NO_SLIP)
 
     def ideal(self) -> bool:
         """Model (1) exactly: nothing for the plant kernels to do."""

@@ -42,9 +42,7 @@ def _flags(col: np.ndarray | None, n: int) -> np.ndarray:
     """A column of bools (None or missing: False), as pandas' ``astype(bool)``."""
     if col is None:
         return np.zeros(n, bool)
-    if col.dtype == bool:
-        return col
-    return np.array([bool(v) for v in col.tolist()], bool)
+    return col if col.dtype == bool else col.astype(bool)
 
 
 def _numbers(col: np.ndarray | None, n: int) -> np.ndarray:

@@ -34,7 +34,7 @@ from formctl.results import provenance
 from formctl.results.schema import DEFAULT_METRIC, JUDGED, METRICS, SweepSummary, jsonable
 from formctl.results.store import SUMMARY, ResultFolder
 from formctl.scenario import scenario_with
-from formctl.stability import limit_cycle
+from formctl.stability import LIMIT_CYCLE_RMS
 from formctl.sweep import aggregate
 from formctl.sweep.rows import VARIANT_ORDER, RowStore, cell
 from formctl.sweep.spec import SweepSpec
@@ -103,10 +103,9 @@ def per_point(df: pd.DataFrame, spec: SweepSpec, variant: str, metric: str) -> p
     diverged = sub["diverged"].astype(bool)
     by = diverged.groupby(point, sort=True)
     out = pd.DataFrame({"runs": by.size(), "diverged": by.any()})
-    residual = sub.get("theta_residual_omega_rms")
-    cycles = sub["diverged"].astype(bool) & False
-    if residual is not None:
-        cycles = pd.Series([limit_cycle(r) for r in residual], index=sub.index)
+    cycles = diverged & False
+    if "theta_residual_omega_rms" in sub:  # NaN (a diverged run): not cycling
+        cycles = pd.to_numeric(sub["theta_residual_omega_rms"], errors="coerce") > LIMIT_CYCLE_RMS
     out["limit_cycle"] = cycles.groupby(point, sort=True).any() & ~out["diverged"]
     passed = sub["pass"].astype(bool).groupby(point, sort=True).all()
     out["pass"] = passed & (out["runs"] == len(spec.seeds))
