@@ -49,6 +49,7 @@ import numpy as np
 from numba import njit
 
 _TWO_PI = 2.0 * math.pi
+_INV_TWO_PI = 1.0 / _TWO_PI
 
 # No fast-math licence: with it the compiler may fuse operations differently where a function is
 # inlined into the fused loop than where it is called on its own, and the per-tick loop
@@ -141,8 +142,9 @@ MetricArrays = namedtuple(
 
 @njit(cache=_CACHE, fastmath=_FAST)
 def wrap(a: float) -> float:
-    """Angle wrapped to [−π, π] [rad]."""
-    return a - _TWO_PI * np.rint(a / _TWO_PI)
+    """Angle wrapped to [−π, π] [rad] (times 1/2π rather than divided by 2π: a division is on the
+    tick's critical path twice a robot)."""
+    return a - _TWO_PI * np.rint(a * _INV_TWO_PI)
 
 
 @njit(cache=_CACHE, fastmath=_FAST)
@@ -685,6 +687,14 @@ def plant_tick(k, u, true, meas, mv, mw, didx, h, sense, noise, seed_index, nois
 
 
 @njit(cache=_CACHE, fastmath=_FAST, inline="always")
+def norm(dx, dy):
+    """√(dx² + dy²) [m]: `math.hypot` without its guard against overflow and underflow, which
+    distances of metres never reach, at a third of its cost (the metrics take three a robot and
+    tick)."""
+    return math.sqrt(dx * dx + dy * dy)
+
+
+@njit(cache=_CACHE, fastmath=_FAST, inline="always")
 def lane_distance(table, delta, before, inv_ds, m, row, px, py, s, left):
     """|distance| [m] of (px, py) from the lane ``left`` metres left of the path, by two Newton
     steps of the projection starting at arc length s [m]."""
@@ -719,7 +729,7 @@ def knot_distance(table, knots, k0, k1, px, py, left):
         L2 = ux * ux + uy * uy
         w = ((px - ax) * ux + (py - ay) * uy) / L2 if L2 > 0.0 else 0.0
         w = min(max(w, 0.0), 1.0)
-        d = math.hypot(px - ax - w * ux, py - ay - w * uy)
+        d = norm(px - ax - w * ux, py - ay - w * uy)
         if d < best:
             best = d
         ax = bx
@@ -778,7 +788,7 @@ def metrics_variant(
     for n in range(N):
         px = x[b, n]
         py = y[b, n]
-        e = math.hypot(px - xr[b, n], py - yr[b, n])
+        e = norm(px - xr[b, n], py - yr[b, n])
         d = path_distance(path, rows[b], px, py, sref[b, n], left[b, n])
         form[b, n] = e
         pathd[b, n] = d
@@ -799,8 +809,8 @@ def metrics_variant(
                 peak[q, b, n] = v
             sumsq[q, b, n] += v * v
         if n > 0:
-            actual = math.hypot(px - x[b, n - 1], py - y[b, n - 1])
-            want = math.hypot(xr[b, n] - xr[b, n - 1], yr[b, n] - yr[b, n - 1])
+            actual = norm(px - x[b, n - 1], py - y[b, n - 1])
+            want = norm(xr[b, n] - xr[b, n - 1], yr[b, n] - yr[b, n - 1])
             v = abs(actual - want)
             if v > peak[4, b, n]:
                 peak[4, b, n] = v

@@ -26,6 +26,7 @@ window ends the command cleanly too; ``formctl.cli.app`` is the typer app.
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
 from typing import Any
@@ -77,8 +78,20 @@ def __getattr__(name: str) -> Any:
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
+#: BLAS threads for the command's process, unless the user chose (`main`).
+BLAS_THREADS = "1"
+
+
 def main() -> None:
-    """Console-script entry point (also ``python -m formctl``)."""
+    """Console-script entry point (also ``python -m formctl``).
+
+    One BLAS thread unless ``OPENBLAS_NUM_THREADS`` / ``OMP_NUM_THREADS`` say otherwise: the
+    largest product formctl asks of BLAS is a ~130 × 130 matrix (the noise bound's Lyapunov
+    sum, `formctl.stability`), too small for threads to pay; numpy's and scipy's OpenBLAS each
+    start a pool of threads that spin after every call, which took 6 % of a 1000-point sweep's
+    CPU and competed with ``--workers`` for the cores (perf). Set before numpy is imported."""
+    if "OPENBLAS_NUM_THREADS" not in os.environ and "OMP_NUM_THREADS" not in os.environ:
+        os.environ["OPENBLAS_NUM_THREADS"] = BLAS_THREADS
     for sig in _EARLY:
         signal.signal(sig, _early_stop)
     try:
