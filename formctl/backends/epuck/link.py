@@ -83,6 +83,7 @@ class EpuckLink:
         self._failed = False
         self._dirty = False  # a write may have been cut short: resynchronise before the next frame
         self._last: Counters | None = None
+        self._last_sent = 0.0  # when the request of the last counters was sent [s, monotonic]
 
     @property
     def is_open(self) -> bool:
@@ -182,9 +183,13 @@ class EpuckLink:
             return self.version
 
     def _plausible(self, left: int, right: int, now: float) -> None:
-        """Reject counters that moved more than the wheels can between two readings."""
+        """Reject counters that moved more than the wheels can between two readings. The robot
+        read the last counters after that request was sent (``_last_sent``) and these before
+        ``now``: the widest the two readings can be apart. (Bounding by the replies' arrival
+        times instead rejected good counters whenever the host stalled on a reply: the last
+        one late, this one on time.)"""
         if self._last is not None:
-            bound = proto.FIRMWARE_SPEED_LIMIT * (now - self._last.t) * 1.5 + 50
+            bound = proto.FIRMWARE_SPEED_LIMIT * (now - self._last_sent) * 1.5 + 50
             if (
                 max(
                     abs(proto.delta16(self._last.left, left)),
@@ -214,6 +219,7 @@ class EpuckLink:
 
     def _sensor_exchange(self, request: bytes) -> Counters:
         def attempt() -> Counters:
+            sent = time.monotonic()
             if self.model == "epuck2":
                 reply = proto.decode_sensors(self._binary(request, proto.REPLY_LEN))
                 left, right, battery = reply.left_steps, reply.right_steps, reply.battery
@@ -239,6 +245,7 @@ class EpuckLink:
             self._plausible(left, right, now)
             self.stats.battery = battery
             self._last = Counters(left, right, now)
+            self._last_sent = sent
             return self._last
 
         return self._attempts("sensor exchange", attempt)

@@ -122,6 +122,30 @@ def test_a_delayed_reply_is_a_timeout_and_the_late_bytes_are_discarded(stopped):
         assert stopped(emu)
 
 
+def test_counters_read_after_a_late_reply_are_not_taken_for_a_jump(stopped):
+    """The host took a reply 0.1 s after the robot read its counters (a stall: a loaded machine,
+    a slow USB hub). The next counters moved 100 steps at full speed although the two replies
+    arrived a few ms apart; the two readings can be as far apart as the previous request and
+    this reply, which is the window the plausibility check allows. A jump beyond what the
+    wheels can do in that window is still a corrupt reply."""
+    with Emulator(
+        1, transport="pty", faults=[Fault("delay", after=2, count=1, seconds=0.1)]
+    ) as emu:
+        link = EpuckLink(emu.urls[0], timeout=0.4, retries=0)
+        link.open()
+        link.handshake()
+        link.command(proto.FIRMWARE_SPEED_LIMIT, proto.FIRMWARE_SPEED_LIMIT)
+        before = link.command(proto.FIRMWARE_SPEED_LIMIT, proto.FIRMWARE_SPEED_LIMIT)  # late
+        after = link.command(proto.FIRMWARE_SPEED_LIMIT, proto.FIRMWARE_SPEED_LIMIT)
+        assert after.left - before.left >= 80  # ~0.1 s of full speed between the readings
+        assert link.stats.corrupt == link.stats.timeouts == 0
+        link._last = type(after)(after.left - 2000, after.right, after.t)  # 2 s of steps in ms
+        with pytest.raises(LinkError, match="jumped"):
+            link.command(0, 0)
+        link.close()
+        assert stopped(emu)
+
+
 def test_a_cut_frame_is_completed_before_the_stop(pty_emu, stopped):
     link = EpuckLink(pty_emu.urls[0], timeout=0.2)
     link.open()
