@@ -27,7 +27,7 @@ from typing import IO, Any
 
 from formctl.errors import RunError
 from formctl.results.schema import jsonable
-from formctl.results.table import Columns, csv_bytes
+from formctl.results.table import Columns, csv_chunks
 
 INCOMPLETE = "INCOMPLETE"
 _UMASK = os.umask(0)
@@ -145,8 +145,13 @@ class ResultFolder:
     def write_csv(self, name: str, table: Columns | Any) -> Path:
         """A table as CSV: a mapping of columns (`formctl.results.table`, no pandas) or a pandas
         DataFrame, in the same format (``%.9g`` floats, no index)."""
-        if isinstance(table, Mapping):
-            return self.write_bytes(name, csv_bytes(table))
+        if isinstance(table, Mapping):  # formatted a slice of rows at a time (`csv_chunks`)
+
+            def write(f: IO[Any]) -> None:
+                for piece in csv_chunks(table):
+                    f.write(piece)
+
+            return self._atomic(name, write, binary=True)
         return self._atomic(name, lambda f: table.to_csv(f, index=False, float_format="%.9g"))
 
     def write_figure(self, name: str, fig: Any) -> Path:

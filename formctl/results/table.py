@@ -21,7 +21,7 @@ formats a whole column with one ``%`` over a tuple (about ten times faster) and 
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -94,6 +94,19 @@ def csv_bytes(columns: Columns) -> bytes:
     """`csv_text` encoded as UTF-8, the rows written by compiled code
     (`formctl.results.cells.write_rows`): floats and integers formatted there, text columns
     (and booleans, mixed columns) as a small dictionary of their Python-formatted cells."""
+    return b"".join(csv_chunks(columns, rows=None))
+
+
+#: Rows `csv_chunks` formats at a time: its buffers hold about 2 kB a row (a sweep's ~30 columns
+#: as text, digits and exponents), so a slice costs ~130 MB whatever the table's length.
+CHUNK_ROWS = 65536
+
+
+def csv_chunks(columns: Columns, rows: int | None = CHUNK_ROWS) -> Iterator[bytes]:
+    """`csv_bytes` in pieces: the header with the first ``rows`` rows, then ``rows`` rows at a
+    time (None: all at once). The pieces joined are `csv_bytes`'s bytes (every cell is formatted
+    on its own), and the memory of formatting stays that of one piece: a 10⁶-row points.csv
+    is written without its whole text ever being held."""
     names = list(columns)
     arrays = [np.asarray(columns[n]) for n in names]
     lengths = {len(a) for a in arrays}
@@ -101,11 +114,24 @@ def csv_bytes(columns: Columns) -> bytes:
         raise ValueError(f"columns of unequal length: {sorted(lengths)}")
     n = lengths.pop() if lengths else 0
     if len(names) < 2 or n == 0:
-        return csv_text(columns).encode()
+        yield csv_text(columns).encode()
+        return
+    step = n if rows is None else max(rows, 1)
+    raw = [columns[name] for name in names]  # text cells as given (a list stays a list)
+    yield (",".join(_text(str(name)) for name in names) + "\n").encode()
+    for a in range(0, n, step):
+        yield _csv_rows([arr[a : a + step] for arr in arrays], [r[a : a + step] for r in raw])
+
+
+def _csv_rows(arrays: list[np.ndarray], raw: list[Any]) -> bytes:
+    """The rows of equal-length columns (at least two), without the header: ``arrays`` the
+    columns as numpy arrays, ``raw`` as they were given (what a text column's cells are made
+    of)."""
     from formctl.results import cells as fast  # numba: only when a table is written
 
-    kinds = np.zeros(len(names), np.int64)
-    slots = np.zeros(len(names), np.int64)
+    n = len(arrays[0])
+    kinds = np.zeros(len(arrays), np.int64)
+    slots = np.zeros(len(arrays), np.int64)
     floats: list[np.ndarray] = []
     ints: list[np.ndarray] = []
     codes: list[np.ndarray] = []
@@ -123,7 +149,7 @@ def csv_bytes(columns: Columns) -> bytes:
             width += fast.INT_WIDTH + 1
         else:
             kinds[c], slots[c] = 2, len(codes)
-            code, width_c = _encode(columns[names[c]], index, words)
+            code, width_c = _encode(raw[c], index, words)
             codes.append(code)
             width += width_c + 1
     F = np.array(floats) if floats else np.zeros((0, n))
@@ -132,7 +158,6 @@ def csv_bytes(columns: Columns) -> bytes:
     for k, i in zip(*np.nonzero(digits < 0), strict=True):
         digits[k, i] = -1 - len(extra)
         extra.append(("%.9g" % F[k, i]).encode())  # noqa: UP031  (pandas' own formatting)
-    header = (",".join(_text(str(name)) for name in names) + "\n").encode()
     buf = np.empty(n * width + 16, np.uint8)
     end = fast.write_rows(
         kinds,
@@ -146,7 +171,7 @@ def csv_bytes(columns: Columns) -> bytes:
         *_packed(extra),
         buf,
     )
-    return header + buf[:end].tobytes()
+    return buf[:end].tobytes()
 
 
 def compiled() -> bool:

@@ -207,18 +207,38 @@ class RowStore:
         return np.lexsort((v, seed.astype(np.int64), point.astype(np.int64)))
 
     def columns(self, params: Sequence[str]) -> Table:
-        """``points.csv`` as columns: sorted by (point, seed, variant order), lead columns first."""
+        """``points.csv`` as columns: sorted by (point, seed, variant order), lead columns first.
+
+        The store is rewritten in place into that table (`_sort`: one chunk of whole, sorted
+        columns, made a column at a time), and the table is its own arrays: writing points.csv
+        needs the rows once, not twice. Reading it again (`arrays`, `frame`) reads the same
+        rows; `add` after it adds a chunk as before."""
         lead = ["point", "seed", "variant", *params]
         if not self._chunks:
             return Table([(name, np.empty(0, object)) for name in lead])
-        names = lead + [c for c in self._names if c not in lead]
+        self._sort()
+        ((_, cols),) = self._chunks.values()
+        names = lead + [c for c in cols if c not in lead]
+        return Table([(name, cols[name].data) for name in names])
+
+    def _sort(self) -> None:
+        """All chunks → one, each column whole (of its pandas dtype, `_column`) and in the order
+        of points.csv; a column's chunks are let go as soon as it is whole, so the memory is the
+        store's plus one column."""
+        if len(self._chunks) == 1 and ("sorted",) in self._chunks:
+            return
+        n = len(self)
+        names = self._names
         point, seed, variant = (self._column(c) for c in ("point", "seed", "variant"))
         order = self._order(point, seed, variant)
-        out: dict[str, np.ndarray] = {}
-        for name in dict.fromkeys(names):
-            col = {"point": point, "seed": seed, "variant": variant}.get(name)
-            out[name] = (self._column(name) if col is None else col)[order]
-        return Table([(name, out[name]) for name in names])
+        whole: dict[str, _Column] = {}
+        for name in names:
+            kinds = self._kinds(name)
+            data = self._column(name)[order]
+            for _, cols in self._chunks.values():
+                cols.pop(name, None)
+            whole[name] = _Column(data, kinds)
+        self._chunks = {("sorted",): (n, whole)}
 
     def frame(self, variant: str, names: Sequence[str]) -> pd.DataFrame:
         """The rows of ``variant`` sorted as in ``points.csv``, with the columns ``names`` that

@@ -12,7 +12,7 @@ import pytest
 
 from formctl.experiments.run import metrics_table, variants_of
 from formctl.loop.runner import simulate
-from formctl.results.table import csv_bytes, csv_text
+from formctl.results.table import csv_bytes, csv_chunks, csv_text
 from formctl.scenario import load_scenario
 
 
@@ -48,6 +48,24 @@ def test_hard_values_give_pandas_bytes():
     }
     assert csv_bytes(cols) == pandas_bytes(cols)
     assert csv_text(cols).encode() == pandas_bytes(cols)
+
+
+@pytest.mark.parametrize("rows", [1, 7, 4096, 60_000, 100_000])
+def test_a_table_written_in_slices_is_the_same_bytes(rows):
+    """points.csv of a 10⁶-point sweep is formatted a slice at a time (`csv_chunks`); the pieces
+    must join to the whole table's bytes, for a slice of one row, slices that do not divide the
+    table, and one slice holding it all; text columns given as lists, NaN in a text column."""
+    x = hard_values(np.random.default_rng(3), 10_000)
+    n = len(x)
+    cols = {
+        "t": x,
+        "text": [float("nan") if i % 5 == 0 else ("a,b" if i % 3 else "c") for i in range(n)],
+        "i": np.arange(n) - 7,
+        "ok": np.arange(n) % 4 == 0,
+    }
+    pieces = list(csv_chunks(cols, rows=rows))
+    assert len(pieces) == 1 + -(-n // rows)  # the header, then one piece per slice
+    assert b"".join(pieces) == csv_bytes(cols) == pandas_bytes(cols)
 
 
 @pytest.fixture(scope="module")
