@@ -54,35 +54,30 @@ RunId = tuple[int, int, str]
 Unit = tuple[int, int, dict[str, Any], list[str]]
 
 
-def run_key(s: Scenario) -> str:
-    """Canonical JSON of what a run of ``s`` depends on (`IGNORED` left out): equal keys, equal
-    results."""
-    return json.dumps(_key_doc(s), sort_keys=True, separators=(",", ":"))
+def run_key(s: Scenario) -> bytes:
+    """Canonical JSON of what a run of ``s`` depends on (`IGNORED` left out), its seed last:
+    equal keys, equal results. Serialised by pydantic in the models' field order (the same for
+    every scenario), a tenth of the cost of dumping to Python and sorting keys through
+    ``json``; JSON is one-to-one on the values, so distinct runs never share a key."""
+    return s.model_dump_json(exclude=_ignored(s)).encode() + b"/seed=%d" % s.seed
 
 
 def _digests(s: Scenario, seeds: Sequence[int]) -> list[bytes]:
     """`run_key` of ``s`` with each of ``seeds``, as 16-byte BLAKE2b digests (a sweep of 10⁶ runs
-    keeps one per owner: 16 bytes, not the few kB of the JSON), dumping ``s`` once."""
-    doc = _key_doc(s)
-    out = []
-    for seed in seeds:
-        doc["seed"] = seed
-        text = json.dumps(doc, sort_keys=True, separators=(",", ":"))
-        out.append(hashlib.blake2b(text.encode(), digest_size=16).digest())
-    return out
+    keeps one per owner: 16 bytes, not the few kB of the JSON), serialising ``s`` once."""
+    text = s.model_dump_json(exclude=_ignored(s)).encode()
+    return [hashlib.blake2b(text + b"/seed=%d" % seed, digest_size=16).digest() for seed in seeds]
 
 
-def _key_doc(s: Scenario) -> dict[str, Any]:
-    doc = s.model_dump(mode="json")
-    for (name,) in IGNORED:
-        doc.pop(name, None)
-    for robot in doc.get("robots") or []:
-        for name in ROBOT_IGNORED:
-            robot.pop(name, None)
+def _ignored(s: Scenario) -> dict[str, Any]:
+    """`IGNORED` as pydantic's ``exclude`` for ``s`` (the seed, too: `run_key` appends it)."""
+    out: dict[str, Any] = {name: True for (name,) in IGNORED}
+    out["seed"] = True
+    if s.robots:
+        out["robots"] = {"__all__": set(ROBOT_IGNORED)}
     if not s.controller.adaptive:
-        for name in NON_ADAPTIVE_IGNORED:
-            doc["controller"].pop(name, None)
-    return doc
+        out["controller"] = set(NON_ADAPTIVE_IGNORED)
+    return out
 
 
 def point_scenario(
