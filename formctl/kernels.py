@@ -39,14 +39,45 @@ channel constants ``C_*`` below, references (7, B, N) by ``REF_*``.
 
 from __future__ import annotations
 
+import importlib.abc
 import math
 import os
+import sys
 from collections import namedtuple
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numba import njit
+
+
+def _import_array_maths_without_scipy_linalg() -> None:
+    """Import numba's array maths (`numba.np.arraymath`) with ``scipy.linalg`` out of reach.
+
+    On the first call of any compiled function, numba imports its array maths, which imports
+    ``scipy.linalg`` only to learn whether ``np.correlate`` and ``np.convolve`` may call BLAS
+    (its one use of the answer; ``np.dot`` and ``np.linalg`` check again when they are
+    compiled). That import is 0.2 s of every command that loads a kernel, half of loading them
+    all, and formctl's kernels neither correlate nor convolve (tests/test_kernels.py holds
+    them to it). Done here, before any call; nothing changes once ``scipy.linalg`` is loaded."""
+    if "scipy.linalg" in sys.modules or "numba.np.arraymath" in sys.modules:
+        return
+
+    class _Unreachable(importlib.abc.MetaPathFinder):
+        def find_spec(self, name: str, path: Any = None, target: Any = None) -> None:
+            if name == "scipy.linalg":
+                raise ImportError("scipy.linalg is not loaded for numba's BLAS check")
+            return None
+
+    finder = _Unreachable()
+    sys.meta_path.insert(0, finder)
+    try:
+        import numba.np.arraymath  # noqa: F401
+    finally:
+        sys.meta_path.remove(finder)
+
+
+_import_array_maths_without_scipy_linalg()
 
 _TWO_PI = 2.0 * math.pi
 _INV_TWO_PI = 1.0 / _TWO_PI

@@ -244,3 +244,43 @@ def test_control_tick_filter_stages_match_filtered_body_rates(seed, kind):
     # (1e-12 of the signal's size) is round-off room that no real drift would fit in.
     np.testing.assert_allclose(speed, want[..., 0], rtol=0, atol=1e-12 * scale[0])
     np.testing.assert_allclose(rate, want[..., 1], rtol=0, atol=1e-12 * scale[1])
+
+
+def test_loading_the_kernels_leaves_scipy_linalg_out_and_linear_algebra_intact():
+    """`kernels` loads numba's array maths without scipy.linalg (0.2 s of every command's start):
+    a cached kernel runs with scipy.linalg never imported; afterwards scipy.linalg imports as
+    usual, and compiled np.dot / np.correlate still give numpy's numbers (the one thing numba
+    decided without it is whether np.correlate may call BLAS: it loops instead)."""
+    import subprocess
+    import sys
+
+    code = """
+import sys
+import numpy as np
+from numba import njit
+from formctl import kernels
+assert kernels.wrap(7.0) == 7.0 - 2 * np.pi
+assert "scipy.linalg" not in sys.modules, "scipy.linalg was imported"
+import scipy.linalg
+a, b = np.arange(5.0), np.array([0.5, -1.0, 2.0])
+assert njit(lambda x, y: np.correlate(x, y))(a, b).tolist() == np.correlate(a, b).tolist()
+m = np.arange(9.0).reshape(3, 3)
+assert np.array_equal(njit(lambda x: np.dot(x, x))(m), m @ m)
+print("ok")
+"""
+    done = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=300, check=False
+    )
+    assert done.returncode == 0 and done.stdout.strip() == "ok", done.stderr[-2000:]
+
+
+def test_the_kernels_neither_correlate_nor_convolve():
+    """Without scipy.linalg at load time numba compiles np.correlate and np.convolve without
+    BLAS (above); no kernel may rely on them being BLAS-fast."""
+    from pathlib import Path
+
+    from formctl.results import cells
+
+    for module in (kernels, cells):
+        source = Path(module.__file__).read_text()
+        assert "correlate(" not in source and "convolve(" not in source, module.__name__
