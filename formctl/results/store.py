@@ -138,6 +138,11 @@ class ResultFolder:
 
         return self._atomic(name, write, binary=True)
 
+    def write_stream(self, name: str, write: Callable[[IO[Any]], object]) -> Path:
+        """A file written by ``write(f)`` piece by piece into a binary file, atomically (a
+        table too long to hold as one text, `formctl.sweep.points`)."""
+        return self._atomic(name, write, binary=True)
+
     def write_json(self, name: str, obj: Any) -> Path:
         """Standard JSON (`formctl.results.schema.jsonable`: NaN and ±inf become null)."""
         return self.write_text(name, json.dumps(jsonable(obj), indent=2, allow_nan=False) + "\n")

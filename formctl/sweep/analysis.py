@@ -60,6 +60,12 @@ def check_metric(metric: str) -> None:
         )
 
 
+def kept_columns(spec: SweepSpec, metric: str) -> set[str]:
+    """The columns of a sweep's rows the summary and the figures read (`write_results`): what
+    a sweep's `RowStore` keeps; points.csv is written from the ledger (`formctl.sweep.points`)."""
+    return {"point", "seed", "variant", *spec.params, *AGGREGATED, *shown_metrics(metric)}
+
+
 def shown_metrics(metric: str) -> list[str]:
     """The metric, then the default one, then the metrics the paper's criteria judge
     (`formctl.results.schema.JUDGED`), each once."""
@@ -278,12 +284,15 @@ def write_results(
     units_total: int = 0,
     error: str | None = None,
     started: str | None = None,
+    points_written: bool = False,
 ) -> dict[str, Any]:
-    """Write points.csv, the figures (when ``plots``) and summary.json (last); return the
-    summary. ``started``: when this process began the sweep (a resume's own start; default
-    ``created``), for the provenance. ``rows``: every row, shared ones included; the aggregates
-    read only the columns they need of one variant (`RowStore.frame`)."""
-    folder.write_csv(POINTS_CSV, rows.columns(spec.params))
+    """Write points.csv (unless ``points_written``), the figures (when ``plots``) and
+    summary.json (last); return the summary. ``started``: when this process began the sweep (a
+    resume's own start; default ``created``), for the provenance. ``rows``: every row, shared
+    ones included; the aggregates read only the columns they need of one variant
+    (`RowStore.frame`, `kept_columns`)."""
+    if not points_written:
+        folder.write_csv(POINTS_CSV, rows.columns(spec.params))
     variants = rows.variants()
     variant = "adaptive" if "adaptive" in variants or not variants else "baseline"
     metrics = shown_metrics(metric)

@@ -30,6 +30,9 @@ if TYPE_CHECKING:
     from formctl.sweep.spec import SweepSpec
 
 VARIANT_ORDER = ("adaptive", "baseline")
+_LEAD = ("point", "seed", "variant")
+#: the data of a column whose cells a `RowStore` does not keep
+_NOT_KEPT = np.empty(0)
 
 #: cell kinds: bool, int, float, none (None or a missing cell), other (text, lists, …)
 _B, _I, _F, _N, _O = "b", "i", "f", "n", "o"
@@ -126,8 +129,20 @@ class RowStore:
     """Rows added batch by batch (`add`, a batch re-added replaces its earlier rows), read back
     as the columns of ``points.csv`` (`columns`) or a few columns of one variant (`frame`)."""
 
-    def __init__(self) -> None:
+    def __init__(self, keep: Set[str] | None = None) -> None:
         self._chunks: dict[Hashable, tuple[int, dict[str, _Column]]] = {}
+        #: the columns whose cells are kept (None: all); of the others only their kinds, which
+        #: decide how points.csv writes them (`formctl.sweep.points`, which reads the cells
+        #: back from the ledger)
+        self.keep = None if keep is None else frozenset(keep)
+
+    def names(self) -> list[str]:
+        """Every column's name, kept or not, in order of first appearance."""
+        return list(self._names)
+
+    def kinds(self, name: str) -> Set[str]:
+        """The kinds of the cells of column ``name`` over every row (`_N` where it is missing)."""
+        return self._kinds(name)
 
     @property
     def _names(self) -> dict[str, None]:
@@ -160,7 +175,10 @@ class RowStore:
                 values = [cell(r.get(name)) for r in rows]
             else:
                 values = [r.get(name) for r in rows]
-            col = _Column.of(values)
+            if self.keep is not None and name not in self.keep and name not in _LEAD:
+                col = _Column(_NOT_KEPT, {_kind(v) for v in values})
+            else:
+                col = _Column.of(values)
             if any(name not in r for r in rows):
                 col.kinds = _interned(col.kinds | {_N})
             cols[name] = col
@@ -179,6 +197,8 @@ class RowStore:
         kinds: set[str] = set()
         for n, cols in self._chunks.values():
             col = cols.get(name)
+            if col is not None and col.data is _NOT_KEPT:
+                raise ValueError(f"column {name!r}: its cells are not kept (RowStore.keep)")
             if col is None:
                 kinds.add(_N)
                 parts.append((n, None))
@@ -296,6 +316,9 @@ def add_shared(store: RowStore, spec: SweepSpec, units: set[tuple[int, int]] | N
     for name in store._names:
         if name not in cols:
             kinds = store._kinds(name)
+            if store.keep is not None and name not in store.keep:
+                cols[name] = _Column(_NOT_KEPT, kinds)  # its cells are the owner's, in the ledger
+                continue
             data = store._column(name)[take]
             ints = None
             if data.dtype.kind == "f" and _I in kinds:

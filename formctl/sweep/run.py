@@ -32,6 +32,7 @@ from formctl.results.schema import DEFAULT_METRIC
 from formctl.results.store import ResultFolder
 from formctl.sweep import analysis as sweep_analysis
 from formctl.sweep.exec import Task, execute
+from formctl.sweep.points import write_points
 from formctl.sweep.rows import RowStore, add_shared
 from formctl.sweep.spec import SWEEP_YAML, SweepSpec, plan
 
@@ -76,10 +77,12 @@ def ledger_entries(folder: ResultFolder) -> Iterator[dict[str, Any]]:
         raise InputError(f"{path}: cannot read it: {exc.strerror or exc}") from None
 
 
-def _load(folder: ResultFolder, spec: SweepSpec) -> tuple[RowStore, dict[int, list[list[int]]]]:
-    """The ledger's rows as columns, and each finished batch's units; a batch recorded twice
-    counts once, its last entry (as `read_ledger`)."""
-    store = RowStore()
+def _load(
+    folder: ResultFolder, spec: SweepSpec, metric: str
+) -> tuple[RowStore, dict[int, list[list[int]]]]:
+    """The ledger's rows as columns (those `kept_columns` names), and each finished batch's
+    units; a batch recorded twice counts once, its last entry (as `read_ledger`)."""
+    store = RowStore(sweep_analysis.kept_columns(spec, metric))
     units: dict[int, list[list[int]]] = {}
     for entry in ledger_entries(folder):
         store.add(entry["batch"], entry["rows"], spec.params)
@@ -126,11 +129,11 @@ def run_sweep(
         doc["provenance"] = provenance.collect(created) | {"finished": None}  # summary.json's
         folder.write_text(SWEEP_YAML, yaml.safe_dump(doc, sort_keys=False))
         done: dict[int, list[list[int]]] = {}
-        store = RowStore()
+        store = RowStore(sweep_analysis.kept_columns(spec, metric))
     else:
         folder, doc = resume
         created = str(doc.get("created") or provenance.now())
-        store, done = _load(folder, spec)
+        store, done = _load(folder, spec, metric)
         by_index = {t.index: t for t in tasks}
         for i, entry_units in done.items():
             t = by_index.get(i)
@@ -180,10 +183,11 @@ def run_sweep(
         status, error = "interrupted", exc
     units: set[tuple[int, int]] | None = None
     if status != "complete":  # the ledger is the record: an interrupt may split on_done
-        store, entries = _load(folder, spec)
+        store, entries = _load(folder, spec, metric)
         finished = sum(len(u) for u in entries.values())
         units = {(p, s) for u in entries.values() for p, s in u}
     add_shared(store, spec, units)
+    write_points(folder, sweep_analysis.POINTS_CSV, LEDGER, spec, store, tasks, units)
     summary = sweep_analysis.write_results(
         folder,
         spec,
@@ -196,6 +200,7 @@ def run_sweep(
         units_total=total,
         error=None if error is None else "; ".join(error.problems),
         started=started,
+        points_written=True,
     )
     if status == "complete":
         folder.finish()
