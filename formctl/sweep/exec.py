@@ -43,11 +43,14 @@ from formctl.scenario import Scenario, scenario_with_checked
 
 @dataclass
 class Task:
-    """One batch: units (point index, seed, the point's field values) of one shape group."""
+    """One batch: units (point index, seed, the point's field values) of one shape group. The
+    values are a {field: value} dict, or, when ``params`` names the fields, a tuple of the
+    values in that order (a grid's plan: 48 bytes a point, not a 184-byte dict); `values_of`
+    gives the dict either way."""
 
     index: int
     base: Scenario
-    units: list[tuple[int, int, dict[str, Any]]]
+    units: list[tuple[int, int, Any]]
     baseline: bool
     work: int = 0  # robot-ticks: ticks × robots × variants, summed over the units
     memory: int = 0  # estimated memory of simulating the batch [bytes]
@@ -55,6 +58,11 @@ class Task:
     #: per unit, the variants it simulates (None: all); the others are shared with an earlier
     #: identical run (`formctl.sweep.plan`)
     variants: list[list[str]] | None = None
+    params: tuple[str, ...] = ()
+
+    def values_of(self, values: Any) -> dict[str, Any]:
+        """A unit's values as {dotted field: value}."""
+        return dict(zip(self.params, values, strict=True)) if self.params else dict(values)
 
     @property
     def points(self) -> list[int]:
@@ -82,7 +90,8 @@ def run_task(
     have none: `formctl.sweep.plan`). Runs in any process."""
     scenarios: list[Scenario] = []
     labels: list[tuple[int, int, str, dict[str, Any]]] = []
-    for k, (point, seed, values) in enumerate(task.units):
+    for k, (point, seed, given) in enumerate(task.units):
+        values = task.values_of(given)
         s = scenario_with_checked(task.base, values)  # the plan validated every point
         if s.seed != seed:
             s = s.model_copy(update={"seed": seed})

@@ -50,8 +50,9 @@ NON_ADAPTIVE_IGNORED = ("mu", "theta_limit")
 
 #: (point, seed, variant) of one run.
 RunId = tuple[int, int, str]
-#: (point, seed, swept values, variants simulated) of one unit.
-Unit = tuple[int, int, dict[str, Any], list[str]]
+#: (point, seed, swept values (a dict, or a tuple in `Task.params` order), variants simulated)
+#: of one unit.
+Unit = tuple[int, int, Any, list[str]]
 
 
 def run_key(s: Scenario) -> bytes:
@@ -120,6 +121,7 @@ def plan(spec: SweepSpec, share: bool = True, as_values: bool = False) -> list[T
         cost[i] = (s.time.ticks * robots, robots, geo, budget.path_bytes(s))
         group = groups.setdefault(shape_key(s), [])
         keys = [_digests(v, spec.seeds) for v in variants]
+        values = tuple(point.values())  # in spec.params' order (`Task.params`)
         for j, seed in enumerate(spec.seeds):
             mine = []
             for name, key_of in zip(names, keys, strict=True):
@@ -130,9 +132,11 @@ def plan(spec: SweepSpec, share: bool = True, as_values: bool = False) -> list[T
                     continue
                 owners.setdefault(key, run)
                 mine.append(name)
-            group.append((i, seed, point, mine))
+            group.append((i, seed, values, mine))
     spec.shared = shared
-    return _tasks(spec.base, list(groups.values()), cost, spec.batch_size, spec.baseline)
+    return _tasks(
+        spec.base, list(groups.values()), cost, spec.batch_size, spec.baseline, 0, spec.params
+    )
 
 
 def pack(
@@ -160,9 +164,13 @@ def _tasks(
     batch_size: int,
     baseline: bool,
     start: int = 0,
+    params: Sequence[str] = (),
 ) -> list[Task]:
-    """Each group cut into batches (`_cut`) with their work, memory and row estimates."""
+    """Each group cut into batches (`_cut`) with their work, memory and row estimates. A unit's
+    list of variants is one shared list per combination (a 10⁶-point plan holds two or three
+    lists, not a list per unit; no one changes them)."""
     tasks: list[Task] = []
+    lists: dict[tuple[str, ...], list[str]] = {}
     for units in groups:
         for chunk in _cut(units, batch_size):
             runs = [(cost[p], len(names)) for p, _, _, names in chunk]
@@ -177,7 +185,8 @@ def _tasks(
                     work=sum(c[0] * k for c, k in runs),
                     memory=memory,
                     rows=sum(k for _, k in runs),
-                    variants=[list(names) for *_, names in chunk],
+                    variants=[lists.setdefault(tuple(n), list(n)) for *_, n in chunk],
+                    params=tuple(params),
                 )
             )
     return tasks

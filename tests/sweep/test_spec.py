@@ -61,7 +61,7 @@ def test_plan_groups_by_shape_and_bounds_batches(base, spec_of):
     assert units == [(p, base.seed) for p in range(10)]
     for t in tasks:
         assert t.rows <= 4  # simulated runs: adaptive, and the baseline where not shared
-        assert len({v["time.dt"] for _, _, v in t.units}) == 1  # one shape group per batch
+        assert len({t.values_of(v)["time.dt"] for _, _, v in t.units}) == 1  # one shape group
     again = plan(spec)
     assert [[u[:2] for u in t.units] for t in again] == [[u[:2] for u in t.units] for t in tasks]
     # Without a baseline a batch holds twice the units.
