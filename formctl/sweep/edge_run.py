@@ -18,13 +18,12 @@ from datetime import datetime
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import yaml
-
 from formctl.errors import InputError, RunError
 from formctl.results.schema import DEFAULT_METRIC, SweepSummary
 from formctl.results.store import SUMMARY, ResultFolder
 from formctl.scenario import scenario_with
 from formctl.sweep import analysis
+from formctl.sweep.document import write_document
 from formctl.sweep.edge import EdgeSearch, PointEdges, edges_of, run_rounds
 from formctl.sweep.exec import Task
 from formctl.sweep.plan import pack
@@ -56,7 +55,7 @@ def run_edge_sweep(
     if resume is None:
         created = datetime.now().isoformat(timespec="seconds")
         folder = ResultFolder.create(root, "sweeps", spec.label)
-        folder.write_text(SWEEP_YAML, yaml.safe_dump(spec.document(created), sort_keys=False))
+        write_document(folder, SWEEP_YAML, spec.document(created))
         done: dict[int, dict[str, Any]] = {}
     else:
         folder, doc = resume

@@ -24,13 +24,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from formctl.errors import InputError, RunError
 from formctl.results import provenance
 from formctl.results.schema import DEFAULT_METRIC
 from formctl.results.store import ResultFolder
 from formctl.sweep import analysis as sweep_analysis
+from formctl.sweep.document import write_document
 from formctl.sweep.exec import Task, execute
 from formctl.sweep.points import write_points
 from formctl.sweep.rows import RowStore, add_shared
@@ -127,7 +126,7 @@ def run_sweep(
         folder = ResultFolder.create(root, "sweeps", spec.label)
         doc = spec.document(created)
         doc["provenance"] = provenance.collect(created) | {"finished": None}  # summary.json's
-        folder.write_text(SWEEP_YAML, yaml.safe_dump(doc, sort_keys=False))
+        write_document(folder, SWEEP_YAML, doc)
         done: dict[int, list[list[int]]] = {}
         store = RowStore(sweep_analysis.kept_columns(spec, metric))
     else:
