@@ -28,8 +28,10 @@ import hashlib
 import json
 import math
 import re
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any
+
+import numpy as np
 
 from formctl.errors import InputError, ScenarioError
 from formctl.experiments.run import variants_of
@@ -105,38 +107,103 @@ def plan(spec: SweepSpec, share: bool = True, as_values: bool = False) -> list[T
     ``spec.shared`` ({shared run: its owner}). ``share=False`` simulates every run (the
     reference the sharing is tested against). Every point's scenario is validated here, one at
     a time (none kept); ``as_values``: a 1-D sweep whose values were not checked on their own,
-    whose errors name the value (`point_scenario`)."""
-    # per unit (point, seed, values): the variant names it simulates, and its shape group
-    groups: dict[tuple[object, ...], list[Unit]] = {}
-    # per point: robot-ticks and lanes of one run, its geometry and path-table bytes
-    cost: dict[int, tuple[int, int, str, int]] = {}
-    owners: dict[bytes, RunId] = {}
-    shared: dict[RunId, RunId] = {}
-    geometries: dict[str, str] = {}  # one string per distinct path, not one per point
+    whose errors name the value (`point_scenario`).
+
+    Runs are numbered in grid order (point, seed, variant); their keys are kept as 16-byte
+    digests in one array and their owners found at the end by sorting it (`_owners`), and each
+    point's cost is four numbers in arrays (`_Costs`): about 40 bytes a run while planning, where
+    a dictionary of keys and one of costs took some 420 bytes a point of a 10⁶-point plan."""
+    n = spec.points
+    costs = _Costs(n)
+    # per unit (point, seed, values, the point's variant names, its first run's number)
+    groups: dict[tuple[object, ...], list[tuple[int, int, Any, list[str], int]]] = {}
+    digests = bytearray()
+    run_point: list[int] = []
+    run_seed: list[int] = []
+    run_name: list[str] = []
+    lists: dict[tuple[str, ...], list[str]] = {}
     for i, point in enumerate(spec.assignments()):
         s = point_scenario(spec.base, i, point, as_values)
         names, variants = variants_of(s, spec.baseline)
-        robots = s.formation.robots
-        geo = geometries.setdefault(geometry_key(s), geometry_key(s))
-        cost[i] = (s.time.ticks * robots, robots, geo, budget.path_bytes(s))
+        names = lists.setdefault(tuple(names), list(names))
+        costs.set(i, s)
         group = groups.setdefault(shape_key(s), [])
         keys = [_digests(v, spec.seeds) for v in variants]
         values = tuple(point.values())  # in spec.params' order (`Task.params`)
         for j, seed in enumerate(spec.seeds):
-            mine = []
+            group.append((i, seed, values, names, len(run_point)))
             for name, key_of in zip(names, keys, strict=True):
-                run = (i, seed, name)
-                key = key_of[j]
-                if share and key in owners:
-                    shared[run] = owners[key]
-                    continue
-                owners.setdefault(key, run)
-                mine.append(name)
-            group.append((i, seed, values, mine))
-    spec.shared = shared
-    return _tasks(
-        spec.base, list(groups.values()), cost, spec.batch_size, spec.baseline, 0, spec.params
-    )
+                digests += key_of[j]
+                run_point.append(i)
+                run_seed.append(seed)
+                run_name.append(name)
+    owner = _owners(digests) if share else np.arange(len(run_point))
+    del digests
+    mine_of: dict[tuple[str, ...], list[str]] = {}
+    units: list[list[Unit]] = []
+    for group_units in groups.values():
+        out: list[Unit] = []
+        for i, seed, values, names, first in group_units:
+            mine = tuple(n for k, n in enumerate(names) if owner[first + k] == first + k)
+            out.append((i, seed, values, mine_of.setdefault(mine, list(mine))))
+        units.append(out)
+    del groups
+    moved = np.flatnonzero(owner != np.arange(len(owner))).tolist()
+    ids: dict[int, RunId] = {}  # one tuple per owner, however many runs it serves
+    spec.shared = {
+        (run_point[k], run_seed[k], run_name[k]): ids.setdefault(
+            o, (run_point[o], run_seed[o], run_name[o])
+        )
+        for k, o in zip(moved, owner[moved].tolist(), strict=True)
+    }
+    return _tasks(spec.base, units, costs, spec.batch_size, spec.baseline, 0, spec.params)
+
+
+def _owners(digests: bytearray) -> np.ndarray:
+    """Per run (16-byte digests of their keys, in run order): the number of the first run with
+    the same key, its owner (itself when it is the first)."""
+    keys = np.frombuffer(bytes(digests), dtype=[("hi", ">u8"), ("lo", ">u8")])
+    if len(keys) == 0:
+        return np.zeros(0, np.int64)
+    order = np.lexsort((np.arange(len(keys)), keys["lo"], keys["hi"]))
+    ordered = keys[order]
+    new = np.ones(len(keys), bool)
+    new[1:] = (ordered["hi"][1:] != ordered["hi"][:-1]) | (ordered["lo"][1:] != ordered["lo"][:-1])
+    first = order[np.flatnonzero(new)]  # the lowest run number of each key: sorted stably
+    owner = np.empty(len(keys), np.int64)
+    owner[order] = first[np.cumsum(new) - 1]
+    return owner
+
+
+class _Costs:
+    """Per point: robot-ticks and lanes of one run, its geometry and path-table bytes, as
+    `_tasks` reads them (``costs[i]``), held in arrays (a geometry string per distinct path)."""
+
+    def __init__(self, n: int):
+        self.work = np.zeros(n, np.int64)
+        self.lanes = np.zeros(n, np.int64)
+        self.path = np.zeros(n, np.int64)
+        self.geo = np.zeros(n, np.int32)
+        self._geos: dict[str, int] = {}
+        self._names: list[str] = []
+
+    def set(self, i: int, s: Scenario) -> None:
+        robots = s.formation.robots
+        key = geometry_key(s)
+        g = self._geos.get(key)
+        if g is None:
+            g = self._geos[key] = len(self._names)
+            self._names.append(key)
+        self.work[i], self.lanes[i] = s.time.ticks * robots, robots
+        self.geo[i], self.path[i] = g, budget.path_bytes(s)
+
+    def __getitem__(self, i: int) -> tuple[int, int, str, int]:
+        return (
+            int(self.work[i]),
+            int(self.lanes[i]),
+            self._names[int(self.geo[i])],
+            int(self.path[i]),
+        )
 
 
 def pack(
@@ -160,7 +227,7 @@ def pack(
 def _tasks(
     base: Scenario,
     groups: list[list[Unit]],
-    cost: dict[int, tuple[int, int, str, int]],
+    cost: Mapping[int, tuple[int, int, str, int]] | _Costs,
     batch_size: int,
     baseline: bool,
     start: int = 0,
@@ -170,7 +237,6 @@ def _tasks(
     list of variants is one shared list per combination (a 10⁶-point plan holds two or three
     lists, not a list per unit; no one changes them)."""
     tasks: list[Task] = []
-    lists: dict[tuple[str, ...], list[str]] = {}
     for units in groups:
         for chunk in _cut(units, batch_size):
             runs = [(cost[p], len(names)) for p, _, _, names in chunk]
@@ -185,7 +251,7 @@ def _tasks(
                     work=sum(c[0] * k for c, k in runs),
                     memory=memory,
                     rows=sum(k for _, k in runs),
-                    variants=[lists.setdefault(tuple(n), list(n)) for *_, n in chunk],
+                    variants=[names for *_, names in chunk],
                     params=tuple(params),
                 )
             )
