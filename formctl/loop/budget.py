@@ -8,7 +8,9 @@ The estimates are upper bounds measured on this code (``/usr/bin/time`` on `form
   ticks × 17 channels, the controller's and simulator's state);
 * a path lookup table costs `PATH_ROW_BYTES` per millimetre of path and of its extensions
   (table and differences, 6 floats each, and the transient dense polyline);
-* a sweep keeps one result row of `ROW_BYTES` per point × seed × variant until points.csv.
+* a sweep holds `ROW_BYTES` per point × seed × variant: its plan, the summary's columns of the
+  row, and the summary's share at the end (points.csv is streamed from the ledger; measured
+  0.75 kB per run at 10⁶ runs without the baseline, whole process, docs/sweep.md "Memory").
 
 `check` refuses (exit 2, `InputError`) an estimate over the limit unless ``yes``, and one over
 the machine's memory (`ceiling`: physical RAM, or a lower RLIMIT_AS) even with ``yes``.
@@ -25,7 +27,7 @@ from formctl.scenario import Scenario
 SAMPLE_BYTES = 600
 LANE_BYTES = 40_000
 PATH_ROW_BYTES = 300
-ROW_BYTES = 2_500
+ROW_BYTES = 1_000
 
 #: Estimated memory a `formctl run` may take without ``--yes`` [bytes].
 MAX_RUN_BYTES = 2_000_000_000

@@ -98,3 +98,33 @@ def test_kept_rows_cost_a_few_hundred_bytes_each_not_a_dict():
     assert held / n < ROW_BOUND, held / n
     cols = store.columns(["controller.mu"])
     assert np.array_equal(cols["point"], np.arange(n)) and cols["steady_ticks"].dtype == np.int64
+
+
+#: Bound on a row of a sweep's store, which keeps the summary's columns only (`kept_columns`:
+#: here 6 of 36) [bytes]: 6 cells of 8 bytes, their 6 arrays' headers (≈ 110 B each) and the
+#: 30 other columns' kinds (≈ 60 B each) per 128-row batch add ≈ 20 B; measured ≈ 80 B.
+KEPT_ROW_BOUND = 150
+
+
+def test_a_sweeps_store_keeps_the_summarys_columns_and_every_columns_kinds():
+    n, batch = 2000, 128
+    keep = {"point", "seed", "variant", "controller.mu", "pass", "diverged"}
+    store = RowStore(keep)
+    tracemalloc.start()
+    try:
+        before = tracemalloc.get_traced_memory()[0]
+        for k, start in enumerate(range(0, n, batch)):
+            store.add(k, [_metrics_row(p) for p in range(start, min(start + batch, n))], ["mu"])
+        held = tracemalloc.get_traced_memory()[0] - before
+    finally:
+        tracemalloc.stop()
+    assert held / n < KEPT_ROW_BOUND, held / n
+    assert store.names()[-1] == "steady_ticks" and store.kinds("steady_ticks") == {"i"}
+    assert store.kinds("metric_3") == {"f"} and store.kinds("pass") == {"b"}
+    assert store.arrays("adaptive", ["pass"])["pass"].sum() == n // 2
+    try:
+        store.arrays("adaptive", ["metric_3"])
+    except ValueError as exc:
+        assert "not kept" in str(exc)
+    else:
+        raise AssertionError("a column that is not kept was read")

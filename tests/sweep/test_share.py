@@ -35,3 +35,24 @@ def test_shared_runs_give_byte_identical_points_and_half_the_runs(base, tmp_path
     ledger = [json.loads(line) for line in (b / LEDGER).read_text().splitlines()]
     assert sum(len(e["rows"]) for e in ledger) == 20  # the ledger holds each run once
     assert all(sum(len(v) for v in t.variants or []) == t.rows <= 6 for t in lean.tasks)
+
+
+def test_the_plan_of_many_points_holds_a_couple_of_hundred_bytes_a_point(base, spec_of):
+    """10⁴ μ points without the baseline: what the plan holds per point (its unit: the point
+    number, a tuple of its value, a list slot each in its task; the grid's float: ≈ 140 B;
+    the tasks and their shared variant lists are a few per 128 points) and its peak while
+    planning (the keys as 16-byte digests and the costs in arrays, then the units): measured
+    205 and 604 B. The plan of the previous layout (a dict of values per point, dicts of keys and
+    costs) held 398 B and peaked at 816 B."""
+    import tracemalloc
+
+    tracemalloc.start()
+    try:
+        before = tracemalloc.get_traced_memory()[0]
+        spec = spec_of(base, "mu=logspace(-4,0,10000)", baseline=False)
+        held, peak = (m - before for m in tracemalloc.get_traced_memory())
+    finally:
+        tracemalloc.stop()
+    assert sum(len(t.units) for t in spec.tasks) == 10_000 and not spec.shared
+    assert held / 10_000 < 300, held / 10_000
+    assert peak / 10_000 < 720, peak / 10_000
