@@ -13,7 +13,7 @@ times, so the simulator computes a whole block of ticks and substeps at once.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -61,9 +61,23 @@ class Disturbance:
         channels: list[list[tuple[ChannelDisturbance, ChannelDisturbance]]],
         scale: list[float] | None = None,
     ) -> Disturbance:
-        """channels[b][i]: the two channels of robot i in variant b; scale (B,) (default 1)."""
+        """channels[b][i]: the two channels of robot i in variant b; scale (B,) (default 1).
+
+        Variants whose rows hold the very same channel objects at the same scale (a sweep's
+        variants share their untouched sections) are built once; equal rows of distinct
+        objects merge in the arrays' own de-duplication, so the result is the same."""
+        scale = scale or [1.0] * len(channels)
+        rows: dict[tuple[object, ...], int] = {}
+        which = [
+            rows.setdefault((sc, *(id(ch) for pair in row for ch in pair)), len(rows))
+            for row, sc in zip(channels, scale, strict=True)
+        ]
+        if len(rows) < len(channels):
+            firsts = {k: j for j, k in reversed(list(enumerate(which)))}
+            order = [firsts[k] for k in range(len(rows))]
+            one = cls.from_channels([channels[j] for j in order], [scale[j] for j in order])
+            return replace(one, index=one.index[np.asarray(which, np.intp)])
         b, robots = len(channels), len(channels[0])
-        scale = scale or [1.0] * b
         every = [ch for row in channels for pair in row for ch in pair]
         k = max([1, *(len(c.harmonics) for c in every)])
         ks = max([0, *(len(c.steps) for c in every)])

@@ -182,6 +182,11 @@ def metric(key: str) -> Metric:
 def jsonable(obj: Any) -> Any:
     """JSON-ready: numpy scalars and arrays → Python, NaN/±inf → None, tuples → lists,
     mapping keys → str, recursively. The one sanitiser of every JSON file formctl writes."""
+    t = type(obj)
+    if t is float:  # the cells of a sweep's ledger, a million of them: the common cases first
+        return obj if math.isfinite(obj) else None
+    if t is int or t is str or t is bool or obj is None:
+        return obj
     if isinstance(obj, dict):
         return {str(k): jsonable(v) for k, v in obj.items()}
     if isinstance(obj, list | tuple):
