@@ -67,15 +67,16 @@ class Disturbance:
         variants share their untouched sections) are built once; equal rows of distinct
         objects merge in the arrays' own de-duplication, so the result is the same."""
         scale = scale or [1.0] * len(channels)
-        rows: dict[tuple[object, ...], int] = {}
-        which = [
-            rows.setdefault((sc, *(id(ch) for pair in row for ch in pair)), len(rows))
-            for row, sc in zip(channels, scale, strict=True)
-        ]
-        if len(rows) < len(channels):
-            firsts = {k: j for j, k in reversed(list(enumerate(which)))}
-            order = [firsts[k] for k in range(len(rows))]
-            one = cls.from_channels([channels[j] for j in order], [scale[j] for j in order])
+        rows: dict[tuple[object, ...], int] = {}  # the same objects at the same scale → row
+        firsts: list[int] = []  # each row's first variant
+        which = []
+        for j, (row, sc) in enumerate(zip(channels, scale, strict=True)):
+            k = rows.setdefault((sc, *(id(ch) for pair in row for ch in pair)), len(firsts))
+            if k == len(firsts):
+                firsts.append(j)
+            which.append(k)
+        if len(firsts) < len(channels):
+            one = cls.from_channels([channels[j] for j in firsts], [scale[j] for j in firsts])
             return replace(one, index=one.index[np.asarray(which, np.intp)])
         b, robots = len(channels), len(channels[0])
         every = [ch for row in channels for pair in row for ch in pair]

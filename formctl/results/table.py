@@ -118,12 +118,17 @@ def csv_chunks(columns: Columns, rows: int | None = CHUNK_ROWS) -> Iterator[byte
         return
     step = n if rows is None else max(rows, 1)
     raw = [columns[name] for name in names]  # text cells as given (a list stays a list)
-    yield (",".join(_text(str(name)) for name in names) + "\n").encode()
+    yield csv_header(names)
     for a in range(0, n, step):
-        yield _csv_rows([arr[a : a + step] for arr in arrays], [r[a : a + step] for r in raw])
+        yield csv_rows([arr[a : a + step] for arr in arrays], [r[a : a + step] for r in raw])
 
 
-def _csv_rows(arrays: list[np.ndarray], raw: list[Any]) -> bytes:
+def csv_header(names: Sequence[Any]) -> bytes:
+    """The header row of a table with these column names."""
+    return (",".join(_text(str(name)) for name in names) + "\n").encode()
+
+
+def csv_rows(arrays: list[np.ndarray], raw: list[Any]) -> bytes:
     """The rows of equal-length columns (at least two), without the header: ``arrays`` the
     columns as numpy arrays, ``raw`` as they were given (what a text column's cells are made
     of)."""

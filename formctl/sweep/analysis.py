@@ -284,15 +284,12 @@ def write_results(
     units_total: int = 0,
     error: str | None = None,
     started: str | None = None,
-    points_written: bool = False,
 ) -> dict[str, Any]:
-    """Write points.csv (unless ``points_written``), the figures (when ``plots``) and
-    summary.json (last); return the summary. ``started``: when this process began the sweep (a
-    resume's own start; default ``created``), for the provenance. ``rows``: every row, shared
-    ones included; the aggregates read only the columns they need of one variant
-    (`RowStore.frame`, `kept_columns`)."""
-    if not points_written:
-        folder.write_csv(POINTS_CSV, rows.columns(spec.params))
+    """Write the figures (when ``plots``) and summary.json (last; points.csv is written before,
+    from the ledger: `formctl.sweep.points`); return the summary. ``started``: when this
+    process began the sweep (a resume's own start; default ``created``), for the provenance.
+    ``rows``: every row, shared ones included; the aggregates read only the columns they need
+    of one variant (`RowStore.frame`, `kept_columns`)."""
     variants = rows.variants()
     variant = "adaptive" if "adaptive" in variants or not variants else "baseline"
     metrics = shown_metrics(metric)

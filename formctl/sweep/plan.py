@@ -28,7 +28,7 @@ import hashlib
 import json
 import math
 import re
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -163,16 +163,8 @@ def _owners(digests: bytearray) -> np.ndarray:
     """Per run (16-byte digests of their keys, in run order): the number of the first run with
     the same key, its owner (itself when it is the first)."""
     keys = np.frombuffer(bytes(digests), dtype=[("hi", ">u8"), ("lo", ">u8")])
-    if len(keys) == 0:
-        return np.zeros(0, np.int64)
-    order = np.lexsort((np.arange(len(keys)), keys["lo"], keys["hi"]))
-    ordered = keys[order]
-    new = np.ones(len(keys), bool)
-    new[1:] = (ordered["hi"][1:] != ordered["hi"][:-1]) | (ordered["lo"][1:] != ordered["lo"][:-1])
-    first = order[np.flatnonzero(new)]  # the lowest run number of each key: sorted stably
-    owner = np.empty(len(keys), np.int64)
-    owner[order] = first[np.cumsum(new) - 1]
-    return owner
+    _, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
+    return np.asarray(first[inverse.ravel()], np.int64)
 
 
 class _Costs:
@@ -212,13 +204,12 @@ def pack(
     """Batches for arbitrary units (the rounds of an edge search, `formctl.sweep.edge`): grouped
     by `shape_key` and cut as `plan` cuts a grid's, numbered from ``start``."""
     groups: dict[tuple[object, ...], list[Unit]] = {}
-    cost: dict[int, tuple[int, int, str, int]] = {}
+    costs = _Costs(len(units))
     for k, (_, seed, values, names) in enumerate(units):
         s = scenario_with(base, values)
-        robots = s.formation.robots
-        cost[k] = (s.time.ticks * robots, robots, geometry_key(s), budget.path_bytes(s))
+        costs.set(k, s)
         groups.setdefault(shape_key(s), []).append((k, seed, values, names))
-    tasks = _tasks(base, list(groups.values()), cost, batch_size, baseline, start)
+    tasks = _tasks(base, list(groups.values()), costs, batch_size, baseline, start)
     for t in tasks:  # back from unit numbers to the units' own points
         t.units = [(units[k][0], seed, values) for k, seed, values in t.units]
     return tasks
@@ -227,15 +218,15 @@ def pack(
 def _tasks(
     base: Scenario,
     groups: list[list[Unit]],
-    cost: Mapping[int, tuple[int, int, str, int]] | _Costs,
+    cost: _Costs,
     batch_size: int,
     baseline: bool,
     start: int = 0,
     params: Sequence[str] = (),
 ) -> list[Task]:
-    """Each group cut into batches (`_cut`) with their work, memory and row estimates. A unit's
-    list of variants is one shared list per combination (a 10⁶-point plan holds two or three
-    lists, not a list per unit; no one changes them)."""
+    """Each group cut into batches (`_cut`) with their work, memory and row estimates; a batch's
+    ``variants`` are the units' own lists (`plan` shares one per combination: no one changes
+    them)."""
     tasks: list[Task] = []
     for units in groups:
         for chunk in _cut(units, batch_size):

@@ -29,9 +29,9 @@ from typing import Any
 import numpy as np
 
 from formctl.results.store import ResultFolder
-from formctl.results.table import _csv_rows, _text
+from formctl.results.table import csv_header, csv_rows
 from formctl.sweep.exec import Task
-from formctl.sweep.rows import _B, _F, _I, _N, VARIANT_ORDER, RowStore, cell
+from formctl.sweep.rows import VARIANT_ORDER, RowStore, cell, column_of
 from formctl.sweep.spec import SweepSpec
 
 #: Rows formatted at a time: they are held as the ledger's dicts (≈ 2 kB each) until then.
@@ -44,8 +44,12 @@ _RANK = {v: i for i, v in enumerate(VARIANT_ORDER)}
 _BATCH = re.compile(rb'\{"batch": (\d+),')
 
 
-def _key(row: dict[str, Any]) -> Key:
-    return (int(row["point"]), int(row["seed"]), _RANK.get(row["variant"], len(_RANK)))
+def _key(point: Any, seed: Any, variant: str) -> Key:
+    return (int(point), int(seed), _RANK.get(variant, len(_RANK)))
+
+
+def _row_key(row: dict[str, Any]) -> Key:
+    return _key(row["point"], row["seed"], row["variant"])
 
 
 def ledger_offsets(folder: ResultFolder, ledger: str) -> dict[int, int]:
@@ -75,7 +79,7 @@ def _batch_rows(path: Any, offset: int) -> Iterator[dict[str, Any]]:
     with open(path, "rb") as f:
         f.seek(offset)
         rows = json.loads(f.readline())["rows"]
-    rows.sort(key=_key)
+    rows.sort(key=_row_key)
     yield from rows
 
 
@@ -98,13 +102,10 @@ def merged_rows(
     wanted = set(shared.values())
     owners: dict[tuple[int, int, str], dict[str, Any]] = {}
 
-    def order(run: tuple[int, int, str]) -> Key:
-        return (run[0], run[1], _RANK.get(run[2], len(_RANK)))
-
     # The plan lists the shared runs in grid order; sorted only if that ever changes.
     listed: Iterable[tuple[int, int, str]] = shared
-    if any(order(a) > order(b) for a, b in itertools.pairwise(shared)):
-        listed = sorted(shared, key=order)
+    if any(_key(*a) > _key(*b) for a, b in itertools.pairwise(shared)):
+        listed = sorted(shared, key=lambda run: _key(*run))
     copies = (run for run in listed if units is None or run[:2] in units)
     heap: list[tuple[Key, int, dict[str, Any], Iterator[dict[str, Any]] | None]] = []
     seq = 0
@@ -113,14 +114,14 @@ def merged_rows(
         nonlocal seq
         row = next(rows, None)
         if row is not None:
-            heapq.heappush(heap, (_key(row), seq, row, rows))
+            heapq.heappush(heap, (_row_key(row), seq, row, rows))
             seq += 1
 
     def next_copy() -> None:
         nonlocal seq
         run = next(copies, None)
         if run is not None:
-            heapq.heappush(heap, (order(run), seq, {"_shared": run}, None))
+            heapq.heappush(heap, (_key(*run), seq, {"_shared": run}, None))
             seq += 1
 
     next_copy()
@@ -150,19 +151,6 @@ def merged_rows(
         yield row
 
 
-def _array(values: list[Any], kinds: Set[str]) -> Any:
-    """One column of a slice, of the dtype `RowStore.columns` gives a column of these kinds."""
-    if kinds <= {_I}:
-        return np.array(values, np.int64)
-    if kinds <= {_I, _F, _N} and kinds != {_N}:
-        return np.array([np.nan if v is None else v for v in values], np.float64)
-    if kinds <= {_B}:
-        return np.array(values, bool)
-    out = np.empty(len(values), object)  # text, or mixed: the cells as they are (str of each)
-    out[:] = values
-    return out
-
-
 def write_points(
     folder: ResultFolder,
     name: str,
@@ -183,7 +171,7 @@ def write_points(
         return
 
     def write(f: Any) -> None:
-        f.write((",".join(_text(str(c)) for c in names) + "\n").encode())
+        f.write(csv_header(names))
         batch: list[dict[str, Any]] = []
         for row in merged_rows(folder, ledger, spec, tasks, units):
             batch.append(row)
@@ -199,8 +187,8 @@ def write_points(
             values = [r.get(c) for r in rows]
             if c in params:
                 values = [cell(v) for v in values]
-            cols[c] = _array(values, kinds[c])
+            cols[c] = column_of(values, kinds[c])
         arrays = [cols[c] for c in names]
-        return _csv_rows(arrays, arrays)
+        return csv_rows(arrays, arrays)
 
     folder.write_stream(name, write)

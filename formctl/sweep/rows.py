@@ -56,6 +56,34 @@ def cell(value: Any) -> Any:
     return value if isinstance(value, int | float | str | bool) or value is None else str(value)
 
 
+def table_kind(kinds: Set[str]) -> str:
+    """The type of a points.csv column whose cells are of these kinds, as pandas infers it:
+    ``i`` int64 (integers only), ``f`` float64 (numbers, with None or missing cells as NaN),
+    ``b`` bool, ``o`` object (text, booleans with None, mixed kinds: each cell as it is)."""
+    if kinds <= {_I}:
+        return "i"
+    if kinds <= {_I, _F, _N} and kinds != {_N}:
+        return "f"
+    if kinds <= {_B}:
+        return "b"
+    return "o"
+
+
+def column_of(values: Sequence[Any], kinds: Set[str]) -> np.ndarray:
+    """Cells as a column of the `table_kind` of ``kinds`` (a slice of points.csv,
+    `formctl.sweep.points`)."""
+    kind = table_kind(kinds)
+    if kind == "i":
+        return np.array(values, np.int64)
+    if kind == "f":
+        return np.array([np.nan if v is None else v for v in values], np.float64)
+    if kind == "b":
+        return np.array(values, bool)
+    out = np.empty(len(values), object)
+    out[:] = list(values)
+    return out
+
+
 _KINDS: dict[frozenset[str], frozenset[str]] = {}
 
 
@@ -205,14 +233,13 @@ class RowStore:
             else:
                 kinds |= col.kinds
                 parts.append((n, col))
-        if kinds <= {_I}:
+        kind = table_kind(kinds)
+        if kind in "ib":
             return np.concatenate([c.data for _, c in parts if c is not None])
-        if kinds <= {_I, _F, _N} and kinds != {_N}:
+        if kind == "f":
             return np.concatenate(
                 [np.full(n, np.nan) if c is None else c.data.astype(np.float64) for n, c in parts]
             )
-        if kinds <= {_B}:
-            return np.concatenate([c.data for _, c in parts if c is not None])
         out = []
         for n, c in parts:
             if c is None:
@@ -227,38 +254,20 @@ class RowStore:
         return np.lexsort((v, seed.astype(np.int64), point.astype(np.int64)))
 
     def columns(self, params: Sequence[str]) -> Table:
-        """``points.csv`` as columns: sorted by (point, seed, variant order), lead columns first.
-
-        The store is rewritten in place into that table (`_sort`: one chunk of whole, sorted
-        columns, made a column at a time), and the table is its own arrays: writing points.csv
-        needs the rows once, not twice. Reading it again (`arrays`, `frame`) reads the same
-        rows; `add` after it adds a chunk as before."""
+        """``points.csv`` as columns: sorted by (point, seed, variant order), lead columns first
+        (every column kept; a sweep writes its points.csv from the ledger instead,
+        `formctl.sweep.points`, and tests hold the two equal)."""
         lead = ["point", "seed", "variant", *params]
         if not self._chunks:
             return Table([(name, np.empty(0, object)) for name in lead])
-        self._sort()
-        ((_, cols),) = self._chunks.values()
-        names = lead + [c for c in cols if c not in lead]
-        return Table([(name, cols[name].data) for name in names])
-
-    def _sort(self) -> None:
-        """All chunks → one, each column whole (of its pandas dtype, `_column`) and in the order
-        of points.csv; a column's chunks are let go as soon as it is whole, so the memory is the
-        store's plus one column."""
-        if len(self._chunks) == 1 and ("sorted",) in self._chunks:
-            return
-        n = len(self)
-        names = self._names
+        names = lead + [c for c in self._names if c not in lead]
         point, seed, variant = (self._column(c) for c in ("point", "seed", "variant"))
         order = self._order(point, seed, variant)
-        whole: dict[str, _Column] = {}
-        for name in names:
-            kinds = self._kinds(name)
-            data = self._column(name)[order]
-            for _, cols in self._chunks.values():
-                cols.pop(name, None)
-            whole[name] = _Column(data, kinds)
-        self._chunks = {("sorted",): (n, whole)}
+        out: dict[str, np.ndarray] = {}
+        for name in dict.fromkeys(names):
+            col = {"point": point, "seed": seed, "variant": variant}.get(name)
+            out[name] = (self._column(name) if col is None else col)[order]
+        return Table([(name, out[name]) for name in names])
 
     def frame(self, variant: str, names: Sequence[str]) -> pd.DataFrame:
         """The rows of ``variant`` sorted as in ``points.csv``, with the columns ``names`` that

@@ -199,7 +199,6 @@ def run_sweep(
         units_total=total,
         error=None if error is None else "; ".join(error.problems),
         started=started,
-        points_written=True,
     )
     if status == "complete":
         folder.finish()

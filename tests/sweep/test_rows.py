@@ -74,6 +74,18 @@ def _metrics_row(p: int) -> dict:
     return row
 
 
+def _held_by_adding(store: RowStore, n: int, batch: int = 128) -> int:
+    """Bytes ``store`` holds after n rows added in batches, as a sweep adds them (tracemalloc)."""
+    tracemalloc.start()
+    try:
+        before = tracemalloc.get_traced_memory()[0]
+        for k, start in enumerate(range(0, n, batch)):
+            store.add(k, [_metrics_row(p) for p in range(start, min(start + batch, n))], ["mu"])
+        return tracemalloc.get_traced_memory()[0] - before
+    finally:
+        tracemalloc.stop()
+
+
 #: Bound on the memory one kept row costs [bytes]: 35 cells of at most 8 bytes (numbers, and
 #: a shared reference per text cell) is 280 B; each batch's 35 column objects and array headers
 #: (≈ 170 B each) add ≈ 50 B a row at 128-row batches; measured 357 B. A row kept as a dict (the
@@ -84,16 +96,9 @@ ROW_BOUND = 500
 
 def test_kept_rows_cost_a_few_hundred_bytes_each_not_a_dict():
     """2000 rows in batches of 128, as a sweep adds them: the memory held afterwards per row."""
-    n, batch = 2000, 128
+    n = 2000
     store = RowStore()
-    tracemalloc.start()
-    try:
-        before = tracemalloc.get_traced_memory()[0]
-        for k, start in enumerate(range(0, n, batch)):
-            store.add(k, [_metrics_row(p) for p in range(start, min(start + batch, n))], ["mu"])
-        held = tracemalloc.get_traced_memory()[0] - before
-    finally:
-        tracemalloc.stop()
+    held = _held_by_adding(store, n)
     assert len(store) == n
     assert held / n < ROW_BOUND, held / n
     cols = store.columns(["controller.mu"])
@@ -107,17 +112,10 @@ KEPT_ROW_BOUND = 150
 
 
 def test_a_sweeps_store_keeps_the_summarys_columns_and_every_columns_kinds():
-    n, batch = 2000, 128
+    n = 2000
     keep = {"point", "seed", "variant", "controller.mu", "pass", "diverged"}
     store = RowStore(keep)
-    tracemalloc.start()
-    try:
-        before = tracemalloc.get_traced_memory()[0]
-        for k, start in enumerate(range(0, n, batch)):
-            store.add(k, [_metrics_row(p) for p in range(start, min(start + batch, n))], ["mu"])
-        held = tracemalloc.get_traced_memory()[0] - before
-    finally:
-        tracemalloc.stop()
+    held = _held_by_adding(store, n)
     assert held / n < KEPT_ROW_BOUND, held / n
     assert store.names()[-1] == "steady_ticks" and store.kinds("steady_ticks") == {"i"}
     assert store.kinds("metric_3") == {"f"} and store.kinds("pass") == {"b"}
