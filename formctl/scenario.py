@@ -12,7 +12,6 @@ keys are rejected (``extra="forbid"``) with a "did you mean" when a field name i
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -20,7 +19,6 @@ from typing import Annotated, Any, Literal
 import yaml
 from pydantic import (
     AfterValidator,
-    BaseModel,
     Field,
     NonNegativeFloat,
     PositiveFloat,
@@ -322,6 +320,9 @@ class CriteriaConfig(_Model):
     path_deviation_m: PositiveFloat = Field(0.01, le=1e4, description="max path deviation [m]")
 
 
+_DEFAULT_ROBOT = RobotConfig()
+
+
 class Scenario(_Model):
     """One experiment: trajectory, formation, robots, disturbances, controller, criteria."""
 
@@ -374,8 +375,9 @@ class Scenario(_Model):
         return self
 
     def robot(self, i: int) -> RobotConfig:
-        """Robot i's configuration (defaults where the file lists none)."""
-        return self.robots[i] if i < len(self.robots) else RobotConfig()
+        """Robot i's configuration (defaults where the file lists none: one instance for all,
+        as scenarios are never changed in place; a batch asks 21 times a robot)."""
+        return self.robots[i] if i < len(self.robots) else _DEFAULT_ROBOT
 
 
 # --------------------------------------------------------------------------------------------
@@ -390,42 +392,6 @@ def load_scenario(path: str | Path | None = None, overrides: list[str] | None = 
     for assignment in overrides or []:
         src.override(assignment)
     return src.validate(Scenario)
-
-
-def scenario_with(base: Scenario, assignments: dict[str, Any]) -> Scenario:
-    """A copy of ``base`` with dotted fields replaced by values, validated (used by sweeps)."""
-    src = ScenarioSource(base.model_dump(mode="json"), f"<{base.name}>", {})
-    for key, value in assignments.items():
-        src.assign(key, value, f"{key}={json.dumps(value)}")
-    return src.validate(Scenario)
-
-
-def scenario_with_checked(base: Scenario, assignments: dict[str, Any]) -> Scenario:
-    """`scenario_with` for values already validated with ``base`` (a sweep's plan validates
-    every point before a batch rebuilds it): a plain number, bool or string that replaces a
-    leaf of the same type is set by copying the models along its dotted path, without another
-    validation; anything else (a list, a section, a value validation would convert, a path
-    through a list) goes through `scenario_with`. The scenario's validators only check, never
-    rewrite, so the copy equals what validation would give."""
-    s = base
-    for key, value in assignments.items():
-        copied = _copied_leaf(s, key.split("."), value)
-        if copied is None:
-            return scenario_with(base, assignments)
-        s = copied
-    return s
-
-
-def _copied_leaf(model: Any, parts: list[str], value: Any) -> Any:
-    if not isinstance(model, BaseModel) or parts[0] not in type(model).model_fields:
-        return None
-    current = getattr(model, parts[0])
-    if len(parts) == 1:
-        if type(value) not in (int, float, bool, str) or type(current) is not type(value):
-            return None
-        return model.model_copy(update={parts[0]: value})
-    child = _copied_leaf(current, parts[1:], value)
-    return None if child is None else model.model_copy(update={parts[0]: child})
 
 
 def dump_scenario(s: Scenario) -> str:

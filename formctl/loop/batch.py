@@ -11,6 +11,7 @@ run a batch are `formctl.loop.runner.run_loop` (one tick at a time, any backend)
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -53,6 +54,27 @@ def geometry_key(s: Scenario) -> str:
     return s.trajectory.model_copy(update={"speed": 1.0}).model_dump_json()
 
 
+#: The last path tables built, by (geometry keys, reach): the batches of a sweep mostly share
+#: their paths, which took 5 ms a batch to build (a third of a 0.5 s run's batch of 128).
+_PATHS: dict[tuple[tuple[str, ...], float], PathTable] = {}
+_PATHS_KEPT = 4
+_PATHS_LOCK = threading.Lock()
+
+
+def _path_table(keys: tuple[str, ...], configs: list[TrajectoryConfig], reach: float) -> PathTable:
+    """`PathTable.build` of ``configs`` (whose `geometry_key` are ``keys``) extended by ``reach``
+    metres at both ends, or the same table built before (tables are never written to)."""
+    with _PATHS_LOCK:
+        paths = _PATHS.get((keys, reach))
+    if paths is None:
+        paths = PathTable.build(configs, before=reach, after=reach)
+        with _PATHS_LOCK:
+            _PATHS[(keys, reach)] = paths
+            while len(_PATHS) > _PATHS_KEPT:
+                del _PATHS[next(iter(_PATHS))]
+    return paths
+
+
 @dataclass
 class Batch:
     """Everything needed to run B variants: scenarios and their batched pieces."""
@@ -91,7 +113,7 @@ def build_batch(scenarios: list[Scenario]) -> Batch:
         index.append(geo[key])
     offsets = np.stack([formation_offsets(s.formation) for s in scenarios])  # (B, N, 2)
     reach = float(np.abs(offsets[..., 0]).max()) + 2.0  # straight extensions kept in the table
-    paths = PathTable.build(configs, before=reach, after=reach)
+    paths = _path_table(tuple(geo), configs, reach)
     path_index = np.asarray(index, np.intp)
     speed = np.array([s.trajectory.speed for s in scenarios])
     planner = Planner(paths, path_index, offsets, speed)

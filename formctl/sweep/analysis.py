@@ -33,7 +33,7 @@ from formctl.plant import mu_bound
 from formctl.results import provenance
 from formctl.results.schema import DEFAULT_METRIC, JUDGED, METRICS, SweepSummary, jsonable
 from formctl.results.store import SUMMARY, ResultFolder
-from formctl.scenario import scenario_with
+from formctl.scenario_update import scenario_with
 from formctl.stability import LIMIT_CYCLE_RMS
 from formctl.sweep import aggregate
 from formctl.sweep.rows import VARIANT_ORDER, RowStore, cell

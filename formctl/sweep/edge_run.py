@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Any
 from formctl.errors import InputError, RunError
 from formctl.results.schema import DEFAULT_METRIC, SweepSummary
 from formctl.results.store import SUMMARY, ResultFolder
-from formctl.scenario import scenario_with
+from formctl.scenario_update import scenario_with
 from formctl.sweep import analysis
 from formctl.sweep.document import write_document
 from formctl.sweep.edge import EdgeSearch, PointEdges, edges_of, run_rounds

@@ -32,12 +32,14 @@ from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from pydantic import BaseModel
 
 from formctl.errors import InputError, ScenarioError
 from formctl.experiments.run import variants_of
 from formctl.loop import budget
 from formctl.loop.batch import geometry_key, shape_key
-from formctl.scenario import Scenario, scenario_with
+from formctl.scenario import Scenario
+from formctl.scenario_update import scenario_with
 from formctl.sweep.exec import Task
 
 if TYPE_CHECKING:
@@ -65,11 +67,55 @@ def run_key(s: Scenario) -> bytes:
     return s.model_dump_json(exclude=_ignored(s)).encode() + b"/seed=%d" % s.seed
 
 
-def _digests(s: Scenario, seeds: Sequence[int]) -> list[bytes]:
+def _digests(s: Scenario, seeds: Sequence[int], text: _KeyText | None = None) -> list[bytes]:
     """`run_key` of ``s`` with each of ``seeds``, as 16-byte BLAKE2b digests (a sweep of 10⁶ runs
-    keeps one per owner: 16 bytes, not the few kB of the JSON), serialising ``s`` once."""
-    text = s.model_dump_json(exclude=_ignored(s)).encode()
-    return [hashlib.blake2b(text + b"/seed=%d" % seed, digest_size=16).digest() for seed in seeds]
+    keeps one per owner: 16 bytes, not the few kB of the JSON), serialising ``s`` once (through
+    ``text``'s cache of sections when given)."""
+    body = text(s) if text is not None else s.model_dump_json(exclude=_ignored(s)).encode()
+    return [hashlib.blake2b(body + b"/seed=%d" % seed, digest_size=16).digest() for seed in seeds]
+
+
+class _KeyText:
+    """`run_key`'s JSON without the seed, assembled from the JSON of each top-level field, the
+    last one of each field kept with its object: the points of a sweep share their untouched
+    sections with the base (`formctl.scenario_update`), so a μ sweep serialises one section a
+    point, not the whole scenario (5 µs, not 20), and holds one section's text per field, however
+    many points. Pydantic writes a model as ``{"field":value,…}`` in field order with no spaces,
+    so the pieces join to its very text (tests/sweep/test_share.py holds them equal)."""
+
+    def __init__(self) -> None:
+        self._fields = tuple(Scenario.model_fields)
+        self._last: dict[str, tuple[object, bytes]] = {}
+
+    def __call__(self, s: Scenario) -> bytes:
+        ignored = _ignored(s)
+        parts = []
+        last_of = self._last
+        for name in self._fields:
+            exclude = ignored.get(name)
+            if exclude is True:
+                continue
+            value = getattr(s, name)
+            last = last_of.get(name)
+            if last is None or last[0] is not value:
+                text = _field_json(value, exclude)
+                if text is None:
+                    return s.model_dump_json(exclude=ignored).encode()
+                last = last_of[name] = (value, b'"%s":%s' % (name.encode(), text))
+            parts.append(last[1])
+        return b"{" + b",".join(parts) + b"}"
+
+
+def _field_json(value: object, exclude: Any) -> bytes | None:
+    """One top-level field's JSON as pydantic writes it within the scenario (``exclude`` as
+    `_ignored` gives it for that field); None for a field that is neither a section nor a list
+    of them (none is, today), which the whole scenario's serialisation then writes."""
+    if isinstance(value, BaseModel):
+        return value.model_dump_json(exclude=exclude).encode()
+    if isinstance(value, list) and all(isinstance(r, BaseModel) for r in value):  # robots
+        inner = exclude["__all__"] if exclude else None
+        return b"[" + b",".join(r.model_dump_json(exclude=inner).encode() for r in value) + b"]"
+    return None
 
 
 def _ignored(s: Scenario) -> dict[str, Any]:
@@ -122,13 +168,14 @@ def plan(spec: SweepSpec, share: bool = True, as_values: bool = False) -> list[T
     run_seed: list[int] = []
     run_name: list[str] = []
     lists: dict[tuple[str, ...], list[str]] = {}
+    text = _KeyText()
     for i, point in enumerate(spec.assignments()):
         s = point_scenario(spec.base, i, point, as_values)
         names, variants = variants_of(s, spec.baseline)
         names = lists.setdefault(tuple(names), list(names))
         costs.set(i, s)
         group = groups.setdefault(shape_key(s), [])
-        keys = [_digests(v, spec.seeds) for v in variants]
+        keys = [_digests(v, spec.seeds, text) for v in variants]
         values = tuple(point.values())  # in spec.params' order (`Task.params`)
         for j, seed in enumerate(spec.seeds):
             group.append((i, seed, values, names, len(run_point)))
@@ -178,16 +225,22 @@ class _Costs:
         self.geo = np.zeros(n, np.int32)
         self._geos: dict[str, int] = {}
         self._names: list[str] = []
+        self._last: tuple[object, object, int, int] | None = None
 
     def set(self, i: int, s: Scenario) -> None:
         robots = s.formation.robots
-        key = geometry_key(s)
-        g = self._geos.get(key)
-        if g is None:
-            g = self._geos[key] = len(self._names)
-            self._names.append(key)
+        # The last point's sections, kept by their objects: a sweep's points share untouched
+        # sections with the base (`formctl.scenario_update`), so their geometry is not rebuilt.
+        last = self._last
+        if last is None or last[0] is not s.trajectory or last[1] is not s.formation:
+            key = geometry_key(s)
+            g = self._geos.get(key)
+            if g is None:
+                g = self._geos[key] = len(self._names)
+                self._names.append(key)
+            last = self._last = (s.trajectory, s.formation, g, budget.path_bytes(s))
         self.work[i], self.lanes[i] = s.time.ticks * robots, robots
-        self.geo[i], self.path[i] = g, budget.path_bytes(s)
+        self.geo[i], self.path[i] = last[2], last[3]
 
     def __getitem__(self, i: int) -> tuple[int, int, str, int]:
         return (

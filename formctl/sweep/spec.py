@@ -37,8 +37,9 @@ from typing import Any
 from formctl.errors import InputError, ScenarioError
 from formctl.loop import budget
 from formctl.results.store import ResultFolder
-from formctl.scenario import Scenario, load_scenario, scenario_with
+from formctl.scenario import Scenario, load_scenario
 from formctl.scenario_source import read_text_bounded
+from formctl.scenario_update import scenario_with
 from formctl.scenario_yaml import load_bounded
 from formctl.sweep.edge import CRITERIA, EdgeSearch
 from formctl.sweep.exec import Task
@@ -210,7 +211,8 @@ def build_spec(
         seen: set[str] = set()
         twice = None
         for k, v in enumerate(vals):
-            key = json.dumps(v, sort_keys=True)
+            # a float's JSON is its repr (nan, inf aside, which only floats give): 5× cheaper
+            key = repr(v) if type(v) is float else json.dumps(v, sort_keys=True)
             if key in seen:
                 twice = k
                 break

@@ -18,8 +18,10 @@ def doc(base, spec_of):
 @pytest.mark.parametrize("chunk", [1, 7, 10_000])
 def test_long_axes_in_chunks_give_safe_dumps_text(doc, monkeypatch, chunk):
     monkeypatch.setattr(document, "CHUNK", chunk)
+    monkeypatch.setattr(document, "LONG", min(chunk, document.LONG))
     n = 3 * chunk + 2
     mu = [float(f"{x:.12g}") for x in np.logspace(-4, 0, n)]
+    mu[:4] = [1e-300, 5e-324, 1.7976931348623157e308, -0.0]  # extremes: libyaml writes them too
     doc["grid"] = {
         "controller.mu": mu,  # floats, 1.0e-04 style among them
         "time.dt": [0.01, 0.02],  # short: dumped with the document
@@ -31,6 +33,17 @@ def test_long_axes_in_chunks_give_safe_dumps_text(doc, monkeypatch, chunk):
     assert "".join(pieces) == yaml.safe_dump(doc, sort_keys=False)
     assert len(pieces) > 1 and max(map(len, pieces)) < len("".join(pieces))
     assert yaml.safe_load("".join(pieces))["grid"]["controller.mu"] == mu
+
+
+def test_libyaml_writes_pythons_text_for_plain_values():
+    """The emitter of the long axes (libyaml's, where PyYAML has it) writes what safe_dump's
+    pure-Python one writes, for every kind of plain value, so sweep.yaml's bytes do not depend
+    on how PyYAML was built."""
+    rng = np.random.default_rng(0)
+    values = (rng.standard_normal(2000) * 10.0 ** rng.integers(-300, 300, 2000)).tolist()
+    values += [0.0, -0.0, float("nan"), float("inf"), -float("inf"), 1, -7, 10**30, True, None]
+    values += np.logspace(-4, 0, 1000).tolist()
+    assert yaml.dump(values, Dumper=document._DUMPER) == yaml.safe_dump(values)
 
 
 def test_a_document_without_long_axes_is_one_dump(doc):

@@ -56,3 +56,23 @@ def test_the_plan_of_many_points_holds_a_couple_of_hundred_bytes_a_point(base, s
     assert sum(len(t.units) for t in spec.tasks) == 10_000 and not spec.shared
     assert held / 10_000 < 300, held / 10_000
     assert peak / 10_000 < 720, peak / 10_000
+
+
+def test_the_plans_key_text_is_run_keys_text():
+    """`_KeyText` joins the JSON of each section, kept by the section's object, into run_key's
+    text: on every bundled scenario, its variants, robots listed or not, sections shared with a
+    base or not, the same text in every order of calls."""
+    from pathlib import Path
+
+    from formctl.scenario import load_scenario
+    from formctl.scenario_update import scenario_with
+    from formctl.sweep.plan import _KeyText
+
+    text = _KeyText()
+    scenarios = []
+    for path in sorted(Path("scenarios").glob("*.yaml")):
+        base = load_scenario(path)
+        for values in ({}, {"controller.mu": 0.02}, {"robots.0.port": "/dev/ttyX", "seed": 4}):
+            scenarios += variants_of(scenario_with(base, values))[1]
+    for s in scenarios + scenarios[::-1]:
+        assert text(s) + b"/seed=%d" % s.seed == run_key(s)
