@@ -79,6 +79,45 @@ def _import_array_maths_without_scipy_linalg() -> None:
 
 _import_array_maths_without_scipy_linalg()
 
+
+def light_cache_loads(namespace: dict[str, Any]) -> None:
+    """Load the cached machine code of the compiled functions in ``namespace`` (a module's
+    globals) without refreshing numba's compiler first.
+
+    Before it loads a function from its cache, numba refreshes its target context: it imports
+    and registers the implementations of everything it can compile (random generators,
+    polynomials, typed containers, jitclasses, …), which takes longer than loading all of
+    formctl's kernels (0.11 of 0.27 s on this machine). Loading machine code needs none of it,
+    only numba's runtime, which is started here instead. A function that must be compiled
+    (no cache, or a new type signature) still goes through numba's compiler, which refreshes
+    itself first. Functions whose cache lacks the internals this relies on load as before.
+    tests/test_kernels.py checks that a kernel loads this way and gives the same numbers."""
+    from numba.core.dispatcher import Dispatcher
+    from numba.core.runtime import rtsys
+
+    needed = ("_load_overload", "_guard_against_spurious_io_errors", "load_overload")
+    if not hasattr(rtsys, "initialize"):
+        return
+
+    def light(cache: Any) -> Any:
+        full = cache.load_overload
+
+        def load_overload(sig: Any, target_context: Any) -> Any:
+            try:
+                rtsys.initialize(target_context)
+                with cache._guard_against_spurious_io_errors():
+                    return cache._load_overload(sig, target_context)
+            except Exception:  # numba's own path, refresh included, decides
+                return full(sig, target_context)
+
+        return load_overload
+
+    for value in list(namespace.values()):
+        cache = getattr(value, "_cache", None) if isinstance(value, Dispatcher) else None
+        if cache is not None and all(hasattr(cache, a) for a in needed):
+            cache.load_overload = light(cache)
+
+
 _TWO_PI = 2.0 * math.pi
 _INV_TWO_PI = 1.0 / _TWO_PI
 
@@ -1107,3 +1146,6 @@ def sim_block(
         if done:
             return j + 1
     return ticks
+
+
+light_cache_loads(globals())

@@ -274,6 +274,43 @@ print("ok")
     assert done.returncode == 0 and done.stdout.strip() == "ok", done.stderr[-2000:]
 
 
+@pytest.mark.skipif(not kernels._CACHE, reason="no writable numba cache: every kernel compiles")
+def test_cached_kernels_load_without_refreshing_numba_and_give_the_same_numbers():
+    """`light_cache_loads`: a fresh process runs a simulation and writes a table from the cache
+    without numba's refresh (which imports its random generators, among much else), gets the
+    numbers this process gets, and can still compile new code (which refreshes)."""
+    import json
+    import subprocess
+    import sys
+
+    from formctl.loop.runner import simulate
+    from formctl.scenario import load_scenario
+
+    overrides = ["time.duration=1.0", "time.settle=0.5"]
+    code = f"""
+import json, sys
+import numpy as np
+from formctl.loop.runner import simulate
+from formctl.results.table import csv_bytes
+from formctl.scenario import load_scenario
+s = load_scenario("scenarios/column3.yaml", {overrides!r})
+summary = simulate([s], keep=False).summary()
+assert csv_bytes({{"x": np.array([0.5, np.nan])}}) == b'x\\n0.5\\n""\\n'
+assert "numba.np.random.generator_core" not in sys.modules, "numba refreshed its context"
+from numba import njit
+draw = njit(lambda rng, n: rng.standard_normal(n))
+rng = np.random.default_rng
+assert draw(rng(0), 3).tolist() == rng(0).standard_normal(3).tolist()
+print(json.dumps(summary))
+"""
+    done = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=300, check=False
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    here = simulate([load_scenario("scenarios/column3.yaml", overrides)], keep=False).summary()
+    assert json.loads(done.stdout) == json.loads(json.dumps(here))
+
+
 def test_the_kernels_neither_correlate_nor_convolve():
     """Without scipy.linalg at load time numba compiles np.correlate and np.convolve without
     BLAS (above); no kernel may rely on them being BLAS-fast."""

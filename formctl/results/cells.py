@@ -212,3 +212,6 @@ def write_rows(kinds, slots, floats, digits, exps, ints, codes, words, word_star
 def pow10() -> np.ndarray:
     """10^k for k = −300 … 300 (index k + 300), as the kernels take it."""
     return _POW10
+
+
+kernels.light_cache_loads(globals())
