@@ -49,7 +49,19 @@ class Disturbance:
 
     @classmethod
     def build(cls, configs: list[DisturbanceConfig], robots: int) -> Disturbance:
-        """One entry per batch variant."""
+        """One entry per batch variant (variants holding the very same section, as a sweep's
+        do, are built once)."""
+        first: dict[int, int] = {}  # by object, each held in configs for the call
+        distinct: list[DisturbanceConfig] = []
+        which = []
+        for c in configs:
+            k = first.setdefault(id(c), len(distinct))
+            if k == len(distinct):
+                distinct.append(c)
+            which.append(k)
+        if len(distinct) < len(configs):
+            one = cls.build(distinct, robots)
+            return replace(one, index=one.index[np.asarray(which, np.intp)])
         return cls.from_channels(
             [[(c.for_robot(i).v, c.for_robot(i).omega) for i in range(robots)] for c in configs],
             [c.scale for c in configs],

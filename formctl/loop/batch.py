@@ -105,8 +105,11 @@ def build_batch(scenarios: list[Scenario]) -> Batch:
     geo: dict[str, int] = {}
     configs: list[TrajectoryConfig] = []
     index: list[int] = []
+    key_of: dict[int, str] = {}  # by trajectory object: a sweep's batch shares one
     for s in scenarios:
-        key = geometry_key(s)
+        key = key_of.get(id(s.trajectory))
+        if key is None:
+            key = key_of[id(s.trajectory)] = geometry_key(s)
         if key not in geo:
             geo[key] = len(configs)
             configs.append(s.trajectory)

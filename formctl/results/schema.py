@@ -188,7 +188,15 @@ def jsonable(obj: Any) -> Any:
     if t is int or t is str or t is bool or obj is None:
         return obj
     if isinstance(obj, dict):
-        return {str(k): jsonable(v) for k, v in obj.items()}
+        out = {}
+        for k, v in obj.items():  # a ledger row: its plain cells without another call each
+            tv = type(v)
+            if tv is float:
+                v = v if math.isfinite(v) else None
+            elif not (tv is int or tv is str or tv is bool or v is None):
+                v = jsonable(v)
+            out[k if type(k) is str else str(k)] = v
+        return out
     if isinstance(obj, list | tuple):
         return [jsonable(v) for v in obj]
     if isinstance(obj, BaseModel):

@@ -21,3 +21,19 @@ def test_equal_geometry_reuses_the_table_other_geometry_builds_its_own():
     assert np.array_equal(one.paths.table, fresh.table)
     assert np.array_equal(one.paths.delta, fresh.delta)
     assert not np.array_equal(other.paths.table[:, 1], fresh.table[:, 1])
+
+
+def test_shared_disturbance_sections_build_what_copies_build():
+    """`Disturbance.build` builds the variants holding the very same section once: the values
+    every variant sees are those of a build from equal copies."""
+    from formctl.disturbance import Disturbance
+
+    base = load_scenario("scenarios/column3.yaml")
+    other = scenario_with(base, {"disturbance.scale": 0.5})
+    shared = [base.disturbance, other.disturbance, base.disturbance, base.disturbance]
+    copies = [c.model_copy(deep=True) for c in shared]
+    a, b = Disturbance.build(shared, 3), Disturbance.build(copies, 3)
+    t = np.linspace(0.0, 30.0, 7)
+    assert np.array_equal(a(t), b(t))
+    assert np.array_equal(a.index, b.index) and a.amplitude.shape[0] == 2
+    assert np.array_equal(a(t)[:, 1], 0.5 * a(t)[:, 0])

@@ -101,9 +101,11 @@ def test_jsonable_gives_standard_json_for_numpy_and_non_finite_values():
         "a": np.array([1.0, np.nan, np.inf]),
         "t": (np.int64(3), np.bool_(True)),
         "m": -math.inf,
+        "plain": {"f": math.nan, "g": 0.25, "i": 2, "s": "x", "b": False, "n": None},
     }
     out = jsonable(doc)
-    assert out == {"1": 0.5, "a": [1.0, None, None], "t": [3, True], "m": None}
+    plain = {"f": None, "g": 0.25, "i": 2, "s": "x", "b": False, "n": None}
+    assert out == {"1": 0.5, "a": [1.0, None, None], "t": [3, True], "m": None, "plain": plain}
     assert type(out["t"][0]) is int and type(out["t"][1]) is bool
     json.dumps(out, allow_nan=False)  # raises on NaN/inf
 
