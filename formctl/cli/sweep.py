@@ -33,9 +33,17 @@ from formctl.sweep import analysis as sweep_analysis
 from formctl.sweep.edge import split_edge
 from formctl.sweep.edge_run import run_edge_sweep
 from formctl.sweep.exec import open_executor
-from formctl.sweep.grid import short_name
+from formctl.sweep.grid import grid_size, short_name
 from formctl.sweep.run import SweepOutcome, run_sweep
-from formctl.sweep.spec import DEFAULT_BATCH, SweepSpec, build_spec, resume_spec
+from formctl.sweep.spec import (
+    BATCHES_PER_WORKER,
+    DEFAULT_BATCH,
+    MIN_BATCH,
+    SweepSpec,
+    build_spec,
+    default_batch,
+    resume_spec,
+)
 
 TABLE_MAX = 45  # 1-D sweeps with at most this many points print a table
 LINE_EVERY_S = 2.0  # off a terminal, progress lines at most this often [s]
@@ -281,7 +289,12 @@ def sweep(
         str, typer.Option("--metric", help="judge points by this metric (lower is better)")
     ] = DEFAULT_METRIC,
     batch_size: Annotated[
-        int | None, typer.Option("--batch-size", help=f"scenarios per batch [{DEFAULT_BATCH}]")
+        int | None,
+        typer.Option(
+            "--batch-size",
+            help=f"scenarios per batch [{DEFAULT_BATCH}; with --workers N ≥ 2, about "
+            f"{BATCHES_PER_WORKER} batches a worker, at least {MIN_BATCH}]",
+        ),
     ] = None,
     out_dir: Annotated[Path, typer.Option("--out", help="results root")] = Path("results"),
     plots: Annotated[bool, typer.Option("--plots/--no-plots", help="write the PNG figures")] = True,
@@ -339,7 +352,7 @@ def sweep(
             values,
             seeds=1 if seeds is None else seeds,
             baseline=True if baseline is None else baseline,
-            batch_size=DEFAULT_BATCH if batch_size is None else batch_size,
+            batch_size=_batch_size(batch_size, workers, tokens, values, seeds, search),
             yes=yes,
             source=source,
             edge=search,
@@ -372,6 +385,23 @@ def sweep(
             )
         raise typer.Exit(130)
     _finish_output(outcome, spec, as_json)
+
+
+def _batch_size(
+    given: int | None,
+    workers: int | None,
+    tokens: list[str],
+    values: str | None,
+    seeds: int | None,
+    search: object,
+) -> int:
+    """``--batch-size``, or its default for the grid's runs and the local workers (an edge
+    search runs one batch a round: the default)."""
+    if given is not None:
+        return given
+    if search is not None or not tokens or workers is None:
+        return DEFAULT_BATCH
+    return default_batch(grid_size(tokens, values) * (seeds or 1), workers)
 
 
 def _existing(folder: Path, spec: SweepSpec) -> SweepOutcome:

@@ -51,6 +51,23 @@ MAX_RUNS = 1_000_000  # points × seeds beyond which a sweep needs ``yes=True``
 #: few enough that --workers threads share the batches of one grid evenly (a batch of
 #: diverging points costs almost nothing: `formctl.kernels.sweep_block`).
 DEFAULT_BATCH = 128
+#: Batches each of W ≥ 2 local workers gets by default (`default_batch`).
+BATCHES_PER_WORKER = 10
+#: The smallest default batch: below it the Python around a batch outweighs the simulation.
+MIN_BATCH = 16
+
+
+def default_batch(runs: int, workers: int | None) -> int:
+    """``--batch-size`` when none is given, for ``runs`` points × seeds: `DEFAULT_BATCH`, or on
+    W ≥ 2 local workers about `BATCHES_PER_WORKER` batches each (at least `MIN_BATCH`
+    scenarios). A batch of diverging points costs almost nothing, so with a few batches the last
+    heavy ones leave a core idle: 1000 column3 μ points on 2 threads ran in 2.62–2.70 s as 8
+    batches of 125 and 2.37–2.46 s as 20 of 50. ``points.csv`` does not depend on the batch
+    size; the plan does, and a resume keeps the one in ``sweep.yaml``."""
+    if workers is None or workers < 2:
+        return DEFAULT_BATCH
+    return max(MIN_BATCH, min(DEFAULT_BATCH, math.ceil(runs / (BATCHES_PER_WORKER * workers))))
+
 
 SWEEP_YAML = "sweep.yaml"
 

@@ -262,3 +262,27 @@ def test_a_disturbance_beyond_the_theta_limit_has_no_predicted_bound(tmp_path):
     assert "predicted bound" in r.stdout and "none: the disturbance's peak |m|" in r.stdout
     s = json.loads((only_folder(tmp_path) / "summary.json").read_text())
     assert s["predicted_bound"] == {"controller.mu": None} and s["diverged"] == 2
+
+
+def test_local_workers_get_smaller_batches_and_the_same_points(tmp_path):
+    """With --workers and no --batch-size a small grid is cut into about ten batches a worker
+    (`default_batch`), so the last heavy batches do not leave a core idle; points.csv is the
+    in-process sweep's byte for byte, and sweep.yaml records the plan's batch size."""
+    import numpy as np
+    import yaml
+
+    from formctl.sweep.spec import DEFAULT_BATCH, MIN_BATCH, default_batch
+
+    assert default_batch(1000, None) == default_batch(1000, 1) == DEFAULT_BATCH
+    assert default_batch(1000, 2) == 50 and default_batch(10**5, 2) == DEFAULT_BATCH
+    assert default_batch(40, 2) == MIN_BATCH
+    values = ",".join(repr(v) for v in np.logspace(-3.5, 0, 40).tolist())
+    folders = []
+    for extra in ([], ["--workers", "2"]):
+        out = tmp_path / str(len(folders))
+        r = sweep(out, "mu", "--values", values, "--no-baseline", "--no-plots", *extra)
+        assert r.exit_code == 0, r.output
+        folders.append(only_folder(out))
+    plans = [yaml.safe_load((f / "sweep.yaml").read_text())["batch_size"] for f in folders]
+    assert plans == [DEFAULT_BATCH, MIN_BATCH]
+    assert (folders[0] / "points.csv").read_bytes() == (folders[1] / "points.csv").read_bytes()
