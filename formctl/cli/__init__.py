@@ -26,9 +26,11 @@ window ends the command cleanly too; ``formctl.cli.app`` is the typer app.
 
 from __future__ import annotations
 
+import atexit
 import os
 import signal
 import sys
+import threading
 from typing import Any
 
 __all__ = ["COMMANDS", "app", "main"]
@@ -95,10 +97,37 @@ def main() -> None:
     for sig in _EARLY:
         signal.signal(sig, _early_stop)
     try:
-        _app()(prog_name="formctl")
-    except KeyboardInterrupt:  # a stop signal before a command took over its handling
-        print("interrupted", file=sys.stderr)
-        sys.exit(130)
-    except BrokenPipeError:  # `formctl … | head`
-        sys.stderr.close()
-        sys.exit(0)
+        try:
+            _app()(prog_name="formctl")
+        except KeyboardInterrupt:  # a stop signal before a command took over its handling
+            print("interrupted", file=sys.stderr)
+            sys.exit(130)
+        except BrokenPipeError:  # `formctl … | head`
+            sys.stderr.close()
+            sys.exit(0)
+    except SystemExit as done:  # typer ends every command so
+        _exit_now(done.code)
+        raise
+
+
+def _exit_now(code: object) -> None:
+    """End the process with ``code`` once the command is done, without tearing the interpreter
+    down, or return (and Python exits as usual) where that would lose anything.
+
+    Freeing every module, array and compiled function one by one took 0.15–0.2 s after each
+    command had written its last byte (a 3.4 s sweep, a 1 s run). The exit handlers still run
+    (`atexit`: process pools, Dask clients, logging, temporary folders) and the standard streams
+    are flushed; the files formctl writes are closed and synced before. Only a plain exit with
+    no other thread alive goes this way: a thread still running is joined by the usual exit,
+    and a code that is not an int (a message) is printed by it."""
+    if not (code is None or type(code) is int) or threading.active_count() > 1:
+        return
+    try:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        atexit._run_exitfuncs()
+        sys.stdout.flush()
+        sys.stderr.flush()
+    except (OSError, ValueError):  # a closed or broken stream: Python's exit reports it
+        return
+    os._exit(code or 0)

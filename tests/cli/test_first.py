@@ -69,12 +69,14 @@ def test_placeholders_are_words_not_python_types():
 
 
 def _modules_after(*argv: str) -> tuple[int, list[str]]:
-    """Run ``formctl argv`` in a fresh interpreter; exit code and the heavy modules loaded."""
+    """Run ``formctl argv`` in a fresh interpreter; exit code and the heavy modules loaded
+    (listed by an exit handler: `main` ends the process itself)."""
     code = (
-        "import sys\nfrom formctl.cli import main\nsys.argv = ['formctl', *sys.argv[1:]]\n"
-        "try:\n    main()\nexcept SystemExit as e:\n    rc = e.code or 0\nelse:\n    rc = 0\n"
-        f"heavy = sorted({{m.split('.')[0] for m in sys.modules}} & set({HEAVY!r}))\n"
-        "print('HEAVY', ','.join(heavy), file=sys.stderr)\nsys.exit(rc)\n"
+        "import atexit, sys\nfrom formctl.cli import main\n"
+        "def heavy():\n"
+        f"    found = sorted({{m.split('.')[0] for m in sys.modules}} & set({HEAVY!r}))\n"
+        "    print('HEAVY', ','.join(found), file=sys.stderr)\n"
+        "atexit.register(heavy)\nsys.argv = ['formctl', *sys.argv[1:]]\nmain()\n"
     )
     done = subprocess.run(
         [sys.executable, "-c", code, *argv], capture_output=True, text=True, env=ENV, cwd=ROOT

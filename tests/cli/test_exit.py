@@ -1,0 +1,54 @@
+"""How a command's process ends (`formctl.cli._exit_now`): without tearing the interpreter
+down, yet with every byte of output, the exit code, the exit handlers and live threads kept."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+from formctl.scenario import json_schema
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _formctl(code: str, *args: str) -> subprocess.CompletedProcess[str]:
+    tail = "from formctl.cli import main\nsys.argv = ['formctl', *sys.argv[1:]]\nmain()\n"
+    child = f"import sys\n{code}\n{tail}"
+    return subprocess.run(
+        [sys.executable, "-c", child, *args],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+
+
+def test_output_to_a_pipe_is_complete_and_exit_codes_are_kept():
+    done = _formctl("", "schema")
+    assert done.returncode == 0, done.stderr
+    assert json.loads(done.stdout) == json.loads(json.dumps(json_schema()))
+    bad = _formctl("", "validate", "no-such-file.yaml")
+    assert bad.returncode == 2 and "no-such-file.yaml" in bad.stderr
+
+
+def test_exit_handlers_run_and_a_live_thread_is_joined(tmp_path):
+    handler, thread = tmp_path / "handler", tmp_path / "thread"
+    code = f"""
+import atexit, threading, time
+atexit.register(lambda: open({str(handler)!r}, "w").write("ran"))
+def late():
+    time.sleep(0.5)
+    open({str(thread)!r}, "w").write("ran")
+threading.Thread(target=late).start()
+"""
+    done = _formctl(code, "validate", "scenarios/column3.yaml")
+    assert done.returncode == 0, done.stderr
+    assert thread.read_text() == "ran"  # the usual exit waited for it
+    assert handler.read_text() == "ran"
+    handler.unlink()
+    done = _formctl(code.replace("threading.Thread(target=late).start()", ""), "--help")
+    assert done.returncode == 0 and "Usage" in done.stdout
+    assert handler.read_text() == "ran"
