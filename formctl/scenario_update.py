@@ -69,6 +69,8 @@ def _by_sections(base: Scenario, assignments: dict[str, Any]) -> Scenario | None
         model = field.annotation if field is not None else None
         if not rest or not (isinstance(model, type) and issubclass(model, BaseModel)):
             return None
+        if field is None or field.metadata:  # a constraint on the section as a whole
+            return None
         edits.setdefault(top, []).append((rest, value))
     updates: dict[str, BaseModel] = {}
     for top, pairs in edits.items():
