@@ -55,9 +55,12 @@ def geometry_key(s: Scenario) -> str:
 
 
 #: The last path tables built, by (geometry keys, reach): the batches of a sweep mostly share
-#: their paths, which took 5 ms a batch to build (a third of a 0.5 s run's batch of 128).
+#: their paths, which took 5 ms a batch to build (a third of a 0.5 s run's batch of 128). Two
+#: are kept (two worker threads' batches), each only if small: a geometry sweep's batch of many
+#: long paths is counted in its own batch's memory (`formctl.loop.budget`), not kept beyond it.
 _PATHS: dict[tuple[tuple[str, ...], float], PathTable] = {}
-_PATHS_KEPT = 4
+_PATHS_KEPT = 2
+_PATHS_MAX_BYTES = 32 << 20
 _PATHS_LOCK = threading.Lock()
 
 
@@ -68,6 +71,8 @@ def _path_table(keys: tuple[str, ...], configs: list[TrajectoryConfig], reach: f
         paths = _PATHS.get((keys, reach))
     if paths is None:
         paths = PathTable.build(configs, before=reach, after=reach)
+        if paths.table.nbytes + paths.delta.nbytes > _PATHS_MAX_BYTES:
+            return paths
         with _PATHS_LOCK:
             _PATHS[(keys, reach)] = paths
             while len(_PATHS) > _PATHS_KEPT:

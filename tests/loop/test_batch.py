@@ -37,3 +37,12 @@ def test_shared_disturbance_sections_build_what_copies_build():
     assert np.array_equal(a(t), b(t))
     assert np.array_equal(a.index, b.index) and a.amplitude.shape[0] == 2
     assert np.array_equal(a(t)[:, 1], 0.5 * a(t)[:, 0])
+
+
+def test_large_path_tables_are_not_kept(monkeypatch):
+    from formctl.loop import batch
+
+    monkeypatch.setattr(batch, "_PATHS_MAX_BYTES", 0)
+    base = load_scenario("scenarios/column3.yaml")
+    s = scenario_with(base, {"trajectory.amplitude": 0.21})
+    assert build_batch([s]).paths is not build_batch([s]).paths
