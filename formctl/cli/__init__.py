@@ -119,8 +119,11 @@ def _exit_now(code: object) -> None:
     (`atexit`: process pools, Dask clients, logging, temporary folders) and the standard streams
     are flushed; the files formctl writes are closed and synced before. Only a plain exit with
     no other thread alive goes this way: a thread still running is joined by the usual exit,
-    and a code that is not an int (a message) is printed by it."""
+    a code that is not an int (a message) is printed by it, and a profiler or tracer
+    (``python -m cProfile -m formctl``, coverage) writes its results when `main` returns."""
     if not (code is None or type(code) is int) or threading.active_count() > 1:
+        return
+    if sys.getprofile() is not None or sys.gettrace() is not None:
         return
     try:
         sys.stdout.flush()

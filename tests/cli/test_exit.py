@@ -52,3 +52,19 @@ threading.Thread(target=late).start()
     done = _formctl(code.replace("threading.Thread(target=late).start()", ""), "--help")
     assert done.returncode == 0 and "Usage" in done.stdout
     assert handler.read_text() == "ran"
+
+
+def test_a_profiler_still_writes_its_results(tmp_path):
+    """``python -m cProfile -m formctl …`` writes its statistics when `main` returns: with a
+    profiler (or a tracer) attached the command takes Python's usual exit."""
+    stats = tmp_path / "run.prof"
+    done = subprocess.run(
+        [sys.executable, "-m", "cProfile", "-o", str(stats), "-m", "formctl", "--help"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert done.returncode == 0, done.stderr
+    assert stats.stat().st_size > 0
