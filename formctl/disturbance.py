@@ -51,17 +51,10 @@ class Disturbance:
     def build(cls, configs: list[DisturbanceConfig], robots: int) -> Disturbance:
         """One entry per batch variant (variants holding the very same section, as a sweep's
         do, are built once)."""
-        first: dict[int, int] = {}  # by object, each held in configs for the call
-        distinct: list[DisturbanceConfig] = []
-        which = []
-        for c in configs:
-            k = first.setdefault(id(c), len(distinct))
-            if k == len(distinct):
-                distinct.append(c)
-            which.append(k)
-        if len(distinct) < len(configs):
-            one = cls.build(distinct, robots)
-            return replace(one, index=one.index[np.asarray(which, np.intp)])
+        firsts, which = _first_of([id(c) for c in configs])  # each held in configs
+        if len(firsts) < len(configs):
+            one = cls.build([configs[j] for j in firsts], robots)
+            return replace(one, index=one.index[which])
         return cls.from_channels(
             [[(c.for_robot(i).v, c.for_robot(i).omega) for i in range(robots)] for c in configs],
             [c.scale for c in configs],
@@ -79,17 +72,15 @@ class Disturbance:
         variants share their untouched sections) are built once; equal rows of distinct
         objects merge in the arrays' own de-duplication, so the result is the same."""
         scale = scale or [1.0] * len(channels)
-        rows: dict[tuple[object, ...], int] = {}  # the same objects at the same scale → row
-        firsts: list[int] = []  # each row's first variant
-        which = []
-        for j, (row, sc) in enumerate(zip(channels, scale, strict=True)):
-            k = rows.setdefault((sc, *(id(ch) for pair in row for ch in pair)), len(firsts))
-            if k == len(firsts):
-                firsts.append(j)
-            which.append(k)
+        firsts, which = _first_of(  # the same objects at the same scale: one row
+            [
+                (sc, *(id(ch) for pair in row for ch in pair))
+                for row, sc in zip(channels, scale, strict=True)
+            ]
+        )
         if len(firsts) < len(channels):
             one = cls.from_channels([channels[j] for j in firsts], [scale[j] for j in firsts])
-            return replace(one, index=one.index[np.asarray(which, np.intp)])
+            return replace(one, index=one.index[which])
         b, robots = len(channels), len(channels[0])
         every = [ch for row in channels for pair in row for ch in pair]
         k = max([1, *(len(c.harmonics) for c in every)])
@@ -168,3 +159,17 @@ class Disturbance:
             np.abs(self.ramp_a) / self.ramp_len
         ).sum(-1)
         return top[self.index], rate[self.index]
+
+
+def _first_of(keys: list[Any]) -> tuple[list[int], NDArray[np.intp]]:
+    """Of equal keys, the first's position (in order of appearance), and for each key the
+    number of its group: ``keys[firsts[which[j]]] == keys[j]``."""
+    group: dict[Any, int] = {}
+    firsts: list[int] = []
+    which = []
+    for j, key in enumerate(keys):
+        k = group.setdefault(key, len(firsts))
+        if k == len(firsts):
+            firsts.append(j)
+        which.append(k)
+    return firsts, np.asarray(which, np.intp)

@@ -7,8 +7,8 @@ model, in pydantic's strict JSON mode as a whole file is; then the scenario's ow
 sections (its ``after`` validators) run on the result. The untouched sections are the base's,
 already valid, and shared with it (scenarios are never changed in place).
 
-A point of a sweep is so validated in about a tenth of the time of the whole scenario (about
-15 µs against 135 µs on column3; a 20,000-point sweep plans in a fraction of a second, not 3 s).
+A point of a sweep is so validated in about a fifth of the time of the whole scenario (29 µs
+against 135 µs for a μ point of column3; planning a 20,000-point sweep took 1.43 s, not 4.13).
 
 Whatever only a whole validation decides is validated whole (`revalidated`): a top-level field
 (``seed``, ``robots``), a section replaced at once, and every assignment that fails. The failure
@@ -66,10 +66,9 @@ def _by_sections(base: Scenario, assignments: dict[str, Any]) -> Scenario | None
     for key, value in assignments.items():
         top, _, rest = key.partition(".")
         field = Scenario.model_fields.get(top)
-        model = field.annotation if field is not None else None
-        if not rest or not (isinstance(model, type) and issubclass(model, BaseModel)):
+        if not rest or field is None or field.metadata:  # metadata: the section's own limits
             return None
-        if field is None or field.metadata:  # a constraint on the section as a whole
+        if not (isinstance(field.annotation, type) and issubclass(field.annotation, BaseModel)):
             return None
         edits.setdefault(top, []).append((rest, value))
     updates: dict[str, BaseModel] = {}
