@@ -44,6 +44,14 @@ class LazyGroup(TyperGroup):
         return names + [n for n in super().list_commands(ctx) if n not in names]
 
     def get_command(self, ctx: Any, cmd_name: str) -> Any:
+        from formctl.cli import resume_collector
+
+        try:
+            return self._command(ctx, cmd_name)
+        finally:
+            resume_collector()  # the command's module is loaded (or there is no such command)
+
+    def _command(self, ctx: Any, cmd_name: str) -> Any:
         found = super().get_command(ctx, cmd_name)
         if found is not None:
             return _dressed(found, cmd_name)

@@ -1,13 +1,18 @@
 """How a command's process ends (`formctl.cli._exit_now`): without tearing the interpreter
-down, yet with every byte of output, the exit code, the exit handlers and live threads kept."""
+down, yet with every byte of output, the exit code, the exit handlers and live threads kept;
+and how the garbage collector is held while a command loads (`formctl.cli.resume_collector`)."""
 
 from __future__ import annotations
 
+import gc
 import json
 import subprocess
 import sys
 from pathlib import Path
 
+from typer.testing import CliRunner
+
+from formctl.cli import app
 from formctl.scenario import json_schema
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -68,3 +73,30 @@ def test_a_profiler_still_writes_its_results(tmp_path):
     )
     assert done.returncode == 0, done.stderr
     assert stats.stat().st_size > 0
+
+
+def test_the_collector_runs_during_a_command_and_skips_what_loading_it_made(tmp_path):
+    seen = tmp_path / "seen"
+    code = f"""
+import atexit, gc, json
+import formctl.cli.check as check
+load = check.load_scenario
+def spy(*a, **k):
+    open({str(seen)!r}, "w").write(json.dumps([gc.isenabled(), gc.get_freeze_count()]))
+    return load(*a, **k)
+check.load_scenario = spy
+"""
+    done = _formctl(code, "validate", "column3")
+    assert done.returncode == 0, done.stderr
+    enabled, frozen = json.loads(seen.read_text())
+    # On while the command works; typer, rich, pydantic and the scenario models (tens of
+    # thousands of objects) were set aside when it started.
+    assert enabled is True and frozen > 10_000
+
+
+def test_a_command_in_this_process_leaves_the_collector_as_it_was():
+    before = gc.get_freeze_count()
+    assert gc.isenabled()
+    result = CliRunner().invoke(app, ["validate", "column3"], catch_exceptions=False)
+    assert result.exit_code == 0, result.output
+    assert gc.isenabled() and gc.get_freeze_count() == before
