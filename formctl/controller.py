@@ -41,8 +41,12 @@ Choices formctl makes, where the paper leaves room:
   measured velocity with that old command less the *current* Θ, u_{k−1−D} − Θ_k − ẋ̂ = m − Θ_k on
   the model, so the contour is the undelayed one; and the law (6) acts on the measured pose
   carried forward by model (1) over the D commands already sent (m estimated by Θ), the state at
-  which the new command will arrive. The reference is not advanced: with the default feedforward
-  the target lags by command_delay × speed along the path (6 mm at 0.1 s and 0.06 m/s).
+  which the new command will arrive, command_delay after now; so the law's reference is the one
+  of that time too, carried ahead along its own velocity (x_r + τ·ẋ_r, ψ_r + τ·ψ̇_r with τ the
+  command delay; on column3's sinusoid the tangent errs by κv²τ²/2 < 0.05 mm at 0.1 s). Without
+  that the group lagged its references by command_delay × speed (6.0 mm at 0.1 s and 0.06 m/s;
+  0.19 mm with it, tests/test_plant.py). The metrics still judge the true pose against the
+  reference of now.
 
 All arrays are batched: (B, N) per robot quantity, (B, N, 2) for u and Θ, (B, 3, 3) for A.
 """
@@ -69,7 +73,8 @@ class ControllerParams:
     A: (B, 3, 3) [1/s]; mu: (B,) [s]; adaptive, feedforward: (B,) bool; tau: (B,) [s];
     theta_limit: (B, 2) [m/s, rad/s]; diverge_error: (B,) [m];
     wheel_radius, axle, wheel_limit, steps_per_rev: (B, N) [m, m, steps/s, steps];
-    predict: (B,) bool latency compensation over lead (B,) known delay ticks (command + pose).
+    predict: (B,) bool latency compensation over lead (B,) known delay ticks (command + pose),
+    the reference carried ahead over ahead (B,) ticks (the command delay's).
     """
 
     A: Array
@@ -86,6 +91,7 @@ class ControllerParams:
     steps_per_rev: Array
     predict: NDArray[np.bool_] | None = None
     lead: NDArray[np.intp] | None = None
+    ahead: NDArray[np.intp] | None = None
 
 
 @dataclass
@@ -145,6 +151,7 @@ class Controller:
         self.psi_ref = np.zeros(shape)
         self.predict = np.zeros(b) if p.predict is None else np.asarray(p.predict, float).reshape(b)
         self.lead = np.zeros(b, np.intp) if p.lead is None else np.asarray(p.lead, np.intp)
+        self.ahead = np.zeros(b, np.intp) if p.ahead is None else np.asarray(p.ahead, np.intp)
         self.hist = np.zeros((int(self.lead.max(initial=0)) + 2, b, robots, 2))
         self.tick = np.zeros(1, np.int64)
 
@@ -169,6 +176,7 @@ class Controller:
             self.limit_ms,
             self.predict,
             self.lead,
+            self.ahead,
         )
 
     def state(self) -> kernels.ControlState:

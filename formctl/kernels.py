@@ -183,7 +183,9 @@ PathArrays = namedtuple("PathArrays", "table delta before inv_ds m knots knot_pt
 #: The planner's batched inputs (`formctl.planning.Planner`), s_leader updated in place.
 PlanArrays = namedtuple("PlanArrays", "rows speed length forward left s_leader")
 #: The controller's parameters (`control_tick` documents each).
-Gains = namedtuple("Gains", "A gain ff order alpha theta_lim err2 half_axle lim_ms predict lead")
+Gains = namedtuple(
+    "Gains", "A gain ff order alpha theta_lim err2 half_axle lim_ms predict lead ahead"
+)
 #: The controller's state and per-tick outputs, updated in place.
 ControlState = namedtuple(
     "ControlState",
@@ -435,7 +437,8 @@ def control_tick(poses, ref, dt, t, gains, state):
     poses (B, N, 3) measured; ref (7, B, N); dt [s]. `Gains`: A (B, 3, 3); gain (B,) = μ⁻¹ or 0;
     ff (B,) 1/0 feedforward; order: filter stages; alpha (B,) stage gain 1 − e^{−dt/τ};
     theta_lim (B, 2); err2 (B,) squared divergence error [m²]; half_axle, lim_ms (B, N) [m, m/s];
-    predict (B,) 1/0 latency compensation over lead (B,) known delay ticks (command + pose).
+    predict (B,) 1/0 latency compensation over lead (B,) known delay ticks (command + pose),
+    the law's reference carried ahead ahead (B,) ticks (the command delay) along its velocity.
     `ControlState`, updated in place: theta (B, N, 2), prev (B, N, 3) the previous pose and
     prev_ok (B, N) whether it was fresh, stages (zero at the start) (3, max(order, 1), B, N),
     expd (B, N, 2) = fᵀF realised by the last command, psi_rate (B, N), diverged (B,),
@@ -449,7 +452,9 @@ def control_tick(poses, ref, dt, t, gains, state):
     measured now was produced by the command sent lead + 1 ticks ago, so (12) compares it with
     that command less the current Θ (a Smith predictor of the fast contour: the delay leaves its
     loop); and the law (6) acts on the measured pose carried forward by model (1) over the
-    lead commands already sent and not yet seen, with m estimated by Θ.
+    lead commands already sent and not yet seen, with m estimated by Θ, against the reference
+    of the time that state is reached (ahead ticks from now, first order along the reference's
+    velocity and heading rate).
     """
     B = poses.shape[0]
     k_now = state.tick[0]
@@ -461,7 +466,7 @@ def control_tick(poses, ref, dt, t, gains, state):
 @njit(cache=_CACHE, fastmath=_FAST, inline="always")
 def control_variant(poses, ref, dt, t, gains, state, b, k_now):
     """`control_tick` for variant b alone at tick k_now (``state.tick`` is left as it is)."""
-    A, gain, ff, order, alpha, theta_lim, err2, half_axle, lim_ms, predict, lead = gains
+    A, gain, ff, order, alpha, theta_lim, err2, half_axle, lim_ms, predict, lead, ahead = gains
     theta, prev, prev_ok, stages, expd, psi_rate, diverged, diverged_at = state[:8]
     u, fpsi_out, psiref_out, fresh, hist, _ = state[8:]
     N = poses.shape[1]
@@ -470,6 +475,7 @@ def control_variant(poses, ref, dt, t, gains, state, b, k_now):
     g = gain[b] * dt
     pred = predict[b] > 0.0
     D = lead[b]
+    tau = ahead[b] * dt if pred else 0.0  # [s] how far ahead of now the predicted state is
     for n in range(N):
         x = poses[b, n, 0]
         y = poses[b, n, 1]
@@ -519,14 +525,18 @@ def control_variant(poses, ref, dt, t, gains, state, b, k_now):
                         dt,
                     )
 
-        ex = ref[REF_X, b, n] - x
-        ey = ref[REF_Y, b, n] - y
+        xr = ref[REF_X, b, n]
+        yr = ref[REF_Y, b, n]
+        hr = ref[REF_HEADING, b, n]
+        if tau > 0.0:  # the reference where the predicted state is: tau later along the path
+            xr += tau * ref[REF_VX, b, n]
+            yr += tau * ref[REF_VY, b, n]
+            hr += tau * ref[REF_RATE, b, n]
+        ex = xr - x
+        ey = yr - y
         Fx = ref[REF_VX, b, n] * ff[b] + A[b, 0, 0] * ex + A[b, 0, 1] * ey
         Fy = ref[REF_VY, b, n] * ff[b] + A[b, 1, 0] * ex + A[b, 1, 1] * ey
-        if ff[b] > 0.0 and Fx * Fx + Fy * Fy > 1e-6:
-            psi_ref = math.atan2(Fy, Fx)
-        else:
-            psi_ref = ref[REF_HEADING, b, n]
+        psi_ref = math.atan2(Fy, Fx) if ff[b] > 0.0 and Fx * Fx + Fy * Fy > 1e-6 else hr
         epsi = wrap(psi_ref - psi)
         Fx += A[b, 0, 2] * epsi
         Fy += A[b, 1, 2] * epsi

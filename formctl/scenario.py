@@ -275,7 +275,8 @@ class ControllerConfig(_Model):
         False,
         description="latency compensation (beyond the paper): carry the measured pose forward "
         "over plant.command_delay + plant.pose_delay with the commands already sent (a Smith "
-        "predictor) before the law (6) and the tuning law (12) use it",
+        "predictor) before the law (6) and the tuning law (12) use it, the law's reference "
+        "carried ahead over plant.command_delay to the same time",
     )
 
     @field_validator("A")

@@ -200,6 +200,29 @@ def test_latency_compensation_recovers_the_undelayed_range():
     assert not _oscillates(p)
 
 
+@pytest.mark.parametrize("delay", [0.05, 0.1])
+def test_the_predicted_law_aims_where_the_state_will_be(delay):
+    """With ``predict`` the law (6) acts on the pose carried forward to the time the new command
+    arrives, command_delay from now; its reference is carried there too. Had it stayed at now,
+    every robot would settle delay × speed behind its reference along the path (3 and 6 mm at
+    0.06 m/s: measured 3.000 and 6.001 mm before the reference was carried ahead). m and the
+    pose noise are off, so nothing else moves the robots along the path."""
+    s = load_scenario(
+        "scenarios/column3.yaml",
+        [
+            "time.duration=30", "time.settle=10", "disturbance.scale=0", "sensing.noise_xy=0",
+            "sensing.noise_psi=0", "controller.mu=0.1", "controller.predict=true",
+            f"plant.command_delay={delay}",
+        ],
+    )  # fmt: skip
+    ts = simulate([s], keep=True).timeseries(["adaptive"])
+    ts = ts[ts.t >= s.time.settle]
+    lag = delay * s.trajectory.speed
+    for robot, q in ts.groupby("robot"):
+        along = (q.x - q.x_ref) * np.cos(q.psi_ref) + (q.y - q.y_ref) * np.sin(q.psi_ref)
+        assert abs(along.mean()) < 0.05 * lag, robot  # measured: about 3 % of it
+
+
 def test_the_bound_grows_with_delay_and_lag_and_is_dt_over_2_without_either():
     assert stability_bound(0.01, "difference", 1.0) == pytest.approx(0.005, rel=1e-9)
     # One tick of delay without filter: (z − 1)z + g = 0 is stable while g < 1.

@@ -144,6 +144,7 @@ def build_batch(scenarios: list[Scenario]) -> Batch:
         steps_per_rev=robot_array("steps_per_rev"),
         predict=np.array([s.controller.predict for s in scenarios]),
         lead=np.array([sum(s.plant.delay_ticks(s.time.dt)) for s in scenarios], np.intp),
+        ahead=np.array([s.plant.delay_ticks(s.time.dt)[0] for s in scenarios], np.intp),
     )
     disturbance = Disturbance.build([s.disturbance for s in scenarios], n)
     initial = _initial_poses(scenarios, planner)
