@@ -23,13 +23,13 @@ from matplotlib.patches import Circle
 from matplotlib.ticker import MaxNLocator
 from numpy.typing import NDArray
 
+from formctl.figures import palette
 from formctl.results.export.run_data import RunData, VariantSeries
 from formctl.trajectory import dense_points
 
 Array = NDArray[Any]
 BODY_RADIUS = 0.037  # e-puck2 [m]
 TRAIL = 3.0  # [s]
-_COLORS = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2"]
 _TITLES = {"adaptive": "with Θ (adaptive)", "baseline": "without Θ (baseline)"}
 
 
@@ -52,11 +52,15 @@ class _Panel:
         self.err = v.channel("formation_error")
         n = v.robots
         ax.plot(path[:, 0], path[:, 1], color="0.6", lw=2.5, alpha=0.5, zorder=1)
-        self.trails = [ax.plot([], [], color=_COLORS[i % 7], lw=1, zorder=2)[0] for i in range(n)]
+        self.trails = [
+            ax.plot([], [], color=palette.series(i), lw=1, zorder=2)[0] for i in range(n)
+        ]
         self.links = ax.plot([], [], color="0.25", lw=1, ls=":", zorder=3)[0]
         self.refs = ax.plot([], [], "x", color="k", ms=6, mew=1.2, zorder=4)[0]
         self.bodies = [
-            ax.add_patch(Circle((0, 0), BODY_RADIUS, fc=_COLORS[i % 7], ec="k", lw=0.6, alpha=0.85))
+            ax.add_patch(
+                Circle((0, 0), BODY_RADIUS, fc=palette.series(i), ec="k", lw=0.6, alpha=0.85)
+            )
             for i in range(n)
         ]
         self.heads = [ax.plot([], [], color="k", lw=1.2, zorder=6)[0] for _ in range(n)]

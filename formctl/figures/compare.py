@@ -20,10 +20,10 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
+from formctl.figures import palette
 from formctl.figures.encode import write_png
 from formctl.results import schema
 
-_RUN_COLORS = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2"]
 _VARIANT_TITLES = {"adaptive": "with Θ (adaptive)", "baseline": "without Θ (baseline)"}
 _ROBOT_STYLES = ["-", "--", ":", "-."]
 
@@ -99,7 +99,7 @@ def sweep_curve(
         ok = d[~d["_div"] & np.isfinite(d[metric])]
         g = ok.groupby("_x")[metric]
         stats = pd.DataFrame({"med": g.median(), "lo": g.min(), "hi": g.max()}).sort_index()
-        color = _RUN_COLORS[k % len(_RUN_COLORS)]
+        color = palette.series(k)
         if len(stats):
             ax.plot(
                 stats.index,
@@ -173,7 +173,7 @@ def _sweep_heatmap(
     for i in range(len(v2)):
         for j in range(len(v1)):
             if diverged[i, j]:
-                ax.text(j, i, "✕", ha="center", va="center", color="#d62728", fontsize=12)
+                ax.text(j, i, "✕", ha="center", va="center", color=palette.DIVERGED, fontsize=12)
             elif small and np.isfinite(grid[i, j]):
                 mark = "" if criterion is None or grid[i, j] <= criterion else "!"
                 ax.text(
@@ -206,7 +206,7 @@ def compare_trajectories(
                 path_xy[:, 0], path_xy[:, 1], color="0.6", lw=3, alpha=0.45, label="prescribed path"
             )
         for k, (label, ts) in enumerate(series):
-            color = _RUN_COLORS[k % len(_RUN_COLORS)]
+            color = palette.series(k)
             d = ts[ts["variant"] == variant]
             for r in sorted(pd.unique(d["robot"])):
                 dr = d[d["robot"] == r]
@@ -259,7 +259,7 @@ def compare_deviations(
                 ax.plot(
                     worst.index,
                     worst.values,
-                    color=_RUN_COLORS[k % len(_RUN_COLORS)],
+                    color=palette.series(k),
                     lw=0.9,
                     label=label,
                 )

@@ -20,7 +20,8 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
-from formctl.figures.sweep import GROUP_COLORS, _label, _log_y
+from formctl.figures import palette
+from formctl.figures.sweep import _label, _log_y
 from formctl.results.schema import metric as metric_row
 
 
@@ -61,7 +62,7 @@ def _curve_panel(
         groups.setdefault(tuple(f[p] for p in rest), []).append(f)
     numeric = all(isinstance(v, int | float) and not isinstance(v, bool) for v in grid[x_param])
     for k, (key, entries) in enumerate(groups.items()):
-        color = GROUP_COLORS[k % len(GROUP_COLORS)]
+        color = palette.series(k)
         name = ", ".join(f"{_label(p)} = {v}" for p, v in zip(rest, key, strict=True))
         xs, ys, lo, hi, pred_x, pred_y = [], [], [], [], [], []
         for i, f in enumerate(entries):
@@ -99,16 +100,22 @@ def _runs_panel(
     diverged = runs["diverged"].astype(bool).to_numpy() if len(runs) else np.zeros(0, bool)
     x = runs[param].to_numpy(float) if len(runs) else np.zeros(0)
     y = pd.to_numeric(runs[metric], errors="coerce").to_numpy(float) if len(runs) else x
-    ax.plot(x[~diverged], y[~diverged], "o", color=GROUP_COLORS[0], ms=4, label="evaluated")
+    ax.plot(x[~diverged], y[~diverged], "o", color=palette.series(0), ms=4, label="evaluated")
     finite = y[np.isfinite(y)]
     floor = float(finite.min()) if finite.size else 1.0
     if diverged.any():
-        ax.plot(x[diverged], np.full(diverged.sum(), floor), "x", color="#d62728", label="diverged")
+        ax.plot(
+            x[diverged],
+            np.full(diverged.sum(), floor),
+            "x",
+            color=palette.DIVERGED,
+            label="diverged",
+        )
     for k, e in enumerate(found["edges"]):
-        ax.axvspan(e["bracket"]["low"], e["bracket"]["high"], color="#2ca02c", alpha=0.25)
-        ax.axvline(e["value"], color="#2ca02c", lw=1.2, label="edge" if k == 0 else None)
+        ax.axvspan(e["bracket"]["low"], e["bracket"]["high"], color=palette.STABLE, alpha=0.25)
+        ax.axvline(e["value"], color=palette.STABLE, lw=1.2, label="edge" if k == 0 else None)
     if found.get("predicted") is not None:
-        ax.axvline(float(found["predicted"]), color="#d62728", ls=":", label="predicted bound")
+        ax.axvline(float(found["predicted"]), color=palette.BOUND, ls=":", label="predicted bound")
     if positive:
         ax.set_xscale("log")
     if finite.size and finite.min() > 0:

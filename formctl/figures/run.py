@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
+from formctl.figures import palette
 from formctl.figures.decimate import along_path, envelope
 from formctl.results.schema import RUN_FIGURES
 from formctl.results.store import PNG_DPI
@@ -72,8 +73,7 @@ def _line(ax: Any, t: np.ndarray, y: np.ndarray, **style: Any) -> None:
 
 
 def _colors(n: int) -> list[str]:
-    base = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2"]
-    return [base[i % len(base)] for i in range(n)]
+    return [palette.series(i) for i in range(n)]
 
 
 def trajectories(ts: Any, path_xy: np.ndarray, title: str = "") -> Figure:
@@ -174,10 +174,10 @@ def heading_and_theta(ts: Any, robot: int = 0, title: str = "") -> Figure:
     if known:  # the true rate ψ̇ = ω − m_ω of model (1)
         _line(ax1, t, d["omega"] - d["m_omega"], color="k", lw=0.9,
               label=r"actual $\dot\psi = \omega - m_\omega$")  # fmt: skip
-    _line(ax1, t, d["F_psi"], color="#d62728", lw=1.0, ls="--", label=r"desired $F_\psi$")
+    _line(ax1, t, d["F_psi"], color=palette.series(1), lw=1.0, ls="--", label=r"desired $F_\psi$")
     ax1.set_ylabel(r"heading rate $\dot\psi$, $F_\psi$ [rad/s]")
-    _line(ax2, t, d["theta_omega"], color="#1f77b4", lw=0.8, label=r"tuned $\Theta_\omega$")
-    _line(ax3, t, d["theta_v"], color="#2ca02c", lw=0.8, label=r"tuned $\Theta_v$")
+    _line(ax2, t, d["theta_omega"], color=palette.series(0), lw=0.8, label=r"tuned $\Theta_\omega$")
+    _line(ax3, t, d["theta_v"], color=palette.series(2), lw=0.8, label=r"tuned $\Theta_v$")
     if known:
         _line(ax2, t, d["m_omega"], color="k", lw=1.2, ls="--", label=r"true $m_\omega$",
               zorder=3)  # fmt: skip

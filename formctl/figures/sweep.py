@@ -22,6 +22,7 @@ from matplotlib.colors import LogNorm, Normalize
 from matplotlib.figure import Figure
 from matplotlib.ticker import FuncFormatter, LogFormatterMathtext, LogLocator
 
+from formctl.figures import palette
 from formctl.results.schema import metric as metric_row
 
 PARAM_LABELS = {
@@ -35,8 +36,6 @@ PARAM_LABELS = {
 }
 #: Legends outside the axes, to the right: never over the curves.
 OUTSIDE: dict[str, Any] = {"loc": "upper left", "bbox_to_anchor": (1.01, 1.0), "borderaxespad": 0.0}
-COLORS = {"adaptive": "#1f77b4", "baseline": "#7f7f7f"}
-GROUP_COLORS = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2"]
 
 
 _MATH = {"Θ_v": r"$\Theta_v$", "Θ_ω": r"$\Theta_\omega$", "m_v": "$m_v$", "m_ω": r"$m_\omega$"}
@@ -113,21 +112,22 @@ def sweep_line(
                 "o-" if name == "adaptive" else "s--",
                 ms=3,
                 lw=1.2,
-                color=COLORS.get(name, "k"),
+                color=palette.VARIANTS.get(name, "k"),
                 label=name,
             )
             dv = agg["diverged"].to_numpy(bool)[o]
             cy = agg["limit_cycle"].to_numpy(bool)[o] if "limit_cycle" in agg else dv & False
             if cy.any():
-                ax.plot(x[o][cy], np.full(cy.sum(), 0.04), "o", mfc="none", color="#ff7f0e",
-                        ms=5, mew=1.2, transform=ax.get_xaxis_transform(),
+                ax.plot(x[o][cy], np.full(cy.sum(), 0.04), "o", mfc="none",
+                        color=palette.LIMIT_CYCLE, ms=5, mew=1.2,
+                        transform=ax.get_xaxis_transform(),
                         label=f"{name} limit cycle" if name == "adaptive" else None)  # fmt: skip
             if dv.any():
                 ax.plot(
                     x[o][dv],
                     np.full(dv.sum(), 0.04),
                     "x",
-                    color="#d62728",
+                    color=palette.DIVERGED,
                     ms=6,
                     mew=1.5,
                     transform=ax.get_xaxis_transform(),
@@ -139,7 +139,7 @@ def sweep_line(
             ax.axvspan(
                 stable["low"],
                 stable["high"],
-                color="#2ca02c",
+                color=palette.STABLE,
                 alpha=0.07,
                 lw=0,
                 label="stable (no divergence, no limit cycle)",
@@ -148,7 +148,7 @@ def sweep_line(
             ax.axvspan(
                 passing["low"],
                 passing["high"],
-                color="#2ca02c",
+                color=palette.STABLE,
                 alpha=0.13,
                 lw=0,
                 label="criteria met",
@@ -156,7 +156,7 @@ def sweep_line(
         if bound is not None:
             ax.axvline(
                 bound,
-                color="#d62728",
+                color=palette.BOUND,
                 ls=":",
                 lw=1.3,
                 label=f"predicted bound {bound:.3g}",
@@ -236,9 +236,9 @@ def heatmap(
     cx, cy = xpos[xo], ypos[yo]
     gx, gy = np.meshgrid(cx, cy)
     if div.any():
-        ax.plot(gx[div], gy[div], "x", color="#d62728", ms=6, mew=1.5, label="diverged")
+        ax.plot(gx[div], gy[div], "x", color=palette.DIVERGED, ms=6, mew=1.5, label="diverged")
     if cyc.any():
-        ax.plot(gx[cyc], gy[cyc], "o", mfc="none", color="#ff7f0e", ms=5, mew=1.2,
+        ax.plot(gx[cyc], gy[cyc], "o", mfc="none", color=palette.LIMIT_CYCLE, ms=5, mew=1.2,
                 label="limit cycle")  # fmt: skip
     if ok.any():
         ax.plot(gx[ok], gy[ok], ".", color="white", mec="0.3", mew=0.3, ms=5,
@@ -248,9 +248,9 @@ def heatmap(
         mu = np.array([c[1] for c in curve])
         o = np.argsort(other)
         if px == "controller.mu":
-            ax.plot(mu[o], other[o], "-", color="#d62728", lw=1.5, label="predicted μ bound")
+            ax.plot(mu[o], other[o], "-", color=palette.BOUND, lw=1.5, label="predicted μ bound")
         else:
-            ax.plot(other[o], mu[o], "-", color="#d62728", lw=1.5, label="predicted μ bound")
+            ax.plot(other[o], mu[o], "-", color=palette.BOUND, lw=1.5, label="predicted μ bound")
     for on, axis, pos, set_scale in (
         (log_x and xt is None, ax.xaxis, xpos, ax.set_xscale),
         (log_y and yt is None, ax.yaxis, ypos, ax.set_yscale),
@@ -292,7 +292,7 @@ def seed_bands(
     ax = fig.subplots()
     series: list[tuple[str, str, pd.DataFrame]] = []
     if group is None:
-        series = [(n, COLORS.get(n, "k"), a) for n, a in curves.items()]
+        series = [(n, palette.VARIANTS.get(n, "k"), a) for n, a in curves.items()]
     else:
         agg = curves["adaptive"]
         for k, (value, g) in enumerate(agg.groupby(group, sort=True)):
@@ -301,7 +301,7 @@ def seed_bands(
                     f"{_label(group)} = {value:g}"
                     if isinstance(value, float)
                     else f"{group} = {value!s}",
-                    GROUP_COLORS[k % len(GROUP_COLORS)],
+                    palette.series(k),
                     g,
                 )
             )

@@ -5,11 +5,16 @@ for the same input. Rendered for a simulated run and for the same run as robots 
 
 from __future__ import annotations
 
+import re
+from pathlib import Path
+
 import numpy as np
 import pandas as pd
 import pytest
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 
+import formctl
+from formctl.figures import palette
 from formctl.figures.run import run_figures
 from formctl.figures.sweep import sweep_line
 from formctl.loop.runner import simulate
@@ -117,3 +122,17 @@ def test_sweep_log_axes_have_decade_ticks():
         t.get_text() for t in ax.get_yticklabels(minor=True) + ax.get_yticklabels() if t.get_text()
     ]
     assert len(labelled_y) >= 2  # a span under one decade still reads
+
+
+def test_every_figure_and_scene_colour_comes_from_the_palette():
+    """One owner for the colours (`formctl.figures.palette`): robot k is one colour in the
+    figures, the animation, a comparison and the MCAP scene. A hex literal elsewhere in those
+    modules would be a second owner."""
+    root = Path(formctl.__file__).parent
+    modules = [*(root / "figures").glob("*.py"), root / "results" / "export" / "scene.py"]
+    hex_colour = re.compile(r"#[0-9a-fA-F]{6}\b")
+    for module in modules:
+        if module.name != "palette.py":
+            assert not hex_colour.findall(module.read_text()), module.name
+    assert palette.series(0) == palette.series(len(palette.SERIES)) == palette.SERIES[0]
+    assert len(set(palette.SERIES)) == len(palette.SERIES)

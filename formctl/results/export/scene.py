@@ -16,6 +16,8 @@ import numpy as np
 from foxglove import messages as fm
 from numpy.typing import NDArray
 
+from formctl.figures import palette
+
 Array = NDArray[Any]
 FRAME = "world"
 BODY_DIAMETER = 0.074  # e-puck2 [m]
@@ -33,7 +35,6 @@ SIGNALS = (
     "F_psi",
     "psi_rate",
 )
-_PALETTE = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2"]
 
 
 def nanoseconds(t: float) -> int:
@@ -47,7 +48,7 @@ def stamp(t: float) -> fm.Timestamp:
 
 
 def color(i: int, alpha: float = 1.0) -> fm.Color:
-    h = _PALETTE[i % len(_PALETTE)]
+    h = palette.series(i)
     r, g, b = (int(h[k : k + 2], 16) / 255 for k in (1, 3, 5))
     return fm.Color(r=r, g=g, b=b, a=alpha)
 
