@@ -3,15 +3,10 @@
 from __future__ import annotations
 
 import json
-import math
-import sys
-import time
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated
 
 import typer
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-from rich.table import Table
 
 from formctl.cli.common import (
     SCENARIO_HELP,
@@ -22,18 +17,17 @@ from formctl.cli.common import (
     fail,
     handles_errors,
     load,
-    out,
     scenario_file,
 )
+from formctl.cli.sweep_output import SweepProgress, finish_output, print_json
 from formctl.errors import InputError
 from formctl.experiments.run import BACKENDS
-from formctl.results.schema import DEFAULT_METRIC, jsonable
-from formctl.results.schema import metric as metric_row
+from formctl.results.schema import DEFAULT_METRIC
 from formctl.sweep import analysis as sweep_analysis
 from formctl.sweep.edge import split_edge
 from formctl.sweep.edge_run import run_edge_sweep
 from formctl.sweep.exec import open_executor
-from formctl.sweep.grid import grid_size, short_name
+from formctl.sweep.grid import grid_size
 from formctl.sweep.run import SweepOutcome, run_sweep
 from formctl.sweep.spec import (
     BATCHES_PER_WORKER,
@@ -44,209 +38,6 @@ from formctl.sweep.spec import (
     default_batch,
     resume_spec,
 )
-
-TABLE_MAX = 45  # 1-D sweeps with at most this many points print a table
-LINE_EVERY_S = 2.0  # off a terminal, progress lines at most this often [s]
-#: Narrow column names for the criteria metrics (the schema's label otherwise).
-SHORT = {"path_deviation_max_m": "path max", "formation_error_max_pct": "form. max"}
-
-
-class _Reporter:
-    """Progress: a rich bar on a terminal; otherwise (a log, CI) a plain line at most every
-    `LINE_EVERY_S` seconds, and the last one."""
-
-    def __init__(self, label: str, enabled: bool = True):
-        self.label = label
-        self.enabled = enabled
-        self.bar: Progress | None = None
-        self.start = time.monotonic()
-        self.first: float | None = None
-        self.last_line = -1.0
-        self.last_time = -math.inf
-
-    def __enter__(self) -> _Reporter:
-        if self.enabled and err.is_terminal:
-            self.bar = Progress(
-                TextColumn(f"sweep {self.label}"),
-                BarColumn(),
-                MofNCompleteColumn(),
-                TextColumn("points"),
-                TextColumn("{task.fields[rate]}"),
-                TimeRemainingColumn(),
-                console=err,
-                transient=True,
-            )
-            self.bar.__enter__()
-            self.task = self.bar.add_task("sweep", total=None, rate="")
-        return self
-
-    def __exit__(self, *exc: Any) -> None:
-        if self.bar is not None:
-            self.bar.__exit__(*exc)
-
-    def __call__(self, done: float, total: int) -> None:
-        if self.first is None:
-            self.first, self.start = done, time.monotonic()
-        elapsed = time.monotonic() - self.start
-        rate = (done - self.first) / elapsed if elapsed > 0 else 0.0
-        if self.bar is not None:
-            self.bar.update(self.task, completed=done, total=total, rate=f"{rate:.1f}/s")
-            return
-        if not self.enabled or done != int(done) or done <= max(self.last_line, self.first):
-            return
-        now = time.monotonic()
-        if done < total and now - self.last_time < LINE_EVERY_S:
-            return
-        self.last_line, self.last_time = done, now
-        eta = (total - done) / rate if rate > 0 else float("nan")
-        eta_text = f", ETA {eta:.0f} s" if rate > 0 and done < total else ""
-        err.print(
-            f"sweep {self.label}: {int(done)}/{total} points ({100 * done / max(total, 1):.0f} %), "
-            f"{rate:.1f} points/s{eta_text}",
-            markup=False,
-        )
-
-
-def _fmt(value: Any) -> str:
-    """A table cell: a float to 3 significant digits (its unit is in the column header), other
-    values as they are, "—" for none."""
-    if value is None or (isinstance(value, float) and value != value):
-        return "—"
-    if isinstance(value, float):
-        return f"{value:.3g}"
-    return f"{value}"
-
-
-def _header(key: str) -> str:
-    """Column header of a metric: its short or schema label and its schema unit."""
-    row = metric_row(key)
-    return f"{SHORT.get(key, row.label)} [{row.unit}]"
-
-
-def _table(outcome: SweepOutcome, spec: SweepSpec, metric: str) -> Table | None:
-    """value | adaptive metrics | verdict | baseline metrics, for short 1-D sweeps."""
-    if len(spec.params) != 1 or spec.points > TABLE_MAX:
-        return None
-    import pandas as pd
-
-    df = pd.read_csv(outcome.folder / sweep_analysis.POINTS_CSV)
-    if df.empty:
-        return None
-    param = spec.params[0]
-    cols = sweep_analysis.shown_metrics(metric)
-    names = [v for v in sweep_analysis.VARIANT_ORDER if (df["variant"] == v).any()]
-    aggs = {n: sweep_analysis.per_point(df, spec, n, metric).set_index("point") for n in names}
-    table = Table(
-        title=f"{spec.base.name} — steady regime t ≥ {spec.base.time.settle:g} s"
-        + (f", mean of {len(spec.seeds)} seeds" if len(spec.seeds) > 1 else "")
-    )
-    table.add_column(short_name(param), justify="right")
-    for n in names:
-        for c in cols:
-            prefix = "" if n == names[0] else f"{n} "
-            table.add_column(prefix + _header(c), justify="right")
-        if n == names[0]:
-            table.add_column(f"{n}", no_wrap=True)
-    first = aggs[names[0]]
-    for point in first.index:
-        cells = [_fmt(first.loc[point, param])]
-        for n in names:
-            a = aggs[n]
-            if point not in a.index:
-                cells += ["—"] * (len(cols) + (n == names[0]))
-                continue
-            r = a.loc[point]
-            cells += [_fmt(r[f"{c}_mean"]) for c in cols]
-            if n != names[0]:
-                continue
-            if r["diverged"]:
-                at = df[(df["point"] == point) & (df["variant"] == n)]["diverged_at_s"].min()
-                cells.append(f"diverged {at:.2f} s")
-            else:
-                cells.append("PASS" if r["pass"] else "FAIL")
-        table.add_row(*cells)
-    return table
-
-
-def _interval_text(iv: dict[str, float] | None, param: str, edge: dict[str, bool] | None) -> str:
-    if iv is None:
-        return "none"
-    text = f"{iv['low']:.4g} ≤ {param} ≤ {iv['high']:.4g}"
-    ends = [w for w in ("low", "high") if edge and edge.get(w)]
-    if ends:
-        text += f" (reaches the grid's {' and '.join(ends)} end)"
-    return text
-
-
-def _bound_text(bound: float | None, param: str) -> str:
-    if bound is None:
-        return "none: the disturbance's peak |m| leaves |Θ| no room inside controller.theta_limit"
-    return f"{param} ≥ {bound:.4g}"
-
-
-def _report(outcome: SweepOutcome, spec: SweepSpec) -> None:
-    s = outcome.summary
-    metric = s["metric"]
-    table = _table(outcome, spec, metric)
-    if table is not None:
-        out.print(table)
-    variants = "adaptive + baseline" if spec.baseline else "adaptive only"
-    seeds = len(spec.seeds)
-    out.print(
-        f"{spec.base.name} — {' × '.join(spec.params)}: {spec.points} points × {seeds} "
-        f"seed{'s' if seeds > 1 else ''}, {variants}, metric {metric}",
-        markup=False,
-    )
-    lines: list[tuple[str, str]] = []
-    if len(spec.params) == 1:
-        p = spec.params[0]
-        lines.append(
-            (
-                "stable (no divergence, no cycle)",
-                _interval_text(s["stable_interval"], p, s.get("stable_at_grid_edge")),
-            )
-        )
-        if s["predicted_bound"] is not None:
-            d = spec.base.controller.differentiator
-            lines.append(
-                (
-                    "predicted bound",
-                    _bound_text(s["predicted_bound"][p], p)
-                    + f" (dt {spec.base.time.dt:g} s, {d.kind} τ {d.tau:g} s, delays, lag, noise)",
-                )
-            )
-        crit = s["criteria"]
-        fe, pd_ = crit["formation_error_pct"], crit["path_deviation_m"]
-        lines.append(
-            (
-                f"criteria met (≤ {fe:g} %, ≤ {pd_:g} m)",
-                _interval_text(s["pass_interval"], p, None),
-            )
-        )
-    elif s["predicted_bound"] is not None:
-        lines.append(
-            (
-                "predicted bound",
-                _bound_text(s["predicted_bound"]["controller.mu"], "controller.mu")
-                + " for the base",
-            )
-        )
-    best = s["best"]
-    if best is not None:
-        where = ", ".join(f"{p} = {_fmt(best[p])}" for p in spec.params)
-        what = ", ".join(f"{c} {_fmt(best.get(c))}" for c in sweep_analysis.shown_metrics(metric))
-        lines.append(("best", f"{where}: {what}"))
-    else:
-        lines.append(("best", "none (every point diverged)"))
-    lines.append(("diverged", f"{s['diverged']} of {spec.points} points"))
-    if s.get("limit_cycles"):
-        lines.append(("limit cycle", f"{s['limit_cycles']} of {spec.points} points (not diverged)"))
-    width = max(len(k) for k, _ in lines)
-    for k, v in lines:
-        out.print(f"  {k:<{width}}  {v}", markup=False)
-    if s["plots"]:
-        out.print(f"  {'figures':<{width}}  {', '.join(s['plots'])}", markup=False)
-    out.print(f"results: {outcome.folder}", markup=False)
 
 
 @app.command()
@@ -340,7 +131,7 @@ def sweep(
             )
         if folder.complete:
             err.print(f"{resume}: already complete, nothing to run", markup=False)
-            _finish_output(_existing(folder.path, spec), spec, as_json)
+            finish_output(_existing(folder.path, spec), spec, as_json)
             return
         resumed = (folder, doc)
     else:
@@ -362,7 +153,7 @@ def sweep(
     processes = spec.base.physics.enabled  # the physics loop is Python: processes, not threads
     with (
         open_executor(workers, scheduler, processes) as executor,
-        _Reporter(spec.label) as reporter,
+        SweepProgress(spec.label) as reporter,
     ):
         run = run_edge_sweep if spec.edge is not None else run_sweep
         outcome = run(spec, out_dir, executor, reporter, resumed, plots, metric)
@@ -380,11 +171,9 @@ def sweep(
             markup=False,
         )
         if as_json:
-            sys.stdout.write(
-                json.dumps(jsonable(outcome.summary), indent=2, allow_nan=False) + "\n"
-            )
+            print_json(outcome.summary)
         raise typer.Exit(130)
-    _finish_output(outcome, spec, as_json)
+    finish_output(outcome, spec, as_json)
 
 
 def _batch_size(
@@ -407,45 +196,3 @@ def _batch_size(
 def _existing(folder: Path, spec: SweepSpec) -> SweepOutcome:
     summary = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
     return SweepOutcome(folder, summary, str(summary.get("status", "complete")))
-
-
-def _finish_output(outcome: SweepOutcome, spec: SweepSpec, as_json: bool) -> None:
-    if as_json:
-        sys.stdout.write(json.dumps(jsonable(outcome.summary), indent=2, allow_nan=False) + "\n")
-    elif spec.edge is not None:
-        _report_edges(outcome, spec)
-    else:
-        _report(outcome, spec)
-
-
-def _report_edges(outcome: SweepOutcome, spec: SweepSpec) -> None:
-    """One line per point: the other parameters, its edges with brackets, the predicted bound
-    and the runs it took."""
-    s = outcome.summary
-    edge = s["edge"]
-    p = short_name(edge["param"])
-    seeds = len(spec.seeds)
-    out.print(
-        f"{spec.base.name} — edge of {edge['param']} ({edge['criterion']}, rtol {edge['rtol']:g})"
-        f"{' × ' + ' × '.join(spec.params) if spec.params else ''}: {spec.points} point"
-        f"{'s' if spec.points > 1 else ''} × {seeds} seed{'s' if seeds > 1 else ''}, "
-        f"{s['runs_done']} runs",
-        markup=False,
-    )
-    for f in s["edges"] or []:
-        where = ", ".join(f"{short_name(q)} = {_fmt(f[q])}" for q in spec.params)
-        if f["edges"]:
-            parts = [
-                f"{p} = {e['value']:.4g} [{e['bracket']['low']:.4g}, {e['bracket']['high']:.4g}]"
-                f" ({'meets above' if e['meets_above'] else 'meets below'})"
-                for e in f["edges"]
-            ]
-            text = "; ".join(parts)
-        else:
-            text = f"no edge: {f.get('everywhere', '?')} the criterion at every start value"
-        if f.get("predicted") is not None:
-            text += f"; predicted bound {f['predicted']:.4g}"
-        out.print(f"  {where + ': ' if where else ''}{text} — {f['runs']} runs", markup=False)
-    if s["plots"]:
-        out.print(f"  figures: {', '.join(s['plots'])}", markup=False)
-    out.print(f"results: {outcome.folder}", markup=False)
