@@ -142,11 +142,28 @@ def run(
 
 @app.command(name="compile")
 def compile_kernels() -> None:
-    """Compile the simulation kernels now (otherwise the first run does it, ~20 s, once)."""
+    """Compile the simulation kernels now (otherwise the first run does it, ~20 s, once), and
+    formctl's Python modules to bytecode."""
     from formctl.loop.runner import warm_up
     from formctl.results.table import compile_writer
 
     err.print("compiling the simulation kernels (cached for later runs)…", markup=False)
     warm_up()
     compile_writer()
+    write_bytecode(Path(__file__).resolve().parents[1])
     err.print("done", markup=False)
+
+
+def write_bytecode(package: Path) -> bool:
+    """The modules under ``package`` compiled to bytecode beside them (``__pycache__``), as pip
+    does for an installed wheel; whether every one was written.
+
+    An editable install (``make install``) has no bytecode until an import writes it, and
+    never gets any where ``PYTHONDONTWRITEBYTECODE`` is set (container images often set it):
+    every command then compiled its sixty-odd formctl modules from source again, 50–120 ms of
+    each (measured: importing what a sweep imports). Python reads bytecode that exists whatever
+    that setting, and compiles in memory any module edited since. A folder that cannot be
+    written is left as it is, quietly: imports still work, only slower."""
+    import compileall
+
+    return bool(compileall.compile_dir(package, quiet=2))

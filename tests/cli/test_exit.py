@@ -100,3 +100,28 @@ def test_a_command_in_this_process_leaves_the_collector_as_it_was():
     result = CliRunner().invoke(app, ["validate", "column3"], catch_exceptions=False)
     assert result.exit_code == 0, result.output
     assert gc.isenabled() and gc.get_freeze_count() == before
+
+
+def test_compile_writes_bytecode_even_where_python_would_not(tmp_path, monkeypatch):
+    """`formctl compile` leaves formctl's modules as bytecode (`write_bytecode`), also with
+    ``PYTHONDONTWRITEBYTECODE`` (sys.dont_write_bytecode), and a folder it cannot write is no
+    error."""
+    import importlib.util
+
+    from formctl.cli.run import write_bytecode
+
+    package = tmp_path / "pkg"
+    (package / "sub").mkdir(parents=True)
+    (package / "__init__.py").write_text("X = 1\n")
+    (package / "sub" / "mod.py").write_text("def f():\n    return 2\n")
+    monkeypatch.setattr(sys, "dont_write_bytecode", True)
+    assert write_bytecode(package)
+    for source in (package / "__init__.py", package / "sub" / "mod.py"):
+        assert Path(importlib.util.cache_from_source(str(source))).is_file(), source
+    # A folder whose bytecode cannot be written (here its __pycache__ is a file: even root
+    # cannot write into it): no error, and the answer says so.
+    blocked = tmp_path / "blocked"
+    blocked.mkdir()
+    (blocked / "m.py").write_text("Y = 3\n")
+    (blocked / "__pycache__").write_text("not a folder")
+    assert write_bytecode(blocked) is False
