@@ -525,18 +525,19 @@ def control_variant(poses, ref, dt, t, gains, state, b, k_now):
                         dt,
                     )
 
-        xr = ref[REF_X, b, n]
-        yr = ref[REF_Y, b, n]
-        hr = ref[REF_HEADING, b, n]
+        ex = ref[REF_X, b, n] - x
+        ey = ref[REF_Y, b, n] - y
         if tau > 0.0:  # the reference where the predicted state is: tau later along the path
-            xr += tau * ref[REF_VX, b, n]
-            yr += tau * ref[REF_VY, b, n]
-            hr += tau * ref[REF_RATE, b, n]
-        ex = xr - x
-        ey = yr - y
+            ex += tau * ref[REF_VX, b, n]
+            ey += tau * ref[REF_VY, b, n]
         Fx = ref[REF_VX, b, n] * ff[b] + A[b, 0, 0] * ex + A[b, 0, 1] * ey
         Fy = ref[REF_VY, b, n] * ff[b] + A[b, 1, 0] * ex + A[b, 1, 1] * ey
-        psi_ref = math.atan2(Fy, Fx) if ff[b] > 0.0 and Fx * Fx + Fy * Fy > 1e-6 else hr
+        if ff[b] > 0.0 and Fx * Fx + Fy * Fy > 1e-6:
+            psi_ref = math.atan2(Fy, Fx)
+        elif tau > 0.0:
+            psi_ref = ref[REF_HEADING, b, n] + tau * ref[REF_RATE, b, n]
+        else:
+            psi_ref = ref[REF_HEADING, b, n]
         epsi = wrap(psi_ref - psi)
         Fx += A[b, 0, 2] * epsi
         Fy += A[b, 1, 2] * epsi
