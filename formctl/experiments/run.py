@@ -30,7 +30,7 @@ from formctl.loop import budget
 from formctl.loop.recorder import COLUMNS
 from formctl.loop.runner import LoopResult, Progress, build_batch, simulate
 from formctl.results import provenance
-from formctl.results.schema import METRICS, OUTCOME, RunSummary, unverified
+from formctl.results.schema import METRICS, OUTCOME, RunParameters, RunSummary, unverified
 from formctl.results.store import SUMMARY, ResultFolder
 from formctl.scenario import Scenario, dump_scenario
 from formctl.trajectory import dense_points
@@ -70,25 +70,25 @@ class RunOutcome:
 
 
 def parameters(s: Scenario) -> dict[str, Any]:
-    """The key parameters shown in summaries and reports."""
-    return {
-        "mu": s.controller.mu,
-        "A": s.controller.A_matrix(),
-        "dt": s.time.dt,
-        "duration": s.time.duration,
-        "settle": s.time.settle,
-        "robots": s.formation.robots,
-        "formation": s.formation.kind,
-        "spacing": s.formation.spacing,
-        "trajectory": s.trajectory.kind,
-        "speed": s.trajectory.speed,
-        "differentiator": s.controller.differentiator.kind,
-        "tau": s.controller.differentiator.tau,
-        "disturbance_scale": s.disturbance.scale,
-        "noise_xy": s.sensing.noise_xy,
-        "noise_psi": s.sensing.noise_psi,
-        "seed": s.seed,
-    }
+    """The key parameters shown in summaries and reports (`RunParameters` names them)."""
+    return RunParameters(
+        mu=s.controller.mu,
+        A=s.controller.A_matrix(),
+        dt=s.time.dt,
+        duration=s.time.duration,
+        settle=s.time.settle,
+        robots=s.formation.robots,
+        formation=s.formation.kind,
+        spacing=s.formation.spacing,
+        trajectory=s.trajectory.kind,
+        speed=s.trajectory.speed,
+        differentiator=s.controller.differentiator.kind,
+        tau=s.controller.differentiator.tau,
+        disturbance_scale=s.disturbance.scale,
+        noise_xy=s.sensing.noise_xy,
+        noise_psi=s.sensing.noise_psi,
+        seed=s.seed,
+    ).given()
 
 
 def metrics_table(result: LoopResult, names: list[str]) -> dict[str, Any]:

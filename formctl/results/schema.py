@@ -257,6 +257,33 @@ class Provenance(_Doc):
     finished: str | None = None
 
 
+class RunParameters(_Doc):
+    """A run's key parameters in ``summary.json`` (`formctl.experiments.run.parameters` fills
+    them from the scenario; the report shows and compares them). Units: s, m, m/s, rad; A in
+    1/s. A file written before a field existed reads as None there."""
+
+    mu: float | None = None
+    A: list[list[float]] | None = None
+    dt: float | None = None
+    duration: float | None = None
+    settle: float | None = None
+    robots: int | None = None
+    formation: str | None = None
+    spacing: float | None = None
+    trajectory: str | None = None
+    speed: float | None = None
+    differentiator: str | None = None
+    tau: float | None = None
+    disturbance_scale: float | None = None
+    noise_xy: float | None = None
+    noise_psi: float | None = None
+    seed: int | None = None
+
+    def given(self) -> dict[str, Any]:
+        """The parameters the file gave, by name, in its order."""
+        return self.model_dump(exclude_unset=True)
+
+
 class RunSummary(_Doc):
     """``summary.json`` of a `formctl run` or `formctl drive` folder."""
 
@@ -272,7 +299,7 @@ class RunSummary(_Doc):
     ticks: int | None = None
     ticks_planned: int | None = None
     criteria: dict[str, float] | None = None
-    parameters: dict[str, Any] = Field(default_factory=dict)
+    parameters: RunParameters = Field(default_factory=RunParameters)
     disturbance_bounds: list[dict[str, float]] = Field(default_factory=list)
     variants: dict[str, VariantSummary]
     robots: dict[str, Any] | None = Field(None, description="drive: ticks, deadlines, links")

@@ -7,6 +7,7 @@ import numpy as np
 import pydantic
 import pytest
 
+from formctl.experiments.run import parameters
 from formctl.loop.metrics import MetricAccumulator
 from formctl.results.schema import (
     BRIEF,
@@ -14,6 +15,7 @@ from formctl.results.schema import (
     METRICS,
     OUTCOME,
     TABLE,
+    RunParameters,
     RunSummary,
     SweepSummary,
     VariantSummary,
@@ -22,7 +24,7 @@ from formctl.results.schema import (
     metric,
 )
 from formctl.results.store import ResultFolder
-from formctl.scenario import CriteriaConfig
+from formctl.scenario import CriteriaConfig, load_scenario
 
 
 def _accumulated_summary(diverged: bool = False) -> dict:
@@ -83,6 +85,20 @@ def test_a_variant_summary_round_trips_and_keeps_pass_under_its_json_name():
     assert list(out["variants"]["adaptive"])[-1] == "pass"
     # fields never given are not invented on write
     assert set(out) == {"variants", "status"}
+
+
+def test_a_runs_parameters_are_typed_and_an_older_file_reads_with_what_it_has():
+    s = load_scenario("scenarios/column3.yaml")
+    given = parameters(s)
+    assert list(given) == list(RunParameters.model_fields)  # every field, in the model's order
+    row = _accumulated_summary()
+    doc = RunSummary.model_validate({"variants": {"adaptive": row}, "parameters": given})
+    assert doc.parameters.mu == 0.05 and doc.parameters.A[2][2] == 1.5
+    assert doc.document()["parameters"] == given
+    old = RunSummary.model_validate({"variants": {"adaptive": row}, "parameters": {"mu": 0.1}})
+    assert old.parameters.given() == {"mu": 0.1} and old.parameters.spacing is None
+    with pytest.raises(pydantic.ValidationError, match="robots"):
+        RunSummary.model_validate({"variants": {}, "parameters": {"robots": "three"}})
 
 
 def test_a_summary_that_breaks_the_format_does_not_validate():

@@ -118,7 +118,7 @@ def read_run(path: Path) -> RunEntry:
     e.created = created_time(summary.created, path) or e.created
     e.backend = summary.backend or ""
     e.variants = {name: v.model_dump(by_alias=True) for name, v in summary.variants.items()}
-    e.params = dict(summary.parameters)
+    e.params = summary.parameters.given()
     e.bounds = list(summary.disturbance_bounds)
     if summary.criteria:
         e.criteria = dict(summary.criteria)
