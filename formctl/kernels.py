@@ -51,33 +51,29 @@ import numpy as np
 from numba import njit
 
 
-def _import_array_maths_without_scipy_linalg() -> None:
-    """Import numba's array maths (`numba.np.arraymath`) with ``scipy.linalg`` out of reach.
+class _ArrayMathsWithoutScipyLinalg(importlib.abc.MetaPathFinder):
+    """Keeps ``scipy.linalg`` out of reach while numba imports its array maths
+    (`numba.np.arraymath`), and only then.
 
-    On the first call of any compiled function, numba imports its array maths, which imports
-    ``scipy.linalg`` only to learn whether ``np.correlate`` and ``np.convolve`` may call BLAS
-    (its one use of the answer; ``np.dot`` and ``np.linalg`` check again when they are
-    compiled). That import is 0.2 s of every command that loads a kernel, half of loading them
-    all, and formctl's kernels neither correlate nor convolve (tests/test_kernels.py holds
-    them to it). Done here, before any call; nothing changes once ``scipy.linalg`` is loaded."""
-    if "scipy.linalg" in sys.modules or "numba.np.arraymath" in sys.modules:
-        return
+    numba imports its array maths when it compiles (its target's refresh registers every
+    implementation), and that module imports ``scipy.linalg`` only to learn whether
+    ``np.correlate`` and ``np.convolve`` may call BLAS (its one use of the answer; ``np.dot`` and
+    ``np.linalg`` check again when they are compiled). That import is 0.2 s, and formctl's kernels
+    neither correlate nor convolve (tests/test_kernels.py holds them to it). Loading cached
+    kernels (`light_cache_loads`) imports neither module, so a command that finds its kernels
+    compiled pays for neither (importing the array maths ahead cost 40–70 ms of each). Nothing
+    changes once ``scipy.linalg`` is loaded: an imported module is not looked for again."""
 
-    class _Unreachable(importlib.abc.MetaPathFinder):
-        def find_spec(self, name: str, path: Any = None, target: Any = None) -> None:
-            if name == "scipy.linalg":
+    def find_spec(self, name: str, path: Any = None, target: Any = None) -> None:
+        if name == "scipy.linalg":
+            maths = sys.modules.get("numba.np.arraymath")
+            if maths is not None and getattr(maths.__spec__, "_initializing", False):
                 raise ImportError("scipy.linalg is not loaded for numba's BLAS check")
-            return None
-
-    finder = _Unreachable()
-    sys.meta_path.insert(0, finder)
-    try:
-        import numba.np.arraymath  # noqa: F401
-    finally:
-        sys.meta_path.remove(finder)
+        return None
 
 
-_import_array_maths_without_scipy_linalg()
+if "scipy.linalg" not in sys.modules and "numba.np.arraymath" not in sys.modules:
+    sys.meta_path.insert(0, _ArrayMathsWithoutScipyLinalg())
 
 
 def light_cache_loads(namespace: dict[str, Any]) -> None:

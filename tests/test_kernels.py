@@ -247,8 +247,9 @@ def test_control_tick_filter_stages_match_filtered_body_rates(seed, kind):
 
 
 def test_loading_the_kernels_leaves_scipy_linalg_out_and_linear_algebra_intact():
-    """`kernels` loads numba's array maths without scipy.linalg (0.2 s of every command's start):
-    a cached kernel runs with scipy.linalg never imported; afterwards scipy.linalg imports as
+    """A cached kernel runs with neither numba's array maths nor scipy.linalg imported (40–70 ms
+    and 0.2 s of every command's start); a compile imports the array maths, still without
+    scipy.linalg (`kernels._ArrayMathsWithoutScipyLinalg`); afterwards scipy.linalg imports as
     usual, and compiled np.dot / np.correlate still give numpy's numbers (the one thing numba
     decided without it is whether np.correlate may call BLAS: it loops instead)."""
     import subprocess
@@ -260,6 +261,9 @@ import numpy as np
 from numba import njit
 from formctl import kernels
 assert kernels.wrap(7.0) == 7.0 - 2 * np.pi
+assert "numba.np.arraymath" not in sys.modules, "a cached load imported the array maths"
+assert njit(lambda x: x + 1.5)(1.0) == 2.5  # compiled here: the refresh imports them
+assert "numba.np.arraymath" in sys.modules
 assert "scipy.linalg" not in sys.modules, "scipy.linalg was imported"
 import scipy.linalg
 a, b = np.arange(5.0), np.array([0.5, -1.0, 2.0])
@@ -268,6 +272,11 @@ m = np.arange(9.0).reshape(3, 3)
 assert np.array_equal(njit(lambda x: np.dot(x, x))(m), m @ m)
 print("ok")
 """
+    if not kernels._CACHE:
+        pytest.skip("no writable numba cache here: every kernel compiles")
+    # A process of its own compiles `wrap` first if its cache is stale (another numba version).
+    warm = "from formctl import kernels; kernels.wrap(7.0)"
+    subprocess.run([sys.executable, "-c", warm], timeout=300, check=True)
     done = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, timeout=300, check=False
     )
