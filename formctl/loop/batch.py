@@ -129,6 +129,7 @@ def build_batch(scenarios: list[Scenario]) -> Batch:
     def robot_array(attr: str) -> Array:
         return np.array([[getattr(s.robot(i), attr) for i in range(n)] for s in scenarios], float)
 
+    delays = np.array([s.plant.delay_ticks(s.time.dt) for s in scenarios], np.intp)  # (B, 2)
     params = ControllerParams(
         A=np.array([s.controller.A_matrix() for s in scenarios]),
         mu=np.array([s.controller.mu for s in scenarios]),
@@ -143,8 +144,8 @@ def build_batch(scenarios: list[Scenario]) -> Batch:
         wheel_limit=robot_array("wheel_limit"),
         steps_per_rev=robot_array("steps_per_rev"),
         predict=np.array([s.controller.predict for s in scenarios]),
-        lead=np.array([sum(s.plant.delay_ticks(s.time.dt)) for s in scenarios], np.intp),
-        ahead=np.array([s.plant.delay_ticks(s.time.dt)[0] for s in scenarios], np.intp),
+        lead=delays.sum(axis=1),  # command + pose delay [ticks]
+        ahead=delays[:, 0].copy(),  # command delay [ticks], contiguous as the kernels take it
     )
     disturbance = Disturbance.build([s.disturbance for s in scenarios], n)
     initial = _initial_poses(scenarios, planner)
