@@ -144,6 +144,7 @@ class Disturbance:
             np.asarray(offsets, float),
             mv,
             mw,
+            np.empty((2, len(offsets) + 1, *self.amplitude.shape)),
         )
         if self.has_events:
             args = (self.step_t, self.step_a, self.ramp_t, self.ramp_len, self.ramp_a)

@@ -315,22 +315,30 @@ def plan_variant(path, plan, b, t, lx, ly, ref):
 
 
 @njit(cache=_CACHE, fastmath=_FAST)
-def harmonics(bias, amp, omega, phase, t0, dt, offsets, mv, mw):
+def harmonics(bias, amp, omega, phase, t0, dt, offsets, mv, mw, work):
     """m at the substep midpoints of T ticks from t0 [s]: mv, mw (T, S, B, N) filled.
 
-    bias (B, N, 2), amp/omega/phase (B, N, 2, K). Each term's phasor is evaluated exactly at
-    the block start and advanced by a rotation per tick (error ~1e-15 per step, a block is at
-    most 256 ticks), so a sine costs a few multiplications."""
+    bias (B, N, 2), amp/omega/phase (B, N, 2, K); work (2, S + 1, B, N, 2, K) scratch. Each
+    term's phasor (sine work[0, i], cosine work[1, i] at substep i) is evaluated exactly at the
+    block start and advanced by a rotation per tick (work[:, S]: the rotation's sine and cosine;
+    error ~1e-15 per step, a block is at most 256 ticks), so a sine costs a few
+    multiplications. Scalar maths on the caller's arrays only: the cached copy of a kernel
+    that allocates or uses array expressions makes numba import its array and ufunc machinery
+    to load it (60–85 ms of each command that simulates)."""
     T, S = mv.shape[0], mv.shape[1]
     B, N, K = amp.shape[0], amp.shape[1], amp.shape[3]
-    sn = np.empty((S, B, N, 2, K))
-    cs = np.empty((S, B, N, 2, K))
-    rs = np.sin(omega * dt)
-    rc = np.cos(omega * dt)
-    for i in range(S):
-        arg = omega * (t0 + offsets[i]) + phase
-        sn[i] = np.sin(arg)
-        cs[i] = np.cos(arg)
+    sn, cs = work[0], work[1]
+    for b in range(B):
+        for n in range(N):
+            for ch in range(2):
+                for k in range(K):
+                    w = omega[b, n, ch, k]
+                    sn[S, b, n, ch, k] = math.sin(w * dt)
+                    cs[S, b, n, ch, k] = math.cos(w * dt)
+                    for i in range(S):
+                        arg = w * (t0 + offsets[i]) + phase[b, n, ch, k]
+                        sn[i, b, n, ch, k] = math.sin(arg)
+                        cs[i, b, n, ch, k] = math.cos(arg)
     for t in range(T):
         for i in range(S):
             for b in range(B):
@@ -340,9 +348,11 @@ def harmonics(bias, amp, omega, phase, t0, dt, offsets, mv, mw):
                         for k in range(K):
                             s0 = sn[i, b, n, ch, k]
                             c0 = cs[i, b, n, ch, k]
+                            rs = sn[S, b, n, ch, k]
+                            rc = cs[S, b, n, ch, k]
                             acc += amp[b, n, ch, k] * s0
-                            sn[i, b, n, ch, k] = s0 * rc[b, n, ch, k] + c0 * rs[b, n, ch, k]
-                            cs[i, b, n, ch, k] = c0 * rc[b, n, ch, k] - s0 * rs[b, n, ch, k]
+                            sn[i, b, n, ch, k] = s0 * rc + c0 * rs
+                            cs[i, b, n, ch, k] = c0 * rc - s0 * rs
                         if ch == 0:
                             mv[t, i, b, n] = acc
                         else:
@@ -959,7 +969,8 @@ def sweep_block(
     k0, ticks, dt, h, sense_every, mv, mw, didx, noise, seed_index, noise_std, true, meas, path,
     plan, ref, gains, state, acc,
 ):  # fmt: skip
-    """`sim_block` without time series on the ideal plant, variant by variant: each live
+    """The closed loop's block on the ideal plant without time series (a sweep's), variant by
+    variant, in `sim_block`'s order: each live
     variant runs the block's ticks in a row (its state stays in the core's cache) and stops at
     the tick it diverges; a variant that diverged before the block is skipped. Every step of a
     tick is that of `sim_block` (`plan_variant`, `control_variant`, `metrics_variant`,
@@ -1016,7 +1027,8 @@ def record_block(
     k0, ticks, dt, h, sense_every, mv, mw, didx, noise, seed_index, noise_std, true, meas, path,
     plan, ref, gains, state, rec, rec_t, alive,
 ):  # fmt: skip
-    """`sim_block` with time series on the ideal plant, variant by variant (as `sweep_block`,
+    """The closed loop's block on the ideal plant with time series (a run's), variant by
+    variant (as `sweep_block`,
     without reference counting, for the same reason): every variant runs all the block's ticks,
     recorded into rec (C, T, B, N), rec_t (T,), alive (T, B) exactly as `sim_block` records
     them. A variant that diverged keeps being simulated (its command is zero), as in the batch;
@@ -1085,30 +1097,20 @@ def sim_block(
     keep,
     acc,
 ):
-    """``ticks`` ticks of the simulated closed loop from tick k0, in the order of `run_loop`:
-    plan → control → record → step → measure. mv, mw: (T, S, U, N) disturbances, variant b
-    seeing row didx[b]; noise
-    (T, seeds, N, 3) standard normal draws for the measurement after each step, variant b using
-    stream seed_index[b] scaled by noise_std (B, 3). Records into rec (C, T, B, N), rec_t (T,),
-    alive (T, B). Returns the number of ticks done (fewer when every variant diverged).
-    path, plan, gains, state: as `plan_tick` and `control_tick` take them; plant: `PlantArrays`.
-    Without ``keep`` nothing is recorded: each tick's metrics are accumulated in place into
-    ``acc`` (`MetricArrays`, `tick_metrics`) from the very values the recorder would have held,
-    so the metrics are bit-identical and a sweep moves no time series through memory. On the
-    ideal plant (model (1) exactly) the block runs variant by variant, `sweep_block` without
-    time series and `record_block` with them; the batch loop below is the active plant's
-    (`plant_tick`). Releases the GIL: threads may run
-    blocks of different batches at once."""
-    if not keep and not plant.active:
-        return sweep_block(
-            k0, ticks, dt, h, sense_every, mv, mw, didx, noise, seed_index, noise_std, true,
-            meas, path, plan, ref, gains, state, acc,
-        )  # fmt: skip
-    if not plant.active:
-        return record_block(
-            k0, ticks, dt, h, sense_every, mv, mw, didx, noise, seed_index, noise_std, true,
-            meas, path, plan, ref, gains, state, rec, rec_t, alive,
-        )  # fmt: skip
+    """``ticks`` ticks of the simulated closed loop on the plant beyond model (1) from tick k0,
+    in the order of `run_loop`: plan → control → record → step → measure. mv, mw: (T, S, U, N)
+    disturbances, variant b seeing row didx[b]; noise (T, seeds, N, 3) standard normal draws
+    for the measurement after each step, variant b using stream seed_index[b] scaled by
+    noise_std (B, 3). Records into rec (C, T, B, N), rec_t (T,), alive (T, B). Returns the
+    number of ticks done (fewer when every variant diverged). path, plan, gains, state: as
+    `plan_tick` and `control_tick` take them; plant: `PlantArrays` (`plant_tick`). Without
+    ``keep`` nothing is recorded: each tick's metrics are accumulated in place into ``acc``
+    (`MetricArrays`, `tick_metrics`) from the very values the recorder would have held, so the
+    metrics are bit-identical and a sweep moves no time series through memory. On the ideal
+    plant (model (1) exactly) the block runs variant by variant instead: `sweep_block` without
+    time series, `record_block` with them; `formctl.loop.fused` picks the kernel (each is a
+    cached library of its own, and loading only the one a command needs saves it 20–50 ms).
+    Releases the GIL: threads may run blocks of different batches at once."""
     B, N = true.shape[0], true.shape[1]
     theta, diverged, u, fpsi, psiref = (
         state.theta,

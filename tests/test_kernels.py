@@ -287,7 +287,9 @@ print("ok")
 def test_cached_kernels_load_without_refreshing_numba_and_give_the_same_numbers():
     """`light_cache_loads`: a fresh process runs a simulation and writes a table from the cache
     without numba's refresh (which imports its random generators, among much else), gets the
-    numbers this process gets, and can still compile new code (which refreshes)."""
+    numbers this process gets, and can still compile new code (which refreshes). The kernels a
+    simulation loads allocate nothing and use no array expressions, so loading them imports
+    none of numba's array and ufunc implementations."""
     import json
     import subprocess
     import sys
@@ -304,6 +306,8 @@ from formctl.results.table import csv_bytes
 from formctl.scenario import load_scenario
 s = load_scenario("scenarios/column3.yaml", {overrides!r})
 summary = simulate([s], keep=False).summary()
+for module in ("numba.np.arrayobj", "numba.np.npyimpl"):  # 40-60 ms of imports to load them
+    assert module not in sys.modules, f"a kernel's cached code needed {{module}}"
 assert csv_bytes({{"x": np.array([0.5, np.nan])}}) == b'x\\n0.5\\n""\\n'
 assert "numba.np.random.generator_core" not in sys.modules, "numba refreshed its context"
 from numba import njit

@@ -7,7 +7,8 @@ the only integration error is that of holding m over dt/substeps.
 
 The simulator offers the per-tick `Backend` interface (`step`) and, for speed, the data of whole
 blocks of ticks (`block_view`) that `formctl.loop.fused` hands to the fused compiled loop
-(`formctl.kernels.sim_block`); both run the same compiled integration and give the same poses.
+(`formctl.kernels.sweep_block`, `record_block`, `sim_block`); both run the same compiled
+integration and give the same poses.
 
 Beyond model (1), an optional plant (`formctl.plant`: link and camera delay, motor lag,
 quantisation, efficiency, slip) runs in the same compiled step (`kernels.plant_tick`); the ideal
@@ -35,7 +36,7 @@ Array = NDArray[Any]  # float arrays; shapes are in the docstrings
 
 
 class BlockView(NamedTuple):
-    """The rest of the simulator's current block, as `kernels.sim_block` takes it.
+    """The rest of the simulator's current block, as the block kernels take it.
 
     ticks: ticks left in the block; mv, mw (T, S, U, N) [m/s, rad/s] disturbances from the next
     tick on, variant b seeing row didx[b]; noise (T, seeds, N, 3) standard normal draws, variant b

@@ -1,4 +1,5 @@
-"""The simulated closed loop, block by block in compiled code (`formctl.kernels.sim_block`).
+"""The simulated closed loop, block by block in compiled code (`formctl.kernels.sweep_block`,
+`record_block` and `sim_block`).
 
 Same order (plan → control → record → step → measure) and same compiled equations as
 `formctl.loop.runner.run_loop` on a `SimBackend`, so the same scenario gives the same numbers
@@ -44,12 +45,25 @@ def run_fused(
             w = sim.block_view()
             n = min(ticks - k, w.ticks, rec.room) if keep else min(ticks - k, w.ticks)
             buf, rec_t, alive = rec.slots() if keep else none
-            done = kernels.sim_block(
-                k, n, dt, sim.h, sim.sense_every, w.mv, w.mw, w.didx, w.noise, w.seed_index,
-                w.noise_std, w.true, w.meas, path, plan, ref, gains, state, buf, rec_t, alive,
-                w.plant,
-                keep, acc,
-            )  # fmt: skip
+            # One kernel per kind of block, each its own cached library: a command loads only
+            # the one it runs (`kernels.sim_block`).
+            if not w.plant.active and not keep:
+                done = kernels.sweep_block(
+                    k, n, dt, sim.h, sim.sense_every, w.mv, w.mw, w.didx, w.noise, w.seed_index,
+                    w.noise_std, w.true, w.meas, path, plan, ref, gains, state, acc,
+                )  # fmt: skip
+            elif not w.plant.active:
+                done = kernels.record_block(
+                    k, n, dt, sim.h, sim.sense_every, w.mv, w.mw, w.didx, w.noise, w.seed_index,
+                    w.noise_std, w.true, w.meas, path, plan, ref, gains, state, buf, rec_t,
+                    alive,
+                )  # fmt: skip
+            else:
+                done = kernels.sim_block(
+                    k, n, dt, sim.h, sim.sense_every, w.mv, w.mw, w.didx, w.noise, w.seed_index,
+                    w.noise_std, w.true, w.meas, path, plan, ref, gains, state, buf, rec_t,
+                    alive, w.plant, keep, acc,
+                )  # fmt: skip
             if keep:
                 rec.filled(done)
             sim.advance(done)

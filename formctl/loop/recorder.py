@@ -132,7 +132,7 @@ class Recorder:
 
     def slots(self) -> tuple[Array, Array, Array]:
         """The free part of the buffer, for a writer that records ticks in place (the fused
-        loop, `formctl.kernels.sim_block`): views (C, room, B, N) channels `kernels.C_*`,
+        loop, `formctl.loop.fused`): views (C, room, B, N) channels `kernels.C_*`,
         (room,) tick times [s], (room, B) alive. Call `filled` with the ticks written."""
         j = self.n
         return self._buffer()[:, j:], self.t[j:], self.alive[j:]
@@ -143,8 +143,8 @@ class Recorder:
         return self.buf
 
     def accumulators(self) -> kernels.MetricArrays:
-        """The metric accumulators as `formctl.kernels.sim_block` fills them in place when it
-        records nothing (``keep`` false); call `accumulated` with the ticks it ran."""
+        """The metric accumulators as the fused loop's kernels fill them in place when they
+        record nothing (``keep`` false); call `accumulated` with the ticks it ran."""
         if self._acc is None:
             mt, shape = self.metrics, (self.batch, self.robots)
             self._acc = kernels.MetricArrays(

@@ -144,20 +144,24 @@ def cached(*functions: object) -> bool:
 
 
 def kernels_cached() -> bool:
-    """`cached` for the kernels a run needs (`sim_block`, `block_metrics`; about 20 s to
-    compile)."""
+    """`cached` for the kernels a run needs (the three blocks and `block_metrics`; about 20 s
+    to compile)."""
     from formctl import kernels
 
-    return cached(kernels.sim_block, kernels.block_metrics)
+    blocks = (kernels.sweep_block, kernels.record_block, kernels.sim_block)
+    return cached(*blocks, kernels.block_metrics)
 
 
 def warm_up() -> None:
     """Compile (or load from cache) every kernel by simulating a tiny scenario both ways."""
     from formctl.scenario import load_scenario
 
-    s = load_scenario(None, ["time.duration=0.1", "time.settle=0.05", "formation.robots=2"])
-    simulate([s], keep=False)
-    simulate([s], keep=True)
+    tiny = ["time.duration=0.1", "time.settle=0.05", "formation.robots=2"]
+    s = load_scenario(None, tiny)
+    lagged = load_scenario(None, [*tiny, "plant.actuator_tau=0.02"])
+    for scenario in (s, lagged):  # the ideal plant's blocks, then the active plant's
+        simulate([scenario], keep=False)
+        simulate([scenario], keep=True)
     batch = build_batch([s])
     run_loop(batch, simulator(batch), recorder(batch, False), 3)
     from formctl.differentiator import differentiate
