@@ -15,6 +15,10 @@ values> --no-baseline` on column3: 1000 × 3 robots × 6000 ticks = 18 M), for
 * the command in this process, with ``--workers 2``, and on a Dask cluster of two local workers
   (``dask scheduler`` and ``dask worker`` started here on 127.0.0.1, warmed by one small sweep:
   a cluster outlives a sweep);
+* what the two targets ask of this machine, in the same run: the **two-core gain** (the plain
+  loop compiled, its halves one after the other, then at once in two threads: the most
+  ``--workers 2`` can gain), the serial part both targets together allow at that gain, and
+  ``python -c "import numpy, numba"`` (a floor under every command that simulates);
 * ``--edge`` against the 1000-point grid for the same edge (runs, seconds, and the edges), and
   against a 10⁴-point grid (run once here with ``--workers 2``; ``--no-grid10k`` skips it):
   issue 13 asks for the edge within 1 % of that grid's in ≤ 5 % of its runs.
@@ -86,6 +90,64 @@ def plain_loop(width: int, ticks: int, dt: float, seed: int = 0) -> float:
         y = y + v * np.sin(psi) * dt
         psi = psi + w * dt
     return time.perf_counter() - start
+
+
+def _compiled_plain_loop() -> Callable[..., None]:
+    """`plain_loop`'s arithmetic compiled (numba, GIL released), in place on x, y, ψ."""
+    from numba import njit
+
+    @njit(nogil=True, cache=False)
+    def loop(x, y, psi, gx, gy, ticks, dt):
+        for _ in range(ticks):
+            for i in range(x.shape[0]):
+                dx, dy = gx[i] - x[i], gy[i] - y[i]
+                rho = np.hypot(dx, dy)
+                alpha = (np.arctan2(dy, dx) - psi[i] + np.pi) % (2 * np.pi) - np.pi
+                v = 0.5 * rho * np.cos(alpha)
+                x[i] += v * np.cos(psi[i]) * dt
+                y[i] += v * np.sin(psi[i]) * dt
+                psi[i] += 1.5 * alpha * dt
+
+    return loop
+
+
+def two_core_gain(width: int, ticks: int, dt: float, repeat: int) -> tuple[float, float, float]:
+    """What two cores give this machine now to compiled code like formctl's kernels: the plain
+    loop compiled, its two halves one after the other in one thread, then both at once in two
+    threads (the GIL released, as `--workers 2` runs batches). → (one after the other [s],
+    both at once [s], gain), each the best of ``repeat``: the most ``--workers 2`` could gain
+    with no serial part at all."""
+    import threading
+
+    loop = _compiled_plain_loop()
+    rng = np.random.default_rng(0)
+
+    def half() -> list[np.ndarray]:
+        n = width // 2
+        return [rng.uniform(-1, 1, n) for _ in range(5)]
+
+    def one_after_the_other() -> float:
+        return sum(_timed(lambda h=h: loop(*h, ticks, dt)) for h in [half(), half()])
+
+    def at_once() -> float:
+        threads = [threading.Thread(target=loop, args=(*half(), ticks, dt)) for _ in range(2)]
+        start = time.perf_counter()
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        return time.perf_counter() - start
+
+    loop(*half(), 2, dt)  # compile
+    alone, both = best_of(repeat, one_after_the_other), best_of(repeat, at_once)
+    return alone, both, alone / both
+
+
+def _wall_import(repeat: int) -> float:
+    """Best wall time of ``python -c "import numpy, numba"``: a floor under any command that
+    simulates [s]."""
+    cmd = [sys.executable, "-c", "import numpy, numba"]
+    return best_of(repeat, lambda: _timed(lambda: subprocess.run(cmd, check=True)))
 
 
 def best_of(repeat: int, fn: Callable[[], float]) -> float:
@@ -396,6 +458,25 @@ def main() -> None:
         f"{inproc_s / dask_s:.2f}× in-process; plain loop {p1:.2f} s before, {p2:.2f} s after"
     )
     print(f"  plain loop: its fastest layout of the same robot-steps, {plain_layout[-1]}")
+    # What the two targets ask of this machine, measured in this run: the most two cores give,
+    # and the start-up no command that simulates can go below.
+    alone, both, gain = two_core_gain(total, ticks, dt, args.repeat)
+    floor = _wall_import(args.repeat)
+    print(
+        f"  two cores: the plain loop compiled, its halves {alone:.2f} s one after the other, "
+        f"{both:.2f} s at once in two threads: {gain:.2f}× (the most --workers 2 gains here)"
+    )
+    if gain > 1.7:
+        # Serial part S, parallel part P: S + P ≤ 2 × plain and (S + P)/(S + P/g) ≥ 1.7
+        # together need S ≤ 2 × plain × (1 − 1.7/g)/(1.7 − 1.7/g): 0.35 × plain at g = 2.
+        room = 2 * plain_s * (1 - 1.7 / gain) / (1.7 - 1.7 / gain)
+        allowed = f"allow a serial part (start-up, planning, writing) of at most {room:.2f} s"
+    else:
+        allowed = "cannot hold here: two cores give less than 1.7× even with no serial part"
+    print(
+        f"  both targets together {allowed}; python -c 'import numpy, numba' alone takes "
+        f"{floor:.2f} s"
+    )
 
     (point,) = edge["edges"]
     e = point["edges"][0]
