@@ -15,6 +15,7 @@ integrate model (1) as before, bit for bit.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -170,10 +171,18 @@ def mu_bound(s: Scenario) -> float:
     if c.predict:
         dc = dp = 0
     d = c.differentiator
-    lag = s.plant.actuator_tau
-    edge = stability_bound(s.time.dt, d.kind, d.tau, delay=dc + dp, lag=lag)
-    loop = Loop.of(s.time.dt, d.kind, d.tau, command=dc, pose=dp, lag=lag)
-    return noise_bound(edge, s.time.dt, loop, noise_of(s))
+    return _mu_bound(s.time.dt, d.kind, d.tau, dc, dp, s.plant.actuator_tau, noise_of(s))
+
+
+@functools.lru_cache(maxsize=4096)
+def _mu_bound(
+    dt: float, kind: str, tau: float, dc: int, dp: int, lag: float, noise: Noise
+) -> float:
+    """`mu_bound` of what it depends on (about 10 ms each): kept for the scenarios that share
+    them, e.g. every point of an edge search along an axis the bound does not see."""
+    edge = stability_bound(dt, kind, tau, delay=dc + dp, lag=lag)
+    loop = Loop.of(dt, kind, tau, command=dc, pose=dp, lag=lag)
+    return noise_bound(edge, dt, loop, noise)
 
 
 def noise_of(s: Scenario) -> Noise:

@@ -23,6 +23,7 @@ from formctl.sweep.run import SweepOutcome
 from formctl.sweep.spec import SweepSpec
 
 TABLE_MAX = 45  # 1-D sweeps with at most this many points print a table
+EDGE_LINES_SHOWN = 10  # of an edge search with more points, the first and last this many
 LINE_EVERY_S = 2.0  # off a terminal, progress lines at most this often [s]
 #: Narrow column names for the criteria metrics (the schema's label otherwise).
 SHORT = {"path_deviation_max_m": "path max", "formation_error_max_pct": "form. max"}
@@ -243,7 +244,8 @@ def finish_output(outcome: SweepOutcome, spec: SweepSpec, as_json: bool) -> None
 
 def _report_edges(outcome: SweepOutcome, spec: SweepSpec) -> None:
     """One line per point: the other parameters, its edges with brackets, the predicted bound
-    and the runs it took."""
+    and the runs it took; of more than `TABLE_MAX` points, the first and last
+    `EDGE_LINES_SHOWN` and where the rest are (summary.json's ``edges``, the figure)."""
     s = outcome.summary
     edge = s["edge"]
     p = short_name(edge["param"])
@@ -255,7 +257,14 @@ def _report_edges(outcome: SweepOutcome, spec: SweepSpec) -> None:
         f"{s['runs_done']} runs",
         markup=False,
     )
-    for f in s["edges"] or []:
+    found = s["edges"] or []
+    shown = list(enumerate(found))
+    if len(found) > TABLE_MAX:
+        shown = shown[:EDGE_LINES_SHOWN] + shown[-EDGE_LINES_SHOWN:]
+    for k, f in shown:
+        if len(found) > TABLE_MAX and k == len(found) - EDGE_LINES_SHOWN:
+            rest = len(found) - 2 * EDGE_LINES_SHOWN
+            out.print(f"  … {rest} more points: summary.json (edges)", markup=False)
         where = ", ".join(f"{short_name(q)} = {_fmt(f[q])}" for q in spec.params)
         if f["edges"]:
             parts = [

@@ -18,6 +18,8 @@ from datetime import datetime
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
+
 from formctl.errors import InputError, RunError
 from formctl.results.schema import DEFAULT_METRIC, SweepSummary
 from formctl.results.store import SUMMARY, ResultFolder
@@ -158,13 +160,16 @@ def write_edge_results(
     """points.csv, edge.png (when ``plots``) and summary.json (last); returns the summary."""
     df = edge_frame(rows, spec, edge.param)
     folder.write_csv(analysis.POINTS_CSV, df)
-    points = list(spec.assignments())
-    bounds = _bounds(spec, edge, points)
     found: list[dict[str, Any]] = []
-    if state is not None:
+    if state is not None:  # an interrupted search has no edges to give
+        points = list(spec.assignments())
+        bounds = _bounds(spec, edge, points)
+        runs = (
+            np.bincount(df["point"].to_numpy(np.intp), minlength=len(points)) if len(df) else None
+        )
         for i, (p, st, b) in enumerate(zip(points, state, bounds, strict=True)):
-            runs = int((df["point"] == i).sum()) if len(df) else 0
-            found.append({"point": i, **p, **edges_of(edge, st), "runs": runs, "predicted": b})
+            n = 0 if runs is None else int(runs[i])
+            found.append({"point": i, **p, **edges_of(edge, st), "runs": n, "predicted": b})
     written: list[str] = []
     if plots and found:
         from formctl.figures import edge as edge_plots  # matplotlib only when figures are wanted

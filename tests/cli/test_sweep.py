@@ -255,6 +255,25 @@ def test_edge_through_the_cli(tmp_path):
     assert not (tmp_path / "bad").exists()
 
 
+def test_an_edge_curve_of_many_points_prints_its_ends_and_keeps_every_edge(tmp_path):
+    """Fifty edges: the first and last ten lines, one line saying where the other thirty are;
+    summary.json holds all fifty, each with its runs (points.csv's rows of that point)."""
+    r = sweep(tmp_path, "mu=edge", "scale=0.5:1.5:50", "--no-plots")
+    assert r.exit_code == 0, r.output
+    lines = r.stdout.splitlines()
+    edge_lines = [line for line in lines if line.startswith("  scale = ")]
+    assert len(edge_lines) == 20 and "  … 30 more points: summary.json (edges)" in lines
+    assert edge_lines[0].startswith("  scale = 0.5:") and edge_lines[-1].startswith(
+        "  scale = 1.5:"
+    )
+    folder = only_folder(tmp_path)
+    s = json.loads((folder / "summary.json").read_text())
+    runs = pd.read_csv(folder / "points.csv")["point"].value_counts()
+    assert [e["point"] for e in s["edges"]] == list(range(50))
+    assert [e["runs"] for e in s["edges"]] == [int(runs[i]) for i in range(50)]
+    assert sum(e["runs"] for e in s["edges"]) == s["runs_done"]
+
+
 def test_a_disturbance_beyond_the_theta_limit_has_no_predicted_bound(tmp_path):
     """scale 20: peak |m_v| = 0.7 m/s > theta_limit 0.5 m/s, so no μ keeps |Θ| inside it."""
     r = sweep(tmp_path, "mu", "--values", "0.01,0.1", "--set", "disturbance.scale=20")
