@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import signal
 from pathlib import Path
 from typing import Annotated
 
@@ -10,6 +11,7 @@ import typer
 
 from formctl.cli.common import (
     SCENARIO_HELP,
+    Interrupts,
     SetOption,
     app,
     compile_notice,
@@ -149,14 +151,16 @@ def sweep(
             edge=search,
         )
     compile_notice()
-    # SIGTERM arrives as KeyboardInterrupt (`handles_errors`): run_sweep keeps what finished.
+    # The first stop signal is held and read by the engine between blocks of ticks (`execute`),
+    # which ends the sweep as interrupted and keeps what finished; a second one ends it at once.
     processes = spec.base.physics.enabled  # the physics loop is Python: processes, not threads
     with (
         open_executor(workers, scheduler, processes) as executor,
         SweepProgress(spec.label) as reporter,
+        Interrupts(first=_stopping) as stop,
     ):
         run = run_edge_sweep if spec.edge is not None else run_sweep
-        outcome = run(spec, out_dir, executor, reporter, resumed, plots, metric)
+        outcome = run(spec, out_dir, executor, reporter, resumed, plots, metric, stop)
     if outcome.error is not None:
         err.print(
             f"stopped: {outcome.summary['runs_done']} of {outcome.summary['runs_total']} runs "
@@ -174,6 +178,14 @@ def sweep(
             print_json(outcome.summary)
         raise typer.Exit(130)
     finish_output(outcome, spec, as_json)
+
+
+def _stopping(signum: int) -> None:
+    err.print(
+        f"{signal.Signals(signum).name}: stopping after the running block of ticks, keeping "
+        "the finished batches (again to stop at once)",
+        markup=False,
+    )
 
 
 def _batch_size(

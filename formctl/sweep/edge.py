@@ -252,9 +252,11 @@ def run_rounds(
     on_done: Callable[[Task, list[dict[str, Any]]], None],
     executor: Executor | None,
     progress: Callable[[float], None] | None,
+    stop: Callable[[], object] | None = None,
 ) -> list[PointEdges]:
     """`search` with rounds run as batches: ``pack(units, first_index)`` plans a round,
-    batches in ``done`` (the ledger) are taken from it, the others run (`execute`)."""
+    batches in ``done`` (the ledger) are taken from it, the others run (`execute`, which reads
+    ``stop``)."""
     rows: dict[Key, dict[str, Any]] = {}
     for entry in done.values():
         for r in entry["rows"]:
@@ -277,7 +279,7 @@ def run_rounds(
                 rows[(int(r["point"]), int(r["seed"]), float(r[edge.param]))] = r
             on_done(task, batch_rows)
 
-        execute(todo, finished, executor, progress)
+        execute(todo, finished, executor, progress, stop)
         return {(p, v): verdict([rows[(p, s, v)] for s in seeds], edge.criterion) for p, v in asks}
 
     return search(edge, len(points), evaluate)

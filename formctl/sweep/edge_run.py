@@ -12,7 +12,7 @@ gives per point its values, its edges with their brackets, the predicted bound w
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import Executor
 from datetime import datetime
 from pathlib import Path
@@ -47,10 +47,12 @@ def run_edge_sweep(
     resume: tuple[ResultFolder, dict[str, Any]] | None = None,
     plots: bool = True,
     metric: str = DEFAULT_METRIC,
+    stop: Callable[[], object] | None = None,
 ) -> SweepOutcome:
-    """Run (or finish) the edge search of ``spec`` and write its folder; an interrupt or a
-    failed batch leaves the ledger, ``points.csv`` and a ``summary.json`` with ``status:
-    interrupted`` (resume with ``--resume``)."""
+    """Run (or finish) the edge search of ``spec`` and write its folder; an interrupt, a set
+    ``stop`` flag (`formctl.sweep.exec.execute`) or a failed batch leaves the ledger,
+    ``points.csv`` and a ``summary.json`` with ``status: interrupted`` (resume with
+    ``--resume``)."""
     edge = spec.edge
     assert edge is not None
     analysis.check_metric(metric)
@@ -104,6 +106,7 @@ def run_edge_sweep(
             on_done,
             executor,
             None if progress is None else lambda u: progress(len(rows) + u, planned[0]),
+            stop,
         )
     except InputError as exc:
         raise InputError(f"--resume {folder.path}: {LEDGER}: {exc.problems[0]}") from None

@@ -24,12 +24,13 @@ import logging
 import threading
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import (
+    FIRST_COMPLETED,
     CancelledError,
     Executor,
     Future,
     ProcessPoolExecutor,
     ThreadPoolExecutor,
-    as_completed,
+    wait,
 )
 from dataclasses import dataclass
 from typing import Any
@@ -219,46 +220,72 @@ def stop_executor(executor: Executor, futures: Sequence[Future[Any]]) -> None:
         executor.shutdown(wait=False)
 
 
+#: How often [s] the main thread looks at the stop flag while batches run elsewhere.
+STOP_POLL_S = 0.05
+
+
 def execute(
     tasks: Sequence[Task],
     on_done: Callable[[Task, list[dict[str, Any]]], None],
     executor: Executor | None = None,
     progress: Callable[[float], None] | None = None,
+    stop: Callable[[], object] | None = None,
 ) -> None:
-    """Run tasks in this process (in order) or on ``executor`` (as they complete), handing each
-    finished batch to ``on_done``. ``progress(units_done_in_running_batch)`` is called during
-    in-process batches. A failed batch raises `RunError`; an interrupt propagates."""
+    """Run tasks in this process (in order) or on ``executor`` (as they complete; those that
+    complete together in batch order), handing each finished batch to ``on_done``.
+    ``progress(units_done_in_running_batch)`` is called during in-process batches. A failed
+    batch raises `RunError`; an interrupt propagates.
+
+    ``stop``: a flag (truthy once a stop was asked for, e.g. `formctl.cli.common.Interrupts`
+    holding the stop signals) read between batches, after each block of ticks of an in-process
+    batch and every `STOP_POLL_S` while batches run elsewhere; once set, the sweep ends as
+    interrupted (`BatchInterrupted`) at that point. Raising the interrupt only there, never from
+    a signal handler inside whatever runs, keeps it from being turned into another error on
+    its way out (numpy, for one, reports an exception raised while it compares structured
+    arrays as a TypeError)."""
+
+    def check() -> None:
+        if stop is not None and stop():
+            raise BatchInterrupted("stopped")
+
     if executor is None:
         for task in tasks:
+            check()
             n = len(task.units)
 
             def tick(k: int, total: int, n: int = n) -> None:
+                check()
                 if progress is not None and k < total:  # the batch's end is on_done's to tell
                     progress(n * k / total)
 
-            on_done(task, run_task(task, tick if progress is not None else None))
+            hook = tick if progress is not None or stop is not None else None
+            on_done(task, run_task(task, hook))
         return
     if isinstance(executor, WorkerThreads):
         futures = {executor.submit(run_task, task, executor.check): task for task in tasks}
     else:
         futures = {executor.submit(run_task, task): task for task in tasks}
     try:
-        for fut in as_completed(futures):
-            task = futures[fut]
-            try:
-                rows = fut.result()
-            except KeyboardInterrupt:  # a thread's BatchInterrupted: the sweep was stopped
-                raise
-            except CancelledError:
-                raise RunError(
-                    f"batch {task.index} was cancelled: the Dask scheduler went away "
-                    "(or cancelled it)"
-                ) from None
-            except Exception as exc:
-                raise RunError(
-                    f"batch {task.index} failed: {type(exc).__name__}: {exc}".rstrip(": ")
-                ) from None
-            on_done(task, rows)
+        pending = set(futures)
+        while pending:
+            check()
+            finished, pending = wait(pending, timeout=STOP_POLL_S, return_when=FIRST_COMPLETED)
+            for fut in sorted(finished, key=lambda f: futures[f].index):
+                task = futures[fut]
+                try:
+                    rows = fut.result()
+                except KeyboardInterrupt:  # a thread's BatchInterrupted: the sweep was stopped
+                    raise
+                except CancelledError:
+                    raise RunError(
+                        f"batch {task.index} was cancelled: the Dask scheduler went away "
+                        "(or cancelled it)"
+                    ) from None
+                except Exception as exc:
+                    raise RunError(
+                        f"batch {task.index} failed: {type(exc).__name__}: {exc}".rstrip(": ")
+                    ) from None
+                on_done(task, rows)
     except BaseException:
         stop_executor(executor, list(futures))
         raise

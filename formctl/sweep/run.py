@@ -112,12 +112,13 @@ def run_sweep(
     resume: tuple[ResultFolder, dict[str, Any]] | None = None,
     plots: bool = True,
     metric: str = DEFAULT_METRIC,
+    stop: Callable[[], object] | None = None,
 ) -> SweepOutcome:
     """Run (or finish) a sweep and write its folder; an interrupt or a failed batch still leaves
     the ledger, ``points.csv`` and a ``summary.json`` with ``status: interrupted``.
 
-    ``progress(units_done, units_total)`` reports after each batch (and during in-process ones).
-    """
+    ``progress(units_done, units_total)`` reports after each batch (and during in-process ones);
+    ``stop``: a flag that ends the simulating as an interrupt once set (`execute`)."""
     sweep_analysis.check_metric(metric)
     tasks = spec.tasks or plan(spec)
     started = provenance.now()
@@ -175,7 +176,7 @@ def run_sweep(
         progress(finished, total)
     status, error = "complete", None
     try:
-        execute(todo, on_done, executor, partial)
+        execute(todo, on_done, executor, partial, stop)
     except KeyboardInterrupt:
         status = "interrupted"
     except RunError as exc:

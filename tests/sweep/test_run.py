@@ -134,6 +134,41 @@ def test_interrupted_sweep_resumes_to_identical_results(base, tmp_path, spec_of)
     assert len((done.folder / LEDGER).read_text().splitlines()) == len(plan(spec))
 
 
+class _FlagAfter:
+    """A stop flag (as the CLI's held stop signals give it) set once ``n`` units are done."""
+
+    def __init__(self, n: int):
+        self.n = n
+        self.asked = False
+
+    def progress(self, done: float, total: int) -> None:
+        self.asked = self.asked or done >= self.n
+
+    def __call__(self) -> bool:
+        return self.asked
+
+
+@pytest.mark.parametrize("workers", [None, 2], ids=["in-process", "threads"])
+def test_a_stop_flag_ends_the_sweep_as_interrupted_and_it_resumes(base, tmp_path, spec_of, workers):
+    """The engine reads the flag between blocks of ticks and between batches and ends there:
+    interrupted, the finished batches kept, and a resume gives the uninterrupted bytes."""
+    tokens = ["mu=0.005,0.01,0.05,0.2", "scale=0.5,1"]
+    reference = run_sweep(spec_of(base, *tokens, batch_size=2), tmp_path / "ref", plots=False)
+    flag = _FlagAfter(2)
+    with open_executor(workers=workers) as pool:
+        spec = spec_of(base, *tokens, batch_size=2)
+        cut = run_sweep(spec, tmp_path / "cut", pool, flag.progress, plots=False, stop=flag)
+    assert cut.status == "interrupted" and INCOMPLETE in _files(cut.folder)
+    s = json.loads((cut.folder / "summary.json").read_text())
+    assert s["status"] == "interrupted" and 2 <= s["runs_done"] < 8
+    spec2, folder, doc = resume_spec(cut.folder)
+    done = run_sweep(spec2, resume=(folder, doc), plots=False)
+    assert done.status == "complete"
+    assert (done.folder / "points.csv").read_bytes() == (
+        reference.folder / "points.csv"
+    ).read_bytes()
+
+
 def test_resume_refuses_a_changed_grid_or_scenario(base, tmp_path, spec_of, source):
     column3, short = source
     cut = run_sweep(
