@@ -94,6 +94,15 @@ def _say(line: str) -> None:
         err.print(line, markup=False)
 
 
+def say_stopping_simulation(signum: int) -> None:
+    """What `formctl run` and `formctl sweep` say when they hold a first stop signal: the
+    simulation reads it between blocks of ticks (`formctl.sweep.exec.execute`)."""
+    _say(
+        f"{signal.Signals(signum).name}: stopping after the running block of ticks, keeping "
+        "what finished (again to stop at once)"
+    )
+
+
 class Interrupts:
     """The one owner of the stop signals (`STOP_SIGNALS`), for a ``with`` block. Three uses:
 

@@ -13,6 +13,7 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
 from formctl.cli.common import (
     SCENARIO_HELP,
+    Interrupts,
     InterruptsHeld,
     SetOption,
     app,
@@ -23,6 +24,7 @@ from formctl.cli.common import (
     handles_errors,
     load,
     out,
+    say_stopping_simulation,
 )
 from formctl.experiments.run import backend_of, run_experiment
 
@@ -101,13 +103,25 @@ def run(
     bar, update = _progress_callback(not as_json)
 
     holder = InterruptsHeld("the results folder")
-    with bar if bar is not None else contextlib.nullcontext():
+    with (
+        bar if bar is not None else contextlib.nullcontext(),
+        Interrupts(first=say_stopping_simulation) as stop,
+    ):
+
+        def progress(done: int, total: int) -> None:
+            """After each block of ticks: the held stop signal ends the simulation here, where
+            nothing is half done (the run is written as interrupted)."""
+            if stop():
+                raise KeyboardInterrupt
+            if update is not None:
+                update(done, total)
+
         outcome = run_experiment(
             s,
             out_dir,
             baseline=baseline,
             plots=plots,
-            progress=update,
+            progress=progress,
             writing=lambda: holder,
             yes=yes,
             formats=formats,

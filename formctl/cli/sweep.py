@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import signal
 from pathlib import Path
 from typing import Annotated
 
@@ -19,6 +18,7 @@ from formctl.cli.common import (
     fail,
     handles_errors,
     load,
+    say_stopping_simulation,
     scenario_file,
 )
 from formctl.cli.sweep_output import SweepProgress, finish_output, print_json
@@ -157,7 +157,7 @@ def sweep(
     with (
         open_executor(workers, scheduler, processes) as executor,
         SweepProgress(spec.label) as reporter,
-        Interrupts(first=_stopping) as stop,
+        Interrupts(first=say_stopping_simulation) as stop,
     ):
         run = run_edge_sweep if spec.edge is not None else run_sweep
         outcome = run(spec, out_dir, executor, reporter, resumed, plots, metric, stop)
@@ -178,14 +178,6 @@ def sweep(
             print_json(outcome.summary)
         raise typer.Exit(130)
     finish_output(outcome, spec, as_json)
-
-
-def _stopping(signum: int) -> None:
-    err.print(
-        f"{signal.Signals(signum).name}: stopping after the running block of ticks, keeping "
-        "the finished batches (again to stop at once)",
-        markup=False,
-    )
 
 
 def _batch_size(

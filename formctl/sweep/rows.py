@@ -234,6 +234,8 @@ class RowStore:
                 kinds |= col.kinds
                 parts.append((n, col))
         kind = table_kind(kinds)
+        if not parts:  # no batch finished (a sweep stopped during its first)
+            return np.empty(0, np.float64 if kind == "f" else object)
         if kind in "ib":
             return np.concatenate([c.data for _, c in parts if c is not None])
         if kind == "f":

@@ -125,3 +125,44 @@ def test_compile_writes_bytecode_even_where_python_would_not(tmp_path, monkeypat
     (blocked / "m.py").write_text("Y = 3\n")
     (blocked / "__pycache__").write_text("not a folder")
     assert write_bytecode(blocked) is False
+
+
+#: A child whose simulator signals its own process after its second block of ticks, as a
+#: `kill` would land while a run or sweep simulates.
+SIGNAL_SELF = """
+import os, signal
+from formctl.backends.sim import SimBackend
+_advance = SimBackend.advance
+calls = []
+def advance(self, ticks):
+    calls.append(ticks)
+    if len(calls) == 2:
+        os.kill(os.getpid(), signal.SIGTERM)
+    return _advance(self, ticks)
+SimBackend.advance = advance
+"""
+
+
+def test_a_stop_signal_ends_a_simulation_between_blocks_as_an_interrupt(tmp_path):
+    """`formctl run` and `formctl sweep` hold the first stop signal and end at the next block's
+    end: exit 130, one line saying so, no traceback, the folder written as interrupted. (Raised
+    inside numpy by the signal handler, an interrupt once came out as a TypeError: exit 1. And a
+    sweep stopped before its first batch finished could not write its empty table: exit 1.)"""
+    column3 = str(ROOT / "scenarios" / "column3.yaml")
+    long = ["--set", "time.duration=120", "--set", "time.settle=10"]
+    for command in (
+        ["run", column3, "--no-plots", *long],
+        ["sweep", "mu=0.01,0.02,0.05", "--scenario", column3, "--batch-size", "1", *long],
+    ):
+        out = tmp_path / command[0]
+        done = _formctl(SIGNAL_SELF, *command, "--out", str(out))
+        assert done.returncode == 130, done.stderr
+        assert done.stderr.count("SIGTERM: stopping after the running block of ticks") == 1
+        assert "Traceback" not in done.stderr and "interrupted" in done.stderr
+        (summary,) = out.glob("**/summary.json")
+        assert json.loads(summary.read_text())["status"] == "interrupted"
+        assert (summary.parent / "INCOMPLETE").exists()
+    # The sweep stopped in its first batch, with none finished: it resumes to the end.
+    resumed = _formctl("", "sweep", "--resume", str(summary.parent), "--json")
+    assert resumed.returncode == 0, resumed.stderr
+    assert json.loads(resumed.stdout)["status"] == "complete"
