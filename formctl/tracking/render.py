@@ -97,11 +97,11 @@ def overhead_camera(
     z *= 1 + abs(np.tan(tilt))  # room for the perspective of a tilted view
     cal = pinhole(width, height, float(f))
     centre = np.array([ox + ex / 2, oy + ey / 2])
-    pose = CameraPose.looking_down((*centre, float(z)), 0.0, tilt)
+    pose = CameraPose.looking_down((float(centre[0]), float(centre[1]), float(z)), 0.0, tilt)
     axis = pose.R.T @ np.array([0.0, 0.0, 1.0])  # the optical axis in the world
     hit = pose.centre[:2] + axis[:2] * (-pose.centre[2] / axis[2])
-    shifted = (*(pose.centre[:2] + centre - hit), float(z))  # aim it at the arena's centre
-    return cal, CameraPose.looking_down(shifted, 0.0, tilt)
+    aim = pose.centre[:2] + centre - hit  # aim it at the arena's centre
+    return cal, CameraPose.looking_down((float(aim[0]), float(aim[1]), float(z)), 0.0, tilt)
 
 
 class SyntheticCamera:
