@@ -21,7 +21,7 @@ EXAMPLES: dict[str, tuple[tuple[str, str], ...]] = {
     ),
     "sweep": (
         ("formctl sweep mu", "μ over its default grid on column3"),
-        ("formctl sweep 'mu=logspace(-4,0,41)' --workers 2", "41 values, two processes"),
+        ("formctl sweep 'mu=logspace(-4,0,41)' --workers 2", "41 values, two worker threads"),
         ("formctl sweep mu=0.01,0.05 dt --seeds 5 --scenario polyline3", "a 2-D grid, 5 seeds"),
     ),
     "report": (
