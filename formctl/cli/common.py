@@ -204,6 +204,12 @@ SCENARIO_HELP = (
     "default: scenarios/column3.yaml here, else the built-in column3"
 )
 
+#: ``--force`` of every command that writes to a path the user names (`formctl.results.target`)
+ForceOption = Annotated[
+    bool,
+    typer.Option("--force", help="replace an existing file at the output path"),
+]
+
 SetOption = Annotated[
     list[str] | None,
     typer.Option(

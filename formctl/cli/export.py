@@ -12,6 +12,7 @@ from typing import Annotated
 import typer
 
 from formctl.cli.common import (
+    ForceOption,
     SetOption,
     app,
     brief_json,
@@ -54,15 +55,20 @@ def export(
         str, typer.Option("--format", "-f", help="mcap | rosbag2 | parquet | csv-wide")
     ] = "mcap",
     out_path: Annotated[
-        Path | None, typer.Option("--out", help="file (or bag folder) to write; default in the run")
+        Path | None,
+        typer.Option(
+            "--out",
+            help="file (or bag folder) to write, or a folder to write it in; default: the run",
+        ),
     ] = None,
+    force: ForceOption = False,
 ) -> None:
     """Export a run: Foxglove (mcap), ROS 2 (rosbag2), pandas (parquet), PlotJuggler (csv-wide)."""
     from formctl.results.export.write import FORMATS, export_run
 
     if fmt in _NEEDS:
         needs(fmt)
-    done = export_run(run_dir, fmt, out_path)
+    done = export_run(run_dir, fmt, out_path, force)
     total = sum(done.counts.values())
     what = "rows" if fmt in ("parquet", "csv-wide") else f"messages on {len(done.counts)} topics"
     err.print(f"{fmt}: {total} {what} — open with {FORMATS[fmt][0]}", markup=False)
@@ -79,14 +85,17 @@ def animate(
         float, typer.Option("--speed", help="simulated seconds per second of video (1: real time)")
     ] = 2.0,
     width: Annotated[int, typer.Option("--width", help="frame width [px]")] = 960,
-    out_path: Annotated[Path | None, typer.Option("--out", help="file to write")] = None,
+    out_path: Annotated[
+        Path | None, typer.Option("--out", help="file to write, or a folder to write it in")
+    ] = None,
+    force: ForceOption = False,
 ) -> None:
     """Animate a run: the robots moving, adaptive and baseline side by side (MP4 or GIF)."""
     from formctl.experiments.animate import animate_run
 
     kind = "gif" if gif else "mp4"
     needs(kind)
-    a = animate_run(run_dir, kind, fps, speed, width, out_path)
+    a = animate_run(run_dir, kind, fps, speed, width, out_path, force)
     err.print(f"{kind}: {a.frames} frames of {a.width}×{a.height} px at {fps:g} fps", markup=False)
     out.print(str(a.path), markup=False)
 

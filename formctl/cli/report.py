@@ -19,7 +19,7 @@ import typer
 from rich.markup import escape
 from rich.table import Table
 
-from formctl.cli.common import app, err, handles_errors, out
+from formctl.cli.common import ForceOption, app, err, handles_errors, out
 from formctl.errors import InputError
 from formctl.report.read.compare import compare, compare_json
 from formctl.report.read.entries import Entry, RunEntry, SweepEntry
@@ -29,7 +29,7 @@ from formctl.report.read.select import describe, parse_since, select
 from formctl.report.sections.compare import compare_blocks
 from formctl.report.sections.page import report_blocks
 from formctl.report.sections.text import exact
-from formctl.report.sections.write import write_outputs
+from formctl.report.sections.write import check_target, write_outputs
 
 
 class Format(StrEnum):
@@ -119,12 +119,15 @@ def report(
         list[str] | None,
         typer.Option("--scenario", metavar="NAME", help="only this scenario's folders; repeatable"),
     ] = None,
+    force: ForceOption = False,
 ) -> None:
     """Build the report of runs and sweeps: index with verdicts, per-run and per-sweep sections."""
     roots = list(paths) if paths else [results]
     if not paths and not results.exists():
         raise InputError(f"{results}: no such folder — run `formctl run` first, or give folders")
     target = out_dir if out_dir is not None else results / "report"
+    if not as_json:
+        check_target(target, force)
     holder = None if as_json else folder_holding(target)
     if holder is not None:
         kind, folder = holder

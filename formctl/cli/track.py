@@ -20,8 +20,17 @@ from typing import Annotated, Any
 
 import typer
 
-from formctl.cli.common import Interrupts, SetOption, app, err, handles_errors, out
+from formctl.cli.common import (
+    ForceOption,
+    Interrupts,
+    SetOption,
+    app,
+    err,
+    handles_errors,
+    out,
+)
 from formctl.errors import InputError
+from formctl.results.target import claim
 from formctl.scenario import load_scenario
 
 track_app = typer.Typer(
@@ -96,7 +105,10 @@ def track(
     calibration: Annotated[
         Path | None, typer.Option(help="intrinsics file (default: tracking.calibration)")
     ] = None,
-    log: Annotated[Path, typer.Option(help="per-frame pose log (CSV)")] = Path("track.csv"),
+    log: Annotated[
+        Path, typer.Option(help="per-frame pose log (CSV), or a folder to write track.csv in")
+    ] = Path("track.csv"),
+    force: ForceOption = False,
     pace: Annotated[
         bool, typer.Option("--pace/--no-pace", help="play a video at its frame rate")
     ] = True,
@@ -109,6 +121,7 @@ def track(
     from formctl.tracking.tracker import Tracker, TrackerSetup, TrackLog, UdpSender, run_tracker
 
     s = load_scenario(scenario, set_ or [])
+    log = claim(log, Path("track.csv"), force=force, option="--log")  # before any frame
     if camera is None and video is None and stream is None:  # the scenario's tracking.camera
         cam = s.tracking.camera
         camera, video = (int(cam), None) if cam.isdigit() else (None, Path(cam))
@@ -117,7 +130,7 @@ def track(
     sender = UdpSender(send, allow_remote) if send else None
     frames = _open(camera, video, stream)
     tracker = Tracker(setup)
-    track_log = TrackLog(log)
+    track_log = TrackLog(log, replace=force)
     notes: dict[str, float] = {}
     deadline = None if duration is None else time.monotonic() + duration
 
@@ -186,10 +199,16 @@ def _parse_ids(text: str) -> list[int]:
     return ids
 
 
-def _write(path: Path, data: bytes) -> None:
+def _target(path: Path, default: str, force: bool) -> Path:
+    """The ``--out`` file to write (`formctl.results.target.claim`: a folder gets ``default``
+    inside it; an existing file is replaced only with ``force``), checked before any work."""
+    return claim(path, Path(default), force=force)
+
+
+def _write(target: Path, data: bytes) -> None:
     from formctl.results.store import ResultFolder
 
-    ResultFolder(path.parent if str(path.parent) else Path(".")).write_bytes(path.name, data)
+    ResultFolder(target.parent).write_bytes(target.name, data)
 
 
 @track_app.command()
@@ -208,9 +227,11 @@ def markers(
         bool, typer.Option("--anchors/--no-anchors", help="add the scenario's anchors")
     ] = True,
     out_: Annotated[Path, typer.Option("--out", help="PDF to write")] = Path("markers.pdf"),
+    force: ForceOption = False,
 ) -> None:
     """A ready-to-cut PDF of robot (and anchor) markers at true scale."""
     _need_opencv()
+    out_ = _target(out_, "markers.pdf", force)
     from formctl.figures.markers import Tile, pdf_bytes, sheet
     from formctl.tracking.markers import marker_bitmap, marker_cells
 
@@ -275,9 +296,11 @@ def board(
     marker: Annotated[float, typer.Option(help="marker side [m]")] = 0.026,
     dictionary: Annotated[str, typer.Option()] = "DICT_4X4_50",
     out_: Annotated[Path, typer.Option("--out", help="PDF to write")] = Path("board.pdf"),
+    force: ForceOption = False,
 ) -> None:
     """A ChArUco calibration board at true scale, to print and glue on something flat."""
     _need_opencv()
+    out_ = _target(out_, "board.pdf", force)
     from formctl.figures.markers import Tile, pdf_bytes, sheet
 
     spec = _board(board, square, marker, dictionary)
@@ -304,6 +327,7 @@ def calibrate(
     out_: Annotated[Path, typer.Option("--out", help="calibration file to write")] = Path(
         "calibration.json"
     ),
+    force: ForceOption = False,
 ) -> None:
     """Camera intrinsics from views of a ChArUco board (`formctl track board` prints one)."""
     _need_opencv()
@@ -315,6 +339,7 @@ def calibrate(
     from formctl.tracking.frames import to_gray
 
     _one_source(camera=camera, video=video, images=images)
+    out_ = _target(out_, "calibration.json", force)
     collector = Collector(_board(board, square, marker, dictionary))
     if images:
         paths = sorted({p for g in images for p in (glob.glob(g) or [g])})

@@ -1,5 +1,7 @@
 """`animate_run`: a run folder → an MP4 or GIF of the robots moving (`formctl.figures.animation`),
-written atomically into the run folder (``animation.mp4`` / ``animation.gif``) or to ``out``."""
+written atomically into the run folder (``animation.mp4`` / ``animation.gif``) or to ``out``
+(claimed by `formctl.results.target.claim`: an existing folder gets the video inside it, an
+existing file is replaced only with ``force``)."""
 
 from __future__ import annotations
 
@@ -12,6 +14,7 @@ from typing import Any
 from formctl.errors import InputError
 from formctl.results.export.run_data import read_run
 from formctl.results.store import ResultFolder
+from formctl.results.target import claim
 
 KINDS = ("mp4", "gif")
 
@@ -33,6 +36,7 @@ def animate_run(
     speed: float = 1.0,
     width: int = 960,
     out: str | Path | None = None,
+    force: bool = False,
 ) -> Animation:
     """Render the run at ``fps`` frames per second of video, ``speed`` simulated seconds per
     second (1: real time), ``width`` pixels wide."""
@@ -47,9 +51,7 @@ def animate_run(
     if not (64 <= width <= 3840):
         raise InputError(f"--width: {width} is not in [64, 3840] px")
     data = read_run(run_dir)
-    target = Path(out) if out is not None else data.folder / f"animation.{kind}"
-    if not target.parent.is_dir():
-        raise InputError(f"{target.parent}: no such folder")
+    target = claim(out, data.folder / f"animation.{kind}", force=force)
     folder = ResultFolder(target.parent)
     it = frames(data, fps, speed, width)
     first = next(it)

@@ -239,15 +239,20 @@ class UdpSender:
 
 class TrackLog:
     """``track.csv``, written row by row and flushed every frame (a log survives a crash). The
-    file is created at the first frame tracked, so a run refused up front leaves none."""
+    file is created at the first frame tracked, so a run refused up front leaves none; a file
+    that exists then is left as it is (RunError) unless ``replace``."""
 
-    def __init__(self, path: str | Path) -> None:
+    def __init__(self, path: str | Path, replace: bool = False) -> None:
         self.path = Path(path)
+        self.replace = replace
         self._file: IO[str] | None = None
 
     def _open(self) -> Any:
         try:
-            self._file = open(self.path, "w", newline="", encoding="utf-8")  # noqa: SIM115
+            mode = "w" if self.replace else "x"
+            self._file = open(self.path, mode, newline="", encoding="utf-8")  # noqa: SIM115
+        except FileExistsError:
+            raise RunError(f"{self.path}: exists; not replaced (--force replaces it)") from None
         except OSError as exc:
             raise RunError(f"{self.path}: cannot write: {exc.strerror or exc}") from None
         out = csv.writer(self._file)

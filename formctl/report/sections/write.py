@@ -6,7 +6,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
-from formctl.errors import RunError
+from formctl.errors import InputError, RunError
 from formctl.report.doc import Block, figures_of, to_html, to_markdown
 from formctl.report.read.scan import REPORT_MARKER
 from formctl.results.store import ResultFolder
@@ -22,9 +22,11 @@ def write_outputs(
     formats: Sequence[str],
 ) -> list[Path]:
     """Write ``html_name`` (self-contained) and/or ``md_name`` with its PNGs in ``figdir/``,
-    each atomically; figures of an earlier report no longer referenced are removed. The HTML
+    each atomically; figures of an earlier report no longer referenced are removed — only in a
+    folder that already held formctl's `REPORT_MARKER`, never in one it did not write. The HTML
     is written last. Returns the written paths (documents first)."""
     try:
+        ours = (out_dir / REPORT_MARKER).is_file()
         folder = ResultFolder.fixed(out_dir)
         folder.write_text(REPORT_MARKER, "written by formctl report; skipped when scanning\n")
         written: list[Path] = []
@@ -32,10 +34,26 @@ def write_outputs(
             figs = figures_of(blocks)
             for f in figs:
                 folder.write_bytes(f"{figdir}/{f.name}", f.png)
-            folder.remove_except(figdir, {f.name for f in figs})
+            if ours:
+                folder.remove_except(figdir, {f.name for f in figs})
             written.append(folder.write_text(md_name, to_markdown(blocks, figdir)))
         if "html" in formats:
             written.insert(0, folder.write_text(html_name, to_html(title, blocks)))
         return written
     except OSError as exc:
         raise RunError(f"{out_dir}: cannot write the report: {exc.strerror or exc}") from None
+
+
+def check_target(out_dir: Path, force: bool) -> None:
+    """Refuse (InputError) a report folder that exists, holds files, and was not written by
+    `formctl report` (no `REPORT_MARKER`), unless ``force``: a report never writes over files
+    it may not own. With ``force`` it writes its own names there and removes nothing."""
+    if out_dir.exists() and not out_dir.is_dir():
+        raise InputError(f"--out {out_dir}: exists and is not a folder")
+    if force or not out_dir.is_dir() or (out_dir / REPORT_MARKER).is_file():
+        return
+    if any(out_dir.iterdir()):
+        raise InputError(
+            f"--out {out_dir}: a folder that formctl report did not write; choose an empty or "
+            "new folder, or pass --force to write the report's files there"
+        )

@@ -2,20 +2,22 @@
 
 Default targets sit in the run folder beside ``timeseries.csv``: ``<scenario>.mcap``,
 ``<scenario>.rosbag2/`` (a directory, as ROS 2 bags are), ``timeseries.parquet``,
-``timeseries-wide.csv``. An export is derived data: exporting again replaces it (same folder,
-same bytes).
+``timeseries-wide.csv``. There an export is derived data that formctl owns: exporting again
+replaces it (same folder, same bytes). Anywhere else (``out``) the rule of
+`formctl.results.target.claim` holds: an existing folder gets the export inside it under the
+default name, and nothing that exists is replaced without ``force``.
 """
 
 from __future__ import annotations
 
-import shutil
-import tempfile
+import sqlite3
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from formctl.errors import InputError, RunError
 from formctl.results.export.run_data import RunData, read_run
 from formctl.results.store import ResultFolder
+from formctl.results.target import claim, replace_folder
 
 #: format → (what opens it, default file name pattern)
 FORMATS: dict[str, tuple[str, str]] = {
@@ -35,43 +37,52 @@ class Exported:
     counts: dict[str, int] = field(default_factory=dict)
 
 
+#: what `write_rosbag2` puts in a bag folder: a folder holding anything else is not replaced
+_BAG_SUFFIXES = (".db3", ".db3-journal", ".db3-wal", ".db3-shm")
+
+
+def is_bag_folder(path: Path) -> bool:
+    """Whether ``path`` is a folder holding a rosbag2 (``metadata.yaml``) and nothing but the
+    files a bag export writes there."""
+    try:
+        names = [p for p in path.iterdir()]
+    except OSError:
+        return False
+    return any(p.name == "metadata.yaml" for p in names) and all(
+        p.is_file()
+        and not p.is_symlink()
+        and (p.name == "metadata.yaml" or p.name.endswith(_BAG_SUFFIXES))
+        for p in names
+    )
+
+
 def _bag(data: RunData, target: Path) -> dict[str, int]:
     from formctl.results.export.rosbag import write_rosbag2
 
+    counts: dict[str, int] = {}
     try:
-        tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=target.parent))
-    except OSError as exc:
-        raise RunError(f"{target.parent}: cannot write: {exc.strerror}") from None
-    try:
-        counts = write_rosbag2(data, tmp / target.name)
-        if target.is_dir():
-            shutil.rmtree(target)
-        elif target.exists():
-            raise InputError(f"{target}: exists and is not a bag directory")
-        (tmp / target.name).rename(target)
-    except OSError as exc:
-        raise RunError(f"{target}: cannot write: {exc.strerror or exc}") from None
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+        replace_folder(target, lambda path: counts.update(write_rosbag2(data, path)))
+    except sqlite3.Error as exc:  # a full disk or a lost folder, reported by sqlite
+        raise RunError(f"{target}: cannot write the bag: {exc}") from None
     return counts
 
 
-def export_run(run_dir: str | Path, fmt: str, out: str | Path | None = None) -> Exported:
+def export_run(
+    run_dir: str | Path, fmt: str, out: str | Path | None = None, force: bool = False
+) -> Exported:
     """Export the run folder ``run_dir`` as ``fmt`` (a key of `FORMATS`) to ``out`` (default:
-    in the run folder). InputError for an unknown format or a folder that is not a run."""
+    in the run folder; an existing folder: inside it). InputError for an unknown format, a
+    folder that is not a run, or an ``out`` that exists (unless ``force``; a bag folder is
+    replaced only by a bag)."""
     if fmt not in FORMATS:
         raise InputError(f"--format: unknown format {fmt!r} (one of {', '.join(FORMATS)})")
     data = read_run(run_dir)
-    target = (
-        Path(out)
-        if out is not None
-        else data.folder / FORMATS[fmt][1].format(scenario=data.scenario.name)
-    )
-    if not target.parent.is_dir():
-        raise InputError(f"{target.parent}: no such folder")
+    default = data.folder / FORMATS[fmt][1].format(scenario=data.scenario.name)
+    bag = fmt == "rosbag2"
+    target = claim(out, default, force=force, folder_output=bag, owned_folder=is_bag_folder)
     folder = ResultFolder(target.parent)
     counts: dict[str, int] = {}
-    if fmt == "rosbag2":
+    if bag:
         counts = _bag(data, target)
     elif fmt == "mcap":
         from formctl.results.export.mcap_file import write_mcap
