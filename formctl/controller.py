@@ -11,10 +11,17 @@ Choices formctl makes, where the paper leaves room:
 * **Reference heading.** A unicycle cannot move sideways, so with ψ_r = path tangent a lateral
   offset is never corrected. With ``feedforward: true`` the heading reference is the direction of
   the desired planar velocity ṗ_r + A_xy (p_r − p): a robot left of its lane points back toward
-  it, and the heading error is wrapped to (−π, π]. The feedforward heading rate is the lane's
-  ψ̇_r = κ ṡ. With ``feedforward: false``, F = A(x_r − x) and ψ_r is the path tangent — the
-  paper's literal law. Where the desired planar speed is below 1 mm/s its direction is
-  meaningless and the path tangent is used.
+  it, and the heading error is wrapped to (−π, π]. The feedforward heading rate is the
+  derivative of that reference, ψ̇_r = (F_x Ḟ_y − F_y Ḟ_x)/|F|² with Ḟ = ẍ_r + A_xy(ṗ_r − ṗ),
+  the lane's acceleration ẍ_r = κṡ·(−ẏ_r, ẋ_r) and the motion the law commands, ṗ = f fᵀF
+  (model (1) with Θ = m), so no measured rate is differentiated. On the lane (p = p_r, ψ = ψ_r)
+  it is the lane's κṡ; off it, it also turns the robot as its correction direction turns. Against
+  κṡ alone it lowers the RMS path deviation by 13–17 % in both variants on column3, polyline3,
+  wedge5-spline, epuck3 and epuck3-real, and the baseline's by 12 % on cargo3, where the adaptive
+  one, with a towed box in MuJoCo, rises from 0.12 to 0.14 mm (``formctl run`` on each bundled
+  scenario, default seed). With ``feedforward: false``,
+  F = A(x_r − x) and ψ_r is the path tangent — the paper's literal law. Where the desired planar
+  speed is below 1 mm/s its direction is meaningless and the path tangent is used.
 * **Timing of (12).** The velocity ẋ̂ measured over the last tick was produced by the command
   sent one tick earlier, so it is compared with the F that command realised, not today's F.
 * **Matched filtering.** ẋ̂ comes from a filtered differentiator (`formctl.differentiator`) of

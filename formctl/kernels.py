@@ -536,18 +536,36 @@ def control_variant(poses, ref, dt, t, gains, state, b, k_now):
         if tau > 0.0:  # the reference where the predicted state is: tau later along the path
             ex += tau * ref[REF_VX, b, n]
             ey += tau * ref[REF_VY, b, n]
-        Fx = ref[REF_VX, b, n] * ff[b] + A[b, 0, 0] * ex + A[b, 0, 1] * ey
-        Fy = ref[REF_VY, b, n] * ff[b] + A[b, 1, 0] * ex + A[b, 1, 1] * ey
-        if ff[b] > 0.0 and Fx * Fx + Fy * Fy > 1e-6:
+        vx = ref[REF_VX, b, n]
+        vy = ref[REF_VY, b, n]
+        kappa_rate = ref[REF_RATE, b, n]
+        Fx = vx * ff[b] + A[b, 0, 0] * ex + A[b, 0, 1] * ey
+        Fy = vy * ff[b] + A[b, 1, 0] * ex + A[b, 1, 1] * ey
+        F2 = Fx * Fx + Fy * Fy
+        steer = ff[b] > 0.0 and F2 > 1e-6  # ψ_r = atan2(F_y, F_x): the direction of F
+        if steer:
             psi_ref = math.atan2(Fy, Fx)
         elif tau > 0.0:
-            psi_ref = ref[REF_HEADING, b, n] + tau * ref[REF_RATE, b, n]
+            psi_ref = ref[REF_HEADING, b, n] + tau * kappa_rate
         else:
             psi_ref = ref[REF_HEADING, b, n]
         epsi = wrap(psi_ref - psi)
-        Fx += A[b, 0, 2] * epsi
-        Fy += A[b, 1, 2] * epsi
-        Fpsi = ref[REF_RATE, b, n] * ff[b] + A[b, 2, 0] * ex + A[b, 2, 1] * ey + A[b, 2, 2] * epsi
+        Gx = Fx + A[b, 0, 2] * epsi
+        Gy = Fy + A[b, 1, 2] * epsi
+        rate_ff = kappa_rate * ff[b]
+        if steer:
+            # ψ̇_r = (F_x Ḟ_y − F_y Ḟ_x)/|F|², Ḟ = ẍ_r + A(ẋ_r − ẋ), with the lane's
+            # acceleration ẍ_r = κṡ·(−ẋ_r,y, ẋ_r,x) and the motion the law commands, ẋ = f fᵀG
+            # (model (1) with Θ = m): no measured rate is differentiated.
+            fg = cp * Gx + sp * Gy
+            evx = vx - fg * cp
+            evy = vy - fg * sp
+            dFx = -kappa_rate * vy + A[b, 0, 0] * evx + A[b, 0, 1] * evy
+            dFy = kappa_rate * vx + A[b, 1, 0] * evx + A[b, 1, 1] * evy
+            rate_ff = (Fx * dFy - Fy * dFx) / F2
+        Fx = Gx
+        Fy = Gy
+        Fpsi = rate_ff + A[b, 2, 0] * ex + A[b, 2, 1] * ey + A[b, 2, 2] * epsi
 
         th_v = theta[b, n, 0]
         th_w = theta[b, n, 1]

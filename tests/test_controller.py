@@ -111,3 +111,46 @@ def test_what_the_backend_applied_is_what_12_compares_with():
     c.applied(np.zeros((1, 1, 2)))  # the robot was held at zero ...
     c.step(pose, ref, 0.01, 0.01)  # ... and did not move: nothing to adapt to
     assert np.all(c.theta == 0.0)
+
+
+def _heading_reference(A, ref, p):
+    """ψ_r = atan2(F) of F = ẋ_r + A_xy(p_r − p), the direction the law steers to."""
+    F = ref[2:4] + A[:2, :2] @ (ref[:2] - p)
+    return np.arctan2(F[1], F[0])
+
+
+@pytest.mark.parametrize("offset", [(0.0, 0.0), (0.03, -0.02), (-0.05, 0.04)])
+def test_heading_rate_feedforward_is_the_derivative_of_the_heading_reference(offset):
+    batch, c = _one_robot_controller()
+    A = batch.params.A[0]
+    # A lane point moving at 0.1 m/s heading 0.3 rad and turning at κṡ = 0.4 rad/s.
+    speed, heading, kappa_rate = 0.1, 0.3, 0.4
+    lane = np.array([0.2, 0.1])
+    ref = np.zeros((7, 1, 1))
+    ref[0:2, 0, 0] = lane
+    ref[2:4, 0, 0] = speed * np.array([np.cos(heading), np.sin(heading)])
+    ref[4, 0, 0], ref[5, 0, 0] = heading, kappa_rate
+    p = lane + np.array(offset)
+    psi = heading - 0.2 if any(offset) else heading
+    c.step(np.array([[[p[0], p[1], psi]]]), ref, 0.01, 0.0)
+    out = ref[:, 0, 0]
+    psi_r = float(c.psi_ref[0, 0])
+    assert psi_r == pytest.approx(_heading_reference(A, out, p), abs=1e-12)
+    rate_ff = float(c.F_psi[0, 0]) - A[2, 2] * (psi_r - psi)
+
+    # Central difference of ψ_r along the lane's motion and the motion the law commands,
+    # ṗ = f fᵀF with Θ = m (model (1), before the wheel-speed limit): the lane point moves at
+    # ẋ_r, its velocity turns at κṡ.
+    f = np.array([np.cos(psi), np.sin(psi)])
+    F = out[2:4] + A[:2, :2] @ (out[:2] - p) + A[:2, 2] * (psi_r - psi)
+    u_v = float(f @ F)
+    ahead = []
+    for h in (-1e-5, 1e-5):
+        moved = out.copy()
+        moved[0:2] = lane + h * out[2:4]
+        turn = heading + h * kappa_rate
+        moved[2:4] = speed * np.array([np.cos(turn), np.sin(turn)])
+        ahead.append(_heading_reference(A, moved, p + h * u_v * f))
+    assert rate_ff == pytest.approx((ahead[1] - ahead[0]) / 2e-5, rel=1e-5, abs=1e-9)
+    if not any(offset):
+        assert rate_ff == pytest.approx(kappa_rate, rel=1e-12)  # on the lane: the lane's κṡ
