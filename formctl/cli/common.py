@@ -300,7 +300,36 @@ def comparison_table(summary: dict[str, Any]) -> Table:
         table.add_row(m.label, *[m.fmt(variants[n].get(m.key)) for n in names], crit)
     poses = summary.get("poses")
     table.add_row("verdict", *[verdict_text(variants[n], poses) for n in names], "")
+    if summary.get("seeds"):
+        seed_rows(table, summary, names)
     return table
+
+
+def seed_rows(table: Table, summary: dict[str, Any], names: list[str]) -> None:
+    """The verdict's spread over `formctl run --seeds`: passes, divergences and the worst case
+    of each criterion with its seed."""
+    from formctl.results.schema import metric
+
+    spread = summary["seeds"]
+    seeds = spread["seeds"]
+    by = [spread["variants"].get(n) for n in names]
+    span = f"{seeds[0]}–{seeds[-1]}" if len(seeds) > 1 else f"{seeds[0]}"
+    table.add_section()
+    table.add_row(
+        f"passed, seeds {span}",
+        *[f"{v['passed']} / {v['runs']}" if v else "—" for v in by],
+        "",
+    )
+    if any(v and v["diverged"] for v in by):
+        table.add_row("diverged", *[f"{v['diverged']}" if v else "—" for v in by], "")
+    for key in ("formation_error_max_pct", "path_deviation_max_m"):
+        m = metric(key)
+        cells = []
+        for v in by:
+            w = (v or {}).get("worst", {}).get(key)
+            cells.append(f"{m.fmt(w['value'])} (seed {w['seed']})" if w else "—")
+        crit = f"≤ {summary['criteria'][m.criterion]:g} {m.unit}" if m.criterion else ""
+        table.add_row(f"worst {m.label}", *cells, crit)
 
 
 def brief_json(summary: dict[str, Any], folder: Path) -> dict[str, Any]:
@@ -315,5 +344,6 @@ def brief_json(summary: dict[str, Any], folder: Path) -> dict[str, Any]:
             "scenario": summary["scenario"],
             "criteria": summary["criteria"],
             "variants": {n: {k: v.get(k) for k in keys} for n, v in summary["variants"].items()},
+            **({"seeds": summary["seeds"]} if summary.get("seeds") else {}),
         }
     )

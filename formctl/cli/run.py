@@ -92,6 +92,13 @@ def run(
             "--backend", help="sim (model (1)) | physics (MuJoCo); default: physics.enabled"
         ),
     ] = None,
+    seeds: Annotated[
+        int,
+        typer.Option(
+            "--seeds",
+            help="judge noise seeds seed, seed+1, …: pass rate and worst case (--check: all)",
+        ),
+    ] = 1,
 ) -> None:
     """Simulate a scenario with and without the adaptive contour and judge both."""
     s = load(scenario, set_)
@@ -126,6 +133,7 @@ def run(
             yes=yes,
             formats=formats,
             backend=backend,
+            seeds=seeds,
         )
     if holder.held:
         err.print(f"interrupted after the results were written: {outcome.folder}", markup=False)
@@ -134,6 +142,13 @@ def run(
     if summary["status"] == "interrupted":
         err.print(
             f"interrupted: results up to the interrupt in {outcome.folder} (marked INCOMPLETE)",
+            markup=False,
+        )
+        raise typer.Exit(130)
+    if outcome.seeds_interrupted:
+        err.print(
+            f"interrupted while judging the other seeds: the run of seed {s.seed} is complete in "
+            f"{outcome.folder}, without the spread",
             markup=False,
         )
         raise typer.Exit(130)
@@ -149,6 +164,9 @@ def run(
 
         serve_live(outcome.folder, live_port)
     failed = any((not v["pass"]) for n, v in summary["variants"].items() if n == "adaptive")
+    spread = (summary.get("seeds") or {}).get("variants", {}).get("adaptive")
+    if spread is not None:
+        failed = failed or spread["passed"] < spread["runs"]
     diverged = any(v["diverged"] for v in summary["variants"].values())
     if check and (failed or diverged):
         raise typer.Exit(1)

@@ -26,6 +26,7 @@ import numpy as np
 
 import formctl
 from formctl.errors import InputError
+from formctl.experiments.seeds import other_seeds, seed_list, spread
 from formctl.loop import budget
 from formctl.loop.recorder import COLUMNS
 from formctl.loop.runner import LoopResult, Progress, build_batch, simulate
@@ -67,6 +68,8 @@ class RunOutcome:
 
     folder: Path
     summary: dict[str, Any]
+    #: ``--seeds``: the other seeds were interrupted; the run (its own seed) is complete.
+    seeds_interrupted: bool = False
 
 
 def parameters(s: Scenario) -> dict[str, Any]:
@@ -223,8 +226,12 @@ def run_experiment(
     yes: bool = False,
     formats: Sequence[str] = ("png",),
     backend: str | None = None,
+    seeds: int = 1,
 ) -> RunOutcome:
     """Validate-time checks done, simulate and write one run; returns its folder and summary.
+
+    ``seeds`` > 1 also judges the scenario's next seeds − 1 noise seeds (`formctl.experiments.
+    seeds`): ``summary.json`` ``seeds`` and ``seeds.csv`` hold the verdict's spread.
 
     ``writing`` guards the writing of the folder (the CLI passes one that holds Ctrl-C and
     SIGTERM until the files are complete, so a finished simulation is not thrown away).
@@ -247,14 +254,40 @@ def run_experiment(
         f"{len(names)} variants)",
         "shorten time.duration, raise time.dt, or pass --yes",
     )
+    seed_run = seed_list(scenario.seed, seeds)
     started = provenance.now()
     build_batch(scenarios)  # fail on bad geometry before a folder exists
     ResultFolder.preflight(root, results_bytes(scenario, len(names)), "the run's results")
-    result = simulate(scenarios, keep=True, progress=progress, backend=backend)
+    share = 1.0 / len(seed_run)  # of the progress: the run, then the other seeds
+    result = simulate(scenarios, keep=True, progress=_part(progress, 0.0, share), backend=backend)
+    extra: dict[str, Any] | None = None
+    spread_table = None
+    spread_interrupted = False
+    if len(seed_run) > 1 and not result.interrupted:
+        others = other_seeds(scenarios, seed_run[1:], backend, _part(progress, share, 1.0))
+        if others is None:
+            spread_interrupted = True
+        else:
+            field, spread_table = spread(names, seed_run, [result.summary(), *others])
+            extra = {"seeds": field}
     with writing():
         folder = ResultFolder.create(root, scenario.name)
+        if spread_table is not None:
+            folder.write_csv("seeds.csv", spread_table)
         summary = write_run(
             folder, scenario, result, names, backend=backend, plots=plots, formats=formats,
-            started=started,
+            started=started, extra=extra,
         )  # fmt: skip
-    return RunOutcome(folder.path, summary)
+    return RunOutcome(folder.path, summary, spread_interrupted)
+
+
+def _part(progress: Progress | None, lo: float, hi: float) -> Progress | None:
+    """``progress`` reporting one simulation as the fraction lo…hi of the whole command."""
+    if progress is None:
+        return None
+
+    def part(done: int, total: int) -> None:
+        scale = 1_000_000
+        progress(int(scale * (lo + (hi - lo) * done / max(total, 1))), scale)
+
+    return part

@@ -284,6 +284,28 @@ class RunParameters(_Doc):
         return self.model_dump(exclude_unset=True)
 
 
+class SeedWorst(_Doc):
+    value: float
+    seed: int
+
+
+class SeedVerdict(_Doc):
+    """One variant over the seeds of `formctl run --seeds`: how many ran, passed and diverged,
+    and per metric the worst value over the seeds that did not diverge and its seed."""
+
+    runs: int
+    passed: int
+    diverged: int
+    worst: dict[str, SeedWorst] = Field(default_factory=dict)
+
+
+class SeedSpread(_Doc):
+    """``summary.json`` ``seeds`` (`formctl.experiments.seeds`)."""
+
+    seeds: list[int]
+    variants: dict[str, SeedVerdict]
+
+
 class RunSummary(_Doc):
     """``summary.json`` of a `formctl run` or `formctl drive` folder."""
 
@@ -305,6 +327,7 @@ class RunSummary(_Doc):
     robots: dict[str, Any] | None = Field(None, description="drive: ticks, deadlines, links")
     error: list[str] | None = Field(None, description="drive: why the run failed")
     signal: str | None = Field(None, description="drive: the signal that stopped it")
+    seeds: SeedSpread | None = Field(None, description="run --seeds: the verdict's spread")
     provenance: Provenance | None = None
 
     def document(self) -> dict[str, Any]:
