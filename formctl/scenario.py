@@ -46,7 +46,7 @@ from formctl.scenario_physics import CargoConfig as CargoConfig
 from formctl.scenario_physics import FrictionPatch as FrictionPatch
 from formctl.scenario_physics import PhysicsConfig
 from formctl.scenario_physics import PhysicsRobot as PhysicsRobot
-from formctl.scenario_plant import PlantConfig
+from formctl.scenario_plant import MAX_DELAY, PlantConfig
 from formctl.scenario_plant import RobotEfficiency as RobotEfficiency
 from formctl.scenario_source import ScenarioSource
 from formctl.scenario_source import parse_yaml_value as parse_yaml_value  # public here too
@@ -243,6 +243,10 @@ class DifferentiatorConfig(_Model):
     tau: float = Field(0.03, ge=1e-6, le=1e3, description="filter time constant [s], 1 µs-1000 s")
 
 
+#: A delay the predictor assumes [s], within the plant's bound.
+Delay = Annotated[float, Field(ge=0.0, le=MAX_DELAY)]
+
+
 class ControllerConfig(_Model):
     """The control law (6) with the adaptive contour (12)."""
 
@@ -277,6 +281,12 @@ class ControllerConfig(_Model):
         "over plant.command_delay + plant.pose_delay with the commands already sent (a Smith "
         "predictor) before the law (6) and the tuning law (12) use it, the law's reference "
         "carried ahead over plant.command_delay to the same time",
+    )
+    predict_delay: tuple[Delay, Delay] | None = Field(
+        None,
+        description="predict: the [command, pose] delays the predictor assumes [s]; default "
+        "plant.command_delay and plant.pose_delay (set it to judge a predictor whose "
+        "delays are wrong: the real camera slower than the file says)",
     )
 
     @field_validator("A")

@@ -35,6 +35,15 @@ Array = NDArray[Any]  # float arrays; shapes are in the docstrings
 Progress = Callable[[int, int], None]  # (ticks done, ticks in total)
 
 
+def _assumed_delays(s: Scenario) -> tuple[int, int]:
+    """The (command, pose) delays [ticks] the predictor carries the pose over: the plant's, or
+    ``controller.predict_delay`` when it is given."""
+    if s.controller.predict_delay is None:
+        return s.plant.delay_ticks(s.time.dt)
+    command, pose = s.controller.predict_delay
+    return int(round(command / s.time.dt)), int(round(pose / s.time.dt))
+
+
 def shape_key(s: Scenario) -> tuple[object, ...]:
     """Scenarios with equal keys can share one batch."""
     return (
@@ -129,7 +138,7 @@ def build_batch(scenarios: list[Scenario]) -> Batch:
     def robot_array(attr: str) -> Array:
         return np.array([[getattr(s.robot(i), attr) for i in range(n)] for s in scenarios], float)
 
-    delays = np.array([s.plant.delay_ticks(s.time.dt) for s in scenarios], np.intp)  # (B, 2)
+    delays = np.array([_assumed_delays(s) for s in scenarios], np.intp)  # (B, 2)
     params = ControllerParams(
         A=np.array([s.controller.A_matrix() for s in scenarios]),
         mu=np.array([s.controller.mu for s in scenarios]),
