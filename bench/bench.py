@@ -7,7 +7,7 @@ go-to-point controller, vectorised, for the same robot-steps: for the sweep, in 
 layout (formctl's batch widths, two halves or one array), so that formctl's batch size cannot
 flatter the ratio.
 
-Counted as a user meets it (issue 13): the **wall time of the whole command** — Python start-up,
+Counted as a user meets it: the **wall time of the whole command** — Python start-up,
 imports, loading the compiled kernels, building the scenarios, simulating, writing the folder —
 against the plain loop over the **useful** robot-steps only (`formctl sweep mu --values <1000
 values> --no-baseline` on column3: 1000 × 3 robots × 6000 ticks = 18 M), for
@@ -21,7 +21,7 @@ values> --no-baseline` on column3: 1000 × 3 robots × 6000 ticks = 18 M), for
   ``python -c "import numpy, numba"`` (a floor under every command that simulates);
 * ``--edge`` against the 1000-point grid for the same edge (runs, seconds, and the edges), and
   against a 10⁴-point grid (run once here with ``--workers 2``; ``--no-grid10k`` skips it):
-  issue 13 asks for the edge within 1 % of that grid's in ≤ 5 % of its runs.
+  the edge should lie within 1 % of that grid's in ≤ 5 % of its runs.
 
 Also measured: the **physics backend** — the single column3 run on rigid bodies (`--backend
 physics`, MuJoCo, 1 ms physics steps through the per-tick loop), timed once (target: under 10 s
@@ -37,7 +37,7 @@ minus its time for a blank page). The targets are seconds on this machine when i
 where ``import typer`` takes `TYPER_IDLE_S`; the ratio target is target / `TYPER_IDLE_S`, so
 a loaded machine (slower typer too) is judged fairly.
 
-Beside it, the **old figure** (issue 3's counting): the sweep engine alone in this process, the
+Beside it, the **engine figure**: the sweep engine alone in this process, the
 1000-point sweep *with* its baseline counted as 2000 scenarios' robot-steps, against the plain
 loop over those. A benchmark, not a test: nothing fails.
 

@@ -1,4 +1,4 @@
-"""Issue 9, input to run/validate: bounded YAML, physical ranges, strict types, one line, exit 2.
+"""Input to run/validate: bounded YAML, physical ranges, strict types, one line, exit 2.
 
 Each test names the case of the issue's "Why" it reproduces. The alias bomb and the huge files
 run in a subprocess under RLIMIT_AS (1.5 GiB) and a timeout.

@@ -93,8 +93,8 @@ def spread(
             cols["seed"].append(s)
             cols["variant"].append(name)
             for key in SPREAD_METRICS:
-                value = r[j].get(key)
-                cols[key].append(np.nan if value is None else float(value))
+                got = r[j].get(key)
+                cols[key].append(np.nan if got is None else float(got))
             cols["diverged"].append(bool(r[j]["diverged"]))
             cols["pass"].append(bool(r[j]["pass"]))
     table: dict[str, Any] = dict(cols)

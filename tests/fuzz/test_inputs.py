@@ -1,4 +1,4 @@
-"""Issue 9, "fuzzing that stays": generated scenario texts and structures, ``--set``
+"""Fuzzing that stays: generated scenario texts and structures, ``--set``
 assignments, sweep grids and ledger lines give a value or a `FormctlError` of one-line
 problems (exit 2 through the CLI), never a traceback, never memory beyond a bound.
 

@@ -1,4 +1,4 @@
-"""Issue 9, input to `sweep`: sizes, non-finite values and damaged resume folders are one line,
+"""Input to `sweep`: sizes, non-finite values and damaged resume folders are one line,
 exit 2, and nothing is written (or nothing more is written to the folder resumed)."""
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """Robot runs judged against ground truth, through the CLI as a user runs it, without hardware:
 `formctl emulate --camera` (the emulated robots seen by a synthetic overhead camera) →
 `formctl track --stream` → `formctl drive --poses udp://…`, with the emulator's true poses as
-``--truth``; and the odometry drive of issue 10's "Why", UNVERIFIED without a truth stream.
+``--truth``; and an odometry drive, UNVERIFIED without a truth stream.
 
 Short real-time runs (14 s at 20 Hz, judged over the last 6 s); assertions on verdicts,
 counts and recorded poses, never on how long something took. The camera is 640×360 over an
