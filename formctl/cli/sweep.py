@@ -28,7 +28,7 @@ from formctl.results.schema import DEFAULT_METRIC
 from formctl.sweep import analysis as sweep_analysis
 from formctl.sweep.edge import split_edge
 from formctl.sweep.edge_run import run_edge_sweep
-from formctl.sweep.exec import open_executor
+from formctl.sweep.exec import SCHEDULER_TIMEOUT_S, open_executor
 from formctl.sweep.grid import grid_size
 from formctl.sweep.run import SweepOutcome, run_sweep
 from formctl.sweep.spec import (
@@ -75,6 +75,14 @@ def sweep(
     scheduler: Annotated[
         str | None, typer.Option("--scheduler", help="Dask scheduler address, e.g. tcp://host:8786")
     ] = None,
+    scheduler_timeout: Annotated[
+        float,
+        typer.Option(
+            "--scheduler-timeout",
+            metavar="SECONDS",
+            help="give up reaching (or re-reaching) the Dask scheduler after this long",
+        ),
+    ] = SCHEDULER_TIMEOUT_S,
     resume: Annotated[
         Path | None, typer.Option("--resume", help="finish an interrupted sweep folder")
     ] = None,
@@ -155,7 +163,7 @@ def sweep(
     # which ends the sweep as interrupted and keeps what finished; a second one ends it at once.
     processes = spec.base.physics.enabled  # the physics loop is Python: processes, not threads
     with (
-        open_executor(workers, scheduler, processes) as executor,
+        open_executor(workers, scheduler, processes, scheduler_timeout) as executor,
         SweepProgress(spec.label) as reporter,
         Interrupts(first=say_stopping_simulation) as stop,
     ):

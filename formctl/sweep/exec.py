@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import math
 import threading
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import (
@@ -138,24 +139,77 @@ def _ignore_sigint() -> None:  # pragma: no cover - runs in pool workers
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
+#: Default bound [s] on reaching a Dask scheduler: the TCP connect, the protocol handshake and
+#: the client's registration together (``--scheduler-timeout``); also how long the client tries
+#: to reconnect to a scheduler that went away, and Dask's connect timeout for every further
+#: connection it opens (``distributed.comm.timeouts.connect``).
+SCHEDULER_TIMEOUT_S = 10.0
+
+
+def _dask_client(distributed: Any, scheduler: str, timeout_s: float) -> Any:
+    """A ``distributed.Client`` connected to ``scheduler`` within ``timeout_s`` [s], or `RunError`.
+
+    ``Client(timeout=…)`` and ``distributed.comm.timeouts.connect`` bound the TCP connect and
+    the registration, but the handshake right after the connect reads with no bound: a peer
+    that accepts TCP and never answers (a wrong port, a stalled scheduler, a firewall that
+    proxies) holds ``Client(...)`` forever. So the client is built in a daemon thread that the
+    caller stops waiting for after ``timeout_s`` plus a second's grace; an abandoned attempt
+    leaves only daemon threads, which end with the process.
+    """
+    box: dict[str, Any] = {}
+
+    def attempt() -> None:
+        try:
+            box["client"] = distributed.Client(
+                scheduler, timeout=timeout_s, set_as_default=False
+            )
+        except BaseException as exc:  # handed to the waiting thread
+            box["error"] = exc
+
+    thread = threading.Thread(target=attempt, name="formctl-dask-connect", daemon=True)
+    thread.start()
+    thread.join(timeout_s + 1.0)
+    if thread.is_alive():
+        raise RunError(
+            f"--scheduler {scheduler}: no answer from a Dask scheduler within {timeout_s:g} s "
+            "(raise --scheduler-timeout if it is only slow)"
+        )
+    error = box.get("error")
+    if isinstance(error, (OSError, TimeoutError, ValueError)):
+        raise RunError(f"--scheduler {scheduler}: cannot connect: {error}") from None
+    if error is not None:
+        raise error
+    return box["client"]
+
+
 @contextlib.contextmanager
 def open_executor(
-    workers: int | None = None, scheduler: str | None = None, processes: bool = False
+    workers: int | None = None,
+    scheduler: str | None = None,
+    processes: bool = False,
+    scheduler_timeout: float = SCHEDULER_TIMEOUT_S,
 ) -> Iterator[Executor | None]:
     """None (run in this process), ``workers`` threads (`WorkerThreads`; a spawned process
     pool with ``processes``), or a Dask cluster.
 
     The Dask client is imported only here, and only for ``scheduler``; connecting happens before
-    anything is written. Pool workers ignore SIGINT: the main process decides what an interrupt
-    means and stops them (`stop_executor`). A Dask worker that dies loses only its running
-    batch, which the scheduler gives to another worker; a scheduler that goes away (the client
-    gives up reconnecting after 10 s) cancels every batch, which ends the sweep as interrupted
-    (`execute` raises `RunError`: exit 3, resumable). Dask's own log lines are silenced.
+    anything is written and gives up after ``scheduler_timeout`` [s] (`_dask_client`: connect,
+    handshake and registration; `RunError`, exit 3). Pool workers ignore SIGINT: the main
+    process decides what an interrupt means and stops them (`stop_executor`). A Dask worker
+    that dies loses only its running batch, which the scheduler gives to another worker; a
+    scheduler that goes away (the client gives up reconnecting after ``scheduler_timeout``)
+    cancels every batch, which ends the sweep as interrupted (`execute` raises `RunError`:
+    exit 3, resumable). Dask's own log lines are silenced.
     """
     if workers is not None and scheduler is not None:
         raise InputError("--workers and --scheduler exclude each other: pick one")
     if scheduler is not None:
+        if not (math.isfinite(scheduler_timeout) and scheduler_timeout > 0):
+            raise InputError(
+                f"--scheduler-timeout {scheduler_timeout:g}: need a positive number of seconds"
+            )
         try:
+            import dask.config
             import distributed
         except ImportError:
             raise InputError(
@@ -165,14 +219,13 @@ def open_executor(
         for name in ["distributed", *logging.root.manager.loggerDict]:
             if name.startswith("distributed"):
                 logging.getLogger(name).setLevel(logging.CRITICAL)
-        try:
-            client = distributed.Client(scheduler, timeout="10s")
-        except (OSError, TimeoutError, ValueError) as exc:
-            raise RunError(f"--scheduler {scheduler}: cannot connect: {exc}") from None
-        try:
-            yield client.get_executor(pure=False)
-        finally:
-            client.close()
+        bound = f"{scheduler_timeout}s"
+        with dask.config.set({"distributed.comm.timeouts.connect": bound}):
+            client = _dask_client(distributed, scheduler, scheduler_timeout)
+            try:
+                yield client.get_executor(pure=False)
+            finally:
+                client.close()
         return
     if workers is None:
         yield None

@@ -161,3 +161,63 @@ def test_a_scheduler_that_goes_away_interrupts_and_resumes(cluster, tmp_path, re
     )  # fmt: skip
     assert resumed.returncode == 0, resumed.stderr
     assert (folder / "points.csv").read_bytes() == reference
+
+
+class SilentScheduler:
+    """A loopback TCP port that accepts every connection and never sends a byte: a wrong port,
+    a wedged scheduler, a proxy with nothing behind it."""
+
+    def __init__(self) -> None:
+        import socket
+        import threading
+
+        self.sock = socket.create_server(("127.0.0.1", 0))
+        self.address = f"tcp://127.0.0.1:{self.sock.getsockname()[1]}"
+        self.accepted: list[socket.socket] = []
+        self.thread = threading.Thread(target=self._accept, daemon=True)
+        self.thread.start()
+
+    def _accept(self) -> None:
+        while True:
+            try:
+                conn, _ = self.sock.accept()
+            except OSError:  # closed
+                return
+            self.accepted.append(conn)
+
+    def close(self) -> None:
+        self.sock.close()
+        for c in self.accepted:
+            c.close()
+
+
+@pytest.fixture
+def silent() -> Iterator[SilentScheduler]:
+    s = SilentScheduler()
+    try:
+        yield s
+    finally:
+        s.close()
+
+
+def test_a_scheduler_that_never_answers_gives_up_after_the_timeout(silent, tmp_path):
+    """Dask's handshake has no bound of its own: without ``--scheduler-timeout`` taking effect
+    this sweep would wait forever, and the safety net below would fail the test."""
+    out = tmp_path / "results"
+    proc = run_sweep(out, "--scheduler", silent.address, "--scheduler-timeout", "1.5")
+    _, stderr = proc.communicate(timeout=WAIT)
+    assert proc.returncode == 3, stderr
+    assert stderr.strip().splitlines() == [
+        f"error: --scheduler {silent.address}: no answer from a Dask scheduler within 1.5 s "
+        "(raise --scheduler-timeout if it is only slow)"
+    ]
+    assert silent.accepted, "the client never reached the port"
+    assert not out.exists()  # connecting comes before anything is written
+
+
+@pytest.mark.parametrize("given", ["0", "-1", "nan", "inf"])
+def test_scheduler_timeout_must_be_a_positive_number_of_seconds(given, tmp_path):
+    proc = run_sweep(tmp_path / "r", "--scheduler", "tcp://127.0.0.1:9", "--scheduler-timeout", given)
+    _, stderr = proc.communicate(timeout=WAIT)
+    assert proc.returncode == 2, stderr
+    assert stderr.strip().splitlines()[-1].startswith(f"error: --scheduler-timeout {given}")
