@@ -207,17 +207,20 @@ def test_a_scheduler_that_never_answers_gives_up_after_the_timeout(silent, tmp_p
     proc = run_sweep(out, "--scheduler", silent.address, "--scheduler-timeout", "1.5")
     _, stderr = proc.communicate(timeout=WAIT)
     assert proc.returncode == 3, stderr
-    assert stderr.strip().splitlines() == [
+    assert "Traceback" not in stderr
+    assert stderr.strip().splitlines()[-1] == (
         f"error: --scheduler {silent.address}: no answer from a Dask scheduler within 1.5 s "
         "(raise --scheduler-timeout if it is only slow)"
-    ]
+    )  # the line before, on a first run only: the kernels being compiled
     assert silent.accepted, "the client never reached the port"
     assert not out.exists()  # connecting comes before anything is written
 
 
 @pytest.mark.parametrize("given", ["0", "-1", "nan", "inf"])
 def test_scheduler_timeout_must_be_a_positive_number_of_seconds(given, tmp_path):
-    proc = run_sweep(tmp_path / "r", "--scheduler", "tcp://127.0.0.1:9", "--scheduler-timeout", given)
+    proc = run_sweep(
+        tmp_path / "r", "--scheduler", "tcp://127.0.0.1:9", "--scheduler-timeout", given
+    )
     _, stderr = proc.communicate(timeout=WAIT)
     assert proc.returncode == 2, stderr
     assert stderr.strip().splitlines()[-1].startswith(f"error: --scheduler-timeout {given}")
