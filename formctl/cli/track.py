@@ -29,7 +29,7 @@ from formctl.cli.common import (
     handles_errors,
     out,
 )
-from formctl.errors import InputError
+from formctl.errors import InputError, RunError
 from formctl.results.target import claim
 from formctl.scenario import load_scenario
 
@@ -183,6 +183,8 @@ def track(
         + (f"; log: {log}" if stats.processed else ""),
         markup=False,
     )
+    if frames.fault:  # a cut stream, a capture clock that lies: not a clean run
+        raise RunError(frames.fault)
 
 
 def _parse_ids(text: str) -> list[int]:

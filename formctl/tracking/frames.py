@@ -8,12 +8,18 @@ What can go wrong, and what it gives:
 * a camera that cannot be opened → `RunError` at open;
 * a camera that stops delivering frames mid-run (unplugged) → `RunError` when it happens;
 * a video that ends → the iteration ends (`FrameSource.ended` says why);
+* a stream cut inside a frame → the iteration ends, `FrameSource.fault` says where (the frames
+  that came are whole, but the run did not see all the sender sent: ``formctl track`` exits 3);
+* a stamped frame whose capture time is not finite, or does not advance past the last good one
+  (a frozen or backwards clock) → a frame with ``gray`` None and the ``problem``, counted in
+  `FrameSource.fault` (its pose would carry a time that lies);
 * a corrupt frame (not an 8-bit grey or colour image) → a `Frame` whose ``gray`` is None and
   whose ``problem`` says what was wrong; the tracker skips it.
 """
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
@@ -76,12 +82,41 @@ class FrameSource:
         self.live = live
         self.stamped = stamped
         self.ended: str | None = None
+        self.cut: str | None = None  # set by a stream cut inside a frame: where
+        self.bad_clock = 0
+        self._first_bad_clock: str | None = None
+        self._last_captured = -math.inf
         self._it = iterator
         self._index = 0
         self._t0 = time.monotonic()
 
     def __iter__(self) -> Iterator[Frame]:
         return self
+
+    @property
+    def fault(self) -> str | None:
+        """Why the frames read cannot be all there was, or not all true (one line): a stream
+        cut inside a frame, frames skipped for their capture clock; None when all was well."""
+        parts = [self.cut] if self.cut else []
+        if self.bad_clock:
+            parts.append(
+                f"{self.name}: {self.bad_clock} frame{'s' * (self.bad_clock != 1)} skipped "
+                "for a capture time that lies "
+                f"(first: {self._first_bad_clock})"
+            )
+        return "; ".join(parts) or None
+
+    def _clock_problem(self, index: int, captured: float) -> str | None:
+        """Why capture time ``captured`` [epoch s] of frame ``index`` cannot be used, or None."""
+        if not math.isfinite(captured):
+            return f"frame {index}: capture time {captured} is not a time"
+        if captured == self._last_captured:
+            return f"frame {index}: capture clock frozen at {captured:.6f} s"
+        if captured < self._last_captured:
+            back = self._last_captured - captured
+            return f"frame {index}: capture clock went back {back:.6g} s, to {captured:.6f} s"
+        self._last_captured = captured
+        return None
 
     def __next__(self) -> Frame:
         try:
@@ -90,13 +125,20 @@ class FrameSource:
             self.ended = self.ended or f"{self.name}: ended after {self._index} frames"
             raise
         mono, t = time.monotonic(), time.time()
+        clock = None
         if self.stamped:
             captured, image = item
-            mono, t = mono - max(t - captured, 0.0), captured  # latency from the capture
+            clock = self._clock_problem(self._index, captured)
+            if clock is None:
+                mono, t = mono - max(t - captured, 0.0), captured  # latency from the capture
         else:
             image = item
         stream_t = mono - self._t0 if self.live or not self.fps else self._index / self.fps
         gray, problem = to_gray(image)
+        if clock is not None:
+            self.bad_clock += 1
+            self._first_bad_clock = self._first_bad_clock or clock
+            gray, problem = None, clock.partition(": ")[2]
         frame = Frame(self._index, t, mono, stream_t, gray, problem)
         self._index += 1
         return frame
