@@ -160,9 +160,7 @@ def _dask_client(distributed: Any, scheduler: str, timeout_s: float) -> Any:
 
     def attempt() -> None:
         try:
-            box["client"] = distributed.Client(
-                scheduler, timeout=timeout_s, set_as_default=False
-            )
+            box["client"] = distributed.Client(scheduler, timeout=timeout_s, set_as_default=False)
         except BaseException as exc:  # handed to the waiting thread
             box["error"] = exc
 
