@@ -21,6 +21,7 @@ from rich.console import Console
 from formctl import builtin
 from formctl.cli.lazy import LazyGroup, root
 from formctl.errors import FormctlError, InputError
+from formctl.printable import printable
 
 if TYPE_CHECKING:  # imported where used: `formctl --help` needs neither
     from rich.table import Table
@@ -39,8 +40,19 @@ app = typer.Typer(
 )
 app.callback()(root)
 
-err = Console(stderr=True, highlight=False, soft_wrap=True)
-out = Console(highlight=False, soft_wrap=True)
+
+class SafeConsole(Console):
+    """A rich Console that shows every text it is given through `formctl.printable.printable`:
+    a folder name or a description holding ``ESC[2J`` or an OSC 52 clipboard write prints as
+    ``\\x1b[2J``, the terminal obeys nothing in it. Every string rich renders — `print`'s
+    arguments, table cells and titles — goes through `Console.render_str`, the one override."""
+
+    def render_str(self, text: str, **kwargs: Any) -> Any:
+        return super().render_str(printable(text), **kwargs)
+
+
+err = SafeConsole(stderr=True, highlight=False, soft_wrap=True)
+out = SafeConsole(highlight=False, soft_wrap=True)
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -48,7 +60,7 @@ F = TypeVar("F", bound=Callable[..., Any])
 def one_line(text: str) -> str:
     """``text`` with control characters escaped (``\\n``, ``\\x00``): a problem that quotes the
     user's input stays one line."""
-    return "".join(c if c.isprintable() or c == " " else repr(c)[1:-1] for c in text)
+    return printable(text, lines=False)
 
 
 def fail(exc: FormctlError) -> typer.Exit:

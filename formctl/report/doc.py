@@ -17,6 +17,10 @@ two never drift apart.
 
 Inline content is a string, a `Link`, a `Badge` (a verdict such as PASS / FAIL / DIVERGED) or
 `Mono` (code-formatted text); a cell or a paragraph is one inline item or a list of them.
+
+Both outputs pass whole through `formctl.printable.printable`: a folder name or a scenario
+description holding ESC, BEL or a bidirectional override is written as its visible escape
+(``\\x1b``), never as the control character itself.
 """
 
 from __future__ import annotations
@@ -27,6 +31,8 @@ import io
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import TypeAlias
+
+from formctl.printable import printable
 
 
 @dataclass(frozen=True)
@@ -280,7 +286,7 @@ def _block_html(b: Block) -> str:
 def to_html(title: str, blocks: Sequence[Block]) -> str:
     """One self-contained HTML page (UTF-8, inline CSS, embedded PNGs, no script)."""
     body = "\n".join(_block_html(b) for b in blocks)
-    return (
+    return printable(
         '<!DOCTYPE html>\n<html lang="en">\n<head>\n<meta charset="utf-8">\n'
         '<meta name="viewport" content="width=device-width, initial-scale=1">\n'
         f"<title>{html.escape(title)}</title>\n<style>{CSS}</style>\n</head>\n<body>\n"
@@ -342,4 +348,4 @@ def _block_md(b: Block, figdir: str) -> str:
 
 def to_markdown(blocks: Sequence[Block], figdir: str) -> str:
     """GitHub-flavoured Markdown; figures referenced as ``<figdir>/<name>`` beside the file."""
-    return "\n\n".join(_block_md(b, figdir) for b in blocks) + "\n"
+    return printable("\n\n".join(_block_md(b, figdir) for b in blocks) + "\n")
