@@ -3,10 +3,13 @@
 `LiveView` publishes, per variant, the 3D scene of `formctl.results.export.scene` (bodies,
 headings, prescribed positions, links) on ``/<v>/scene``, the path on ``/path`` and each robot's
 error channels as plottable JSON on ``/<v>/robot<i>/signals`` — the topics of the MCAP export,
-so a layout made on one works on the other. Calling the view is the loop's only contact with
-it: the call returns at once when less than 1/``rate`` s has passed since the last publication,
-and a publication only hands encoded messages to the SDK's server thread, so the loop is never
-held up by a client (the core does not import foxglove; the runner takes a plain callback).
+so a layout made on one works on the other. The port is guarded by `formctl.live_gate`: a web
+page in the user's browser reads the view only from the Foxglove app's origin, this machine's,
+or one the user names (``--live-origin``); any other gets ``403``. Calling the view is the
+loop's only contact with it: the call returns at once when less than 1/``rate`` s has passed
+since the last publication, and a publication only hands encoded messages to the SDK's server
+thread, so the loop is never held up by a client (the core does not import foxglove; the
+runner takes a plain callback).
 
 `replay` drives a view from a finished run folder at real time (× ``speed``): the simulator
 finishes a run in milliseconds, so `formctl run --live` shows it afterwards, paced.
@@ -16,13 +19,15 @@ from __future__ import annotations
 
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, cast
 
 import numpy as np
 from numpy.typing import NDArray
 
+from formctl.errors import RunError
+from formctl.live_gate import OriginGate
 from formctl.loop.recorder import COLUMNS
 from formctl.results.export import scene
 from formctl.results.export.run_data import read_run
@@ -45,10 +50,18 @@ class _Subscribed:
 
 
 class LiveView:
-    """The server and its channels for ``variants`` of ``robots`` robots on ``path_xy`` (P, 2)."""
+    """The server and its channels for ``variants`` of ``robots`` robots on ``path_xy`` (P, 2),
+    on ``port`` (0: a free one) behind an `OriginGate`: web pages of other origins than the
+    Foxglove app, this machine's or ``origins`` cannot read it."""
 
     def __init__(
-        self, variants: list[str], robots: int, path_xy: Array, port: int = 8765, rate: float = RATE
+        self,
+        variants: list[str],
+        robots: int,
+        path_xy: Array,
+        port: int = 8765,
+        rate: float = RATE,
+        origins: Sequence[str] = (),
     ):
         import foxglove
         from foxglove.channels import SceneUpdateChannel
@@ -57,9 +70,14 @@ class LiveView:
         self.context = foxglove.Context()
         self.listener = _Subscribed()
         self.server = foxglove.start_server(
-            name="formctl", host=HOST, port=port, context=self.context,
+            name="formctl", host=HOST, port=0, context=self.context,
             server_listener=cast(Any, self.listener),
         )  # fmt: skip
+        try:
+            self.gate = OriginGate(HOST, port, self.server.port, origins)
+        except OSError as exc:
+            self.server.stop()
+            raise RunError(f"live view: cannot listen on {HOST}:{port}: {exc.strerror}") from None
         self._path = scene.path_scene(path_xy)
         self._path_ch = SceneUpdateChannel("/path", context=self.context)
         self._scene = {v: SceneUpdateChannel(f"/{v}/scene", context=self.context) for v in variants}
@@ -75,7 +93,7 @@ class LiveView:
 
     @property
     def url(self) -> str:
-        return f"ws://{HOST}:{self.server.port}"
+        return f"ws://{HOST}:{self.gate.port}"
 
     def wait_for_client(self, timeout: float) -> bool:
         """Block until a client subscribes to a channel (True) or ``timeout`` s pass."""
@@ -103,6 +121,7 @@ class LiveView:
         return True
 
     def close(self) -> None:
+        self.gate.close()
         self.server.stop()
 
 
@@ -113,13 +132,15 @@ def replay(
     wait: float = 30.0,
     on_ready: Callable[[LiveView], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
+    origins: Sequence[str] = (),
 ) -> int:
     """Serve a run folder live: start the view, call ``on_ready`` (to print its URL), wait up to
     ``wait`` s for a client, then play the ticks at ``speed`` × real time. Returns the number of
     publications. Variants are played together on their common clock."""
     data = read_run(run_dir)
     names = [v.name for v in data.variants]
-    view = LiveView(names, data.robots, dense_points(data.scenario.trajectory)[::10], port)
+    path = dense_points(data.scenario.trajectory)[::10]
+    view = LiveView(names, data.robots, path, port, origins=origins)
     try:
         if on_ready is not None:
             on_ready(view)

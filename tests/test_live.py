@@ -12,6 +12,7 @@ import socket
 import struct
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -92,3 +93,63 @@ def test_live_view_sends_scene_and_plot_messages(tmp_path):
     signals = [json.loads(b) for b in got["/baseline/robot1/signals"]]
     assert len(signals) >= 2 and all(0 <= s["t"] < 1.0 for s in signals)
     assert all(s["formation_error"] >= 0 and s["m_v"] is not None for s in signals)
+
+
+def _handshake(port: int, origin: str | None) -> int:
+    """Open the live view as a browser page of ``origin`` would (None: not a browser); the
+    HTTP status of the answer (101: the WebSocket is open)."""
+
+    async def go() -> int:
+        try:
+            ws = await websockets.connect(
+                f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"], origin=origin
+            )
+        except websockets.InvalidStatus as exc:
+            return int(exc.response.status_code)
+        await ws.close()
+        return 101
+
+    return asyncio.run(asyncio.wait_for(go(), 30))
+
+
+def test_web_pages_of_other_origins_cannot_read_the_live_view():
+    import numpy as np
+
+    from formctl.live import LiveView
+
+    view = LiveView(["adaptive"], 3, np.zeros((2, 2)), port=0, origins=["https://lab.example"])
+    try:
+        port = int(view.url.rsplit(":", 1)[1])
+        assert _handshake(port, "https://evil.example") == 403
+        assert _handshake(port, "null") == 403  # a sandboxed frame of any page
+        assert _handshake(port, "http://localhost.evil.example") == 403
+        assert view.gate.refused == 3
+        for allowed in [None, "https://app.foxglove.dev", "http://localhost:8080",
+                        "http://127.0.0.1:3000", "https://lab.example"]:  # fmt: skip
+            assert _handshake(port, allowed) == 101, allowed
+    finally:
+        view.close()
+
+
+def test_a_handshake_with_two_origins_is_refused_and_one_never_finished_let_go():
+    import numpy as np
+
+    from formctl.live import LiveView
+    from formctl.live_gate import HEAD_TIMEOUT_S
+
+    view = LiveView(["adaptive"], 3, np.zeros((2, 2)), port=0)
+    try:
+        port = int(view.url.rsplit(":", 1)[1])
+        with socket.create_connection(("127.0.0.1", port), 10) as c:
+            c.sendall(
+                b"GET / HTTP/1.1\r\nHost: 127.0.0.1\r\nOrigin: https://app.foxglove.dev\r\n"
+                b"Origin: https://evil.example\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n\r\n"
+            )
+            assert c.recv(100).startswith(b"HTTP/1.1 403 ")
+        with socket.create_connection(("127.0.0.1", port), HEAD_TIMEOUT_S + 5) as c:
+            c.sendall(b"GET / HTTP/1.1\r\n")  # and nothing more
+            t0 = time.monotonic()
+            assert c.recv(100) == b""  # let go
+            assert HEAD_TIMEOUT_S - 0.5 < time.monotonic() - t0 < HEAD_TIMEOUT_S + 3
+    finally:
+        view.close()

@@ -6,6 +6,7 @@ from __future__ import annotations
 import importlib
 import json
 import sys
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Annotated
 
@@ -148,7 +149,13 @@ def evaluate(
         out.print(f"results: {outcome.folder}", markup=False)
 
 
-def serve_live(run_dir: Path, port: int, speed: float = 1.0, wait: float = 30.0) -> None:
+def serve_live(
+    run_dir: Path,
+    port: int,
+    speed: float = 1.0,
+    wait: float = 30.0,
+    origins: Sequence[str] = (),
+) -> None:
     """`--live` of run: serve the run folder to Foxglove at real time, printing where to look."""
     needs("live")
     from formctl.live import LiveView, replay
@@ -161,5 +168,5 @@ def serve_live(run_dir: Path, port: int, speed: float = 1.0, wait: float = 30.0)
             markup=False,
         )
 
-    n = replay(run_dir, port, speed, wait, on_ready=ready)
+    n = replay(run_dir, port, speed, wait, on_ready=ready, origins=origins)
     err.print(f"live view: {n} updates published", markup=False)

@@ -83,6 +83,15 @@ def run(
         bool, typer.Option("--live", help="then play it to Foxglove (ws://127.0.0.1:--live-port)")
     ] = False,
     live_port: Annotated[int, typer.Option("--live-port", help="port of --live")] = 8765,
+    live_origin: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--live-origin",
+            metavar="ORIGIN",
+            help="a web origin besides the Foxglove app and localhost that may read --live, "
+            "e.g. https://foxglove.example.org; repeatable",
+        ),
+    ] = None,
     figures: Annotated[
         str, typer.Option("--figures", help="figure formats, comma-separated: png,pdf,svg")
     ] = "png",
@@ -162,7 +171,7 @@ def run(
     if live:
         from formctl.cli.export import serve_live
 
-        serve_live(outcome.folder, live_port)
+        serve_live(outcome.folder, live_port, origins=live_origin or [])
     failed = any((not v["pass"]) for n, v in summary["variants"].items() if n == "adaptive")
     spread = (summary.get("seeds") or {}).get("variants", {}).get("adaptive")
     if spread is not None:
