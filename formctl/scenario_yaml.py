@@ -25,6 +25,7 @@ from typing import Any
 import yaml
 
 from formctl.errors import ScenarioError
+from formctl.printable import printable
 
 #: Largest scenario text [bytes]: the shipped scenarios are 2-4 kB; 1 MiB is generous.
 MAX_BYTES = 1 << 20
@@ -62,7 +63,7 @@ def _one_line(text: object) -> str:
 
 def shown(text: object) -> str:
     """``text`` on one line: newlines, NULs and other unprintable characters escaped."""
-    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in str(text))
+    return printable(str(text), lines=False)
 
 
 def _yaml_problem(exc: yaml.YAMLError, origin: str, text: str) -> ScenarioError:
