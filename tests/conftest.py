@@ -1,5 +1,9 @@
 """Fixtures shared across the test packages.
 
+Pose keys: every test session gets a config folder of its own (``XDG_CONFIG_HOME``), so the
+default pose key that `formctl drive`, `track` and `emulate` make and share is the session's,
+never the user's; `session_pose_key` is that key.
+
 `wait_for` polls a condition (bounded): tests of threads, links and subprocesses assert on the
 state they wait for, never on how long something took. `stopped` waits for every emulated robot
 (or the listed ones) to stand at zero speed: the zero frames were sent before the call under test
@@ -8,8 +12,9 @@ returned, but the emulator may still be busy with earlier bytes.
 
 from __future__ import annotations
 
+import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import pytest
@@ -43,6 +48,28 @@ def stopped() -> Poll:
         return poll(lambda: all(emu.robots[i].speeds == (0, 0) for i in which), timeout)
 
     return check
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _own_config_home(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
+    saved = {k: os.environ.get(k) for k in ("XDG_CONFIG_HOME", "FORMCTL_POSE_KEY")}
+    os.environ["XDG_CONFIG_HOME"] = str(tmp_path_factory.mktemp("config"))
+    os.environ.pop("FORMCTL_POSE_KEY", None)
+    yield
+    for k, v in saved.items():
+        if v is None:
+            os.environ.pop(k, None)
+        else:
+            os.environ[k] = v
+
+
+def session_pose_key() -> bytes:
+    """The default pose key of this test session (made at the first call)."""
+    from formctl.backends.epuck.auth import resolve_key
+
+    key = resolve_key(None).key
+    assert key is not None
+    return key
 
 
 @pytest.fixture(scope="session", autouse=True)

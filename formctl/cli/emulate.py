@@ -17,12 +17,14 @@ from typing import Annotated, Any
 import numpy as np
 import typer
 
+from formctl.backends.epuck.auth import key_for
 from formctl.backends.epuck.emulator import Emulator, TrackerConfig, parse_fault
 from formctl.backends.epuck.trackers import parse_pose_spec
 from formctl.cli.common import (
     Interrupts,
     SetOption,
     app,
+    err,
     handles_errors,
     out,
     scenario_file,
@@ -74,6 +76,15 @@ def emulate(
         ),
     ] = None,
     tracker_rate: Annotated[float, typer.Option(help="tracker rate [Hz]")] = 50.0,
+    pose_key: Annotated[
+        str | None,
+        typer.Option(
+            "--pose-key",
+            metavar="FILE|none",
+            help="sign the tracker's poses with the key in FILE (made if missing), as drive "
+            "expects; none: unsigned. Default: $FORMCTL_POSE_KEY, else ~/.config/formctl/pose.key",
+        ),
+    ] = None,
     batch_form: Annotated[
         bool, typer.Option("--batch", help="one datagram for all robots instead of one each")
     ] = False,
@@ -167,6 +178,7 @@ def emulate(
             ],
             seed=seed,
             delay=s.plant.pose_delay,
+            key=key_for(pose_key, lambda line: err.print(f"note: {line}", markup=False)),
         )
     disturbance = None
     if disturb and s.disturbance.robots:

@@ -15,7 +15,9 @@ import typer
 from pydantic import ValidationError
 from rich.table import Table
 
+from formctl.backends.epuck.auth import key_for
 from formctl.backends.epuck.ports import list_ports
+from formctl.backends.epuck.trackers import parse_pose_spec
 from formctl.cli.common import (
     SCENARIO_HELP,
     Interrupts,
@@ -146,6 +148,15 @@ def drive(
     allow: Annotated[
         list[str] | None, typer.Option("--allow", help="accept UDP poses only from this address")
     ] = None,
+    pose_key: Annotated[
+        str | None,
+        typer.Option(
+            "--pose-key",
+            metavar="FILE|none",
+            help="accept only UDP poses signed with the key in FILE (made if missing); none: "
+            "unsigned poses too. Default: $FORMCTL_POSE_KEY, else ~/.config/formctl/pose.key",
+        ),
+    ] = None,
     truth: Annotated[
         str | None,
         typer.Option(
@@ -232,6 +243,8 @@ def drive(
         raise InputError(
             *[f"--{str(e['loc'][0]).replace('_', '-')}: {e['msg']}" for e in exc.errors()]
         ) from None
+    udp = [p for p in (cfg.poses, cfg.truth) if p and parse_pose_spec(p).kind == "udp"]
+    key = key_for(pose_key, _note) if udp else None
     last = [time.monotonic()]
 
     def announce(s: Scenario, cfg: DriveConfig) -> None:
@@ -262,6 +275,7 @@ def drive(
         announce=announce,
         progress=progress,
         stopping=lambda: Interrupts(first=say_stopping, pause=True),
+        pose_key=key,
     )
     if outcome.summary is None or outcome.folder is None:
         err.print("interrupted before the first tick: robots stopped", markup=False)

@@ -20,6 +20,7 @@ from typing import Annotated, Any
 
 import typer
 
+from formctl.backends.epuck.auth import key_for
 from formctl.cli.common import (
     ForceOption,
     Interrupts,
@@ -102,6 +103,15 @@ def track(
     allow_remote: Annotated[
         bool, typer.Option("--allow-remote", help="allow --send to another machine")
     ] = False,
+    pose_key: Annotated[
+        str | None,
+        typer.Option(
+            "--pose-key",
+            metavar="FILE|none",
+            help="sign the poses with the key in FILE (made if missing), as drive expects; "
+            "none: unsigned. Default: $FORMCTL_POSE_KEY, else ~/.config/formctl/pose.key",
+        ),
+    ] = None,
     calibration: Annotated[
         Path | None, typer.Option(help="intrinsics file (default: tracking.calibration)")
     ] = None,
@@ -127,7 +137,8 @@ def track(
         camera, video = (int(cam), None) if cam.isdigit() else (None, Path(cam))
     _one_source(camera=camera, video=video, stream=stream)
     setup = TrackerSetup.from_scenario(s, str(calibration) if calibration else None)
-    sender = UdpSender(send, allow_remote) if send else None
+    key = key_for(pose_key, lambda line: err.print(f"note: {line}", markup=False)) if send else None
+    sender = UdpSender(send, allow_remote, key) if send else None
     frames = _open(camera, video, stream)
     tracker = Tracker(setup)
     track_log = TrackLog(log, replace=force)

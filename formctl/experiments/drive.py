@@ -189,6 +189,7 @@ def drive_experiment(
     announce: Callable[[Scenario, DriveConfig], None] | None = None,
     progress: DriveProgress | None = None,
     stopping: Callable[[], AbstractContextManager[StopFlag | None]] | None = None,
+    pose_key: bytes | None = None,
 ) -> DriveOutcome:
     """Drive the robots of ``scenario`` with ``config`` and write the results under ``root``.
 
@@ -196,14 +197,21 @@ def drive_experiment(
     scenario's; notice: notes (timing changes, μ margin, backend events); announce: called with
     the resolved scenario just before the robots start; stopping: entered around the real-time
     loop, gives the stop flag read at each tick (the CLI's holds Ctrl-C, SIGTERM, SIGHUP and
-    SIGQUIT meanwhile, and, being `Pausable`, Ctrl-Z). The results root is checked writable,
+    SIGQUIT meanwhile, and, being `Pausable`, Ctrl-Z); pose_key: only UDP datagrams signed
+    with it are taken (`formctl.backends.epuck.auth`; None: a notice says UDP poses are not
+    authenticated). The results root is checked writable,
     with room for the run, before any port opens. Raises `InputError` (before any port opens)
     and `RunError` (nothing recorded, or nowhere to record it).
     """
     note = notice or (lambda _line: None)
     started = provenance.now()
-    parse_pose_spec(config.poses)
+    specs = [parse_pose_spec(p) for p in (config.poses, config.truth) if p is not None]
     check_truth(config.truth, config.poses)
+    if pose_key is None and any(p.kind == "udp" for p in specs):
+        note(
+            "UDP poses are not authenticated: any process on this host (or the network it "
+            "listens on) can steer the robots; see docs/real-robots.md, Threat model"
+        )
     s = drive_timing(scenario, rate, duration, note)
     port_list = robot_ports(s, ports)
     check_mu(s, note)
@@ -222,6 +230,7 @@ def drive_experiment(
         s.time.dt,
         config,
         notice=note,
+        pose_key=pose_key,
     )
     rec = recorder(batch, keep=True)
     if announce is not None:
@@ -232,6 +241,7 @@ def drive_experiment(
             progress(k, total, backend.missed)
 
     with (stopping or _no_stop)() as flag:
+        backend.should_stop = lambda: flag is not None and flag() is not None
 
         def stop() -> bool:
             if isinstance(flag, Pausable) and flag.pausing():

@@ -32,6 +32,7 @@ from urllib.parse import urlsplit
 
 import numpy as np
 
+from formctl.backends.epuck.auth import Signer
 from formctl.errors import InputError, RunError
 from formctl.scenario import Scenario
 from formctl.tracking.camera import Calibration, read_calibration
@@ -199,9 +200,11 @@ def _is_loopback(host: str) -> bool:
 
 class UdpSender:
     """Sends datagrams to ``udp://HOST:PORT``; a host off this machine needs ``allow_remote``
-    (poses steer robots: a typo in an address must not feed another lab's robots)."""
+    (poses steer robots: a typo in an address must not feed another lab's robots). With a pose
+    ``key`` each message is signed (`formctl.backends.epuck.auth.Signer`, ``"src": "camera"``),
+    as `formctl drive` requires when it has the key too."""
 
-    def __init__(self, spec: str, allow_remote: bool = False) -> None:
+    def __init__(self, spec: str, allow_remote: bool = False, key: bytes | None = None) -> None:
         parts = urlsplit(spec)
         try:
             port = parts.port
@@ -224,9 +227,13 @@ class UdpSender:
         self.address = (host, port)
         self.sent = 0
         self.failed = 0
+        self.signer = Signer(key, "camera") if key is not None else None
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
 
     def send(self, data: bytes) -> None:
+        """Send the pose message ``data`` (a JSON object), signed when there is a key."""
+        if self.signer is not None:
+            data = self.signer.sign_json(data)
         try:
             self._sock.sendto(data, self.address)
             self.sent += 1

@@ -25,6 +25,7 @@ from formctl.cli import app
 from formctl.disturbance import Disturbance
 from formctl.loop.runner import build_batch
 from formctl.scenario import load_scenario
+from tests.conftest import session_pose_key
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIO = str(ROOT / "scenarios" / "epuck3.yaml")
@@ -76,6 +77,7 @@ def emulator_for(sets: list[str], tracker_port: int | None = None, faults=()) ->
             noise_xy=s.sensing.noise_xy,
             noise_psi=s.sensing.noise_psi,
             ids=[s.robot(i).tracker_id or i for i in range(n)],
+            key=session_pose_key(),  # what drive finds by default (tests/conftest.py)
         )
     return Emulator(
         n,

@@ -24,6 +24,7 @@ from hypothesis import strategies as st
 from formctl.backends.epuck.messages import MAX_MESSAGE, MessageError, parse_message
 from formctl.backends.epuck.sanity import PoseSanity
 from formctl.backends.epuck.trackers import FileSource, StreamSource
+from formctl.errors import InputError
 
 EXAMPLES = int(os.environ.get("POSE_FUZZ_EXAMPLES", "300"))
 BUDGET = settings(
@@ -124,7 +125,8 @@ def well_formed(msg: dict[str, Any]) -> None:
 @BUDGET
 @given(st.lists(st.binary(max_size=300) | json_values.map(lambda v: json.dumps(v).encode())))
 def through_the_sources(lines: list[bytes]) -> None:
-    """A stream and a replayed file of any lines, with pose sanity on: never raises."""
+    """A stream and a replayed file of any lines, with pose sanity on: never raises, but for
+    one `InputError` line naming a NUL byte when the lines hold one (not JSON lines at all)."""
     tried["sources"] = tried.get("sources", 0) + 1
     sanity = PoseSanity(top_speed=(0.13, 0.13))
     blob = b"\n".join(lines) + b"\n"
@@ -144,6 +146,10 @@ def through_the_sources(lines: list[bytes]) -> None:
             for now in (0.0, 1.0, 1e3, 1e9):
                 src.read(now)
             src.close()
+    except InputError as exc:
+        nul = b"\0" in blob
+        if not (nul and len(exc.problems) == 1 and "a NUL byte" in exc.problems[0]):
+            failures.append(f"sources: {blob[:80]!r}: {exc.problems}")
     except BaseException:  # noqa: BLE001
         failures.append(f"sources: {blob[:80]!r}: {traceback.format_exc(limit=3)}")
     finally:

@@ -16,11 +16,13 @@ import pandas as pd
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from typer.testing import CliRunner
 
+from formctl.backends.epuck.auth import mac_ok, split_signed
 from formctl.backends.epuck.trackers import parse_message
 from formctl.cli import app
 from formctl.figures.markers import Tile, sheet
 from formctl.tracking.markers import marker_bitmap
 from formctl.tracking.render import SyntheticCamera
+from tests.conftest import session_pose_key
 from tests.tracking.conftest import camera, scenario_yaml, scene
 
 FORMCTL = str(Path(sys.executable).parent / "formctl")
@@ -72,8 +74,15 @@ def test_a_video_becomes_poses_over_udp_and_a_log(tmp_path):
     assert res.returncode == 0, res.stderr
     assert f"video {video}: ended after 12 frames" in res.stderr
     assert "12 frames tracked" in res.stdout
-    got = [parse_message(rx.recv(65536)) for _ in range(12)]
+    raw = [rx.recv(65536) for _ in range(12)]
     rx.close()
+    # signed with the pose key drive finds by default, as camera, in a growing sequence
+    key = session_pose_key()
+    assert all(mac_ok(key, *(split_signed(d) or (b"", b""))) for d in raw)
+    tags = [json.loads(d[65:]) for d in raw]
+    assert {m["src"] for m in tags} == {"camera"}
+    assert [m["seq"] - tags[0]["seq"] for m in tags] == list(range(12))
+    got = [parse_message(d) for d in raw]
     for k, records in enumerate(got):
         for rid, _, x, y, _theta in records:
             assert np.hypot(x - truth[k, rid - 1, 0], y - truth[k, rid - 1, 1]) < 0.003

@@ -41,7 +41,7 @@ from formctl.backends.base import NotRunningError, Observation
 from formctl.backends.epuck import protocol as proto
 from formctl.backends.epuck.guardian import GuardedLink, Guardian
 from formctl.backends.epuck.link import EpuckLink, LinkError
-from formctl.backends.epuck.linklog import LinkLog, link_summaries
+from formctl.backends.epuck.linklog import LinkLog, robots_summary
 from formctl.backends.epuck.poses import OdometrySource, PoseReading, PoseSource
 from formctl.backends.epuck.sanity import PoseSanity
 from formctl.backends.epuck.trackers import open_pose_source
@@ -60,7 +60,9 @@ class EpuckBackend:
 
     robots: N robot configurations (geometry, wheel limit, tracker id); ports: N port URLs;
     initial: (N, 3) start poses [m, m, rad] (the odometry origin); dt: control period [s];
-    notice: called (from the caller's thread) with one line for each event worth telling.
+    notice: called (from the caller's thread) with one line for each event worth telling;
+    pose_key: authenticates UDP poses (`formctl.backends.epuck.auth`; None: not authenticated).
+    `should_stop` is read while waiting for the first poses (true: KeyboardInterrupt).
     """
 
     batch = 1
@@ -74,6 +76,7 @@ class EpuckBackend:
         dt: float,
         config: DriveConfig | None = None,
         notice: Callable[[str], None] | None = None,
+        pose_key: bytes | None = None,
     ) -> None:
         cfg = config or DriveConfig()
         n = len(ports)
@@ -89,6 +92,8 @@ class EpuckBackend:
         self.ports = list(ports)
         self.initial = np.array(initial, float).reshape(n, 3)
         self._notice = notice or (lambda _line: None)
+        self.pose_key = pose_key
+        self.should_stop: Callable[[], bool] = lambda: False
         firmware = proto.FIRMWARE_SPEED_LIMIT if cfg.model == "epuck2" else proto.EPUCK1_SPEED_LIMIT
         for i, r in enumerate(robots):
             if r.wheel_limit > firmware:
@@ -180,6 +185,7 @@ class EpuckBackend:
             stale_after=self.cfg.stale_after,
             allow=self.cfg.allow,
             sanity=self.sanity,
+            key=self.pose_key,
             **self._geometry,
         )
 
@@ -242,6 +248,8 @@ class EpuckBackend:
             lost = [(spec, which) for spec, which in lost if which.any()]
             if not lost:
                 break
+            if self.should_stop():
+                raise KeyboardInterrupt
             if now > give_up:
                 spec, which = lost[0]
                 missing = [self.ids[i] for i in np.flatnonzero(which)]
@@ -279,6 +287,8 @@ class EpuckBackend:
 
     def _step(self, u: Array) -> Observation:
         u = u.reshape(self.robots, 2)
+        if self.guardian is not None:
+            self.guardian.check()  # no driving on without the stop that outlives us
         braked = self.watchdog.take_braked()
         if braked:
             self.commander.reset()
@@ -431,25 +441,5 @@ class EpuckBackend:
         return self.log.table()
 
     def summary(self) -> dict[str, Any]:
-        """Figures of the run for summary.json: ticks, deadlines, link and pose-source counts."""
-        iv = np.asarray(self.intervals)
-        lat = self.log.latency_ms()
-        return {
-            "backend": "robots",
-            "model": self.cfg.model,
-            "dry_run": self.cfg.dry_run,
-            "rate_hz": 1.0 / self.dt,
-            "ticks": self.tick,
-            "missed_deadlines": self.missed,
-            "tick_interval_mean_s": float(iv.mean()) if iv.size else None,
-            "tick_interval_max_s": float(iv.max()) if iv.size else None,
-            "commands_expired": self.expired,
-            "stale_pose_stops": self.stale_stops,
-            "pauses": self.pauses,
-            "latency_ms_median": float(np.median(lat)) if lat.size else None,
-            "latency_ms_max": float(lat.max()) if lat.size else None,
-            "poses": self.cfg.poses,
-            "pose_stats": self.source.stats.as_dict() if self.source else {},
-            **(self.truth.summary() if self.truth is not None else {}),
-            "links": link_summaries(self.links),
-        }
+        """Figures of the run for summary.json (`formctl.backends.epuck.linklog.robots_summary`)."""
+        return robots_summary(self)

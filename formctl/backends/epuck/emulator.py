@@ -38,6 +38,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from formctl.backends.epuck import protocol as proto
+from formctl.backends.epuck.auth import Signer
 from formctl.backends.epuck.emulated_links import Conn, PtyConn, SockConn
 from formctl.backends.epuck.firmware import (
     Disturbance,
@@ -64,7 +65,8 @@ class TrackerConfig:
     host, port: UDP destination (loopback only); rate [Hz]; noise_xy [m], noise_psi [rad]: std of
     Gaussian noise; batch: one datagram for all robots instead of one per robot; ids: tracker id
     per robot (default the robot index); seed of the noise generator; delay [s]: each
-    publication carries the poses of ``delay`` ago (a camera's latency, ``plant.pose_delay``).
+    publication carries the poses of ``delay`` ago (a camera's latency, ``plant.pose_delay``);
+    key: sign every datagram (`formctl.backends.epuck.auth`, ``"src": "emulator"``).
     """
 
     host: str = "127.0.0.1"
@@ -76,6 +78,7 @@ class TrackerConfig:
     ids: list[int] | None = None
     seed: int = 0
     delay: float = 0.0
+    key: bytes | None = None
 
 
 def _is_loopback(host: str) -> bool:
@@ -321,6 +324,7 @@ class Emulator:
         rng = np.random.default_rng(cfg.seed)
         off = [f for f in self.faults if f.kind == "tracker-off"]
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        signer = Signer(cfg.key, "emulator") if cfg.key is not None else None
         period = 1.0 / cfg.rate
         next_t = time.monotonic()
         since_connect = 0  # tracker-off faults count from the host's first connection
@@ -349,8 +353,9 @@ class Emulator:
                     else [{"t": stamp, "src": "emulator", **e} for e in entries]
                 )
                 for msg in messages:
+                    data = signer.sign(msg) if signer else json.dumps(msg).encode()
                     with contextlib.suppress(OSError):
-                        sock.sendto(json.dumps(msg).encode(), (cfg.host, cfg.port))
+                        sock.sendto(data, (cfg.host, cfg.port))
         finally:
             sock.close()
 

@@ -7,14 +7,23 @@ with its threads (SIGSTOP). So `formctl drive` starts one small guardian process
 *before the first motor command*:
 
 * The guardian runs in its own session (no controlling terminal: Ctrl-C, Ctrl-Z and a closed
-  terminal reach the driving process, not it) and holds nothing but the list of links
-  ``(url, model)`` and the read end of a pipe whose write end only the driving process holds.
+  terminal reach the driving process, not it), ignores SIGTERM, SIGINT and SIGHUP (sent to
+  every process of a service or job at once, they are the driver's to act on), and holds
+  nothing but the list of links ``(url, model)`` and the read end of a pipe whose write end
+  only the driving process holds.
 * When that pipe reaches end-of-file without a ``disarm`` line — the driving process has
   exited by any path at all, the kernel closing its descriptors — the guardian opens each link
   itself (the serial port or socket is free again by then), completes any half-written frame
   with zeros and sends zero wheel speeds, twice, then exits.
 * A clean end (`Guardian.disarm`, after the driving process has stopped the robots itself)
   tells it to exit without touching the links, so a following run's ports are not disturbed.
+* The driving process watches the guardian in turn: `Guardian.check`, called every control
+  tick, raises `RunError` once the guardian has ended (killed, crashed), and the drive stops
+  the robots and ends (exit 3) rather than go on without it.
+
+Being in its own session also keeps the guardian out of a process-group kill of the driver
+(``kill -9 -PGID``); a kill of the whole control group (``systemctl stop``, ``docker stop``,
+``scancel``) reaches it too, which docs/real-robots.md explains how to avoid.
 
 What no process can catch: a power cut of the host, a pulled cable or a dead radio link (the
 robot keeps driving), and SIGSTOP of the driving process (the guardian cannot tell a stopped
@@ -32,6 +41,7 @@ import contextlib
 import json
 import os
 import select
+import signal
 import subprocess
 import sys
 import time
@@ -116,6 +126,19 @@ class Guardian:
         self._proc = proc
         return self
 
+    def check(self) -> None:
+        """`RunError` when the guardian process has ended: a drive must not go on without the
+        stop that outlives it (the caller stops the robots itself)."""
+        proc = self._proc
+        if proc is None or proc.poll() is None:
+            return
+        code = proc.returncode
+        how = f"killed by {_signal_name(-code)}" if code < 0 else f"exit status {code}"
+        raise RunError(
+            f"the guardian process (pid {proc.pid}) died ({how}): robots stopped, since nothing "
+            "would stop them if formctl died"
+        )
+
     def disarm(self) -> None:
         """A clean end: the robots were stopped; let the guardian exit without acting."""
         proc, self._proc = self._proc, None
@@ -145,6 +168,13 @@ class Guardian:
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait()
+
+
+def _signal_name(signum: int) -> str:
+    try:
+        return signal.Signals(signum).name
+    except ValueError:
+        return f"signal {signum}"
 
 
 def _pythonpath() -> str:
@@ -192,6 +222,10 @@ def main(stdin: IO[bytes] | None = None, stdout: IO[bytes] | None = None) -> int
     disarmed."""
     stdin = stdin or sys.stdin.buffer
     stdout = stdout or sys.stdout.buffer
+    for sig in (signal.SIGTERM, signal.SIGINT, signal.SIGHUP):
+        # a stop asked of every process at once (systemctl stop, scancel) is the driver's to
+        # carry out; the guardian ends with it, or acts if it dies instead
+        signal.signal(sig, signal.SIG_IGN)
     try:
         config: dict[str, Any] = json.loads(stdin.readline())
         links = [GuardedLink(str(g["url"]), str(g.get("model", "epuck2"))) for g in config["links"]]

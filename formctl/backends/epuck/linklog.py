@@ -7,12 +7,15 @@ It becomes ``link.csv`` of a drive's results folder (one row per tick and robot,
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from formctl.backends.epuck.link import EpuckLink
+
+if TYPE_CHECKING:
+    from formctl.backends.epuck.backend import EpuckBackend
 
 LINK_COLUMNS = (
     "tick",
@@ -107,3 +110,30 @@ def link_summaries(links: Sequence[EpuckLink]) -> list[dict[str, Any]]:
         }
         for link in links
     ]
+
+
+def robots_summary(be: EpuckBackend) -> dict[str, Any]:
+    """Figures of a drive for summary.json: ticks, deadlines, link and pose-source counts, and
+    whether UDP poses had to be signed (``pose_key``)."""
+    iv = np.asarray(be.intervals)
+    lat = be.log.latency_ms()
+    return {
+        "backend": "robots",
+        "model": be.cfg.model,
+        "dry_run": be.cfg.dry_run,
+        "rate_hz": 1.0 / be.dt,
+        "ticks": be.tick,
+        "missed_deadlines": be.missed,
+        "tick_interval_mean_s": float(iv.mean()) if iv.size else None,
+        "tick_interval_max_s": float(iv.max()) if iv.size else None,
+        "commands_expired": be.expired,
+        "stale_pose_stops": be.stale_stops,
+        "pauses": be.pauses,
+        "latency_ms_median": float(np.median(lat)) if lat.size else None,
+        "latency_ms_max": float(lat.max()) if lat.size else None,
+        "poses": be.cfg.poses,
+        "pose_key": be.pose_key is not None,
+        "pose_stats": be.source.stats.as_dict() if be.source else {},
+        **(be.truth.summary() if be.truth is not None else {}),
+        "links": link_summaries(be.links),
+    }

@@ -34,8 +34,9 @@ STALE_AFTER: float = DriveConfig.model_fields["stale_after"].default
 
 @dataclass
 class PoseStats:
-    """Counters of what a source took in and what it threw away (the sanity rejections —
-    bad_time, outside_arena, too_fast — are explained in `formctl.backends.epuck.sanity`;
+    """Counters of what a source took in and what it threw away (each rejection is explained in
+    `formctl.backends.epuck.intake`, the sanity ones — bad_time, outside_arena, too_fast — in
+    `formctl.backends.epuck.sanity`; throttled: reads that left messages for the next read;
     discarded: messages that arrived while the process was suspended; from_camera,
     from_emulator: parsed messages tagged ``"src": "camera"`` / ``"emulator"``, which tell what
     measured the poses, `formctl.backends.epuck.messages.SOURCES`)."""
@@ -46,11 +47,15 @@ class PoseStats:
     oversized: int = 0
     unknown_id: int = 0
     rejected_sender: int = 0
+    unsigned: int = 0
+    bad_mac: int = 0
+    replayed: int = 0
     out_of_order: int = 0
     bad_time: int = 0
     outside_arena: int = 0
     too_fast: int = 0
     discarded: int = 0
+    throttled: int = 0
     from_camera: int = 0
     from_emulator: int = 0
 
@@ -61,7 +66,8 @@ class PoseStats:
         """What measured the poses of a source of transport ``kind`` (udp, file, stdin):
         ``camera`` or ``emulator`` when its messages said so (all that parsed), else ``kind``."""
         tagged = self.from_camera + self.from_emulator
-        parsed = self.received - self.malformed - self.oversized - self.rejected_sender
+        refused = self.malformed + self.oversized + self.rejected_sender + self.unsigned
+        parsed = self.received - refused - self.bad_mac - self.replayed
         if tagged and tagged == parsed:
             return "camera" if self.from_camera >= self.from_emulator else "emulator"
         return kind
