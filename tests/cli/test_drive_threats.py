@@ -164,14 +164,17 @@ print(sent, flush=True)
 @pytest.mark.parametrize("key", ["session", "none"], ids=["signed", "unauthenticated"])
 def test_a_flood_of_16kb_datagrams_of_unknown_ids_misses_no_deadline(tmp_path, key):
     """Another process sends 16 KB datagrams of 300 unknown ids as fast as loopback takes them
-    (tens of thousands a second) for the whole run. Each read of the pose port checks or parses
-    a bounded amount, so every 20 Hz tick keeps its deadline (the loop counts the ticks it
-    started late). The flood also fills the port's receive buffer, so genuine poses are lost
-    now and then: the staleness rule stops the robots until the next one comes; ``--lost-abort``
-    is raised so those pauses do not end the run."""
+    (tens of thousands a second, at the lowest CPU priority) for the whole run. Each read of the
+    pose port checks or parses a bounded amount, so every 20 Hz tick keeps its deadline (the
+    loop counts the ticks it started late). The flood also fills the port's receive buffer, so
+    genuine poses are lost now and then: the staleness rule stops the robots until the next one
+    comes; ``--lost-abort`` is raised so those pauses do not end the run."""
     port = free_udp_port()
     flood = subprocess.Popen(
-        [sys.executable, "-c", FLOOD, str(port), "6"], stdout=subprocess.PIPE, text=True
+        [sys.executable, "-c", FLOOD, str(port), "6"],
+        stdout=subprocess.PIPE,
+        text=True,
+        preexec_fn=lambda: os.nice(19),  # what is measured is the reads' cost, not a lost core
     )
     try:
         assert flood.stdout is not None and flood.stdout.readline().startswith("flooding")
