@@ -288,7 +288,7 @@ class LocalDask:
 
 #: ``python -c "import typer"`` on this machine when idle [s] (2 cores, measured 0.064 s).
 TYPER_IDLE_S = 0.065
-#: Start-up targets of issue 12 on this machine when idle [s].
+#: Start-up targets on this machine when idle [s].
 STARTUP_TARGETS = {"help": 0.25, "validate": 0.4, "run --no-plots": 0.6, "run": 1.2}
 ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
 
@@ -399,7 +399,7 @@ def main() -> None:
     useful = args.points * robots * ticks
     lean = build_spec(base, ["mu"], values=mu, baseline=False)
     # The plain loop's best layout of the same robot-steps, whatever formctl's batch size:
-    # the command's batch widths, two halves (the layout issue 13 measured), or one array.
+    # the command's batch widths, two halves, or one array.
     total = args.points * robots
     layouts = {
         "formctl's batches": [len(t.units) * robots for t in lean.tasks],
@@ -417,7 +417,7 @@ def main() -> None:
 
     with tempfile.TemporaryDirectory() as tmp_name:
         tmp = Path(tmp_name)
-        # Old counting (issue 3): the engine in this process, baseline runs counted.
+        # Engine counting: the engine in this process, baseline runs counted.
         spec = build_spec(base, [f"mu=logspace(-4,0,{args.points})"])
         old_steps = 2 * args.points * robots * ticks
         old_s = _timed(lambda: run_sweep(spec, tmp / "old", plots=False))
@@ -444,7 +444,7 @@ def main() -> None:
             )
     plain_s = min(p1, p2)
 
-    print("Counted as a user meets it (issue 13): whole command wall time, useful robot-steps")
+    print("Counted as a user meets it: whole command wall time, useful robot-steps")
     print(f"{'':44} {'robot-steps':>12} {'formctl':>9} {'plain loop':>11} {'formctl/plain':>14}")
     rows = [
         (f"{args.points}-point μ sweep, in-process", useful, inproc_s, plain_s),
@@ -496,10 +496,10 @@ def main() -> None:
         print(
             f"  10⁴ grid (--workers 2): 10000 runs {g_s:7.1f} s, stable from μ = {g_low:.5g}: "
             f"the edge is {abs(e['value'] / g_low - 1):.2%} from it in "
-            f"{edge['runs_done'] / 10000:.2%} of its runs (issue 13: ≤ 1 % in ≤ 5 %)"
+            f"{edge['runs_done'] / 10000:.2%} of its runs (target: ≤ 1 % in ≤ 5 %)"
         )
 
-    print("\nOld figure (issue 3's counting: the engine alone, baseline robot-steps counted)")
+    print("\nEngine figure (the engine alone, baseline robot-steps counted)")
     print(f"{'':44} {'robot-steps':>12} {'formctl':>9} {'robot-steps/s':>14} {'formctl/plain':>14}")
     for label, steps, t, tp in [
         ("single column3 run (B=2, 6 robots)", single_steps, single_s, plain_single_s),
@@ -508,9 +508,8 @@ def main() -> None:
     ]:
         print(f"{label:44} {steps:>12,} {t:>8.2f}s {steps / t:>14,.0f} {tp / t:>13.1%}")
     print(
-        "\ntargets: issue 13 — whole command ≥ 50 % of the plain loop, --workers 2 ≥ 1.7× "
-        "in-process; issue 3 — single run ≥ 100,000 robot-steps/s, engine ≥ 25 %; "
-        "issue 15 — physics single run < 10 s"
+        "\ntargets: whole command ≥ 50 % of the plain loop, --workers 2 ≥ 1.7× in-process; "
+        "single run ≥ 100,000 robot-steps/s, engine ≥ 25 %; physics single run < 10 s"
     )
     si, pb = grid["stable_interval"], grid["predicted_bound"]["controller.mu"]
     print(

@@ -1,7 +1,7 @@
 """Fixtures shared across the test packages.
 
 Pose keys: every test session gets a config folder of its own (``XDG_CONFIG_HOME``), so the
-default pose key that `formctl drive`, `track` and `emulate` make and share is the session's,
+default pose key that `formctl drive`, `track` and `emulate` make and share is the test run's,
 never the user's; `session_pose_key` is that key.
 
 `wait_for` polls a condition (bounded): tests of threads, links and subprocesses assert on the

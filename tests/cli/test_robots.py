@@ -460,8 +460,9 @@ sys.meta_path.insert(0, _Slow())
 
 @pytest.mark.parametrize("command", [["validate", SCENARIO], ["emulate", "--duration", "5"]])
 def test_sigterm_while_the_command_starts_is_a_clean_interrupt(command, tmp_path, wait_for):
-    """Issue 9 case 10: SIGTERM in the first ~0.3 s (while the command modules are imported)
-    gave 143. Here it lands for sure during that import (held by a sitecustomize hook)."""
+    """SIGTERM in the first ~0.3 s (while the command modules are imported) is an
+    interrupt (130), not a kill (143). Here it lands for sure during that import (held by a
+    sitecustomize hook)."""
     (tmp_path / "sitecustomize.py").write_text(SLOW_IMPORT)
     mark = tmp_path / "mark"
     env = {

@@ -1,4 +1,4 @@
-"""Hypothesis over tracker pose datagrams and lines (issue 9, scope 3 and 5): random bytes,
+"""Hypothesis over tracker pose datagrams and lines: random bytes,
 random JSON, JSON nested up to MAX_MESSAGE / 2 deep and well-formed messages never make the
 parser raise anything but its own rejection (`MessageError`), never make a source raise, and
 stay within a memory bound.

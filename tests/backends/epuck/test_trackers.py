@@ -233,7 +233,7 @@ def test_open_pose_source_builds_each_kind(tmp_path):
 
 
 # ----------------------------------------------------------------------------------------------
-# Pose sanity (issue 9 case 7): what parses can still be a lie
+# Pose sanity: what parses can still be a lie
 
 
 WALL = 1_718_000_000.0
