@@ -164,25 +164,60 @@ class PlantRun:
 def mu_bound(s: Scenario) -> float:
     """Smallest μ [s] at which scenario ``s``'s fast contour works (`formctl.stability`): the
     root-locus edge for its dt and differentiator, the plant's command and pose delays in
-    ticks and its motor lag (with ``controller.predict`` the delays leave the loop), raised to
-    where its noise keeps |Θ| inside ``controller.theta_limit`` (`noise_of`)."""
+    ticks, its motor lag and the outer loop through F in each channel (`outer_gains`; with
+    ``controller.predict`` the delays and the coupling leave the loop), raised to where its
+    noise keeps |Θ| inside ``controller.theta_limit`` (`noise_of`)."""
     c = s.controller
     dc, dp = s.plant.delay_ticks(s.time.dt)
     if c.predict:
         dc = dp = 0
     d = c.differentiator
-    return _mu_bound(s.time.dt, d.kind, d.tau, dc, dp, s.plant.actuator_tau, noise_of(s))
+    lag = s.plant.actuator_tau
+    return _mu_bound(s.time.dt, d.kind, d.tau, dc, dp, lag, outer_gains(s), noise_of(s))
+
+
+def outer_gains(s: Scenario) -> tuple[float, float]:
+    """Each channel's gain in F [1/s] (`formctl.stability` (17)): forward max(A_xx, A_yy),
+    heading A_ψψ; (0, 0) with ``controller.predict``, whose tuning law does not see F."""
+    if s.controller.predict:
+        return (0.0, 0.0)
+    A = s.controller.A_matrix()
+    return (max(A[0][0], A[1][1], 0.0), max(A[2][2], 0.0))
+
+
+def loops_of(s: Scenario) -> tuple[Loop, Loop]:
+    """Scenario ``s``'s fast contour, forward and heading channel (`formctl.stability.Loop`)."""
+    c = s.controller
+    dc, dp = (0, 0) if c.predict else s.plant.delay_ticks(s.time.dt)
+    d = c.differentiator
+    lag = s.plant.actuator_tau
+    v, w = outer_gains(s)
+    return _loops(s.time.dt, d.kind, d.tau, dc, dp, lag, (v, w))
+
+
+@functools.lru_cache(maxsize=4096)
+def _loops(
+    dt: float, kind: str, tau: float, dc: int, dp: int, lag: float, outer: tuple[float, float]
+) -> tuple[Loop, Loop]:
+    v, w = (Loop.of(dt, kind, tau, command=dc, pose=dp, lag=lag, outer=o) for o in outer)
+    return v, w
 
 
 @functools.lru_cache(maxsize=4096)
 def _mu_bound(
-    dt: float, kind: str, tau: float, dc: int, dp: int, lag: float, noise: Noise
+    dt: float,
+    kind: str,
+    tau: float,
+    dc: int,
+    dp: int,
+    lag: float,
+    outer: tuple[float, float],
+    noise: Noise,
 ) -> float:
     """`mu_bound` of what it depends on (about 10 ms each): kept for the scenarios that share
     them, e.g. every point of an edge search along an axis the bound does not see."""
-    edge = stability_bound(dt, kind, tau, delay=dc + dp, lag=lag)
-    loop = Loop.of(dt, kind, tau, command=dc, pose=dp, lag=lag)
-    return noise_bound(edge, dt, loop, noise)
+    edge = stability_bound(dt, kind, tau, delay=dc + dp, lag=lag, outer=outer)
+    return noise_bound(edge, dt, _loops(dt, kind, tau, dc, dp, lag, outer), noise)
 
 
 def noise_of(s: Scenario) -> Noise:

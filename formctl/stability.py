@@ -1,43 +1,73 @@
 """Where the discrete fast contour (12) stops working: its root locus, and its sensor noise.
 
-With Euler steps of dt, a differentiator of n first-order stages (pole a = e^{−dt/τ}), D ticks
-of latency (command + pose delay) and a first-order motor lag (pole b = e^{−dt/τ_a}; a tick at
-the lag's mean speed gives the zero (1 − β)z + β − b, β = (τ_a/dt)(1 − b)), the error
-e = Θ − m of one channel obeys, with g = dt/μ,
+**The recursion.** `formctl.kernels.control_variant` and `plant_tick`, one channel of one robot
+linearised about a working point (m constant, the reference slow, the wheels inside their
+limit); z is the shift by one tick of dt. x is the channel's true state at the start of a tick
+(the heading ψ [rad]; for the forward channel the arc length along the path [m]), A_c its gain
+in F (A_ψψ; A_xx, A_yy for the forward channel: the larger), u = fᵀF + Θ its command, D_c and
+D_p the command and pose delays [ticks], D = D_c + D_p:
 
-    c(z)·e = g·(1 − a)^n·z^n·[ −(z − 1)·z^D·(z − b)/dt · ν  −  z^{D_c}·(z − b) · w ]
-    c(z) = (z − 1)·(z − a)^n·(z − b)·z^D + g·(1 − a)^n·z^n·((1 − β)z + β − b)
+    (14)  V = z^{−D_c}·L(z)·u − m + w,   L(z) = N(z)/(z − b),   N(z) = (1 − β)z + β − b
+          the velocity over a tick: the command of D_c ticks ago through the motor lag (pole
+          b = e^{−dt/τ_a}; the tick's mean speed gives the zero, β = (τ_a/dt)(1 − b); L(1) = 1,
+          and L = 1 without lag), less m, plus the wheels' noise w held for the tick;
+    (15)  (z − 1)·x = dt·V                                       model (1) over the tick;
+    (16)  x̂ = z^{−D_p}·x + ν                                    the camera: D_p ticks old, noise ν;
+    (17)  fᵀF = −A_c·x̂ (+ the reference's terms, constant here)   the law (6);
+    (18)  ŵ = (z − 1)/(z·dt)·x̂                  the measured rate: two measured poses' difference;
+    (19)  (z − 1)·Θ = z·g·H(z)·(z^{−1}·fᵀF − ŵ),   H(z) = ((1 − a)z/(z − a))^n,   g = dt/μ
+          the tuning law (12): the rate measured now against fᵀF of the last command
+          (``expd`` = u_{k−1} − Θ_{k−1}), through the differentiator's n stages (pole
+          a = e^{−dt/τ}), Euler's step of dt.
 
-where ν is the pose noise (white, std σ_xy [m] for the forward channel — the measured speed is
-the pose difference projected on the heading — and σ_ψ [rad] for the heading rate), which the
-differentiator turns into a rate, and w a velocity noise on the wheels held for a tick (the
-wheel noise, and the rounding to whole steps: uniform, std q/√12), in [m/s] or [rad/s].
+The rate measured at tick k was made by the command of tick k − 1 − D: with e = Θ − m and
+Q = z^{−D}·L the error the filter sees is z^{−1}·[(1 − Q)·fᵀF − Q·e], and (1 − Q)·fᵀF is
+fᵀ(F_{k−1} − F_{k−1−D}) (through the lag): the change of F over the delay, which the outer loop
+(15)–(17) turns into feedback. Eliminating x and F (c = A_c·dt, the outer loop's gain a tick):
+
+    (20)  fᵀF = −c·Q·e / (z − 1 + c·Q)
+    (21)  c(z)·e = −g(1 − a)^n z^n (z − 1 + c)·[ (z − 1)(z − b)z^D/dt · ν + (z − b)z^{D_c} · w ]
+    (22)  c(z) = (z − 1)(z − a)^n·K(z) + g(1 − a)^n z^n·N(z)·(z − 1 + c),
+          K(z) = (z − 1)(z − b)z^D + c·N(z)
+
+(without lag, b = β = 0: N(z) = z − b = z, and a common factor z drops out). K(z) = 0 are the
+outer loop's own poles: it must be stable by itself (c below its own critical gain), else no μ
+works. At c = 0 every term of (21)–(22) has the factor z − 1 and, divided by it,
+
+    (23)  c₀(z) = (z − 1)(z − a)^n (z − b) z^D + g(1 − a)^n z^n N(z),
+
+the contour without the coupling. The coupling raises the edge where there is delay (column3,
+A_ψψ = 1.5: 4 %, 10 %, 21 % at 2, 5, 10 ticks; without delay or lag the crossing is at
+z = −1, where c cancels; a motor lag alone moves it, 5 % at τ_a = 20 ms). The heading
+reference of the law (the direction of F) adds a lateral term A_yy/s to the heading loop,
+negligible at the contour's critical frequency, and is left out. With
+``controller.predict`` (12) compares the rate with the command that made it: F leaves the
+error, and the delays leave the loop (c = 0, D = 0; the lag's small share of F is left out).
+`Loop` holds these polynomials, one per channel; tests/test_stability.py holds (22) against
+the recursion (14)–(19) itself, and docs/plant.md sets the edges against measured ones (noise
+off: within 2 % on column3, 5 % on epuck3-real).
 
 Two edges follow:
 
 * **the root locus** (`stability_bound`): the smallest μ with every root of c(z) inside the
-  unit circle; without filter, delay or lag μ_min = dt/2;
+  unit circle in both channels; without filter, delay or lag μ_min = dt/2;
 * **the noise** (`noise_bound`): near that edge the loop amplifies the noise without limit;
   formctl marks a variant diverged when |Θ| passes ``controller.theta_limit``, so the practical
   edge is the smallest μ at which the peak |m| plus the expected extreme of the noise-driven
   error, √(2 ln N)·σ_e over the N robot-ticks of a run (Gaussian extremes; an upper estimate,
-  since neighbouring ticks are correlated), stays inside the limit in both channels.
+  since neighbouring ticks are correlated), stays inside the limit in both channels. ν is
+  white, std σ_xy [m] for the forward channel (the measured speed is the pose difference
+  projected on the heading) and σ_ψ [rad] for the heading; w [m/s, rad/s] is the wheel noise
+  and the rounding to whole steps (uniform, std q/√12).
 
-`formctl.plant.mu_bound` applies both to a scenario. docs/plant.md sets them against measured
-edges.
-
-Past the root-locus edge a run does not always trip the divergence detector: with a delay in
-the loop the growing oscillation of Θ meets the wheel-speed saturation, which bounds it, and
-the run finishes in a **limit cycle** — |Θ_ω − m_ω| swings by 4–10 rad/s, its RMS 2–4 rad/s
-(column3 with 2–10 ticks of command delay), while every run inside the edge stays below
-0.75 rad/s (the noise-driven error at the noise edge included). `limit_cycle` draws the line
-between them at `LIMIT_CYCLE_RMS`; a run is **unstable** when it diverged or cycles
-(`unstable`), which is what sweeps call unstable and what the edge search finds by default.
+`formctl.plant.mu_bound` applies both to a scenario. What a finished run's Θ − m says about
+the loop (diverged, limit cycle, noise-driven, stable) is `formctl.regime`.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -51,14 +81,15 @@ Array = NDArray[Any]  # float arrays: polynomials in z, highest power first
 
 @dataclass(frozen=True)
 class Loop:
-    """The fast contour's polynomials in z (highest power first): c(z) = lhs + g·rhs, and the
-    numerators of the noise transfers without their common factor g·(1 − a)^n·z^n; and the
-    factors they are made of (filter pole a, stages n, lag pole b and β, delay ticks)."""
+    """One channel's fast contour as polynomials in z (highest power first): c(z) = lhs +
+    g·gain·rhs (22) (or (23) without coupling), the numerators of the noise transfers (21)
+    without their common factor g·(1 − a)^n·z^n; and the factors they are made of (filter pole
+    a, stages n, lag pole b and β, delay ticks, the outer loop's gain c a tick)."""
 
     lhs: Array
     rhs: Array
-    pose: Array  # −(z − 1)·z^D·(z − b)/dt  (per unit of pose noise)
-    wheel: Array  # −z^{D_c}·(z − b)          (per unit of velocity noise)
+    pose: Array  # −(z − 1)(z − 1 + c)(z − b)z^D/dt  (per unit of pose noise)
+    wheel: Array  # −(z − 1 + c)(z − b)z^{D_c}       (per unit of velocity noise)
     gain: float  # (1 − a)^n
     n: int
     a: float = 0.0
@@ -66,27 +97,42 @@ class Loop:
     beta: float = 0.0
     lag: bool = False
     delay: int = 0
+    outer: float = 0.0
 
     @classmethod
     def of(
-        cls, dt: float, kind: str, tau: float, command: int = 0, pose: int = 0, lag: float = 0.0
+        cls,
+        dt: float,
+        kind: str,
+        tau: float,
+        command: int = 0,
+        pose: int = 0,
+        lag: float = 0.0,
+        outer: float = 0.0,
     ) -> Loop:
-        """dt [s]; differentiator kind and τ [s]; command and pose delay [ticks]; lag τ_a [s]."""
+        """dt [s]; differentiator kind and τ [s]; command and pose delay [ticks]; lag τ_a [s];
+        ``outer``: the channel's gain A_c in F [1/s] (0: the contour without the coupling)."""
         n = ORDER[kind]
         a = float(np.exp(-dt / tau)) if n else 0.0
         b = float(np.exp(-dt / lag)) if lag > 0 else 0.0
         beta = lag / dt * (1.0 - b) if lag > 0 else 0.0
+        c = outer * dt
         delay = command + pose
         filt = np.asarray(np.poly(np.full(n, a))) if n else np.array([1.0])
         zb = np.array([1.0, -b]) if lag > 0 else np.array([1.0])
-        lhs = np.polymul(np.polymul(np.polymul([1.0, -1.0], filt), _z(delay)), zb)
-        rhs = np.r_[1.0, np.zeros(n)]
-        if lag > 0:
-            rhs = np.polymul(rhs, [1.0 - beta, beta - b])
-        noise_pose = -np.polymul(np.polymul([1.0, -1.0], _z(delay)), zb) / dt
-        noise_wheel = -np.polymul(_z(command), zb)
+        zn = np.array([1.0 - beta, beta - b]) if lag > 0 else np.array([1.0])  # N(z), or z/z
+        one = np.array([1.0, -1.0])
+        shift = np.array([1.0])  # the factor z − 1 + c of (21)-(22); 1 when it cancels
+        inner = np.polymul(_z(delay), zb)  # K(z)/(z − 1) at c = 0: (z − b)z^D
+        if c > 0:
+            shift = np.array([1.0, c - 1.0])
+            inner = np.polyadd(np.polymul(one, inner), c * zn)  # K(z)
+        lhs = np.polymul(np.polymul(one, filt), inner)
+        rhs = np.polymul(np.polymul(_z(n), zn), shift)
+        noise_pose = -np.polymul(np.polymul(np.polymul(one, shift), _z(delay)), zb) / dt
+        noise_wheel = -np.polymul(np.polymul(shift, _z(command)), zb)
         gain = (1.0 - a) ** n
-        return cls(lhs, rhs, noise_pose, noise_wheel, gain, n, a, b, beta, lag > 0, delay)
+        return cls(lhs, rhs, noise_pose, noise_wheel, gain, n, a, b, beta, lag > 0, delay, c)
 
     @property
     def degree(self) -> int:
@@ -96,39 +142,33 @@ class Loop:
         """G(ω) = −lhs/(gain·rhs) at z = e^{jω}, from the factors (no polynomial of degree D is
         evaluated): c(z) has a root e^{jω} exactly when g = G(ω)."""
         z = np.exp(1j * w)
-        num = -(z - 1.0) * (z - self.a) ** self.n * np.exp(1j * w * self.delay)
-        den = self.gain * z**self.n
-        if self.lag:
-            num = num * (z - self.b)
-            den = den * ((1.0 - self.beta) * z + self.beta - self.b)
-        return np.asarray(num / den)
+        zd = np.exp(1j * w * self.delay)
+        zb = z - self.b if self.lag else 1.0
+        zn = (1.0 - self.beta) * z + self.beta - self.b if self.lag else 1.0
+        inner = zd * zb  # K(z)/(z − 1 + c) at c = 0
+        if self.outer > 0:
+            inner = ((z - 1.0) * zd * zb + self.outer * zn) / (z - 1.0 + self.outer)
+        num = -(z - 1.0) * (z - self.a) ** self.n * inner
+        return np.asarray(num / (self.gain * z**self.n * zn))
+
+    def _outer_gain(self, w: Array) -> Array:
+        """The gain c at which the outer loop's K(z) has a root e^{jω}: −(z − 1)(z − b)z^D/N."""
+        z = np.exp(1j * w)
+        zb = z - self.b if self.lag else 1.0
+        zn = (1.0 - self.beta) * z + self.beta - self.b if self.lag else 1.0
+        return np.asarray(-(z - 1.0) * zb * np.exp(1j * w * self.delay) / zn)
 
     def critical_gain(self) -> float:
         """The smallest g > 0 at which a root of c(z) reaches the unit circle (every root is
-        inside for 0 < g < g*): the least positive real value of G(ω) over ω in (0, π], found
-        where Im G changes sign on a grid fine for the delay's phase (16 points per radian of
-        it, at least 2¹⁴) and refined by bisection; inf if there is none."""
-        grid = max(1 << 14, 16 * (self.delay + self.n + 2))
-        w = np.linspace(0.0, np.pi, grid + 1)[1:]
-        G = self._crossing_gain(w)
-        im = G.imag
-        cut = np.nonzero(np.signbit(im[:-1]) != np.signbit(im[1:]))[0]
-        guess = G.real[cut] - im[cut] * (G.real[cut + 1] - G.real[cut]) / (im[cut + 1] - im[cut])
-        candidates = cut[guess > 0][np.argsort(guess[guess > 0])][:4]
-        best = float(G.real[-1]) if G.real[-1] > 0 else math.inf  # ω = π: G is real there
-        for i in candidates:
-            lo, hi = float(w[i]), float(w[i + 1])
-            neg = bool(np.signbit(im[i]))
-            for _ in range(60):
-                mid = 0.5 * (lo + hi)
-                if bool(np.signbit(self._crossing_gain(np.array([mid]))[0].imag)) == neg:
-                    lo = mid
-                else:
-                    hi = mid
-            g = self._crossing_gain(np.array([0.5 * (lo + hi)]))[0]
-            if g.real > 0:
-                best = min(best, float(g.real))
-        return best
+        inside for 0 < g < g*): the least positive real value of G(ω) over ω in (0, π]
+        (`_least_real`); inf if there is none; 0 when the outer loop alone is unstable."""
+        if self.outer > 0 and self.outer >= _least_real(self._outer_gain, self.delay + 2):
+            return 0.0
+        return _least_real(self._crossing_gain, self.delay + self.n + 3)
+
+    def critical_frequency(self) -> float:
+        """ω* [rad/tick] where the roots cross the circle at g*: a limit cycle's frequency."""
+        return _least_real(self._crossing_gain, self.delay + self.n + 3, at=True)
 
     def characteristic(self, g: float) -> Array:
         return np.polyadd(self.lhs, g * self.gain * self.rhs)
@@ -140,7 +180,11 @@ class Loop:
         """RMS of e per unit std of a white input through ``numerator`` (`pose` or `wheel`);
         ``hold``: the input is held for that many ticks (a camera slower than the loop: the
         numerator gains a box of ``hold`` ticks, the variance is its phase average). inf where
-        the loop is unstable."""
+        the loop is unstable. Loops beyond `NOISE_MAX_DEGREE` integrate |H(e^{jω})|² over a
+        grid instead of the Lyapunov sum (the same number, to the grid's resolution of the
+        resonance; milliseconds where the sum would take minutes)."""
+        if self.degree > NOISE_MAX_DEGREE:
+            return self._spectral_rms(g, numerator, hold)
         den = self.characteristic(g)
         if np.abs(np.roots(den)).max(initial=0.0) >= 1.0:
             return math.inf
@@ -149,6 +193,52 @@ class Loop:
             num = np.polymul(num, np.ones(hold))
             den = np.polymul(den, _z(hold - 1))
         return math.sqrt(_white_variance(num, den) / hold)
+
+    def _spectral_rms(self, g: float, numerator: Array, hold: int) -> float:
+        """`rms` as (1/π)∫₀^π |H(e^{jω})|² dω by the midpoint rule, 32 points per tick of the
+        loop's degree (at least 2¹⁵); inf at or past the critical gain."""
+        if g >= self.critical_gain():
+            return math.inf
+        k = max(1 << 15, 32 * self.degree)
+        z = np.exp(1j * (np.arange(k) + 0.5) * math.pi / k)
+        h = (
+            g
+            * self.gain
+            * z**self.n
+            * np.polyval(numerator, z)
+            / np.polyval(self.characteristic(g), z)
+        )
+        if hold > 1:
+            h = h * np.polyval(np.ones(hold), z)
+        return math.sqrt(float(np.mean(np.abs(h) ** 2)) / hold)
+
+
+def _least_real(G: Callable[[Array], Array], phase: int, at: bool = False) -> float:
+    """The least positive real value of G(ω) over ω in (0, π] (or, with ``at``, the ω where it
+    is taken): where Im G changes sign on a grid fine for ``phase`` radians of phase a radian
+    (16 points per radian of it, at least 2¹⁴), refined by bisection; inf (π) if none."""
+    grid = max(1 << 14, 16 * phase)
+    w = np.linspace(0.0, np.pi, grid + 1)[1:]
+    g_w = G(w)
+    im = g_w.imag
+    cut = np.nonzero(np.signbit(im[:-1]) != np.signbit(im[1:]))[0]
+    re = g_w.real
+    guess = re[cut] - im[cut] * (re[cut + 1] - re[cut]) / (im[cut + 1] - im[cut])
+    candidates = cut[guess > 0][np.argsort(guess[guess > 0])][:4]
+    best, where = (float(re[-1]), math.pi) if re[-1] > 0 else (math.inf, math.pi)  # ω = π: real
+    for i in candidates:
+        lo, hi = float(w[i]), float(w[i + 1])
+        neg = bool(np.signbit(im[i]))
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            if bool(np.signbit(G(np.array([mid]))[0].imag)) == neg:
+                lo = mid
+            else:
+                hi = mid
+        g = G(np.array([0.5 * (lo + hi)]))[0]
+        if 0 < g.real < best:
+            best, where = float(g.real), 0.5 * (lo + hi)
+    return where if at else best
 
 
 def _white_variance(num: Array, den: Array) -> float:
@@ -177,42 +267,31 @@ def _white_variance(num: Array, den: Array) -> float:
     return float(d * d + C @ P @ C)
 
 
-#: Steady RMS of Θ_ω − m_ω [rad/s] above which a run that did not diverge is in a limit cycle:
-#: in the gap between stable runs (≤ 0.75) and saturated cycles (≥ 2) on column3.
-LIMIT_CYCLE_RMS = 1.0
-
-
-def limit_cycle(residual_omega_rms: object) -> bool:
-    """Whether a run with this steady |Θ_ω − m_ω| RMS [rad/s] (None or NaN: not measured, a
-    diverged run) is in a limit cycle."""
-    try:
-        value = float(residual_omega_rms)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        return False
-    return math.isfinite(value) and value > LIMIT_CYCLE_RMS
-
-
-def unstable(diverged: object, residual_omega_rms: object) -> bool:
-    """Diverged (the detector fired) or in a limit cycle (`limit_cycle`)."""
-    return bool(diverged) or limit_cycle(residual_omega_rms)
-
-
 def _z(k: int) -> Array:
     """z^k as a polynomial."""
     return np.r_[1.0, np.zeros(k)]
 
 
-def stability_bound(dt: float, kind: str, tau: float, delay: int = 0, lag: float = 0.0) -> float:
-    """Smallest μ [s] for which the discrete fast contour is stable: every root of c(z) (module
-    docstring) inside the unit circle, for dt [s], a differentiator ``kind`` with τ [s],
-    ``delay`` ticks of latency (command + pose) and a motor lag ``lag`` [s]: μ_min = dt/g*, g*
-    the loop's critical gain (`Loop.critical_gain`, where c(z) first has a root on the circle:
-    milliseconds even for thousands of ticks of delay). Without filter, delay or lag g* = 2
-    (μ_min = dt/2)."""
-    return dt / Loop.of(dt, kind, tau, command=delay, lag=lag).critical_gain()
+def stability_bound(
+    dt: float,
+    kind: str,
+    tau: float,
+    delay: int = 0,
+    lag: float = 0.0,
+    outer: tuple[float, ...] = (0.0,),
+) -> float:
+    """Smallest μ [s] for which the discrete fast contour is stable: every root of c(z) (22)
+    inside the unit circle, for dt [s], a differentiator ``kind`` with τ [s], ``delay`` ticks
+    of latency (command + pose), a motor lag ``lag`` [s] and each channel's gain A_c in F
+    [1/s] (``outer``; (0,): the contour without the coupling (23)): μ_min = dt/g*, g* the
+    least critical gain over the channels (`Loop.critical_gain`, where c(z) first has a root
+    on the circle: milliseconds even for thousands of ticks of delay); inf when an outer loop
+    is unstable by itself. Without filter, delay or lag g* = 2 (μ_min = dt/2)."""
+    g = min(Loop.of(dt, kind, tau, command=delay, lag=lag, outer=c).critical_gain() for c in outer)
+    return dt / g if g > 0 else math.inf
 
 
-#: Loops of higher degree (delay ticks + stages + 2) keep the root-locus edge: their noise gain
+#: Loops of higher degree (delay ticks + stages + 3) keep the root-locus edge: their noise gain
 #: (a Lyapunov sum of that order) would take seconds, and with that much delay the root locus
 #: dominates (column3: the noise moves the edge by 0.9 % at 2 ticks, 0.2 % at 5, none at 10).
 NOISE_MAX_DEGREE = 64
@@ -241,30 +320,36 @@ class Noise:
         return not any(self.pose) and not any(self.velocity)
 
 
-def noise_rms(mu: float, dt: float, loop: Loop, noise: Noise) -> tuple[float, float]:
-    """Stationary RMS of Θ − m (v [m/s], ω [rad/s]) driven by the noise, for μ [s]."""
+Loops = tuple[Loop, Loop]  # the forward and the heading channel's
+
+
+def noise_rms(mu: float, dt: float, loops: Loops, noise: Noise) -> tuple[float, float]:
+    """Stationary RMS of Θ − m (v [m/s], ω [rad/s]) driven by the noise, for μ [s]; ``loops``:
+    each channel's (`Loop.of` with its gain in F); 0 without noise, inf where unstable."""
     g = dt / mu
     out = []
     for c in range(2):
         var = 0.0
         if noise.pose[c] > 0:
-            var += (noise.pose[c] * loop.rms(g, loop.pose, noise.hold)) ** 2
+            var += (noise.pose[c] * loops[c].rms(g, loops[c].pose, noise.hold)) ** 2
         if noise.velocity[c] > 0:
-            var += (noise.velocity[c] * loop.rms(g, loop.wheel)) ** 2
+            var += (noise.velocity[c] * loops[c].rms(g, loops[c].wheel)) ** 2
         out.append(math.sqrt(var) if math.isfinite(var) else math.inf)
     return out[0], out[1]
 
 
-def noise_bound(mu_min: float, dt: float, loop: Loop, noise: Noise) -> float:
+def noise_bound(mu_min: float, dt: float, loops: Loops, noise: Noise) -> float:
     """Smallest μ ≥ ``mu_min`` (the root-locus edge) at which peak |m| + √(2 ln N)·σ_e stays
     inside the Θ limit in both channels (bisection in log μ to 0.1 %). μ_min itself when there
     is no noise or it does not bind 0.1 % above μ_min; inf when even μ = 10³ s leaves no room
     (|m| at the limit)."""
-    if noise.quiet() or loop.degree > NOISE_MAX_DEGREE:
+    if noise.quiet() or max(lp.degree for lp in loops) > NOISE_MAX_DEGREE:
+        return mu_min
+    if not math.isfinite(mu_min):
         return mu_min
 
     def inside(mu: float) -> bool:
-        rms = noise_rms(mu, dt, loop, noise)
+        rms = noise_rms(mu, dt, loops, noise)
         return all(noise.m_max[c] + noise.extreme * rms[c] <= noise.limit[c] for c in range(2))
 
     lo = mu_min * 1.001  # at the root-locus edge itself the noise gain is unbounded

@@ -12,8 +12,9 @@ import pytest
 from formctl.disturbance import Disturbance
 from formctl.loop.runner import build_batch, recorder, run_loop, simulate, simulator
 from formctl.plant import mu_bound
+from formctl.regime import UNSTABLE, classify
 from formctl.scenario import load_scenario
-from formctl.stability import stability_bound, unstable
+from formctl.stability import stability_bound
 
 MPS = 2 * math.pi * 0.0205 / 1000  # metres per wheel step of an e-puck2
 
@@ -163,9 +164,9 @@ def test_the_fused_loop_and_the_per_tick_loop_agree_with_a_plant():
 
 def _oscillates(s) -> bool:
     """Whether the fast contour of scenario s diverges or settles into a limit cycle
-    (`formctl.stability.unstable`)."""
+    (`formctl.regime.classify`)."""
     g = simulate([s], keep=False).summary()[0]
-    return unstable(g["diverged"], g["theta_residual_omega_rms"])
+    return classify(s, g) in UNSTABLE
 
 
 @pytest.mark.parametrize("delay", [0.0, 0.02, 0.05])
@@ -175,7 +176,7 @@ def test_the_fast_contour_turns_unstable_within_25_percent_of_the_bound(delay):
     base = ["time.duration=20", "time.settle=10", f"plant.command_delay={delay}"]
     s = load_scenario("scenarios/column3.yaml", base)
     bound = mu_bound(s)
-    root_locus = stability_bound(0.01, "lowpass", 0.03, delay=round(delay / 0.01))
+    root_locus = stability_bound(0.01, "lowpass", 0.03, delay=round(delay / 0.01), outer=(0.5, 1.5))
     if delay:
         assert bound == pytest.approx(root_locus, rel=0.05)  # the delay dominates the noise
     else:

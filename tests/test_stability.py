@@ -1,5 +1,5 @@
 """formctl.stability: the noise theory of the fast contour against closed forms, a Monte Carlo
-of the recursion it models, and the simulator; the limit-cycle line."""
+of the recursion it models, and the simulator; the root locus with the outer loop."""
 
 from __future__ import annotations
 
@@ -9,18 +9,15 @@ import numpy as np
 import pytest
 
 from formctl.loop.runner import simulate
-from formctl.plant import mu_bound, noise_of
+from formctl.plant import loops_of, mu_bound, noise_of
 from formctl.scenario import load_scenario
 from formctl.stability import (
-    LIMIT_CYCLE_RMS,
     Loop,
     Noise,
     _white_variance,
-    limit_cycle,
     noise_bound,
     noise_rms,
     stability_bound,
-    unstable,
 )
 
 DT, TAU = 0.01, 0.03
@@ -73,7 +70,7 @@ def test_the_noise_gain_is_unbounded_at_the_root_locus_edge_and_falls_with_mu():
 
 def test_the_noise_bound_is_the_root_locus_without_noise_and_moves_up_with_it():
     edge = stability_bound(DT, "lowpass", TAU)
-    loop = Loop.of(DT, "lowpass", TAU)
+    loop = (Loop.of(DT, "lowpass", TAU),) * 2
     quiet = Noise((0.0, 0.0), (0.0, 0.0), 1, (0.035, 0.45), (0.5, 10.0), 18_000)
     assert noise_bound(edge, DT, loop, quiet) == edge
     bounds = [
@@ -102,16 +99,9 @@ def test_column3s_noise_sets_its_edge_and_the_simulator_agrees_with_the_theory()
         "scenarios/column3.yaml", ["time.duration=20", "time.settle=5", f"controller.mu={mu}"]
     )
     (g,) = simulate([run], keep=False).summary()
-    loop = Loop.of(DT, "lowpass", TAU)
-    sigma_v, sigma_w = noise_rms(mu, DT, loop, noise_of(run))
+    sigma_v, sigma_w = noise_rms(mu, DT, loops_of(run), noise_of(run))
     assert g["theta_residual_v_rms"] == pytest.approx(sigma_v, rel=0.15)
     assert g["theta_residual_omega_rms"] == pytest.approx(sigma_w, rel=0.15)
-
-
-def test_a_run_cycles_above_the_limit_cycle_rms_and_is_unstable_when_either_holds():
-    assert not limit_cycle(None) and not limit_cycle(float("nan")) and not limit_cycle("x")
-    assert not limit_cycle(LIMIT_CYCLE_RMS) and limit_cycle(LIMIT_CYCLE_RMS * 1.01)
-    assert unstable(True, None) and unstable(False, 3.0) and not unstable(False, 0.5)
 
 
 @pytest.mark.parametrize("delay", [0, 1, 2, 7, 100, 1000, 10_000])
@@ -131,3 +121,72 @@ def test_the_critical_gain_is_where_the_roots_leave_the_circle(kind, tau, lag, d
     loop = Loop.of(DT, kind, tau, command=delay, lag=lag)
     g = loop.critical_gain()
     assert loop.stable(g * (1 - 1e-6)) and not loop.stable(g * (1 + 1e-6))
+
+
+def _outer_recursion(g: float, dc: int, dp: int, a_c: float, lag: float, ticks: int) -> np.ndarray:
+    """One channel as formctl.kernels runs it, noise off, m = 0.3 constant, Θ from 0: the camera
+    sees x of dp ticks ago; the filter (one low-pass stage) sees fᵀF of the last command less
+    the rate of the last two measured poses; Θ += g·filtered; fᵀF = −A_c·x̂; the wheels get the
+    command of dc ticks ago through the lag (exact mean speed over the tick); x += dt·(V − m).
+    Θ − m at every tick."""
+    a = math.exp(-DT / TAU)
+    b = math.exp(-DT / lag)
+    beta = lag / DT * (1 - b)
+    x, u, f = np.zeros(ticks + 1), np.zeros(ticks), np.zeros(ticks)
+    theta = s = wheel = 0.0
+    e = np.zeros(ticks)
+    for k in range(ticks):
+        seen = x[k - dp] if k >= dp else 0.0
+        rate = (seen - (x[k - dp - 1] if k > dp else 0.0)) / DT
+        s += (1 - a) * ((f[k - 1] if k else 0.0) - rate - s)
+        theta += g * s
+        f[k] = -a_c * seen
+        u[k] = f[k] + theta
+        command = u[k - dc] if k >= dc else 0.0
+        mean = (1 - beta) * command + beta * wheel
+        wheel = b * wheel + (1 - b) * command
+        x[k + 1] = x[k] + DT * (mean - 0.3)
+        e[k] = theta - 0.3
+    return e
+
+
+@pytest.mark.parametrize(
+    ("a_c", "dc", "dp", "lag"),
+    [(3.0, 3, 2, 0.03), (1.5, 0, 4, 0.005), (0.5, 1, 0, 0.02), (1.5, 0, 0, 0.02)],
+)
+def test_the_outer_loop_moves_the_critical_gain_as_the_recursion_does(a_c, dc, dp, lag):
+    """(22) against the recursion it is derived from: 2 % below its g* the error decays, 2 %
+    above it grows; the contour alone (23) puts g* 2 % to 37 % higher in these cases (the motor
+    lag alone, without delay, 5 %)."""
+    loop = Loop.of(DT, "lowpass", TAU, command=dc, pose=dp, lag=lag, outer=a_c)
+    g = loop.critical_gain()
+    alone = Loop.of(DT, "lowpass", TAU, command=dc, pose=dp, lag=lag).critical_gain()
+    assert alone > 1.02 * g
+    for f, grows in ((0.98, False), (1.02, True)):
+        e = np.abs(_outer_recursion(f * g, dc, dp, a_c, lag, 20_000))
+        assert (e[15_000:].max() > e[5_000:10_000].max()) == grows
+
+
+def test_without_delay_or_lag_the_outer_loop_leaves_the_edge_where_it_was():
+    """Without delay or lag the roots cross at z = −1, where (22) reduces to (23)."""
+    alone = stability_bound(DT, "lowpass", TAU)
+    for a_c in (0.15, 1.5, 3.0, 30.0):
+        assert stability_bound(DT, "lowpass", TAU, outer=(0.5, a_c)) == pytest.approx(
+            alone, rel=1e-6
+        )
+
+
+def test_a_long_loops_noise_gain_is_the_lyapunov_sum_by_its_spectrum(monkeypatch):
+    """Beyond NOISE_MAX_DEGREE `Loop.rms` integrates |H|² over frequency: 70 ticks of delay at
+    0.9 g*, the same RMS as the Lyapunov sum to 1e-4, for pose noise held for 3 ticks and
+    wheel noise."""
+    import formctl.stability as st
+
+    loop = Loop.of(DT, "lowpass", TAU, command=50, pose=20, lag=0.01, outer=0.01)
+    g = 0.9 * loop.critical_gain()
+    assert loop.degree > st.NOISE_MAX_DEGREE
+    spectral = (loop.rms(g, loop.pose, 3), loop.rms(g, loop.wheel))
+    monkeypatch.setattr(st, "NOISE_MAX_DEGREE", 10**6)
+    exact = (loop.rms(g, loop.pose, 3), loop.rms(g, loop.wheel))
+    assert spectral == pytest.approx(exact, rel=1e-4)
+    assert math.isinf(loop.rms(1.01 * loop.critical_gain(), loop.wheel))

@@ -201,7 +201,7 @@ def heatmap(
     title: str = "",
 ) -> Figure:
     """2-D sweep: mean ``metric`` over the px × py grid (diverged cells ×, limit cycles ○
-    (`formctl.stability.limit_cycle`), cells whose every seed meets both criteria •).
+    (`formctl.regime`), cells whose every seed meets both criteria •).
 
     curve: (py value, px value) pairs of the predicted μ bound, drawn when px or py is μ.
     """

@@ -358,6 +358,12 @@ class SweepSummary(_Doc):
     variant: str | None = None
     diverged: int | None = None
     limit_cycles: int | None = Field(None, description="points in a limit cycle, not diverged")
+    regimes: dict[str, int] | None = Field(
+        None, description="points per class: stable, noise_driven, limit_cycle, diverged"
+    )
+    point_regimes: list[str] | None = Field(
+        None, description="each finished point's class (its worst seed's), in point order"
+    )
     metric: str = DEFAULT_METRIC
     criteria: dict[str, float] | None = None
     stable_interval: dict[str, Any] | None = None

@@ -1,6 +1,7 @@
 """A grid sweep's summary from its rows without pandas: per point of one variant, the flags
 (``diverged`` in any seed, ``limit_cycle`` in any and diverged in none, ``pass`` in every seed of
-a complete point) and the mean of each metric over the seeds that did not diverge; then the best
+a complete point), its ``regime`` (the worst seed's, `formctl.regime`) and the mean of each
+metric over the seeds that did not diverge; then the best
 point, the stable and pass intervals and whether they reach the grid's ends.
 
 The same numbers as `formctl.sweep.analysis.per_point` and its helpers, which the figures and the
@@ -12,19 +13,20 @@ mean is pandas' compensated (Kahan) group mean, summed in seed order. ``formctl 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from formctl.stability import LIMIT_CYCLE_RMS
+from formctl.regime import REGIMES
 
 
 @dataclass
 class PointStats:
     """Finished points of one variant, in point order: point (P,) grid indices, values
-    {param: (P,) swept values as given}, runs, diverged, limit_cycle, passed (P,), and
-    mean {metric: (P,)} over the non-diverged seeds (NaN where none)."""
+    {param: (P,) swept values as given}, runs, diverged, limit_cycle, passed (P,), regime (P,)
+    the worst class over its seeds (`formctl.regime.REGIMES`), and mean {metric: (P,)} over the
+    non-diverged seeds (NaN where none)."""
 
     point: np.ndarray
     values: dict[str, list[Any]]
@@ -33,6 +35,7 @@ class PointStats:
     limit_cycle: np.ndarray
     passed: np.ndarray
     mean: dict[str, np.ndarray]
+    regime: list[str] = field(default_factory=list)
 
     def __len__(self) -> int:
         return len(self.point)
@@ -79,6 +82,18 @@ def _group_mean(x: np.ndarray, start: np.ndarray, count: np.ndarray) -> np.ndarr
         return np.where(nobs > 0, total / np.maximum(nobs, 1), np.nan)
 
 
+def regime_ranks(col: np.ndarray | None, diverged: np.ndarray) -> np.ndarray:
+    """Each row's class as its index in `REGIMES`; a row without one (a ledger of another
+    formctl): diverged or stable."""
+    out = np.where(diverged, REGIMES.index("diverged"), 0).astype(np.int64)
+    if col is None:
+        return out
+    for i, v in enumerate(col.tolist()):
+        if v in REGIMES:
+            out[i] = REGIMES.index(v)
+    return out
+
+
 def point_stats(
     cols: dict[str, np.ndarray], values: dict[str, list[Any]], seeds: int, metrics: Sequence[str]
 ) -> PointStats:
@@ -91,8 +106,8 @@ def point_stats(
     count = np.diff(np.r_[start, n]).astype(np.int64)
     diverged = _flags(cols.get("diverged"), n)
     passed = _flags(cols.get("pass"), n)
-    residual = _numbers(cols.get("theta_residual_omega_rms"), n)
-    cycles = np.isfinite(residual) & (residual > LIMIT_CYCLE_RMS)
+    rank = regime_ranks(cols.get("regime"), diverged)
+    cycles = rank == REGIMES.index("limit_cycle")
     if n == 0:
         empty = np.zeros(0, bool)
         return PointStats(uniq, {}, count, empty, empty, empty, {m: np.zeros(0) for m in metrics})
@@ -105,6 +120,7 @@ def point_stats(
         limit_cycle=np.logical_or.reduceat(cycles, start) & ~any_div,
         passed=np.logical_and.reduceat(passed, start) & (count == seeds),
         mean={},
+        regime=[REGIMES[k] for k in np.maximum.reduceat(rank, start).tolist()],
     )
     for m in dict.fromkeys(metrics):
         x = _numbers(cols.get(m), n)

@@ -7,8 +7,8 @@ Definitions (documented in docs/sweep.md):
   when any seed diverged; its metric aggregates (mean, p5, p95, worst) use the seeds that did
   not, so a diverged run never poisons a mean. A point *passes* when every seed passes.
 * **stable interval** (1-D numeric sweeps) — sorting the points by value, the longest run of
-  consecutive points neither diverged nor in a limit cycle (`formctl.stability.unstable`)
-  that contains the best point; ``{"low", "high"}`` are its end
+  consecutive points neither diverged nor in a limit cycle (their ``regime``, `formctl.regime`;
+  a noise-driven point is stable) that contains the best point; ``{"low", "high"}`` are its end
   values. The ``pass_interval`` is the same for points meeting both criteria.
 * **best** — the non-diverged point with the smallest mean of the chosen metric (lower is
   better for every metric offered).
@@ -29,20 +29,19 @@ import numpy as np
 
 import formctl
 from formctl.errors import InputError
-from formctl.plant import mu_bound
+from formctl.regime import REGIMES
 from formctl.results import provenance
 from formctl.results.schema import DEFAULT_METRIC, JUDGED, METRICS, SweepSummary, jsonable
 from formctl.results.store import SUMMARY, ResultFolder
-from formctl.scenario_update import scenario_with
-from formctl.stability import LIMIT_CYCLE_RMS
 from formctl.sweep import aggregate
+from formctl.sweep.bound import predicted_bound, predicted_curve
 from formctl.sweep.rows import VARIANT_ORDER, RowStore, cell
 from formctl.sweep.spec import SweepSpec
 
 if TYPE_CHECKING:  # pandas is imported where a frame is built: a --json sweep needs none
     import pandas as pd
 
-__all__ = ["VARIANT_ORDER", "RowStore"]
+__all__ = ["VARIANT_ORDER", "RowStore", "predicted_bound", "predicted_curve"]
 POINTS_CSV = "points.csv"
 
 
@@ -97,8 +96,9 @@ def primary_variant(df: pd.DataFrame) -> str:
 
 def per_point(df: pd.DataFrame, spec: SweepSpec, variant: str, metric: str) -> pd.DataFrame:
     """One row per finished point of ``variant``: ``point``, the swept values (as given),
-    ``runs``, ``diverged`` (any seed), ``limit_cycle`` (any seed cycles, none diverged:
-    `formctl.stability.limit_cycle`), ``pass`` (all seeds), and for each shown metric its
+    ``runs``, ``diverged`` (any seed), ``limit_cycle`` (any seed cycles, none diverged),
+    ``regime`` (the worst seed's: `formctl.regime`), ``pass`` (all seeds), and for each shown
+    metric its
     ``_mean``/``_p5``/``_p95``/``_worst`` over the non-diverged seeds (NaN when none)."""
     import pandas as pd
 
@@ -109,10 +109,11 @@ def per_point(df: pd.DataFrame, spec: SweepSpec, variant: str, metric: str) -> p
     diverged = sub["diverged"].astype(bool)
     by = diverged.groupby(point, sort=True)
     out = pd.DataFrame({"runs": by.size(), "diverged": by.any()})
-    cycles = diverged & False
-    if "theta_residual_omega_rms" in sub:  # NaN (a diverged run): not cycling
-        cycles = pd.to_numeric(sub["theta_residual_omega_rms"], errors="coerce") > LIMIT_CYCLE_RMS
-    out["limit_cycle"] = cycles.groupby(point, sort=True).any() & ~out["diverged"]
+    col = sub["regime"].to_numpy() if "regime" in sub else None
+    rank = pd.Series(aggregate.regime_ranks(col, diverged.to_numpy()), index=sub.index)
+    worst = rank.groupby(point, sort=True).max()
+    out["limit_cycle"] = worst == REGIMES.index("limit_cycle")
+    out["regime"] = [REGIMES[k] for k in worst.tolist()]
     passed = sub["pass"].astype(bool).groupby(point, sort=True).all()
     out["pass"] = passed & (out["runs"] == len(spec.seeds))
     for c in shown_metrics(metric):
@@ -150,7 +151,7 @@ def swept_values(spec: SweepSpec, points: np.ndarray) -> pd.DataFrame:
 
 
 #: The columns of `per_point` reads.
-AGGREGATED = ("diverged", "pass", "theta_residual_omega_rms")
+AGGREGATED = ("diverged", "pass", "regime")
 
 
 def numeric_axis(values: Sequence[Any]) -> bool:
@@ -218,32 +219,6 @@ def grid_edges(agg: pd.DataFrame, param: str, stable: dict[str, float] | None) -
         return {"low": False, "high": False}
     v = agg[param].astype(float)
     return {"low": bool(stable["low"] <= v.min()), "high": bool(stable["high"] >= v.max())}
-
-
-def predicted_bound(spec: SweepSpec) -> dict[str, float | None] | None:
-    """{"controller.mu": μ_min} for sweeps of μ: `mu_bound` of the base scenario; μ_min None
-    when no μ works (the disturbance's peak |m| leaves |Θ| no room inside its limit)."""
-    if "controller.mu" not in spec.params:
-        return None
-    bound = float(mu_bound(spec.base))
-    return {"controller.mu": bound if np.isfinite(bound) else None}
-
-
-def predicted_curve(spec: SweepSpec) -> list[tuple[float, float]] | None:
-    """For μ × one other axis (dt, τ, a plant term, the noise, the disturbance scale, …):
-    (other value, μ_min) pairs, `mu_bound` of the base with that value, one per value."""
-    if len(spec.params) != 2 or "controller.mu" not in spec.params:
-        return None
-    other = next(p for p in spec.params if p != "controller.mu")
-    curve = []
-    for v in spec.grid[other]:
-        try:
-            bound = mu_bound(scenario_with(spec.base, {other: v}))
-        except (InputError, TypeError, ValueError):  # an axis that is not a number: no curve
-            return None
-        if np.isfinite(bound):  # where no μ works there is no bound to draw
-            curve.append((float(v), bound))
-    return curve
 
 
 def summary_head(
@@ -319,6 +294,8 @@ def write_results(
         "variant": variant,
         "diverged": int(stats.diverged.sum()),
         "limit_cycles": int(stats.limit_cycle.sum()),
+        "regimes": {r: stats.regime.count(r) for r in REGIMES},
+        "point_regimes": stats.regime,
         "metric": metric,
         "criteria": spec.base.criteria.model_dump(),
         "stable_interval": stable,

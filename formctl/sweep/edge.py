@@ -12,12 +12,12 @@ bracket. For μ from 10⁻⁴ to 1 at rtol 1 %: 9 start runs and 7 halvings, 16 
 against the 10⁴ points of a grid that places it as finely.
 
 Verdict of a value (over every seed): ``stable`` (the default) — no seed diverged or settled into
-a limit cycle (`formctl.stability.unstable`: past the root-locus edge a loop with delay often
-cycles at the wheel-speed limit instead of tripping the detector); ``diverge`` — no seed diverged
-(the detector alone); ``pass`` — every seed met both criteria (which has two edges for μ: too fast
-diverges or fails, too slow lags). The edge is reported at the bracket's end that meets the
-criterion, with the bracket; a point whose start values all agree has no edge (``edges: []``,
-``everywhere`` says which verdict).
+a limit cycle (`formctl.regime`: past the root-locus edge a loop with delay often cycles at the
+wheel-speed limit instead of tripping the detector; a noise-driven run is stable); ``diverge``
+— no seed diverged (the detector alone); ``pass`` — every seed met both criteria (which has two
+edges for μ: too fast diverges or fails, too slow lags). The edge is reported at the bracket's
+end that meets the criterion, with the bracket; a point whose start values all agree has no
+edge (``edges: []``, ``everywhere`` says which verdict).
 
 Only the adaptive variant runs (the baseline has no Θ, and so no μ). Resumable like any sweep:
 the rounds are a pure function of the spec and of the results so far, batches are numbered in
@@ -34,7 +34,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from formctl.errors import InputError
-from formctl.stability import unstable
+from formctl.regime import unstable
 from formctl.sweep.exec import Task, execute
 from formctl.sweep.grid import parse_values, resolve_param
 
@@ -178,7 +178,7 @@ class PointEdges:
 def verdict(rows: Sequence[dict[str, Any]], criterion: str) -> bool:
     """Whether a value meets ``criterion`` over its rows (one per seed)."""
     if criterion == "stable":
-        return not any(unstable(r["diverged"], r.get("theta_residual_omega_rms")) for r in rows)
+        return not any(unstable(r) for r in rows)
     if criterion == "diverge":
         return not any(bool(r["diverged"]) for r in rows)
     return all(bool(r["pass"]) for r in rows)

@@ -39,6 +39,7 @@ from typing import Any
 from formctl.errors import InputError, RunError
 from formctl.experiments.run import backend_of, variants_of
 from formctl.loop.runner import simulate
+from formctl.regime import classify
 from formctl.results.schema import jsonable
 from formctl.scenario import Scenario
 from formctl.scenario_update import scenario_with_checked
@@ -89,10 +90,12 @@ def run_task(
     task: Task, progress: Callable[[int, int], None] | None = None
 ) -> list[dict[str, Any]]:
     """Simulate one batch (no time series kept) → its rows: point, seed, variant, the swept
-    values, then the group metrics of `LoopResult.summary`, one per simulated run (shared runs
-    have none: `formctl.sweep.plan`). Runs in any process."""
+    values, then the group metrics of `LoopResult.summary` and the run's ``regime``
+    (`formctl.regime.classify`), one per simulated run (shared runs have none:
+    `formctl.sweep.plan`). Runs in any process."""
     scenarios: list[Scenario] = []
     labels: list[tuple[int, int, str, dict[str, Any]]] = []
+    runs: list[Scenario] = []
     for k, (point, seed, given) in enumerate(task.units):
         values = task.values_of(given)
         s = scenario_with_checked(task.base, values)  # the plan validated every point
@@ -104,16 +107,18 @@ def run_task(
             if n in wanted:
                 scenarios.append(v)
                 labels.append((point, seed, n, values))
+                runs.append(v)
     if not scenarios:  # every run of the batch is shared with an earlier batch's
         return []
     result = simulate(scenarios, keep=False, progress=progress, backend=backend_of(scenarios[0]))
     if result.interrupted:
         raise BatchInterrupted(f"batch {task.index} interrupted")
     rows = []
-    for (point, seed, name, values), metrics in zip(labels, result.summary(), strict=True):
+    for (point, seed, name, values), s, metrics in zip(labels, runs, result.summary(), strict=True):
         row: dict[str, Any] = {"point": point, "seed": seed, "variant": name}
         row.update(values)
         row.update(_clean(metrics))
+        row["regime"] = classify(s, metrics)
         rows.append(row)
     return rows
 

@@ -20,7 +20,7 @@ from formctl.backends.epuck.emulator import Emulator, Fault
 from formctl.backends.epuck.link import LinkError
 from formctl.disturbance import Disturbance
 from formctl.errors import InputError, RunError
-from formctl.experiments.drive import DriveOutcome, drive_experiment, robot_ports
+from formctl.experiments.drive import DriveOutcome, check_mu, drive_experiment, robot_ports
 from formctl.loop.runner import build_batch
 from formctl.scenario import DriveConfig, Scenario, load_scenario
 
@@ -160,3 +160,22 @@ def test_bad_input_is_an_input_error_before_any_port_opens(tmp_path):
         robot_ports(load_scenario(None, []), None)
     assert exc.value.problems[0].startswith("robot 0 has no port")
     assert not (tmp_path / "epuck3").exists()
+
+
+def test_the_mu_warning_counts_the_outer_loop_through_the_camera_delay():
+    """epuck3-real with 0.2 s of camera delay (5 ticks with the link's one): the contour alone
+    is stable from μ = 0.204, with the heading loop through F only from 0.344 (measured 0.362:
+    docs/plant.md), so μ = 0.4 leaves too little margin and the warning says so."""
+    s = load_scenario("scenarios/epuck3-real.yaml", ["plant.pose_delay=0.2", "controller.mu=0.4"])
+    notices: list[str] = []
+    check_mu(s, notices.append)
+    (text,) = notices
+    assert "5 tick(s) of delay" in text and "below mu = 0.344 s" in text
+    calm: list[str] = []
+    check_mu(load_scenario("scenarios/epuck3-real.yaml", ["plant.pose_delay=0.2"]), calm.append)
+    assert len(calm) == 1  # the shipped μ = 0.3 is below that bound
+    check_mu(
+        load_scenario("scenarios/epuck3-real.yaml", ["plant.pose_delay=0.2", "controller.mu=0.6"]),
+        calm.append,
+    )
+    assert len(calm) == 1

@@ -11,11 +11,14 @@ import pytest
 
 from formctl.errors import InputError
 from formctl.plant import mu_bound
+from formctl.scenario import load_scenario
 from formctl.stability import stability_bound
 from formctl.sweep.edge import split_edge
 from formctl.sweep.edge_run import run_edge_sweep
 from formctl.sweep.run import LEDGER, run_sweep
 from formctl.sweep.spec import resume_spec
+
+from .conftest import ROOT
 
 
 def edge_spec(spec_of, base, *tokens, **kw):
@@ -66,6 +69,65 @@ def test_without_noise_the_edge_is_the_discrete_bound(base, tmp_path, spec_of):
     assert out.summary["runs_done"] == 32  # both points' brackets advanced in the same rounds
     rounds = [json.loads(line)["round"] for line in (out.folder / LEDGER).read_text().splitlines()]
     assert sorted(set(rounds)) == list(range(8)) and len(rounds) == 8  # one batch per round
+
+
+def test_with_delay_the_edge_is_the_bound_with_the_outer_loop(base, tmp_path, spec_of):
+    """Noise off, 10 ticks of command delay (`formctl.stability` (22)): the change of F over
+    the delay enters the error, and the heading loop (c = A_ψψ·dt) raises the edge by 6 % at
+    A_ψψ = 0.15 and by 48 % at A_ψψ = 3 over the contour alone (23); the search finds the
+    edge of (22) within 10 % in these 6 s runs (within 2 % in 60 s ones: docs/plant.md), and
+    at A_ψψ = 3 not that of (23)."""
+    quiet = base.model_copy(
+        update={"sensing": base.sensing.model_copy(update={"noise_xy": 0.0, "noise_psi": 0.0})}
+    )
+    spec = edge_spec(
+        spec_of,
+        quiet,
+        "mu=edge",
+        "plant.command_delay=0.1",
+        "controller.A=[0.5, 0.5, 0.15],[0.5, 0.5, 3]",
+    )
+    out = run_edge_sweep(spec, tmp_path, plots=False)
+    alone = stability_bound(0.01, "lowpass", 0.03, delay=10)
+    for point in out.summary["edges"]:
+        a_psi = point["controller.A"][2]
+        bound = stability_bound(0.01, "lowpass", 0.03, delay=10, outer=(0.5, a_psi))
+        assert point["predicted"] == pytest.approx(bound)
+        (e,) = point["edges"]
+        assert e["value"] / bound == pytest.approx(1.0, abs=0.1)
+    strong = out.summary["edges"][1]["edges"][0]["value"]
+    assert strong / alone > 1.4  # far outside the 10 % of the contour alone
+
+
+def test_a_noisy_stable_loop_keeps_the_edge_near_the_linear_one(base, tmp_path, spec_of):
+    """|Θ| allowed to 2 m/s and 40 rad/s, heading noise 1, 3 and 6 mrad: Θ_ω − m_ω's RMS grows
+    with the noise (up to 6 rad/s at the edge) but a noise-driven run is stable
+    (`formctl.regime`), so the edge stays within 20 % of the noise-free root locus at every
+    noise level (above it by what the pose noise's extremes take from the forward limit)."""
+    bounded = base.model_copy(
+        update={"controller": base.controller.model_copy(update={"theta_limit": (2.0, 40.0)})}
+    )
+    spec = edge_spec(spec_of, bounded, "mu=edge", "sensing.noise_psi=0.001,0.003,0.006")
+    out = run_edge_sweep(spec, tmp_path, plots=False)
+    linear = stability_bound(0.01, "lowpass", 0.03)
+    for point in out.summary["edges"]:
+        (e,) = point["edges"]
+        assert linear <= e["value"] <= 1.2 * linear
+
+
+def test_the_real_e_pucks_edge_is_the_bound_with_the_outer_loop(tmp_path, spec_of):
+    """epuck3-real (20 Hz, one tick of link, 0.2 s of camera: 5 ticks; noise off): the search
+    finds the edge `mu_bound` predicts within 10 %, 1.6× the edge of the contour alone."""
+    real = ROOT / "scenarios" / "epuck3-real.yaml"
+    sets = ["plant.pose_delay=0.2", "sensing.noise_xy=0", "sensing.noise_psi=0"]
+    s = load_scenario(real, sets)
+    spec = edge_spec(spec_of, s, "mu=edge", source={"file": str(real), "set": sets})
+    out = run_edge_sweep(spec, tmp_path, plots=False)
+    ((e,),) = (p["edges"] for p in out.summary["edges"])
+    assert out.summary["edges"][0]["predicted"] == pytest.approx(mu_bound(s))
+    assert e["value"] / mu_bound(s) == pytest.approx(1.0, abs=0.1)
+    alone = stability_bound(0.05, "lowpass", s.controller.differentiator.tau, delay=5, lag=0.005)
+    assert e["value"] / alone > 1.5
 
 
 class _StopAfter:
