@@ -178,11 +178,15 @@ def mu_bound(s: Scenario) -> float:
 
 def outer_gains(s: Scenario) -> tuple[float, float]:
     """Each channel's gain in F [1/s] (`formctl.stability` (17)): forward max(A_xx, A_yy),
-    heading A_ψψ; (0, 0) with ``controller.predict``, whose tuning law does not see F."""
-    if s.controller.predict:
+    heading A_ψψ plus, with ``controller.feedforward``, max(A_xx, A_yy) (the heading-rate
+    feed-forward's feedback of the measured heading); (0, 0) with ``controller.predict``,
+    whose tuning law does not see F."""
+    c = s.controller
+    if c.predict:
         return (0.0, 0.0)
-    A = s.controller.A_matrix()
-    return (max(A[0][0], A[1][1], 0.0), max(A[2][2], 0.0))
+    A = c.A_matrix()
+    lateral = max(A[0][0], A[1][1], 0.0)
+    return (lateral, max(A[2][2] + (lateral if c.feedforward else 0.0), 0.0))
 
 
 def loops_of(s: Scenario) -> tuple[Loop, Loop]:

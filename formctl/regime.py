@@ -26,9 +26,9 @@ Per channel c (forward, heading), with r_c the measured steady RMS of Θ_c − m
 
 `FACTOR` = 2 on the RMS (4 on the power): the noise prediction holds within 15 % and the lag
 term is an upper estimate, while a saturated cycle's error is more than 10× that threshold
-(column3 with 2–10 ticks of command delay, μ from 0.5× to 0.97× the edge, noise on or off:
-Θ_ω − m_ω RMS 1.2–3.1 rad/s against thresholds of 0.03–0.1; stable runs 1.2× above the edge:
-0.002–0.034 rad/s). The class is a function of the run's summary and its scenario; a sweep's
+(column3 with 2–10 ticks of command delay, μ from 0.5× to 0.95× the edge, noise on or off:
+Θ_ω − m_ω RMS 1.4–3.1 rad/s against thresholds of 0.03–0.1; stable runs 1.2× above the edge:
+0.002–0.037 rad/s). The class is a function of the run's summary and its scenario; a sweep's
 row carries it as ``regime`` (`formctl.sweep.exec.run_task`).
 """
 

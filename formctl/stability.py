@@ -4,8 +4,8 @@
 linearised about a working point (m constant, the reference slow, the wheels inside their
 limit); z is the shift by one tick of dt. x is the channel's true state at the start of a tick
 (the heading ψ [rad]; for the forward channel the arc length along the path [m]), A_c its gain
-in F (A_ψψ; A_xx, A_yy for the forward channel: the larger), u = fᵀF + Θ its command, D_c and
-D_p the command and pose delays [ticks], D = D_c + D_p:
+in F (below (17)), u = fᵀF + Θ its command, D_c and D_p the command and pose delays [ticks],
+D = D_c + D_p:
 
     (14)  V = z^{−D_c}·L(z)·u − m + w,   L(z) = N(z)/(z − b),   N(z) = (1 − β)z + β − b
           the velocity over a tick: the command of D_c ticks ago through the motor lag (pole
@@ -13,7 +13,14 @@ D_p the command and pose delays [ticks], D = D_c + D_p:
           and L = 1 without lag), less m, plus the wheels' noise w held for the tick;
     (15)  (z − 1)·x = dt·V                                       model (1) over the tick;
     (16)  x̂ = z^{−D_p}·x + ν                                    the camera: D_p ticks old, noise ν;
-    (17)  fᵀF = −A_c·x̂ (+ the reference's terms, constant here)   the law (6);
+    (17)  fᵀF = −A_c·x̂ (+ the reference's terms, constant here)   the law (6), where
+          forward A_c = A_xx (A_yy where the path runs along y: the larger of the two), and
+          for the heading F_ψ = A_ψψ·(ψ_r − ψ̂) + ψ̇_r with the feed-forward ψ̇_r =
+          (F_x Ḟ_y − F_y Ḟ_x)/|F|², Ḟ = ẍ_r + A(ẋ_r − f fᵀG) along the commanded motion:
+          about straight motion at speed v, F = (v, 0), fᵀG = v and the commanded lateral
+          speed v·sin ψ̂ give Ḟ_y = −A_yy·v·ψ̂, so ψ̇_r = −A_yy·ψ̂, a second feedback of the
+          measured heading, and A_c = A_ψψ + A_yy (A_ψψ with ``controller.feedforward``
+          off; ψ_r's own slow lateral term A_yy·e_y/v is left out);
     (18)  ŵ = (z − 1)/(z·dt)·x̂                  the measured rate: two measured poses' difference;
     (19)  (z − 1)·Θ = z·g·H(z)·(z^{−1}·fᵀF − ŵ),   H(z) = ((1 − a)z/(z − a))^n,   g = dt/μ
           the tuning law (12): the rate measured now against fᵀF of the last command
@@ -37,10 +44,8 @@ works. At c = 0 every term of (21)–(22) has the factor z − 1 and, divided by
     (23)  c₀(z) = (z − 1)(z − a)^n (z − b) z^D + g(1 − a)^n z^n N(z),
 
 the contour without the coupling. The coupling raises the edge where there is delay (column3,
-A_ψψ = 1.5: 4 %, 10 %, 21 % at 2, 5, 10 ticks; without delay or lag the crossing is at
-z = −1, where c cancels; a motor lag alone moves it, 5 % at τ_a = 20 ms). The heading
-reference of the law (the direction of F) adds a lateral term A_yy/s to the heading loop,
-negligible at the contour's critical frequency, and is left out. With
+A_ψψ = 1.5: 6 %, 14 %, 29 % at 2, 5, 10 ticks; without delay or lag the crossing is at
+z = −1, where c cancels; a motor lag alone moves it, 5 % at τ_a = 20 ms). With
 ``controller.predict`` (12) compares the rate with the command that made it: F leaves the
 error, and the delays leave the loop (c = 0, D = 0; the lag's small share of F is left out).
 `Loop` holds these polynomials, one per channel; tests/test_stability.py holds (22) against

@@ -176,7 +176,7 @@ def test_the_fast_contour_turns_unstable_within_25_percent_of_the_bound(delay):
     base = ["time.duration=20", "time.settle=10", f"plant.command_delay={delay}"]
     s = load_scenario("scenarios/column3.yaml", base)
     bound = mu_bound(s)
-    root_locus = stability_bound(0.01, "lowpass", 0.03, delay=round(delay / 0.01), outer=(0.5, 1.5))
+    root_locus = stability_bound(0.01, "lowpass", 0.03, delay=round(delay / 0.01), outer=(0.5, 2.0))
     if delay:
         assert bound == pytest.approx(root_locus, rel=0.05)  # the delay dominates the noise
     else:

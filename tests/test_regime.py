@@ -24,7 +24,7 @@ def _column3(*sets: str):
 
 @pytest.mark.parametrize(("delay", "mu"), [(0.02, 0.015), (0.05, 0.03)])
 def test_a_limit_cycle_oscillates_at_the_unstable_roots_frequency(delay, mu):
-    """column3 with 2 and 5 ticks of command delay, μ about 0.7× its edge: the heading loop's
+    """column3 with 2 and 5 ticks of command delay, μ 0.6–0.8× its edge: the heading loop's
     c(z) (22) has a root outside the circle (modulus 1.03), so no stationary error exists; the
     run does not trip the detector (the wheel-speed saturation bounds the growth) and Θ_ω − m_ω
     swings at that root's angle, within 10 % (the saturation's describing function shifts it a

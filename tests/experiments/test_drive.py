@@ -164,18 +164,13 @@ def test_bad_input_is_an_input_error_before_any_port_opens(tmp_path):
 
 def test_the_mu_warning_counts_the_outer_loop_through_the_camera_delay():
     """epuck3-real with 0.2 s of camera delay (5 ticks with the link's one): the contour alone
-    is stable from μ = 0.204, with the heading loop through F only from 0.344 (measured 0.362:
-    docs/plant.md), so μ = 0.4 leaves too little margin and the warning says so."""
-    s = load_scenario("scenarios/epuck3-real.yaml", ["plant.pose_delay=0.2", "controller.mu=0.4"])
+    is stable from μ = 0.204, with the heading loop through F only from 0.408 (measured 0.429:
+    docs/plant.md), so μ = 0.5 leaves too little margin and the warning says so; μ = 0.7 does
+    not."""
+    real = "scenarios/epuck3-real.yaml"
     notices: list[str] = []
-    check_mu(s, notices.append)
+    check_mu(load_scenario(real, ["plant.pose_delay=0.2", "controller.mu=0.5"]), notices.append)
     (text,) = notices
-    assert "5 tick(s) of delay" in text and "below mu = 0.344 s" in text
-    calm: list[str] = []
-    check_mu(load_scenario("scenarios/epuck3-real.yaml", ["plant.pose_delay=0.2"]), calm.append)
-    assert len(calm) == 1  # the shipped μ = 0.3 is below that bound
-    check_mu(
-        load_scenario("scenarios/epuck3-real.yaml", ["plant.pose_delay=0.2", "controller.mu=0.6"]),
-        calm.append,
-    )
-    assert len(calm) == 1
+    assert "5 tick(s) of delay" in text and "below mu = 0.408 s" in text
+    check_mu(load_scenario(real, ["plant.pose_delay=0.2", "controller.mu=0.7"]), notices.append)
+    assert len(notices) == 1

@@ -73,8 +73,9 @@ def test_without_noise_the_edge_is_the_discrete_bound(base, tmp_path, spec_of):
 
 def test_with_delay_the_edge_is_the_bound_with_the_outer_loop(base, tmp_path, spec_of):
     """Noise off, 10 ticks of command delay (`formctl.stability` (22)): the change of F over
-    the delay enters the error, and the heading loop (c = A_ψψ·dt) raises the edge by 6 % at
-    A_ψψ = 0.15 and by 48 % at A_ψψ = 3 over the contour alone (23); the search finds the
+    the delay enters the error, and the heading loop (c = (A_ψψ + A_yy)·dt: its gain and the
+    feed-forward's feedback of the measured heading) raises the edge by 8 % at A_ψψ = 0.15
+    and by 58 % at A_ψψ = 3 over the contour alone (23); the search finds the
     edge of (22) within 10 % in these 6 s runs (within 2 % in 60 s ones: docs/plant.md), and
     at A_ψψ = 3 not that of (23)."""
     quiet = base.model_copy(
@@ -91,12 +92,12 @@ def test_with_delay_the_edge_is_the_bound_with_the_outer_loop(base, tmp_path, sp
     alone = stability_bound(0.01, "lowpass", 0.03, delay=10)
     for point in out.summary["edges"]:
         a_psi = point["controller.A"][2]
-        bound = stability_bound(0.01, "lowpass", 0.03, delay=10, outer=(0.5, a_psi))
+        bound = stability_bound(0.01, "lowpass", 0.03, delay=10, outer=(0.5, a_psi + 0.5))
         assert point["predicted"] == pytest.approx(bound)
         (e,) = point["edges"]
         assert e["value"] / bound == pytest.approx(1.0, abs=0.1)
     strong = out.summary["edges"][1]["edges"][0]["value"]
-    assert strong / alone > 1.4  # far outside the 10 % of the contour alone
+    assert strong / alone > 1.5  # far outside the 10 % of the contour alone
 
 
 def test_a_noisy_stable_loop_keeps_the_edge_near_the_linear_one(base, tmp_path, spec_of):
@@ -117,7 +118,7 @@ def test_a_noisy_stable_loop_keeps_the_edge_near_the_linear_one(base, tmp_path, 
 
 def test_the_real_e_pucks_edge_is_the_bound_with_the_outer_loop(tmp_path, spec_of):
     """epuck3-real (20 Hz, one tick of link, 0.2 s of camera: 5 ticks; noise off): the search
-    finds the edge `mu_bound` predicts within 10 %, 1.6× the edge of the contour alone."""
+    finds the edge `mu_bound` predicts within 10 %, twice the edge of the contour alone."""
     real = ROOT / "scenarios" / "epuck3-real.yaml"
     sets = ["plant.pose_delay=0.2", "sensing.noise_xy=0", "sensing.noise_psi=0"]
     s = load_scenario(real, sets)
@@ -127,7 +128,7 @@ def test_the_real_e_pucks_edge_is_the_bound_with_the_outer_loop(tmp_path, spec_o
     assert out.summary["edges"][0]["predicted"] == pytest.approx(mu_bound(s))
     assert e["value"] / mu_bound(s) == pytest.approx(1.0, abs=0.1)
     alone = stability_bound(0.05, "lowpass", s.controller.differentiator.tau, delay=5, lag=0.005)
-    assert e["value"] / alone > 1.5
+    assert e["value"] / alone > 1.9
 
 
 class _StopAfter:
