@@ -165,8 +165,10 @@ def mu_bound(s: Scenario) -> float:
     """Smallest μ [s] at which scenario ``s``'s fast contour works (`formctl.stability`): the
     root-locus edge for its dt and differentiator, the plant's command and pose delays in
     ticks, its motor lag and the outer loop through F in each channel (`outer_gains`; with
-    ``controller.predict`` the delays and the coupling leave the loop), raised to where its
-    noise keeps |Θ| inside ``controller.theta_limit`` (`noise_of`)."""
+    ``controller.predict`` the delays and the coupling leave the loop: a predictor that
+    assumes the plant's delays, ``controller.predict_delay`` unset or equal to them, the
+    mismatch of one that does not is not modelled), raised to where its noise keeps |Θ|
+    inside ``controller.theta_limit`` (`noise_of`)."""
     c = s.controller
     dc, dp = s.plant.delay_ticks(s.time.dt)
     if c.predict:

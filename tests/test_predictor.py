@@ -5,8 +5,8 @@ import pytest
 
 from formctl.errors import InputError
 from formctl.loop.runner import simulate
+from formctl.regime import UNSTABLE, classify
 from formctl.scenario import load_scenario
-from formctl.stability import unstable
 
 # column3 with six ticks of camera delay and μ far below the delayed bound (tests/test_plant.py:
 # without compensation the fast contour oscillates, with it it does not).
@@ -25,6 +25,11 @@ def _run(*sets):
     return r.summary()[0], r.timeseries(["adaptive"])
 
 
+def _unstable(sets: tuple[str, ...], summary) -> bool:
+    """Diverged or in a limit cycle (`formctl.regime.classify`)."""
+    return classify(load_scenario("scenarios/column3.yaml", [*BASE, *sets]), summary) in UNSTABLE
+
+
 def test_the_default_assumes_the_plants_delays():
     _, default = _run()
     _, told = _run("controller.predict_delay=[0.0, 0.06]")
@@ -32,10 +37,11 @@ def test_the_default_assumes_the_plants_delays():
 
 
 def test_a_predictor_that_assumes_no_delay_loses_the_range_it_recovers():
+    told = ("controller.predict_delay=[0.0, 0.0]",)
     right, _ = _run()
-    wrong, _ = _run("controller.predict_delay=[0.0, 0.0]")
-    assert not unstable(right["diverged"], right["theta_residual_omega_rms"])
-    assert unstable(wrong["diverged"], wrong["theta_residual_omega_rms"])
+    wrong, _ = _run(*told)
+    assert not _unstable((), right)
+    assert _unstable(told, wrong)
 
 
 def test_an_assumed_delay_past_the_plants_bound_is_refused():
