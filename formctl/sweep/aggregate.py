@@ -151,6 +151,15 @@ def best(stats: PointStats, metric: str, require_pass: bool = False) -> int | No
     return _first_min(score)
 
 
+def recommended(stats: PointStats, metric: str) -> int | None:
+    """The sweep's **best** point: the lowest mean metric among the points that pass on every
+    seed, or, when none does, among the non-diverged ones. A point whose mean is lowest but
+    which fails on one seed is a verdict that does not survive the next seed; the one chosen
+    should."""
+    passing = best(stats, metric, require_pass=True)
+    return passing if passing is not None else best(stats, metric)
+
+
 def interval(stats: PointStats, param: str, metric: str, by: str) -> dict[str, float] | None:
     """1-D: the run of consecutive points (in value order) that are ``by`` ("stable": neither
     diverged nor cycling; "pass") around the best such point → {"low", "high"}; None when there

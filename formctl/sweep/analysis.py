@@ -10,8 +10,9 @@ Definitions (documented in docs/sweep.md):
   consecutive points neither diverged nor in a limit cycle (their ``regime``, `formctl.regime`;
   a noise-driven point is stable) that contains the best point; ``{"low", "high"}`` are its end
   values. The ``pass_interval`` is the same for points meeting both criteria.
-* **best** — the non-diverged point with the smallest mean of the chosen metric (lower is
-  better for every metric offered).
+* **best** — the point with the smallest mean of the chosen metric (lower is better for every
+  metric offered) among those that pass on every seed, or, when none does, among the
+  non-diverged ones (`formctl.sweep.aggregate.recommended`).
 * **predicted bound** — for sweeps of ``controller.mu``: `formctl.plant.mu_bound` of the base
   scenario, the smallest μ at which the discrete fast contour is stable and its noise keeps
   |Θ| inside the limit (`formctl.stability`).
@@ -276,7 +277,7 @@ def write_results(
     stable = aggregate.interval(stats, param, metric, "stable") if one_d else None
     passing = aggregate.interval(stats, param, metric, "pass") if one_d else None
     bound = predicted_bound(spec)
-    i_best = aggregate.best(stats, metric)
+    i_best = aggregate.recommended(stats, metric)
     best = None
     if i_best is not None:
         best = {p: jsonable(stats.values[p][i_best]) for p in spec.params}

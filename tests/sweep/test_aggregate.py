@@ -83,3 +83,26 @@ def test_the_summary_without_pandas_is_the_pandas_one_bit_for_bit(base, spec_of,
 def test_no_rows_no_points():
     stats = aggregate.point_stats({"point": np.zeros(0)}, {}, 1, [METRIC])
     assert len(stats) == 0 and aggregate.best(stats, METRIC) is None
+
+
+def _stats(mean, passed, diverged):
+    n = len(mean)
+    return aggregate.PointStats(
+        point=np.arange(n),
+        values={"controller.mu": [0.01 * (i + 1) for i in range(n)]},
+        runs=np.full(n, 3),
+        diverged=np.asarray(diverged, bool),
+        limit_cycle=np.zeros(n, bool),
+        passed=np.asarray(passed, bool),
+        mean={METRIC: np.asarray(mean, float)},
+    )
+
+
+def test_the_best_point_is_one_that_passes_on_every_seed():
+    # Point 1 has the lowest mean but fails on a seed; point 2 passes on all of them.
+    stats = _stats([0.004, 0.002, 0.003, 0.001], [False, False, True, False], [0, 0, 0, 1])
+    assert aggregate.best(stats, METRIC) == 1
+    assert aggregate.recommended(stats, METRIC) == 2
+    # When no point passes, the lowest non-diverged mean.
+    none = _stats([0.004, 0.002, 0.003, 0.001], [False] * 4, [0, 0, 0, 1])
+    assert aggregate.recommended(none, METRIC) == 1
