@@ -42,7 +42,9 @@ class TrackingAnchor(_Model):
     id: int = Field(..., ge=0, description="marker id")
     position: tuple[float, float] = Field(..., description="centre of the marker [x m, y m]")
     yaw: float = Field(
-        0.0, description="rotation of the marker; 0: its top edge faces +y (reads upright) [deg]"
+        0.0,
+        description="rotation of the marker, counter-clockwise seen from above; 0: its top "
+        "edge faces +y (reads upright with +x to the right), 90: it faces -x [deg]",
     )
 
 
@@ -51,7 +53,7 @@ class TrackingConfig(_Model):
 
     Each robot carries a marker (id ``robots[i].tracker_id``, default i) at ``marker_height``
     above the floor, its top edge toward the robot's front; ≥ 4 anchors at known positions give
-    the floor frame.
+    the floor frame: the camera's pose with a ``calibration``, the floor homography without.
     """
 
     camera: str = Field("0", description="camera index (0, 1, …) or a video file")
@@ -62,8 +64,12 @@ class TrackingConfig(_Model):
     marker_size: PositiveFloat = Field(
         0.05, description="side of a robot marker's black square [m]"
     )
-    marker_height: NonNegativeFloat = Field(
-        0.05, description="height of the robot markers above the floor [m]"
+    marker_height: NonNegativeFloat | None = Field(
+        None,
+        description="height of the robot markers above the floor [m]; required with a "
+        "calibration (no default fits both markers on a robot's top, ~5 cm, and flat ones: "
+        "the wrong one costs tens of mm); without one the markers must lie in the anchors' "
+        "plane and it is 0",
     )
     anchor_size: PositiveFloat | None = Field(
         None, description="side of an anchor marker's black square [m]; default marker_size"
@@ -73,6 +79,11 @@ class TrackingConfig(_Model):
     )
     rate: PositiveFloat | None = Field(
         None, description="frames processed per second at most; default every frame [Hz]"
+    )
+    max_anchor_px: PositiveFloat = Field(
+        1.0,
+        description="largest reprojection RMS of the anchors' corners the floor frame may "
+        "have: above it `formctl track` refuses to start, and mid-run marks poses degraded [px]",
     )
 
     @field_validator("anchors")

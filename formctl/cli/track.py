@@ -146,6 +146,8 @@ def track(
     deadline = None if duration is None else time.monotonic() + duration
 
     def on_frame(tf: Any) -> None:
+        for note in tf.notes:  # the floor frame's self-check: said once each
+            err.print(f"note: {note}", markup=False)
         if tf.problem is None:
             return
         kind = tf.kind or "other"
@@ -186,10 +188,14 @@ def track(
     if frames.ended:
         err.print(frames.ended, markup=False)
     lat = sorted(stats.latency)
-    p99 = lat[min(len(lat) - 1, int(0.99 * len(lat)))] if lat else float("nan")
+    p99 = (
+        f", latency p99 {lat[min(len(lat) - 1, int(0.99 * len(lat)))] * 1000:.1f} ms" if lat else ""
+    )
     out.print(
-        f"{stats.processed} frames tracked ({stats.processed / wall:.1f}/s), {stats.poses} poses, "
-        f"latency p99 {p99 * 1000:.1f} ms"
+        f"{stats.processed} frames tracked ({stats.processed / wall:.1f}/s), {stats.poses} poses"
+        + (f" and {stats.predicted} predicted" if stats.predicted else "")
+        + p99
+        + (f"; {stats.degraded} frames degraded (floor fit)" if stats.degraded else "")
         + "".join(f"; {n} frames {PROBLEMS.get(k, k)}" for k, n in stats.problems.items())
         + (f"; log: {log}" if stats.processed else ""),
         markup=False,

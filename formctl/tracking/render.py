@@ -68,8 +68,9 @@ BANK_SLACK = 1 << 16
 
 
 def scene_for(tracking: TrackingConfig) -> Scene:
-    """The scene a scenario's ``tracking:`` section describes: its anchors, robot markers, and
-    a floor spanning the anchors (an anchor's side beyond their centres)."""
+    """The scene a scenario's ``tracking:`` section describes: its anchors, robot markers (flat
+    on the floor when ``marker_height`` is unset, as the tracker then takes them), and a floor
+    spanning the anchors (an anchor's side beyond their centres)."""
     a_size = tracking.anchor_size or tracking.marker_size
     anchors = Anchors.from_config(tracking.anchors, a_size)
     lo = anchors.centre.min(0) - a_size if len(tracking.anchors) else np.zeros(2)
@@ -78,7 +79,7 @@ def scene_for(tracking: TrackingConfig) -> Scene:
         anchors,
         tracking.dictionary,
         tracking.marker_size,
-        tracking.marker_height,
+        tracking.marker_height or 0.0,
         (float(lo[0]), float(lo[1])),
         (float(hi[0] - lo[0]), float(hi[1] - lo[1])),
     )

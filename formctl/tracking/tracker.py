@@ -2,19 +2,25 @@
 
 A datagram per frame, in the batch form `formctl.backends.epuck.trackers.parse_message` reads::
 
-    {"t": 1718000000.123, "src": "camera",
-     "robots": [{"id": 1, "x": 0.412, "y": -0.075, "theta": 1.571}, …]}
+    {"t": 1718000000.123, "src": "camera", "anchor_px": 0.12,
+     "robots": [{"id": 1, "x": 0.412, "y": -0.075, "theta": 1.571, "sd": 0.0003}, …]}
 
 ``t`` is the capture time of the frame (epoch seconds); ``src`` says the poses are measured by
 a camera (readers ignore keys they do not know; a results folder can say what its metrics were
-measured on); a robot not seen in a frame is absent
+measured on); ``anchor_px`` is the floor frame's anchor reprojection RMS [px], ``"degraded":
+true`` is added while it is above ``tracking.max_anchor_px`` (`formctl.tracking.selfcheck`);
+``sd`` is each position's standard uncertainty [m] (`formctl.tracking.floor.position_sd`).
+A robot not seen in a frame is absent
 from it (drive's staleness rule then stops the robots if it stays unseen), and so is one whose
-fit is off (`MAX_REPROJ_PX`) or whose id is seen twice. The floor frame (camera pose) is
-re-fitted on every frame that shows ≥ 4 anchors and kept otherwise.
+fit is off (`MAX_REPROJ_PX`) or whose id is seen twice. The floor frame (camera pose, or floor
+homography without a calibration) is re-fitted on every frame that shows ≥ 4 anchors and kept
+otherwise.
 
 ``track.csv``, one row per robot seen per frame: ``t`` (capture, epoch s), ``frame``,
 ``frame_time`` (s in the stream), ``id``, ``x``, ``y`` [m], ``theta`` [rad], ``reproj_px``
-(RMS of the fitted marker square against the detected corners), ``latency_s`` (capture → sent).
+(RMS of the fitted marker square against the detected corners), ``latency_s`` (capture → sent),
+``sd`` [m], ``anchor_px`` and ``floor_mm`` (the frame's floor fit: anchors' reprojection RMS
+[px], their RMS error on the floor [mm]), ``flag`` (empty, ``degraded`` or ``predicted``).
 """
 
 from __future__ import annotations
@@ -41,11 +47,12 @@ from formctl.tracking.floor import (
     Anchors,
     FloorFix,
     RobotFixes,
-    locate_camera,
+    locate_floor,
     robot_poses,
 )
 from formctl.tracking.frames import Frame
 from formctl.tracking.markers import MarkerDetector, dictionary_size
+from formctl.tracking.selfcheck import FloorWatch
 
 MAX_REPROJ_PX = 1.5
 """A robot marker whose detected corners sit farther than this (RMS, px) from the fitted flat
@@ -53,20 +60,37 @@ square at the marker height is not sent: a wrong pose steers a robot, a missing 
 (drive's staleness rule). Well-fitted markers sit at 0.03-0.15 px on the synthetic frames; a
 marker of another size or height, bent, or half-covered but still decoded does not."""
 
-LOG_COLUMNS = ["t", "frame", "frame_time", "id", "x", "y", "theta", "reproj_px", "latency_s"]
+LOG_COLUMNS = [
+    "t",
+    "frame",
+    "frame_time",
+    "id",
+    "x",
+    "y",
+    "theta",
+    "reproj_px",
+    "latency_s",
+    "sd",
+    "anchor_px",
+    "floor_mm",
+    "flag",
+]
 
 
 @dataclass
 class TrackerSetup:
-    """Everything the tracker needs: intrinsics, anchors, robot marker ids, size and height."""
+    """Everything the tracker needs: intrinsics (None: the floor homography, markers at
+    height 0), anchors, robot marker ids, size and height [m], the anchors' reprojection RMS
+    limit [px]."""
 
-    calibration: Calibration
+    calibration: Calibration | None
     anchors: Anchors
     robot_ids: list[int]
     marker_size: float
     marker_height: float
     dictionary: str
     rate: float | None = None
+    max_anchor_px: float = 1.0
 
     @classmethod
     def from_scenario(cls, s: Scenario, calibration: str | None = None) -> TrackerSetup:
@@ -93,32 +117,42 @@ class TrackerSetup:
         if beyond:
             raise InputError(f"tracking: ids {beyond} are not in {tr.dictionary} (0-{size - 1})")
         path = calibration or tr.calibration
-        if path is None:
+        if path is not None and tr.marker_height is None:
             raise InputError(
-                "no camera calibration: give --calibration FILE or tracking.calibration "
-                "(write one with `formctl track calibrate --camera 0`)"
+                "tracking.marker_height: required with a calibration, the height of the robot "
+                "markers above the floor [m] (an e-puck2's top ~0.05; 0 for markers on the floor)"
+            )
+        if path is None and tr.marker_height:
+            raise InputError(
+                f"tracking.marker_height {tr.marker_height:g}: markers above the floor need a "
+                "calibration (--calibration FILE or tracking.calibration, from `formctl track "
+                "calibrate`); without one the floor homography maps the anchors' plane only"
             )
         return cls(
-            read_calibration(path),
+            read_calibration(path) if path is not None else None,
             Anchors.from_config(tr.anchors, tr.anchor_size or tr.marker_size),
             robot_ids,
             tr.marker_size,
-            tr.marker_height,
+            tr.marker_height or 0.0,
             tr.dictionary,
             tr.rate,
+            tr.max_anchor_px,
         )
 
 
 @dataclass
 class TrackedFrame:
     """One processed frame: its `Frame`, the robots found, the floor fix used, a problem (one
-    line) and its kind: corrupt | no-floor | no-robot | repeated | rejected."""
+    line) and its kind: corrupt | no-floor | no-robot | repeated | rejected; degraded: the
+    floor fix is above ``max_anchor_px``; notes: what the self-check says once (one line each)."""
 
     frame: Frame
     robots: RobotFixes
     floor: FloorFix | None
     problem: str | None = None
     kind: str | None = None
+    degraded: bool = False
+    notes: list[str] = field(default_factory=list)
 
 
 class Tracker:
@@ -130,19 +164,22 @@ class Tracker:
         self.floor: FloorFix | None = None
         self._robots = set(setup.robot_ids)
         self._checked = False
+        self.watch = FloorWatch(setup.max_anchor_px)
 
     def process(self, frame: Frame) -> TrackedFrame:
         empty = RobotFixes(np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros(0))
         if frame.gray is None:
             why = f"frame {frame.index}: corrupt, skipped ({frame.problem})"
             return TrackedFrame(frame, empty, self.floor, why, "corrupt")
-        if not self._checked:
+        if not self._checked and self.setup.calibration is not None:
             h, w = frame.gray.shape
             self.setup.calibration.check_frame(w, h, f"frame {frame.index}")
-            self._checked = True
+        self._checked = True
         det = self.detector.detect(frame.gray)
-        fix = locate_camera(det, self.setup.anchors, self.setup.calibration)
+        fix = locate_floor(det, self.setup.anchors, self.setup.calibration)
+        notes = []
         if fix is not None:
+            notes = self.watch.check(fix, frame.index)
             self.floor = fix
         if self.floor is None:
             seen = len(set(det.ids.tolist()) & set(self.setup.anchors.ids))
@@ -167,11 +204,11 @@ class Tracker:
             for i, e in zip(fixes.ids[~good].tolist(), fixes.reproj_px[~good], strict=True)
         ]
         kind = kind or ("rejected" if not good.all() else None)
-        fixes = RobotFixes(fixes.ids[good], fixes.poses[good], fixes.reproj_px[good])
+        fixes = fixes.take(good)
         if not len(fixes.ids) and not problems:
             problems, kind = ["no robot marker seen"], "no-robot"
         problem = f"frame {frame.index}: {'; '.join(problems)}" if problems else None
-        return TrackedFrame(frame, fixes, self.floor, problem, kind)
+        return TrackedFrame(frame, fixes, self.floor, problem, kind, self.watch.degraded, notes)
 
 
 def datagram(tf: TrackedFrame) -> bytes | None:
@@ -184,10 +221,18 @@ def datagram(tf: TrackedFrame) -> bytes | None:
             "x": round(float(p[0]), 6),
             "y": round(float(p[1]), 6),
             "theta": round(float(p[2]), 6),
+            "sd": round(float(sd), 6),
+            **({"predicted": True} if pred else {}),
         }
-        for i, p in zip(tf.robots.ids, tf.robots.poses, strict=True)
+        for i, p, sd, pred in zip(
+            tf.robots.ids, tf.robots.poses, tf.robots.sd, tf.robots.predicted, strict=True
+        )
     ]
-    msg = {"t": round(tf.frame.t, 6), "src": "camera", "robots": robots}
+    msg: dict[str, Any] = {"t": round(tf.frame.t, 6), "src": "camera", "robots": robots}
+    if tf.floor is not None:
+        msg["anchor_px"] = round(tf.floor.rms_px, 4)
+    if tf.degraded:
+        msg["degraded"] = True
     return json.dumps(msg).encode()
 
 
@@ -269,8 +314,11 @@ class TrackLog:
     def write(self, tf: TrackedFrame, latency: float) -> None:
         """The rows of one tracked frame."""
         out = self._open() if self._file is None else csv.writer(self._file)
-        f = tf.frame
-        for i, p, e in zip(tf.robots.ids, tf.robots.poses, tf.robots.reproj_px, strict=True):
+        f, r = tf.frame, tf.robots
+        anchor_px = f"{tf.floor.rms_px:.4f}" if tf.floor is not None else ""
+        floor_mm = f"{tf.floor.floor_mm:.3f}" if tf.floor is not None else ""
+        for i, p, e, sd, pred in zip(r.ids, r.poses, r.reproj_px, r.sd, r.predicted, strict=True):
+            flag = "predicted" if pred else ("degraded" if tf.degraded else "")
             out.writerow(
                 [
                     f"{f.t:.6f}",
@@ -282,6 +330,10 @@ class TrackLog:
                     f"{p[2]:.6f}",
                     f"{e:.4f}",
                     f"{latency:.6f}",
+                    f"{sd:.6f}",
+                    anchor_px,
+                    floor_mm,
+                    flag,
                 ]
             )
         assert self._file is not None
@@ -294,12 +346,15 @@ class TrackLog:
 
 @dataclass
 class TrackStats:
-    """What a run of the loop did: frames read and processed, poses sent, latency per frame
-    with poses [s], frames per problem kind (`TrackedFrame.kind`)."""
+    """What a run of the loop did: frames read and processed, poses sent (measured, and
+    predicted through a missed detection), latency per frame with poses [s], frames per problem
+    kind (`TrackedFrame.kind`), frames whose poses were marked degraded."""
 
     frames: int = 0
     processed: int = 0
     poses: int = 0
+    predicted: int = 0
+    degraded: int = 0
     latency: list[float] = field(default_factory=list)
     problems: dict[str, int] = field(default_factory=dict)
 
@@ -342,7 +397,10 @@ def run_tracker(
             send(data)
         latency = time.monotonic() - frame.mono
         if len(tf.robots.ids):
-            stats.poses += len(tf.robots.ids)
+            n_pred = int(tf.robots.predicted.sum())
+            stats.poses += len(tf.robots.ids) - n_pred
+            stats.predicted += n_pred
+            stats.degraded += tf.degraded
             stats.latency.append(latency)
         if log is not None:
             log.write(tf, latency)

@@ -14,16 +14,19 @@ from formctl.tracking.floor import Anchors
 from formctl.tracking.render import Scene, overhead_camera
 
 ANCHORS = [(46, (0.05, 0.05)), (47, (1.95, 0.05)), (48, (1.95, 1.45)), (49, (0.05, 1.45))]
+EDGE_ANCHORS = [*ANCHORS, (44, (1.0, 0.05)), (45, (1.0, 1.45))]
+"""The corners and the middle of the long edges: anchors at two distances from the image
+centre, which a wrong radial lens distortion cannot move alike."""
 SIZE = 0.05
 HEIGHT = 0.05
 
 
-def anchors() -> Anchors:
-    return Anchors.from_config([TrackingAnchor(id=i, position=p) for i, p in ANCHORS], SIZE)
+def anchors(which: list = ANCHORS) -> Anchors:
+    return Anchors.from_config([TrackingAnchor(id=i, position=p) for i, p in which], SIZE)
 
 
-def scene() -> Scene:
-    return Scene(anchors(), marker_size=SIZE, marker_height=HEIGHT)
+def scene(which: list = ANCHORS, height: float = HEIGHT) -> Scene:
+    return Scene(anchors(which), marker_size=SIZE, marker_height=height)
 
 
 def camera(tilt: float = 0.0) -> tuple[Calibration, CameraPose]:
@@ -43,8 +46,15 @@ def random_poses(rng: np.random.Generator, n: int, min_gap: float = 0.1) -> np.n
             return p
 
 
-def scenario_yaml(path: Path, calibration: Path | None, robots: int = 3) -> Path:
-    """A scenario file with the arena's tracking: section (robot i carries marker i + 1)."""
+def scenario_yaml(
+    path: Path,
+    calibration: Path | None,
+    robots: int = 3,
+    which: list = ANCHORS,
+    height: float | None = HEIGHT,
+) -> Path:
+    """A scenario file with the arena's tracking: section (robot i carries marker i + 1);
+    ``height`` None leaves ``marker_height`` out."""
     lines = [
         "name: arena",
         f"formation: {{kind: column, robots: {robots}, spacing: 0.2}}",
@@ -52,10 +62,10 @@ def scenario_yaml(path: Path, calibration: Path | None, robots: int = 3) -> Path
         *[f"  - {{tracker_id: {i + 1}}}" for i in range(robots)],
         "tracking:",
         f"  marker_size: {SIZE}",
-        f"  marker_height: {HEIGHT}",
+        *([f"  marker_height: {height}"] if height is not None else []),
         *([f"  calibration: {calibration}"] if calibration else []),
         "  anchors:",
-        *[f"    - {{id: {i}, position: [{p[0]}, {p[1]}]}}" for i, p in ANCHORS],
+        *[f"    - {{id: {i}, position: [{p[0]}, {p[1]}]}}" for i, p in which],
     ]
     path.write_text("\n".join(lines) + "\n")
     return path
