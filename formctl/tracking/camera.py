@@ -1,7 +1,9 @@
 """The camera: its intrinsics (the calibration file `formctl track calibrate` writes), its pose
 in the world, projection of world points and back-projection of pixels onto a horizontal plane.
 
-The calibration file is JSON::
+The calibration file is JSON, its schema the pydantic model `CalibrationFile`
+(``CalibrationFile.model_json_schema()`` is its JSON Schema; docs/tracking.md, "The calibration
+file", documents each field)::
 
     {"format": "formctl-calibration/1", "image_size": [1280, 720],
      "camera_matrix": [[fx, 0, cx], [0, fy, cy], [0, 0, 1]],
@@ -12,20 +14,67 @@ Pixels follow OpenCV: (0, 0) is the centre of the top-left pixel, x right, y dow
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from formctl.errors import InputError
 
 Array = NDArray[np.float64]
 FORMAT = "formctl-calibration/1"
+
+
+class CalibrationFile(BaseModel):
+    """The calibration file's contents (what `formctl track calibrate` writes; unknown keys are
+    ignored, non-finite numbers refused)."""
+
+    model_config = ConfigDict(extra="ignore", allow_inf_nan=False)
+
+    format: Literal["formctl-calibration/1"] = Field(..., description="the format and version")
+    image_size: tuple[int, int] = Field(
+        ..., description="width, height of the frames it is for [px]; the tracker refuses others"
+    )
+    camera_matrix: tuple[
+        tuple[float, float, float], tuple[float, float, float], tuple[float, float, float]
+    ] = Field(
+        ...,
+        description="intrinsics K = [[fx, 0, cx], [0, fy, cy], [0, 0, 1]]: focal lengths and "
+        "principal point [px], OpenCV's pixel convention",
+    )
+    distortion: list[float] = Field(
+        ...,
+        description="OpenCV's distortion coefficients, k1 k2 p1 p2 [k3 [k4 k5 k6 [s1-s4 "
+        "[tx ty]]]]: 4, 5, 8, 12 or 14 values; zeros for an ideal lens",
+    )
+    rms_px: float = Field(0.0, ge=0, description="reprojection RMS of the calibration [px]")
+    views: int = Field(0, ge=0, description="board views it was computed from")
+
+    @field_validator("image_size")
+    @classmethod
+    def _positive(cls, value: tuple[int, int]) -> tuple[int, int]:
+        if min(value) <= 0:
+            raise ValueError("width and height must be positive")
+        return value
+
+    @field_validator("camera_matrix")
+    @classmethod
+    def _focal(cls, value: tuple) -> tuple:
+        if not (value[0][0] > 0 and value[1][1] > 0):
+            raise ValueError("focal lengths fx, fy must be positive")
+        return value
+
+    @field_validator("distortion")
+    @classmethod
+    def _count(cls, value: list[float]) -> list[float]:
+        if len(value) not in (4, 5, 8, 12, 14):
+            raise ValueError(f"{len(value)} values, expected 4, 5, 8, 12 or 14")
+        return value
 
 
 @dataclass
@@ -74,19 +123,22 @@ def read_calibration(path: str | Path) -> Calibration:
             f"--out {p}` (a ChArUco board, `formctl track board`)"
         )
     try:
-        obj = json.loads(p.read_text(encoding="utf-8"))
-        if obj.get("format") != FORMAT:
-            raise ValueError(f"format is not {FORMAT}")
-        k = np.array(obj["camera_matrix"], float)
-        d = np.array(obj["distortion"], float).reshape(-1)
-        w, h = (int(v) for v in obj["image_size"])
-        if k.shape != (3, 3) or d.size not in (4, 5, 8, 12, 14) or w <= 0 or h <= 0:
-            raise ValueError("camera_matrix must be 3x3, distortion 4-14 values, size positive")
-        if not (np.isfinite(k).all() and np.isfinite(d).all() and k[0, 0] > 0 and k[1, 1] > 0):
-            raise ValueError("non-finite or non-positive focal length")
-        return Calibration(k, d, (w, h), float(obj.get("rms_px", 0.0)), int(obj.get("views", 0)))
-    except (OSError, ValueError, KeyError, TypeError, AttributeError, OverflowError) as exc:
-        raise InputError(f"calibration file {p}: not a formctl calibration ({exc})") from None
+        doc = CalibrationFile.model_validate_json(p.read_bytes())
+    except ValidationError as exc:
+        e = exc.errors()[0]
+        where = ".".join(str(x) for x in e["loc"]) or "the file"
+        raise InputError(
+            f"calibration file {p}: not a formctl calibration ({where}: {e['msg']})"
+        ) from None
+    except OSError as exc:
+        raise InputError(f"calibration file {p}: cannot read it ({exc.strerror or exc})") from None
+    return Calibration(
+        np.array(doc.camera_matrix, float),
+        np.array(doc.distortion, float),
+        doc.image_size,
+        doc.rms_px,
+        doc.views,
+    )
 
 
 @dataclass

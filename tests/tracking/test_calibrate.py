@@ -110,3 +110,19 @@ def test_any_calibration_file_loads_or_is_refused_in_one_line(tmp_path_factory, 
         assert len(exc.problems) == 1 and str(path) in exc.problems[0]
     else:
         assert cal.camera_matrix.shape == (3, 3) and cal.camera_matrix[0, 0] > 0
+
+
+def test_the_documented_calibration_fields_are_the_schema_s():
+    """docs/tracking.md's table of the calibration file lists exactly the model's fields, and
+    a file `formctl track calibrate` writes validates against it."""
+    from pathlib import Path
+
+    from formctl.tracking.camera import CalibrationFile, pinhole
+
+    doc = (Path(__file__).parents[2] / "docs" / "tracking.md").read_text(encoding="utf-8")
+    table = doc.split("| field | required | meaning |")[1].split("\n\n")[0]
+    documented = [row.split("`")[1] for row in table.splitlines()[2:]]
+    assert documented == list(CalibrationFile.model_fields)
+    schema = CalibrationFile.model_json_schema()
+    assert set(schema["required"]) == {"format", "image_size", "camera_matrix", "distortion"}
+    CalibrationFile.model_validate(pinhole(1280, 720, 1108.5).to_json())

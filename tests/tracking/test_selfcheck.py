@@ -210,3 +210,22 @@ def test_the_marker_height_is_never_assumed(tmp_path):
     assert setup.calibration is None and setup.marker_height == 0.0
     setup = TrackerSetup.from_scenario(load_scenario(scenario_yaml(tmp_path / "d.yaml", calib)))
     assert setup.calibration is not None and setup.marker_height == HEIGHT
+
+
+def test_the_yaw_figure_shows_the_convention_the_tracker_reads():
+    """docs/img/anchor-yaw.png: the marker detector, run on the figure itself, finds each
+    anchor's top edge facing 90° + yaw (counter-clockwise from +x) in the figure's axes."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    from formctl.figures.anchor_yaw import YAWS, yaw_figure
+
+    canvas = FigureCanvasAgg(yaw_figure())
+    canvas.draw()
+    gray = np.ascontiguousarray(np.asarray(canvas.buffer_rgba())[..., 0])
+    det = MarkerDetector().detect(gray)
+    assert det.ids.tolist() == [46] * len(YAWS)
+    order = np.argsort(det.corners[:, :, 0].mean(1))  # panels left to right
+    for yaw, c in zip(YAWS, det.corners[order], strict=True):
+        top = (c[0] + c[1]) / 2 - c.mean(0)  # image y points down
+        seen = np.degrees(np.arctan2(-top[1], top[0]))
+        assert abs((seen - (90 + yaw) + 180) % 360 - 180) < 2.0
