@@ -2,6 +2,7 @@
 
     formctl track --scenario S --camera 0 --send udp://127.0.0.1:5005
     formctl track --scenario S --video arena.mp4 --send udp://127.0.0.1:5005
+    formctl track --scenario S --images 'frames/frame%05d.png' --fps 30 --send …
     formctl track --scenario S --stream tcp://127.0.0.1:5600 --send …   (a synthetic camera)
     formctl track calibrate --camera 0 --out calibration.json
     formctl track markers --ids 0-5 --size 0.05 --out markers.pdf
@@ -68,12 +69,23 @@ def _one_source(**given: object) -> None:
         raise InputError(f"give exactly one frame source: {names}")
 
 
-def _open(camera: int | None, video: Path | None, stream: str | None = None) -> Any:
+def _open(
+    camera: int | None,
+    video: Path | None,
+    stream: str | None = None,
+    images: str | None = None,
+    fps: float = 30.0,
+) -> Any:
     from formctl.tracking.frames import open_camera, open_video
+    from formctl.tracking.sequence import open_images
     from formctl.tracking.stream import open_stream
 
     if stream is not None:
         return open_stream(stream)
+    if images is None and video is not None and not video.exists() and "%" in str(video):
+        images = str(video)  # a numbered image sequence given as a video, OpenCV-style
+    if images is not None:
+        return open_images(images, fps)
     return open_camera(camera) if camera is not None else open_video(video or "")
 
 
@@ -93,6 +105,14 @@ def track(
         int | None, typer.Option(help="camera index (default: tracking.camera)")
     ] = None,
     video: Annotated[Path | None, typer.Option(help="a recorded video file")] = None,
+    images: Annotated[
+        str | None,
+        typer.Option(help="an image sequence: a folder, 'frames/*.png' or 'frame%05d.png'"),
+    ] = None,
+    fps: Annotated[
+        float | None,
+        typer.Option(help="frame rate of --images [Hz] (default: tracking.rate, else 30)"),
+    ] = None,
     stream: Annotated[
         str | None, typer.Option(help="a synthetic camera's frames, tcp://127.0.0.1:PORT")
     ] = None,
@@ -122,7 +142,10 @@ def track(
     pace: Annotated[
         bool, typer.Option("--pace/--no-pace", help="play a video at its frame rate")
     ] = True,
-    duration: Annotated[float | None, typer.Option(help="stop after this long [s]")] = None,
+    duration: Annotated[
+        float | None,
+        typer.Option(help="stop after this much stream time [s] (a file's own time)"),
+    ] = None,
 ) -> None:
     """Track the robots' markers in camera or video frames; send their poses over UDP."""
     if ctx.invoked_subcommand is not None:
@@ -132,18 +155,19 @@ def track(
 
     s = load_scenario(scenario, set_ or [])
     log = claim(log, Path("track.csv"), force=force, option="--log")  # before any frame
-    if camera is None and video is None and stream is None:  # the scenario's tracking.camera
-        cam = s.tracking.camera
+    if camera is None and video is None and stream is None and images is None:
+        cam = s.tracking.camera  # the scenario's tracking.camera
         camera, video = (int(cam), None) if cam.isdigit() else (None, Path(cam))
-    _one_source(camera=camera, video=video, stream=stream)
+    _one_source(camera=camera, video=video, images=images, stream=stream)
     setup = TrackerSetup.from_scenario(s, str(calibration) if calibration else None)
     key = key_for(pose_key, lambda line: err.print(f"note: {line}", markup=False)) if send else None
     sender = UdpSender(send, allow_remote, key) if send else None
-    frames = _open(camera, video, stream)
+    frames = _open(camera, video, stream, images, fps or s.tracking.rate or 30.0)
     tracker = Tracker(setup)
     track_log = TrackLog(log, replace=force)
     notes: dict[str, float] = {}
-    deadline = None if duration is None else time.monotonic() + duration
+    # A live source's stream time is wall time; a silent one must stop too.
+    deadline = None if duration is None or not frames.live else time.monotonic() + duration
 
     def on_frame(tf: Any) -> None:
         for note in tf.notes:  # the floor frame's self-check: said once each
@@ -159,6 +183,7 @@ def track(
     pace_fps = frames.fps if (pace and not frames.live and frames.fps) else None
     err.print(
         f"tracking {len(setup.robot_ids)} robots (ids {setup.robot_ids}) in {frames.name}"
+        + (f" at {frames.fps:g} fps" if frames.name.startswith("images") else "")
         + (f" → {sender.spec}" if sender else " (no --send: log only)"),
         markup=False,
     )
@@ -178,6 +203,7 @@ def track(
                 pace=pace_fps,
                 stop=stopped,
                 on_frame=on_frame,
+                duration=duration,
             )
     finally:
         frames.close()

@@ -1,6 +1,8 @@
 """Frame sources: a camera index, a video file, or any iterator of images; each frame carries
 its capture time (epoch seconds, the pose format's ``t``, and host monotonic seconds for the
-latency).
+latency). A camera's frame is captured when it is read (a frame stream's carries its own
+time); a recorded file's (a video, an image sequence) at the time the source was opened plus
+its time in the file, so ``t`` advances with the recording, not with how fast it decodes.
 
 What can go wrong, and what it gives:
 
@@ -89,6 +91,7 @@ class FrameSource:
         self._it = iterator
         self._index = 0
         self._t0 = time.monotonic()
+        self._epoch0 = time.time()
 
     def __iter__(self) -> Iterator[Frame]:
         return self
@@ -134,6 +137,8 @@ class FrameSource:
         else:
             image = item
         stream_t = mono - self._t0 if self.live or not self.fps else self._index / self.fps
+        if not (self.live or self.stamped) and self.fps:  # a recording: its own clock
+            t = self._epoch0 + stream_t
         gray, problem = to_gray(image)
         if clock is not None:
             self.bad_clock += 1

@@ -369,21 +369,27 @@ def run_tracker(
     pace: float | None = None,
     stop: Callable[[], object] | None = None,
     on_frame: Callable[[TrackedFrame], None] | None = None,
+    duration: float | None = None,
 ) -> TrackStats:
-    """Track every frame (at most ``rate`` per second of stream time); ``pace``: play a recorded
-    stream at this many frames per second of wall time (None: as fast as it decodes)."""
+    """Track every frame (at most ``rate`` per second of stream time) until ``duration`` [s]
+    of stream time; ``pace``: play a recorded stream at this many frames per second of wall
+    time (None: as fast as it decodes), each frame captured at its scheduled time (start +
+    index / pace: ``t`` and the latency count from it)."""
     stats = TrackStats()
     next_t = -np.inf
-    start = time.monotonic()
+    start, start_t = time.monotonic(), time.time()
     for frame in frames:
+        if duration is not None and frame.stream_t >= duration - 1e-9:
+            break
         stats.frames += 1
         if stop is not None and stop():
             break
         if pace:
-            wait = start + frame.index / pace - time.monotonic()
+            due = frame.index / pace
+            wait = start + due - time.monotonic()
             if wait > 0:
                 time.sleep(wait)
-            frame.mono, frame.t = time.monotonic(), time.time()
+            frame.mono, frame.t = start + due, start_t + due
         if rate is not None:
             if frame.stream_t < next_t - 1e-6:
                 continue
