@@ -80,6 +80,13 @@ class TrackingConfig(_Model):
     rate: PositiveFloat | None = Field(
         None, description="frames processed per second at most; default every frame [Hz]"
     )
+    predict_frames: int = Field(
+        3,
+        ge=0,
+        le=10,
+        description="consecutive missed frames a robot is predicted through (constant-velocity "
+        "Kalman filter), flagged predicted; 0: a missed robot is absent at once",
+    )
     max_anchor_px: PositiveFloat = Field(
         1.0,
         description="largest reprojection RMS of the anchors' corners the floor frame may "

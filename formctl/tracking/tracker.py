@@ -42,6 +42,7 @@ from formctl.backends.epuck.auth import Signer
 from formctl.errors import InputError, RunError
 from formctl.scenario import Scenario
 from formctl.tracking.camera import Calibration, read_calibration
+from formctl.tracking.filter import PoseFilter
 from formctl.tracking.floor import (
     MIN_ANCHORS,
     Anchors,
@@ -91,6 +92,7 @@ class TrackerSetup:
     dictionary: str
     rate: float | None = None
     max_anchor_px: float = 1.0
+    predict_frames: int = 3
 
     @classmethod
     def from_scenario(cls, s: Scenario, calibration: str | None = None) -> TrackerSetup:
@@ -137,6 +139,7 @@ class TrackerSetup:
             tr.dictionary,
             tr.rate,
             tr.max_anchor_px,
+            tr.predict_frames,
         )
 
 
@@ -165,6 +168,9 @@ class Tracker:
         self._robots = set(setup.robot_ids)
         self._checked = False
         self.watch = FloorWatch(setup.max_anchor_px)
+        self.filter = (
+            PoseFilter(setup.marker_size, setup.predict_frames) if setup.predict_frames else None
+        )
 
     def process(self, frame: Frame) -> TrackedFrame:
         empty = RobotFixes(np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros(0))
@@ -207,6 +213,8 @@ class Tracker:
         fixes = fixes.take(good)
         if not len(fixes.ids) and not problems:
             problems, kind = ["no robot marker seen"], "no-robot"
+        if self.filter is not None:  # the robots missed lately, predicted
+            fixes = self.filter.step(frame.stream_t, fixes)
         problem = f"frame {frame.index}: {'; '.join(problems)}" if problems else None
         return TrackedFrame(frame, fixes, self.floor, problem, kind, self.watch.degraded, notes)
 
@@ -328,7 +336,7 @@ class TrackLog:
                     f"{p[0]:.6f}",
                     f"{p[1]:.6f}",
                     f"{p[2]:.6f}",
-                    f"{e:.4f}",
+                    "" if pred else f"{e:.4f}",
                     f"{latency:.6f}",
                     f"{sd:.6f}",
                     anchor_px,
