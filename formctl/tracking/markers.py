@@ -68,7 +68,9 @@ class MarkerDetector:
     """``cv2.aruco.ArucoDetector`` tuned for small markers seen from above.
 
     Corners are refined to sub-pixel precision (``CORNER_REFINE_SUBPIX``, a 3-pixel window not
-    shrunk for small markers), then by `refine_edges`.
+    shrunk for small markers), then by `refine_edges`. Each parameter set away from OpenCV's
+    default is documented in docs/tracking.md, "Detection", with what it buys on the synthetic
+    camera (5 px of motion blur: 79 → 97 % of markers read; 640×480: 90 → 100 %; no wrong id).
     """
 
     def __init__(self, name: str = "DICT_4X4_50") -> None:
@@ -83,6 +85,9 @@ class MarkerDetector:
         params.adaptiveThreshWinSizeMax = 25
         params.adaptiveThreshWinSizeStep = 10
         params.perspectiveRemovePixelPerCell = 8  # 4 misreads ~3 % of 20 px markers
+        params.perspectiveRemoveIgnoredMarginPerCell = 0.3  # read cells' middles: blur, small
+        params.polygonalApproxAccuracyRate = 0.05  # blurred corners round the contour off
+        params.errorCorrectionRate = 1.0  # all the bits the dictionary can correct (4x4: 1)
         self.name = name
         self._detector = cv2.aruco.ArucoDetector(dictionary(name), params)
 

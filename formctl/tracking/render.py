@@ -50,7 +50,10 @@ class Scene:
 
 @dataclass
 class Optics:
-    """Image degradations: blur std [px], noise std [grey levels], gradient [fraction].
+    """Image degradations: blur std [px], noise std [grey levels], gradient [fraction];
+    ``motion_px``: motion blur, a uniform smear of this length [px] along ``motion_deg`` (from
+    image +x toward image +y), the whole frame at once (a camera shaken, or an exposure long
+    against the robots' speed).
 
     ``noise_bank``: draw the sensor noise once (a frame's worth and `BANK_SLACK` more) and add a
     window of it at a random offset to each frame, instead of fresh noise per frame: ~20 ms less
@@ -61,6 +64,8 @@ class Optics:
     noise: float = 3.0
     gradient: float = 0.25
     noise_bank: bool = False
+    motion_px: float = 0.0
+    motion_deg: float = 0.0
 
 
 BANK_SLACK = 1 << 16
@@ -103,6 +108,31 @@ def overhead_camera(
     hit = pose.centre[:2] + axis[:2] * (-pose.centre[2] / axis[2])
     aim = pose.centre[:2] + centre - hit  # aim it at the arena's centre
     return cal, CameraPose.looking_down((float(aim[0]), float(aim[1]), float(z)), 0.0, tilt)
+
+
+def motion_kernel(length: float, deg: float) -> NDArray[np.float32]:
+    """A normalised line kernel of ``length`` [px] along ``deg`` (supersampled 8× for sub-pixel
+    lengths and angles)."""
+    n = int(np.ceil(length)) | 1
+    n += 2
+    ss = 8
+    big = np.zeros((n * ss, n * ss), np.float32)
+    c = (n * ss - 1) / 2
+    a = np.radians(deg)
+    half = length * ss / 2
+    p0 = (c - half * np.cos(a), c - half * np.sin(a))
+    p1 = (c + half * np.cos(a), c + half * np.sin(a))
+    cv2.line(
+        big,
+        tuple(int(round(v * 16)) for v in p0),
+        tuple(int(round(v * 16)) for v in p1),
+        1.0,
+        thickness=1,
+        lineType=cv2.LINE_AA,
+        shift=4,
+    )
+    k = cv2.resize(big, (n, n), interpolation=cv2.INTER_AREA)
+    return np.asarray(k / k.sum(), np.float32)
 
 
 class SyntheticCamera:
@@ -215,6 +245,8 @@ class SyntheticCamera:
             img = np.asarray(cv2.remap(img, *self._maps, cv2.INTER_LINEAR), np.float32)
         if o.blur_px > 0:
             img = np.asarray(cv2.GaussianBlur(img, (0, 0), o.blur_px), np.float32)
+        if o.motion_px > 0:
+            img = np.asarray(cv2.filter2D(img, -1, motion_kernel(o.motion_px, o.motion_deg)))
         img *= self._light
         if self._bank is not None:
             at = int(self._rng.integers(BANK_SLACK))
