@@ -5,6 +5,7 @@
     formctl track --scenario S --images 'frames/frame%05d.png' --fps 30 --send …
     formctl track --scenario S --stream tcp://127.0.0.1:5600 --send …   (a synthetic camera)
     formctl track calibrate --camera 0 --out calibration.json
+    formctl track check --scenario S --camera 0 --out check.png   (is the set-up ready?)
     formctl track markers --ids 0-5 --size 0.05 --out markers.pdf
     formctl track board --out board.pdf
 
@@ -418,3 +419,57 @@ def calibrate(
         f"f = {cal.camera_matrix[0, 0]:.1f} px → {out_}",
         markup=False,
     )
+
+
+@track_app.command()
+@handles_errors
+def check(
+    scenario: ScenarioOption = None,
+    set_: SetOption = None,
+    camera: Annotated[int | None, typer.Option(help="camera index")] = None,
+    video: Annotated[Path | None, typer.Option(help="a recorded video file")] = None,
+    images: Annotated[
+        str | None, typer.Option(help="an image sequence: folder, glob or 'frame%05d.png'")
+    ] = None,
+    stream: Annotated[str | None, typer.Option(help="tcp://127.0.0.1:PORT")] = None,
+    calibration: Annotated[
+        Path | None, typer.Option(help="intrinsics file (default: tracking.calibration)")
+    ] = None,
+    frames: Annotated[int, typer.Option(help="frames to look at")] = 10,
+    out_: Annotated[
+        Path | None, typer.Option("--out", help="write the frame judged, markers outlined (PNG)")
+    ] = None,
+    force: ForceOption = False,
+) -> None:
+    """Judge the set-up before a run: anchors and robots found, the floor fit, what to fix."""
+    _need_opencv()
+    import cv2
+
+    from formctl.tracking.check import annotate, check_setup
+    from formctl.tracking.tracker import TrackerSetup
+
+    s = load_scenario(scenario, set_ or [])
+    target = _target(out_, "check.png", force) if out_ is not None else None
+    if camera is None and video is None and stream is None and images is None:
+        cam = s.tracking.camera
+        camera, video = (int(cam), None) if cam.isdigit() else (None, Path(cam))
+    _one_source(camera=camera, video=video, images=images, stream=stream)
+    setup = TrackerSetup.from_scenario(s, str(calibration) if calibration else None)
+    source = _open(camera, video, stream, images, s.tracking.rate or 30.0)
+    try:
+        result = check_setup(source, setup, max(frames, 1))
+    finally:
+        source.close()
+    for line in result.lines:
+        out.print(line, markup=False)
+    if target is not None and result.gray is not None:
+        ok, png = cv2.imencode(".png", annotate(result, setup))
+        if ok:
+            _write(target, png.tobytes())
+            out.print(f"frame judged → {target}", markup=False)
+    if result.ready:
+        out.print("ready: `formctl track` will start on this set-up", markup=False)
+        return
+    for fix in result.fixes:
+        out.print(f"fix: {fix}", markup=False)
+    raise InputError(f"the set-up is not ready: {len(result.fixes)} things to fix (above)")
