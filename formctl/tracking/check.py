@@ -27,6 +27,7 @@ from numpy.typing import NDArray
 from formctl.tracking.floor import MIN_ANCHORS, FloorFix, locate_floor, robot_poses
 from formctl.tracking.frames import Frame
 from formctl.tracking.markers import Detections, MarkerDetector
+from formctl.tracking.selfcheck import ONE_RADIUS, SAME_RADIUS, radial_spread
 from formctl.tracking.tracker import MAX_REPROJ_PX, TrackerSetup
 
 SMALL_PX = 15.0
@@ -131,12 +132,8 @@ def check_setup(frames: Iterable[Frame], setup: TrackerSetup, count: int = 10) -
                         "(`formctl track calibrate`) or re-measure them"
                     )
                 )
-        radius = _spread(fix, anchors.corners().mean(1), w, h)
-        if radius < 0.25:
-            out.lines.append(
-                "the anchors all lie at about the same distance from the image centre: a wrong "
-                "lens model cannot show in the fit (add anchors at the middle of the long edges)"
-            )
+        if radial_spread(fix, anchors, w, h) < SAME_RADIUS:
+            out.lines.append(ONE_RADIUS)
     robots = det.select(set(setup.robot_ids))
     found = dict(zip(robots.ids.tolist(), range(len(robots.ids)), strict=True))
     fixes = (
@@ -178,13 +175,6 @@ def check_setup(frames: Iterable[Frame], setup: TrackerSetup, count: int = 10) -
     if twice:
         out.fixes.append(f"ids {twice} are seen twice: each marker id once in the arena")
     return out
-
-
-def _spread(fix: FloorFix, centres: NDArray, w: int, h: int) -> float:
-    """Spread of the anchors' distances from the image centre, as a fraction of the largest."""
-    px = fix.to_image(np.column_stack([centres[:, :2], np.zeros(len(centres))]))
-    r = np.hypot(px[:, 0] - (w - 1) / 2, px[:, 1] - (h - 1) / 2)
-    return float((r.max() - r.min()) / max(r.max(), 1e-9))
 
 
 def annotate(check: SetupCheck, setup: TrackerSetup) -> NDArray[np.uint8]:

@@ -17,8 +17,29 @@ edges show it (2.1 px). See docs/tracking.md, "How well the floor frame fits".
 
 from __future__ import annotations
 
+import numpy as np
+
 from formctl.errors import InputError
-from formctl.tracking.floor import FloorFix
+from formctl.tracking.floor import Anchors, FloorFix
+
+SAME_RADIUS = 0.25
+"""Spread of the anchors' distances from the image centre (fraction of the largest) below
+which they count as all at one distance: a radial lens error then moves them alike."""
+
+
+def radial_spread(fix: FloorFix, anchors: Anchors, width: int, height: int) -> float:
+    """(largest − smallest) / largest distance of the anchors' centres from the image centre
+    in a ``width`` × ``height`` [px] frame, as the fit ``fix`` images them."""
+    c = anchors.centre
+    px = fix.to_image(np.column_stack([c, np.zeros(len(c))]))
+    r = np.hypot(px[:, 0] - (width - 1) / 2, px[:, 1] - (height - 1) / 2)
+    return float((r.max() - r.min()) / max(r.max(), 1e-9))
+
+
+ONE_RADIUS = (
+    "the anchors all lie at about the same distance from the image centre: a wrong lens model "
+    "cannot show in the fit (add anchors at the middle of the long edges)"
+)
 
 
 class FloorWatch:
@@ -29,9 +50,10 @@ class FloorWatch:
         self.started = False
         self.degraded = False
 
-    def check(self, fix: FloorFix, frame: int) -> list[str]:
+    def check(self, fix: FloorFix, frame: int, spread: float | None = None) -> list[str]:
         """The notes (one line each) that ``fix``, fitted in frame ``frame``, calls for; raises
-        `InputError` when it is the first fix and above the limit."""
+        `InputError` when it is the first fix and above the limit. ``spread``: the anchors'
+        `radial_spread` (said at the start when below `SAME_RADIUS`)."""
         bad = fix.judge(self.limit_px)
         mode = "camera pose" if fix.homography is None else "floor homography, no calibration"
         if not self.started:
@@ -44,7 +66,8 @@ class FloorWatch:
             return [
                 f"floor frame ({mode}) from {fix.anchors_seen} anchors: reprojection RMS "
                 f"{fix.rms_px:.2f} px, floor error {fix.floor_mm:.2f} mm "
-                f"(limit {self.limit_px:g} px)"
+                f"(limit {self.limit_px:g} px)",
+                *([ONE_RADIUS] if spread is not None and spread < SAME_RADIUS else []),
             ]
         if bad is not None and not self.degraded:
             self.degraded = True

@@ -53,7 +53,7 @@ from formctl.tracking.floor import (
 )
 from formctl.tracking.frames import Frame
 from formctl.tracking.markers import MarkerDetector, dictionary_size
-from formctl.tracking.selfcheck import FloorWatch
+from formctl.tracking.selfcheck import FloorWatch, radial_spread
 
 MAX_REPROJ_PX = 1.5
 """A robot marker whose detected corners sit farther than this (RMS, px) from the fitted flat
@@ -185,7 +185,9 @@ class Tracker:
         fix = locate_floor(det, self.setup.anchors, self.setup.calibration)
         notes = []
         if fix is not None:
-            notes = self.watch.check(fix, frame.index)
+            h, w = frame.gray.shape
+            spread = None if self.watch.started else radial_spread(fix, self.setup.anchors, w, h)
+            notes = self.watch.check(fix, frame.index, spread)
             self.floor = fix
         if self.floor is None:
             seen = len(set(det.ids.tolist()) & set(self.setup.anchors.ids))

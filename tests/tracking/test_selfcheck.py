@@ -94,6 +94,7 @@ def test_a_calibration_without_the_lens_distortion_is_refused_naming_the_error(t
     assert res.exit_code == 0, res.output
     note = res.stderr.split("reprojection RMS ")[1]
     assert float(note.split(" px")[0]) < 0.3 and "from 6 anchors" in res.stderr
+    assert "same distance from the image centre" not in res.stderr  # corners and edges
 
 
 def test_an_anchor_with_a_wrong_yaw_is_refused_and_named_first(rng):
@@ -120,7 +121,8 @@ def test_mid_run_a_moved_anchor_marks_the_poses_degraded_and_says_so_once(rng):
     tracker = Tracker(TrackerSetup(cal, anchors(), IDS, SIZE, HEIGHT, "DICT_4X4_50"))
     out = [tracker.process(f) for f in frames]
     assert [tf.degraded for tf in out] == [False, False, True, True, True, False]
-    assert [len(tf.notes) for tf in out] == [1, 0, 1, 0, 0, 1]
+    assert [len(tf.notes) for tf in out] == [2, 0, 1, 0, 0, 1]
+    assert "same distance from the image centre" in out[0].notes[1]  # four corner anchors
     assert "poses are marked degraded" in out[2].notes[0] and "47: " in out[2].notes[0]
     assert "fits again" in out[5].notes[0]
     for tf in out:
