@@ -80,6 +80,12 @@ class TrackingConfig(_Model):
     rate: PositiveFloat | None = Field(
         None, description="frames processed per second at most; default every frame [Hz]"
     )
+    camera_position: tuple[float, float, float] | None = Field(
+        None,
+        description="the camera's optical centre (the lens) measured in the world frame, x y "
+        "over the floor and z its height [m]; needed without a calibration for markers above "
+        "the floor (an error d in it moves poses by d * marker_height / z)",
+    )
     predict_frames: int = Field(
         3,
         ge=0,

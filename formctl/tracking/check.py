@@ -91,7 +91,7 @@ def check_setup(frames: Iterable[Frame], setup: TrackerSetup, count: int = 10) -
             f"frames are {w}x{h}, the calibration is for {cw}x{ch}: calibrate at {w}x{h}"
         )
         return out
-    fix = locate_floor(det, anchors, cal)
+    fix = locate_floor(det, anchors, cal, setup.camera_position)
     out.floor = fix
     for k, i in enumerate(anchors.ids):
         x, y = anchors.centre[k]

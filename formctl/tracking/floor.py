@@ -7,9 +7,11 @@ Two ways to map image pixels to the floor, both fitted to every corner of every 
   Levenberg–Marquardt refinement), lens distortion included; pixels are then back-projected
   onto any horizontal plane z = h, so markers above the floor are located where they are;
 * `fit_homography` — without one: the image → floor homography (8 parameters, least squares
-  over the anchors' corners, then Levenberg–Marquardt). It maps the anchors' plane only, so
-  robot markers must lie in it (marker height 0), and it models no lens distortion (a
-  distorted lens shows up in the self-check below).
+  over the anchors' corners, then Levenberg–Marquardt). It maps the anchors' plane; a marker
+  at height h > 0 needs the camera's optical centre C, measured: the ray through the marker
+  meets the floor at q, and the marker lies at C + (q − C)(1 − h / C_z) over the floor (an
+  error δ in C moves it by δ·h / C_z: 10 cm of error is 2 mm for a 5 cm marker 2.5 m below).
+  It models no lens distortion (a distorting lens shows up in the self-check below).
 
 Either gives a `FloorFix` that judges itself: ``rms_px``, the RMS distance between the anchors'
 detected corners and where the fit puts their measured corners in the image [px], per anchor
@@ -29,7 +31,7 @@ from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from formctl.tracking.camera import Calibration, CameraPose, pixels_to_plane, project
 from formctl.tracking.markers import Detections, corners_world
@@ -71,7 +73,8 @@ class FloorFix:
 
     pose: the camera's pose (calibrated), or None; homography: (3, 3) floor (x, y, 1) [m] →
     image (u, v, 1) [px] (no calibration), or None; rms_px: the anchors' reprojection RMS [px];
-    anchor_px: the same per anchor id [px]; floor_mm: the anchors' RMS error on the floor [mm].
+    anchor_px: the same per anchor id [px]; floor_mm: the anchors' RMS error on the floor [mm];
+    centre: the camera's optical centre (3,) [m] as measured, for the homography off the floor.
     """
 
     pose: CameraPose | None
@@ -81,21 +84,40 @@ class FloorFix:
     anchor_px: dict[int, float] = field(default_factory=dict)
     homography: Array | None = None
     calibration: Calibration | None = None
+    centre: Array | None = None
+
+    def _shrink(self, z: float | Array) -> Array:
+        """1 − z / C_z: how a point at height z [m] sits toward the camera from its ray's floor
+        point (homography only; `ValueError` off the floor without a camera centre)."""
+        z = np.asarray(z, float)
+        if self.centre is None:
+            if np.any(z != 0):
+                raise ValueError("a homography maps the floor only without the camera's centre")
+            return np.ones_like(z)
+        return 1.0 - z / self.centre[2]
 
     def to_floor(self, pixels: Array, z: float = 0.0) -> Array:
         """Pixels (..., 2) → the world points (..., 2) [m] they show on the plane z [m]."""
         if self.homography is not None:
             px = np.asarray(pixels, float).reshape(-1, 1, 2)
-            xy = cv2.perspectiveTransform(px, np.linalg.inv(self.homography))
-            return np.asarray(xy, float).reshape(*np.shape(pixels)[:-1], 2)
+            q = np.asarray(cv2.perspectiveTransform(px, np.linalg.inv(self.homography)), float)
+            q = q.reshape(*np.shape(pixels)[:-1], 2)
+            if z == 0:
+                return q
+            c = np.asarray(self.centre)[:2]
+            return c + (q - c) * self._shrink(z)
         assert self.pose is not None and self.calibration is not None
         return pixels_to_plane(pixels, z, self.pose, self.calibration)[..., :2]
 
     def to_image(self, world: Array) -> Array:
-        """World points (..., 3) [m] → pixels (..., 2) (homography: z is taken as 0)."""
+        """World points (..., 3) [m] → pixels (..., 2)."""
         if self.homography is not None:
-            w = np.asarray(world, float)[..., :2].reshape(-1, 1, 2)
-            px = cv2.perspectiveTransform(w, self.homography)
+            w = np.asarray(world, float)
+            q = w[..., :2]
+            if np.any(w[..., 2] != 0):  # the floor point on the ray through each
+                c = np.asarray(self.centre)[:2]
+                q = c + (q - c) / self._shrink(w[..., 2])[..., None]
+            px = cv2.perspectiveTransform(q.reshape(-1, 1, 2), self.homography)
             return np.asarray(px, float).reshape(*np.shape(world)[:-1], 2)
         assert self.pose is not None and self.calibration is not None
         return project(world, self.pose, self.calibration)
@@ -168,22 +190,31 @@ def locate_camera(det: Detections, anchors: Anchors, cal: Calibration) -> FloorF
     return _assess(fix, ids, world, image)
 
 
-def fit_homography(det: Detections, anchors: Anchors) -> FloorFix | None:
+def fit_homography(
+    det: Detections, anchors: Anchors, centre: ArrayLike | None = None
+) -> FloorFix | None:
     """The floor → image homography from the anchors in ``det`` (no calibration); None when
-    fewer than `MIN_ANCHORS` are seen or the fit is degenerate."""
+    fewer than `MIN_ANCHORS` are seen or the fit is degenerate. ``centre``: the camera's
+    optical centre (3,) [m], measured, for markers above the floor."""
     ids, world, image = _seen(det, anchors)
     if len(ids) < MIN_ANCHORS:
         return None
     h, _ = cv2.findHomography(world[:, :2], image, 0)
     if h is None or not np.isfinite(h).all() or abs(np.linalg.det(h)) < 1e-12:
         return None
-    fix = FloorFix(None, 0.0, len(ids), homography=np.asarray(h, float))
+    c = None if centre is None else np.asarray(centre, float).reshape(3)
+    fix = FloorFix(None, 0.0, len(ids), homography=np.asarray(h, float), centre=c)
     return _assess(fix, ids, world, image)
 
 
-def locate_floor(det: Detections, anchors: Anchors, cal: Calibration | None) -> FloorFix | None:
-    """`locate_camera` with a calibration, `fit_homography` without one."""
-    return fit_homography(det, anchors) if cal is None else locate_camera(det, anchors, cal)
+def locate_floor(
+    det: Detections, anchors: Anchors, cal: Calibration | None, centre: ArrayLike | None = None
+) -> FloorFix | None:
+    """`locate_camera` with a calibration, `fit_homography` (with the camera's measured
+    ``centre``, if given) without one."""
+    if cal is None:
+        return fit_homography(det, anchors, centre)
+    return locate_camera(det, anchors, cal)
 
 
 @dataclass

@@ -93,6 +93,25 @@ class TrackerSetup:
     rate: float | None = None
     max_anchor_px: float = 1.0
     predict_frames: int = 3
+    camera_position: tuple[float, float, float] | None = None
+
+    def __post_init__(self) -> None:
+        """`InputError` for geometry the floor homography cannot map."""
+        h = self.marker_height
+        if self.calibration is None and h and self.camera_position is None:
+            raise InputError(
+                f"tracking.marker_height {h:g}: markers above the floor need a "
+                "calibration (--calibration FILE or tracking.calibration, from `formctl track "
+                "calibrate`) or, for the floor homography, tracking.camera_position: the "
+                "camera's optical centre [x, y, z] m, measured"
+            )
+        if self.calibration is None and self.camera_position is not None:
+            z = self.camera_position[2]
+            if not z > 2 * h:
+                raise InputError(
+                    f"tracking.camera_position: height {z:g} m, expected the camera above the "
+                    "floor and well above the markers"
+                )
 
     @classmethod
     def from_scenario(cls, s: Scenario, calibration: str | None = None) -> TrackerSetup:
@@ -124,12 +143,6 @@ class TrackerSetup:
                 "tracking.marker_height: required with a calibration, the height of the robot "
                 "markers above the floor [m] (an e-puck2's top ~0.05; 0 for markers on the floor)"
             )
-        if path is None and tr.marker_height:
-            raise InputError(
-                f"tracking.marker_height {tr.marker_height:g}: markers above the floor need a "
-                "calibration (--calibration FILE or tracking.calibration, from `formctl track "
-                "calibrate`); without one the floor homography maps the anchors' plane only"
-            )
         return cls(
             read_calibration(path) if path is not None else None,
             Anchors.from_config(tr.anchors, tr.anchor_size or tr.marker_size),
@@ -140,6 +153,7 @@ class TrackerSetup:
             tr.rate,
             tr.max_anchor_px,
             tr.predict_frames,
+            tr.camera_position,
         )
 
 
@@ -182,7 +196,8 @@ class Tracker:
             self.setup.calibration.check_frame(w, h, f"frame {frame.index}")
         self._checked = True
         det = self.detector.detect(frame.gray)
-        fix = locate_floor(det, self.setup.anchors, self.setup.calibration)
+        s = self.setup
+        fix = locate_floor(det, s.anchors, s.calibration, s.camera_position)
         notes = []
         if fix is not None:
             h, w = frame.gray.shape
@@ -199,7 +214,6 @@ class Tracker:
                 f"{seen} of the ≥ {MIN_ANCHORS} anchors needed are in view",
                 "no-floor",
             )
-        s = self.setup
         fixes = robot_poses(
             det.select(self._robots), self.floor, s.calibration, s.marker_size, s.marker_height
         )

@@ -231,3 +231,32 @@ def test_the_yaw_figure_shows_the_convention_the_tracker_reads():
         top = (c[0] + c[1]) / 2 - c.mean(0)  # image y points down
         seen = np.degrees(np.arctan2(-top[1], top[0]))
         assert abs((seen - (90 + yaw) + 180) % 360 - 180) < 2.0
+
+
+def test_markers_above_the_floor_without_calibration_given_the_camera_position(rng, tmp_path):
+    """5 cm markers, no calibration, the camera's optical centre measured: the floor homography
+    meets the targets; the centre 10 cm off moves poses by δ·h / C_z (1.8 mm here), no more."""
+    cal, pose = camera(tilt=np.radians(5))
+    cam = SyntheticCamera(cal, pose, scene(), seed=61)
+    truths = [random_poses(rng, 6) for _ in range(10)]
+    dets = [MarkerDetector().detect(cam.render(list(range(6)), t)) for t in truths]
+    for offset in ((0.0, 0.0, 0.0), (0.1, 0.0, 0.0)):
+        centre = pose.centre + np.array(offset)
+        pos, head = [], []
+        for d, truth in zip(dets, truths, strict=True):
+            fix = locate_floor(d, anchors(), None, centre)
+            assert fix is not None
+            r = robot_poses(d.select(set(range(6))), fix, None, SIZE, HEIGHT)
+            assert len(r.ids) == 6 and (r.reproj_px < 0.5).all()
+            for i, p in zip(r.ids.tolist(), r.poses, strict=True):
+                pos.append(np.hypot(*(p[:2] - truth[i, :2])))
+                head.append(abs((p[2] - truth[i, 2] + np.pi) % (2 * np.pi) - np.pi))
+        bound = np.hypot(*offset[:2]) * HEIGHT / centre[2]
+        assert np.percentile(pos, 99) <= 0.0015 + bound
+        assert np.degrees(np.percentile(head, 99)) <= 2.0
+    s = load_scenario(scenario_yaml(tmp_path / "c.yaml", None, height=HEIGHT))
+    s.tracking.camera_position = tuple(float(v) for v in pose.centre)
+    assert TrackerSetup.from_scenario(s).camera_position is not None
+    s.tracking.camera_position = (1.0, 0.75, 0.08)
+    with pytest.raises(InputError, match="tracking.camera_position: height 0.08 m"):
+        TrackerSetup.from_scenario(s)
