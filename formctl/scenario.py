@@ -331,6 +331,30 @@ class CriteriaConfig(_Model):
     path_deviation_m: PositiveFloat = Field(0.01, le=1e4, description="max path deviation [m]")
 
 
+class EvaluateConfig(_Model):
+    """What `formctl evaluate` asks of a recording before it gives a verdict: each robot needs a
+    pose on at least ``coverage`` of the steady-regime ticks (t ≥ ``time.settle`` to
+    ``time.duration``), else the verdict is UNVERIFIED with the reason. A run of ticks without
+    a pose is bridged by linear interpolation only when it is at most ``max_gap_ticks`` long; a
+    longer gap stays missing (NaN in the time series, left out of the metrics) and is
+    reported."""
+
+    coverage: float = Field(
+        0.95,
+        gt=0,
+        le=1,
+        description="fraction of the steady-regime ticks each robot needs a pose on for a "
+        "verdict (below: UNVERIFIED)",
+    )
+    max_gap_ticks: int = Field(
+        3,
+        ge=0,
+        le=1_000_000,
+        description="longest run of ticks without a pose that is interpolated; a longer gap "
+        "stays missing and is reported [ticks]",
+    )
+
+
 _DEFAULT_ROBOT = RobotConfig()
 
 
@@ -352,6 +376,7 @@ class Scenario(_Model):
     controller: ControllerConfig = Field(default_factory=ControllerConfig)
     sensing: SensingConfig = Field(default_factory=SensingConfig)
     criteria: CriteriaConfig = Field(default_factory=CriteriaConfig)
+    evaluate: EvaluateConfig = Field(default_factory=EvaluateConfig)
     plant: PlantConfig = Field(default_factory=PlantConfig)
     drive: DriveConfig = Field(default_factory=DriveConfig)
     physics: PhysicsConfig = Field(default_factory=PhysicsConfig)

@@ -266,14 +266,15 @@ def compile_notice() -> None:
 # a run's results on the terminal
 
 
-def verdict_text(v: dict[str, Any], poses: str | None = None) -> str:
+def verdict_text(v: dict[str, Any], poses: str | None = None, why: str | None = None) -> str:
     """PASS | FAIL | DIVERGED at t s | UNVERIFIED (metrics measured on ``poses`` that cannot
-    judge, `formctl.results.schema.UNVERIFIED`), of one variant of ``summary.json``."""
+    judge, `formctl.results.schema.UNVERIFIED`, or ``why``: ``summary.json`` ``unverified``), of
+    one variant of ``summary.json``."""
     from formctl.results.schema import unverified
 
     if v.get("diverged"):
         return f"DIVERGED at {v['diverged_at_s']:.2f} s"
-    if unverified(poses):
+    if unverified(poses, why):
         return "UNVERIFIED"
     return "PASS" if v.get("pass") else "FAIL"
 
@@ -310,8 +311,8 @@ def comparison_table(summary: dict[str, Any]) -> Table:
             continue
         crit = f"≤ {summary['criteria'][m.criterion]:g} {m.unit}" if m.criterion else ""
         table.add_row(m.label, *[m.fmt(variants[n].get(m.key)) for n in names], crit)
-    poses = summary.get("poses")
-    table.add_row("verdict", *[verdict_text(variants[n], poses) for n in names], "")
+    poses, why = summary.get("poses"), summary.get("unverified")
+    table.add_row("verdict", *[verdict_text(variants[n], poses, why) for n in names], "")
     if summary.get("seeds"):
         seed_rows(table, summary, names)
     return table

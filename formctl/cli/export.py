@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import importlib
 import json
+import re
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -22,6 +23,7 @@ from formctl.cli.common import (
     handles_errors,
     load,
     out,
+    verdict_text,
 )
 
 #: what each command needs beyond the core, and the extra that brings it
@@ -109,9 +111,11 @@ def _mapping(items: list[str] | None) -> dict[str, int] | None:
     mapping: dict[str, int] = {}
     for item in items:
         src, sep, idx = item.rpartition("=")
-        if not sep or not src or not idx.strip().isdigit():
+        if not sep or not src or not re.fullmatch(r"[0-9]{1,6}", idx.strip()):
             raise InputError(f"--map {item!r}: expected SOURCE=INDEX (e.g. /robot0/pose=0)")
-        mapping[src] = int(idx)
+        if src in mapping:
+            raise InputError(f"--map {item!r}: {src!r} is mapped twice")
+        mapping[src] = int(idx.strip())
     return mapping
 
 
@@ -134,19 +138,45 @@ def evaluate(
     plots: Annotated[bool, typer.Option("--plots/--no-plots", help="write the figures")] = True,
     out_dir: Annotated[Path, typer.Option("--out", help="results root")] = Path("results"),
     as_json: Annotated[bool, typer.Option("--json", help="print the summary as JSON")] = False,
+    check: Annotated[
+        bool, typer.Option("--check", help="exit 1 unless the verdict is PASS (UNVERIFIED fails)")
+    ] = False,
 ) -> None:
-    """Judge an external recording by the scenario's criteria, like a run (backend: recording)."""
+    """Judge an external recording by the scenario's criteria, like a run (backend: recording).
+
+    Each robot needs a pose on evaluate.coverage of the steady ticks (default 95 %), else the
+    verdict is UNVERIFIED; gaps longer than evaluate.max_gap_ticks stay missing, never
+    interpolated. Exit 0 with any verdict, 1 with --check unless PASS, 2 for bad input."""
     from formctl.experiments.evaluate import evaluate_recording
 
     if recording.is_dir() or recording.suffix in (".bag", ".mcap"):
         needs("recording")
     s = load(scenario, set_)
     outcome = evaluate_recording(recording, s, _mapping(map_), out_dir, variant, t0, plots)
+    summary = outcome.summary
+    why = summary.get("unverified")
+    for i, r in summary["coverage"]["robots"].items():
+        if r["long_gaps"]:
+            err.print(
+                f"robot {i}: {r['long_gaps']} gap(s) longer than "
+                f"{summary['coverage']['max_gap_ticks']} ticks, longest {r['longest_gap_s']:.2f} s"
+                " (not interpolated: missing, left out of the metrics)",
+                markup=False,
+            )
     if as_json:
-        sys.stdout.write(json.dumps(brief_json(outcome.summary, outcome.folder), indent=2) + "\n")
+        brief = brief_json(summary, outcome.folder) | {
+            "unverified": why,
+            "coverage": {i: r["coverage"] for i, r in summary["coverage"]["robots"].items()},
+        }
+        sys.stdout.write(json.dumps(brief, indent=2) + "\n")
     else:
-        out.print(comparison_table(outcome.summary))
+        out.print(comparison_table(summary))
+        if why:
+            out.print(f"UNVERIFIED: {why}", markup=False)
         out.print(f"results: {outcome.folder}", markup=False)
+    main = next(iter(summary["variants"].values()))
+    if check and verdict_text(main, summary.get("poses"), why) != "PASS":
+        raise typer.Exit(1)
 
 
 def serve_live(

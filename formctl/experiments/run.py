@@ -149,12 +149,12 @@ def write_run(
     each of ``formats`` (`formctl.results.store.FIGURE_FORMATS`).
 
     ``extra`` adds to (or overrides) summary.json's fields, e.g. ``poses`` (default
-    ``sim-true``); a run whose ``poses`` is `formctl.results.schema.UNVERIFIED` gets
-    ``pass: null`` in every variant. ``epoch0``: the Unix time [s] of t = 0, which adds an
-    ``epoch`` column (µs, as text: ``%.9g`` would round it to 10 s) after ``t`` in
-    timeseries.csv (drives, to line up with tracker logs and video). ``started``: when the run
-    began (`formctl.results.provenance.now`; default: now), for ``created`` and the
-    provenance."""
+    ``sim-true``); a run whose ``poses`` is `formctl.results.schema.UNVERIFIED`, or whose
+    ``extra`` gives an ``unverified`` reason, gets ``pass: null`` in every variant.
+    ``epoch0``: the Unix time [s] of t = 0, which adds an ``epoch`` column (µs, as text:
+    ``%.9g`` would round it to 10 s) after ``t`` in timeseries.csv (drives, to line up with
+    tracker logs and video). ``started``: when the run began (`formctl.results.provenance.now`;
+    default: now), for ``created`` and the provenance."""
     started = started or provenance.now()
     folder.write_text("scenario.yaml", dump_scenario(scenario))
     columns = result.timeseries_columns(names)
@@ -192,7 +192,7 @@ def write_run(
     }
     if extra:
         summary.update(extra)
-    if unverified(summary["poses"]):
+    if unverified(summary["poses"], summary.get("unverified")):
         for v in result_variants.values():
             v["pass"] = None
     summary["provenance"] = provenance.collect(started)

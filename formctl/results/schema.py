@@ -151,8 +151,9 @@ RUN_FIGURES: tuple[tuple[str, str], ...] = (
 DEFAULT_METRIC = "path_deviation_max_m"
 #: What a run's metrics can be measured on (``summary.json`` ``poses``): the simulator's true
 #: poses, an overhead camera (`formctl track`), the emulated robots' true poses (`formctl
-#: emulate --tracker`), an untagged tracker stream by transport, or the robots' odometry.
-POSES = ("sim-true", "camera", "emulator", "udp", "file", "stdin", "odometry")
+#: emulate --tracker`), an untagged tracker stream by transport, the robots' odometry, or an
+#: external recording (`formctl evaluate`, its source in ``summary.json`` ``recording``).
+POSES = ("sim-true", "camera", "emulator", "udp", "file", "stdin", "odometry", "recording")
 #: Pose kinds whose verdict is UNVERIFIED, with the one line saying why.
 UNVERIFIED: dict[str, str] = {
     "odometry": "measured on odometry alone, which cannot see wheel slip: the controller is "
@@ -160,9 +161,11 @@ UNVERIFIED: dict[str, str] = {
 }
 
 
-def unverified(poses: str | None) -> str | None:
-    """Why a run whose metrics were measured on ``poses`` has no verdict (None: it has one)."""
-    return UNVERIFIED.get(poses or "")
+def unverified(poses: str | None, reason: str | None = None) -> str | None:
+    """Why a run whose metrics were measured on ``poses`` has no verdict (None: it has one):
+    ``reason`` when the run gives one (``summary.json`` ``unverified``: a recording missing
+    poses, `formctl.experiments.evaluate`), else the pose kind's (`UNVERIFIED`)."""
+    return reason or UNVERIFIED.get(poses or "")
 
 
 def default_criteria() -> dict[str, float]:
@@ -317,6 +320,13 @@ class RunSummary(_Doc):
     backend: str | None = None
     poses: str | None = Field(None, description="what the metrics were measured on: POSES")
     truth: str | None = Field(None, description="drive: the ground-truth source (--truth)")
+    recording: dict[str, Any] | None = Field(
+        None, description="evaluate: the recording's file, format, mapping and t0"
+    )
+    coverage: dict[str, Any] | None = Field(
+        None, description="evaluate: per robot the steady ticks with a pose and the long gaps"
+    )
+    unverified: str | None = Field(None, description="why the verdict is UNVERIFIED")
     status: Literal["complete", "interrupted", "failed"] = "complete"
     ticks: int | None = None
     ticks_planned: int | None = None

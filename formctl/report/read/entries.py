@@ -96,14 +96,18 @@ class RunEntry(Entry):
     @property
     def unverified(self) -> str | None:
         """Why the run has no verdict: its metrics were measured on poses that cannot judge
-        (odometry alone, `formctl.results.schema.UNVERIFIED`); None when it has one."""
-        return unverified(self.summary.poses) if self.summary is not None else None
+        (odometry alone, `formctl.results.schema.UNVERIFIED`) or lacked (a recording missing
+        poses, ``summary.json`` ``unverified``); None when it has one."""
+        s = self.summary
+        return unverified(s.poses, s.unverified) if s is not None else None
 
     def verdict(self, variant: str) -> str:
         """PASS | FAIL | DIVERGED | UNKNOWN of one variant against the run's own criteria;
-        UNVERIFIED instead of PASS or FAIL for a run measured on odometry alone."""
+        UNVERIFIED instead of PASS, FAIL or UNKNOWN for a run measured on odometry alone or a
+        recording missing poses."""
         verdict = variant_verdict(self.variants.get(variant), self.criteria)
-        return "UNVERIFIED" if verdict in ("PASS", "FAIL") and self.unverified else verdict
+        judged = verdict in ("PASS", "FAIL", "UNKNOWN")
+        return "UNVERIFIED" if judged and self.unverified else verdict
 
     @property
     def main_variant(self) -> str | None:

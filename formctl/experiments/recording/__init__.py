@@ -1,0 +1,121 @@
+"""Poses from an external recording, per robot, for `formctl evaluate`.
+
+Sources (chosen by the path):
+
+* a rosbag2 directory (``metadata.yaml``; sqlite3 or mcap storage) or a ROS 1 ``.bag``
+  (`bags`);
+* an ``.mcap`` file with ROS 2 (cdr) or JSON messages (`mcap_read`);
+* a ``.csv`` with columns ``t, robot, x, y`` and optionally ``psi`` (formctl's own
+  ``timeseries.csv`` included: ``variant`` then selects the variant), or a ``.jsonl`` file, one
+  object ``{"t", "robot", "x", "y", "psi"?}`` per line (`tables`).
+
+Message types: ``geometry_msgs/PoseStamped``, ``nav_msgs/Odometry``, ``tf2_msgs/TFMessage``
+(one source per ``child_frame_id``) and Foxglove's ``PoseInFrame`` in JSON. A message's time is
+its header stamp, or the log time when the stamp is zero. Heading ψ is the yaw of the
+quaternion. ``mapping`` names the source of each robot: a topic, a TF child frame, or a ``robot``
+value of a table (tables default to robots 0…N−1).
+
+Every reader stays within `limits` (sizes checked before they are allocated, decompression cut
+at the declared size) and ends any problem in one line (`InputError`). A pose whose x, y or ψ is
+not finite (NaN, inf, blank: an occluded marker) is kept as missing (NaN), never dropped, so
+that `formctl.experiments.evaluate` can count what the recording does not have.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from numpy.typing import NDArray
+
+from formctl.errors import InputError
+from formctl.experiments.recording.samples import POSE_TYPES as POSE_TYPES
+from formctl.experiments.recording.samples import Samples
+
+Array = NDArray[Any]
+#: robot index → (t [s], x [m], y [m], ψ [rad]) samples, each (K,), sorted by t; x, y, ψ NaN
+#: where the pose is missing
+Tracks = dict[int, tuple[Array, Array, Array, Array]]
+#: what each kind of recording is called in ``summary.json`` ``recording.format``
+FORMATS = ("rosbag2", "bag", "mcap", "csv", "jsonl")
+
+
+@dataclass(frozen=True)
+class Recording:
+    """The tracks of robots 0…N−1 and where they came from: the file, its format (`FORMATS`)
+    and the source of each robot (``mapping``: source → robot index)."""
+
+    path: Path
+    format: str
+    mapping: dict[str, int]
+    tracks: Tracks = field(repr=False)
+
+    def source(self) -> dict[str, Any]:
+        """``summary.json`` ``recording``: file, format, mapping."""
+        return {"file": str(self.path), "format": self.format, "mapping": dict(self.mapping)}
+
+
+def recording_format(p: Path) -> str:
+    """The `FORMATS` entry of the recording at ``p`` (an `InputError` for none)."""
+    if p.is_dir():
+        return "rosbag2"
+    kind = {".bag": "bag", ".mcap": "mcap", ".csv": "csv", ".jsonl": "jsonl", ".ndjson": "jsonl"}
+    if p.suffix not in kind:
+        raise InputError(f"{p}: unknown recording kind (rosbag2 folder, .bag, .mcap, .csv, .jsonl)")
+    return kind[p.suffix]
+
+
+def read_samples(p: Path, fmt: str, variant: str | None = None) -> Samples:
+    """Every pose of the recording at ``p`` by source; one-line `InputError` for any problem."""
+    from formctl.experiments.recording.bags import from_bag
+    from formctl.experiments.recording.mcap_read import from_mcap
+    from formctl.experiments.recording.tables import from_csv, from_jsonl
+
+    samples = Samples(str(p))
+    try:
+        if fmt in ("rosbag2", "bag"):
+            from_bag(p, samples)
+        elif fmt == "mcap":
+            from_mcap(p, samples)
+        elif fmt == "csv":
+            from_csv(p, samples, variant)
+        else:
+            from_jsonl(p, samples, variant)
+    except InputError:
+        raise
+    except (MemoryError, RecursionError) as exc:
+        raise InputError(f"{p}: unreadable recording: {type(exc).__name__}") from None
+    except Exception as exc:  # a library's parse error: one line, not a traceback
+        reason = " ".join(str(exc).split())[:300] or type(exc).__name__
+        raise InputError(f"{p}: unreadable recording: {reason}") from None
+    return samples
+
+
+def read_recording(
+    path: str | Path, mapping: dict[str, int] | None, robots: int, variant: str | None = None
+) -> Recording:
+    """The samples of robots 0…robots−1 from the recording at ``path``."""
+    p = Path(path)
+    if not p.exists():
+        raise InputError(f"{p}: no such recording")
+    fmt = recording_format(p)
+    samples = read_samples(p, fmt, variant)
+    if mapping is None:
+        mapping = {str(i): i for i in range(robots)}
+    tracks: Tracks = {}
+    for src, idx in mapping.items():
+        if not 0 <= idx < robots:
+            raise InputError(f"--map {src}={idx}: robot index not in 0…{robots - 1}")
+        if src not in samples.by_source:
+            have = ", ".join(sorted(samples.by_source)[:8]) or "none"
+            raise InputError(f"{p}: no poses from {src!r} (sources with poses: {have})")
+        if idx in tracks:
+            raise InputError(f"--map {src}={idx}: robot {idx} is mapped twice")
+        tracks[idx] = samples.track(src)
+    absent = sorted(set(range(robots)) - set(tracks))
+    if absent:
+        raise InputError(
+            f"no poses for robot(s) {absent}: map a source to each (--map SOURCE=INDEX)"
+        )
+    return Recording(p, fmt, dict(mapping), tracks)

@@ -1,0 +1,112 @@
+"""Pose messages of an MCAP file, read in one pass within the bounds of `limits`.
+
+The top-level records come from `mcap.stream_reader.StreamReader` over a `BoundedFile` with
+``emit_chunks`` (so it never decompresses), and a record longer than `MAX_RECORD_BYTES` is
+refused before it is read. Each chunk is decompressed here (`bounded.inflate`: the declared
+uncompressed size checked first, the output cut at that size) and its records parsed here too:
+a chunk may hold only schema, channel and message records, each inside the chunk, a message at
+most `MAX_MESSAGE_BYTES`. The file is read in order, not through its index, so no offset the
+file claims is trusted.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator
+from io import BytesIO
+from pathlib import Path
+from typing import Any
+
+from formctl.errors import InputError
+from formctl.experiments.recording.bounded import BoundedFile, Budget, inflate
+from formctl.experiments.recording.limits import MAX_MESSAGE_BYTES, MAX_RECORD_BYTES
+from formctl.experiments.recording.samples import Attr, Samples, pose_type, poses_of
+
+
+def _records(data: bytes, where: str) -> Iterator[Any]:
+    """The schema, channel and message records of one decompressed chunk."""
+    from mcap.data_stream import ReadDataStream
+    from mcap.opcode import Opcode
+    from mcap.records import Channel, Message, Schema
+
+    pos, n = 0, len(data)
+    view = memoryview(data)
+    while pos < n:
+        if n - pos < 9:
+            raise InputError(f"{where}: a record header cut short at byte {pos}")
+        opcode = data[pos]
+        length = int.from_bytes(data[pos + 1 : pos + 9], "little")
+        if length > n - pos - 9:
+            raise InputError(f"{where}: a record of {length:,} bytes overruns its chunk")
+        body = ReadDataStream(BytesIO(view[pos + 9 : pos + 9 + length]))
+        if opcode == Opcode.MESSAGE:
+            if length > MAX_MESSAGE_BYTES or length < 22:
+                raise InputError(f"{where}: a message of {length:,} bytes (limit 22…1 MiB)")
+            yield Message.read(body, length)
+        elif opcode == Opcode.SCHEMA:
+            yield Schema.read(body)
+        elif opcode == Opcode.CHANNEL:
+            yield Channel.read(body)
+        else:
+            raise InputError(f"{where}: a chunk holds a record of opcode {opcode:#04x}")
+        pos += 9 + length
+
+
+def mcap_records(path: Path) -> Iterator[Any]:
+    """Every schema, channel and message record of the file, chunks opened, in file order."""
+    from mcap.records import Chunk
+    from mcap.stream_reader import StreamReader
+
+    where = str(path)
+    with open(path, "rb") as raw:
+        f = BoundedFile(raw, where)
+        budget = Budget(where, f.size)
+        reader = StreamReader(
+            f,  # type: ignore[arg-type]  # it reads through .read alone
+            emit_chunks=True,
+            record_size_limit=min(MAX_RECORD_BYTES, f.size),
+        )
+        for k, record in enumerate(reader.records):
+            if isinstance(record, Chunk):
+                what = f"chunk {k}"
+                data = inflate(
+                    record.data, record.compression, record.uncompressed_size, budget, what
+                )
+                yield from _records(data, f"{where}: {what}")
+            else:
+                yield record
+
+
+def from_mcap(path: Path, samples: Samples) -> None:
+    """The poses of an MCAP file with ROS 2 (cdr) or JSON messages into ``samples``."""
+    from mcap.records import Channel, Message, Schema
+
+    from formctl.results.export.rosbag import typestore
+
+    store = typestore()
+    schemas: dict[int, Any] = {}
+    channels: dict[int, Any] = {}
+    for record in mcap_records(path):
+        if isinstance(record, Schema):
+            schemas[record.id] = record
+        elif isinstance(record, Channel):
+            channels[record.id] = record
+        elif isinstance(record, Message):
+            channel = channels.get(record.channel_id)
+            if channel is None:
+                raise InputError(f"{path}: a message on channel {record.channel_id}, never defined")
+            schema = schemas.get(channel.schema_id)
+            name = schema.name if schema is not None else ""
+            if not pose_type(name):
+                continue
+            if channel.message_encoding == "cdr":
+                msg = store.deserialize_cdr(record.data, name)
+            elif channel.message_encoding == "json":
+                msg = Attr(json.loads(record.data))
+            else:
+                raise InputError(
+                    f"{path}: {channel.topic}: {channel.message_encoding} messages are not read; "
+                    "give ROS 2 (cdr) or JSON messages, or a rosbag2 (formctl export -f rosbag2)"
+                )
+            for src, t, x, y, psi in poses_of(channel.topic, msg, record.log_time):
+                samples.add(src, t, x, y, psi, channel.topic)

@@ -1,0 +1,142 @@
+"""Poses as a recording's readers collect them: per source, in compact arrays, within bounds.
+
+A *source* is what `--map` names: a topic, a TF child frame or a table's ``robot`` value. Each
+pose is (t [s], x [m], y [m], ψ [rad]); t must be finite (a NaN or infinite time is an
+`InputError`: the recording's clock is broken, not the pose), while a non-finite or far-off x, y
+or ψ is kept as NaN: the pose of an occluded marker, which `formctl.experiments.evaluate` counts
+as missing.
+"""
+
+from __future__ import annotations
+
+import math
+from array import array
+from typing import Any
+
+import numpy as np
+
+from formctl.errors import InputError
+from formctl.experiments.recording.limits import (
+    MAX_COORD,
+    MAX_NAME,
+    MAX_POSES,
+    MAX_SOURCES,
+    MAX_TIME_S,
+)
+
+#: Message types read as poses (by the end of their name).
+POSE_TYPES = ("PoseStamped", "Odometry", "TFMessage", "PoseInFrame")
+#: One pose of one source: (source, t [s], x [m], y [m], ψ [rad]).
+Pose = tuple[str, float, float, float, float]
+
+
+class Samples:
+    """The poses of every source of one recording: (t, x, y, ψ) arrays of float64 per source,
+    at most `MAX_POSES` in all and `MAX_SOURCES` sources."""
+
+    def __init__(self, where: str):
+        self.where = where
+        self.by_source: dict[str, tuple[array[float], ...]] = {}
+        self.count = 0
+
+    def _source(self, src: str) -> tuple[array[float], ...]:
+        cols = self.by_source.get(src)
+        if cols is None:
+            if len(src) > MAX_NAME:
+                raise InputError(f"{self.where}: a source name longer than {MAX_NAME} characters")
+            if len(self.by_source) >= MAX_SOURCES:
+                raise InputError(f"{self.where}: more than {MAX_SOURCES} pose sources")
+            cols = self.by_source[src] = (array("d"), array("d"), array("d"), array("d"))
+        return cols
+
+    def add(self, src: str, t: float, x: float, y: float, psi: float, at: str = "") -> None:
+        """One pose; ``at`` locates it for an error (``line 12``, a topic)."""
+        if not math.isfinite(t) or abs(t) > MAX_TIME_S:
+            where = f"{self.where}: {at}: " if at else f"{self.where}: "
+            raise InputError(f"{where}time {t!r} is not a finite time within ±{MAX_TIME_S:g} s")
+        cols = self._source(src)
+        self.count += 1
+        if self.count > MAX_POSES:
+            raise InputError(f"{self.where}: more than {MAX_POSES:,} poses (the reader's limit)")
+        ok = abs(x) <= MAX_COORD and abs(y) <= MAX_COORD and math.isfinite(psi)
+        cols[0].append(t)
+        cols[1].append(x if ok else math.nan)
+        cols[2].append(y if ok else math.nan)
+        cols[3].append(psi if ok else math.nan)
+
+    def extend(self, src: str, t: np.ndarray, x: np.ndarray, y: np.ndarray, psi: np.ndarray,
+               lines: np.ndarray | None = None) -> None:  # fmt: skip
+        """Many poses of one source: (K,) arrays; ``lines`` (K,) locate a bad time."""
+        t = np.asarray(t, float)
+        bad = ~(np.abs(t) <= MAX_TIME_S)
+        if bad.any():
+            k = int(np.argmax(bad))
+            self.add(
+                src, float(t[k]), 0.0, 0.0, 0.0, f"line {lines[k]}" if lines is not None else ""
+            )
+        cols = self._source(src)
+        self.count += len(t)
+        if self.count > MAX_POSES:
+            raise InputError(f"{self.where}: more than {MAX_POSES:,} poses (the reader's limit)")
+        x, y, psi = (np.asarray(a, float) for a in (x, y, psi))
+        ok = (np.abs(x) <= MAX_COORD) & (np.abs(y) <= MAX_COORD) & np.isfinite(psi)
+        cols[0].frombytes(t.tobytes())
+        for col, a in zip(cols[1:], (x, y, psi), strict=True):
+            col.frombytes(np.where(ok, a, np.nan).tobytes())
+
+    def track(self, src: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(t, x, y, ψ) of one source, each (K,), sorted by t (stable)."""
+        t, x, y, psi = (np.frombuffer(c, float) for c in self.by_source[src])
+        order = np.argsort(t, kind="stable")  # t and the poses of one time in file order
+        return t[order], x[order], y[order], psi[order]
+
+
+def yaw(q: Any) -> float:
+    """The heading [rad] of a quaternion (x, y, z, w attributes)."""
+    x, y, z, w = (float(getattr(q, k)) for k in ("x", "y", "z", "w"))
+    return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
+class Attr:
+    """Attribute access to a decoded JSON object (nested dicts)."""
+
+    def __init__(self, d: dict[str, Any]):
+        if not isinstance(d, dict):
+            raise InputError(f"expected a JSON object, got {type(d).__name__}")
+        self.__dict__.update({k: Attr(v) if isinstance(v, dict) else v for k, v in d.items()})
+
+
+def _stamp(header_stamp: Any, log_ns: int) -> float:
+    if header_stamp is None:
+        return log_ns * 1e-9
+    sec = float(getattr(header_stamp, "sec", 0))
+    nsec = float(getattr(header_stamp, "nanosec", getattr(header_stamp, "nsec", 0)))
+    t = sec + nsec * 1e-9
+    return t if t > 0 else log_ns * 1e-9
+
+
+def poses_of(topic: str, msg: Any, log_ns: int) -> list[Pose]:
+    """(source, t, x, y, ψ) of each pose in one message (a TF message has several).
+
+    A message's time is its header stamp, or the log time [ns] when the stamp is zero."""
+    if hasattr(msg, "transforms"):  # tf2_msgs/TFMessage
+        out = []
+        for tr in msg.transforms:
+            p = tr.transform.translation
+            t = _stamp(getattr(tr.header, "stamp", None), log_ns)
+            out.append(
+                (str(tr.child_frame_id), t, float(p.x), float(p.y), yaw(tr.transform.rotation))
+            )
+        return out
+    pose = msg.pose
+    if hasattr(pose, "pose"):  # nav_msgs/Odometry: pose is a PoseWithCovariance
+        pose = pose.pose
+    header = getattr(msg, "header", None)
+    st = getattr(header, "stamp", None) if header is not None else getattr(msg, "timestamp", None)
+    p = pose.position
+    return [(topic, _stamp(st, log_ns), float(p.x), float(p.y), yaw(pose.orientation))]
+
+
+def pose_type(msgtype: str) -> bool:
+    """Whether messages of ``msgtype`` are read as poses."""
+    return any(msgtype.endswith(k) for k in POSE_TYPES)

@@ -1,0 +1,128 @@
+"""Poses of a table: a ``.csv`` with columns ``t, robot, x, y`` (``psi``, ``variant``
+optional; formctl's own ``timeseries.csv`` is one) or a ``.jsonl`` file of one object
+``{"t", "robot", "x", "y", "psi"?, "variant"?}`` per line.
+
+Within the bounds of `limits`: the file at most `MAX_TABLE_BYTES`, each line at most
+`MAX_LINE_BYTES` (checked while reading, before a line is parsed), a JSON object at most
+`MAX_KEYS` keys, and only the named columns are kept. An empty x or y (``null``, a blank cell,
+NaN) is a pose that is missing, as a motion-capture export writes an occluded marker; an empty
+``t`` or ``robot`` is an `InputError` naming the line.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from formctl.errors import InputError
+from formctl.experiments.recording.limits import MAX_KEYS, MAX_LINE_BYTES, MAX_TABLE_BYTES
+from formctl.experiments.recording.samples import Samples
+
+NEEDED = ("t", "robot", "x", "y")
+COLUMNS = (*NEEDED, "psi", "variant")
+
+
+def _lines(path: Path) -> Iterator[tuple[int, bytes]]:
+    """(line number, bytes) of each line, none longer than `MAX_LINE_BYTES`."""
+    size = path.stat().st_size
+    if size > MAX_TABLE_BYTES:
+        raise InputError(f"{path}: {size:,} bytes, more than the limit {MAX_TABLE_BYTES:,}")
+    with open(path, "rb") as f:
+        for k, line in enumerate(iter(lambda: f.readline(MAX_LINE_BYTES + 1), b""), 1):
+            if len(line) > MAX_LINE_BYTES:
+                raise InputError(f"{path}: line {k}: longer than {MAX_LINE_BYTES:,} bytes")
+            yield k, line
+
+
+def _pick(names: list[str], variant: str | None, path: Path) -> str:
+    pick = variant or names[0]
+    if pick not in names:
+        raise InputError(f"{path}: no variant {pick!r} (has {', '.join(names[:8])})")
+    return pick
+
+
+def from_csv(path: Path, samples: Samples, variant: str | None) -> None:
+    """The poses of a CSV table into ``samples``."""
+    for _ in _lines(path):  # every line within bounds before pandas reads one
+        pass
+    try:
+        df = pd.read_csv(
+            path, usecols=lambda c: c in COLUMNS, dtype={"robot": str, "variant": str},
+            skip_blank_lines=False,
+        )  # fmt: skip
+    except pd.errors.EmptyDataError:
+        raise InputError(f"{path}: empty (need a header t, robot, x, y)") from None
+    missing = [c for c in NEEDED if c not in df.columns]
+    if missing:
+        raise InputError(f"{path}: missing column(s) {', '.join(missing)} (need t, robot, x, y)")
+    df["line"] = np.arange(len(df)) + 2
+    df = df.dropna(how="all", subset=[c for c in COLUMNS if c in df.columns])
+    if "variant" in df.columns:
+        pick = _pick(list(dict.fromkeys(df["variant"].dropna())), variant, path)
+        df = df[df["variant"] == pick]
+    if df["robot"].isna().any():
+        line = int(df["line"][df["robot"].isna()].iloc[0])
+        raise InputError(f"{path}: line {line}: robot is empty")
+    t = pd.to_numeric(df["t"], errors="coerce").to_numpy(float)
+    xs = [pd.to_numeric(df[c], errors="coerce").to_numpy(float) for c in ("x", "y")]
+    psi = (
+        pd.to_numeric(df["psi"], errors="coerce").to_numpy(float)
+        if "psi" in df.columns
+        else np.zeros(len(df))
+    )
+    robot = df["robot"].str.strip().to_numpy(str)
+    lines = df["line"].to_numpy()
+    for r in dict.fromkeys(robot):
+        sel = robot == r
+        samples.extend(str(r), t[sel], xs[0][sel], xs[1][sel], psi[sel], lines[sel])
+
+
+def _number(obj: dict[str, Any], key: str, k: int, path: Path, absent: float | None) -> float:
+    """A number of line k: null → NaN; ``absent`` when the key is missing (None: required)."""
+    if key not in obj:
+        if absent is None:
+            raise InputError(f"{path}: line {k}: no {key!r}")
+        return absent
+    v = obj[key]
+    if v is None:
+        return math.nan
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        raise InputError(f"{path}: line {k}: {key}: expected a number or null, got {v!r:.40}")
+    return float(v)
+
+
+def from_jsonl(path: Path, samples: Samples, variant: str | None) -> None:
+    """The poses of a JSON lines file into ``samples``."""
+    pick: str | None = variant
+    seen: list[str] = []
+    for k, line in _lines(path):
+        if not line.strip():
+            continue
+        obj = json.loads(line)
+        if not isinstance(obj, dict):
+            raise InputError(f"{path}: line {k}: expected a JSON object")
+        if len(obj) > MAX_KEYS:
+            raise InputError(f"{path}: line {k}: more than {MAX_KEYS} keys")
+        if "variant" in obj:
+            name = str(obj["variant"])
+            if name not in seen and len(seen) < 100:
+                seen.append(name)
+            pick = pick or name
+            if name != pick:
+                continue
+        robot = obj.get("robot")
+        if isinstance(robot, bool) or not isinstance(robot, int | str) or robot == "":
+            got = f"{robot!r:.40}"
+            raise InputError(f"{path}: line {k}: robot: expected an integer or a name, got {got}")
+        t = _number(obj, "t", k, path, None)  # NaN (null) is refused by `Samples.add`
+        x, y = (_number(obj, c, k, path, None) for c in ("x", "y"))
+        psi = _number(obj, "psi", k, path, 0.0)
+        samples.add(str(robot), t, x, y, psi, f"line {k}")
+    if variant is not None and seen and variant not in seen:
+        _pick(seen, variant, path)
