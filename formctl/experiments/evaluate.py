@@ -30,17 +30,17 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from formctl.controller import Controller, ControlOutput
 from formctl.errors import InputError
 from formctl.experiments.recording import Recording, Tracks, read_recording
-from formctl.experiments.run import RunOutcome, write_run
-from formctl.loop.batch import LoopResult, build_batch, recorder
-from formctl.results.store import ResultFolder
-from formctl.scenario import Scenario
+
+if TYPE_CHECKING:  # the loop and the writers load on use: a hostile recording is refused first
+    from formctl.experiments.run import RunOutcome
+    from formctl.loop.batch import LoopResult
+    from formctl.scenario import Scenario
 
 BACKEND = "recording"
 #: Long gaps listed per robot in ``summary.json`` (all are counted).
@@ -149,6 +149,9 @@ def coverage(scenario: Scenario, known: np.ndarray) -> tuple[dict[str, Any], str
 
 def judge(scenario: Scenario, clock: OnClock, name: str = BACKEND) -> LoopResult:
     """The metrics of the poses on the scenario's clock, through planner and recorder."""
+    from formctl.controller import Controller, ControlOutput
+    from formctl.loop.batch import LoopResult, build_batch, recorder
+
     poses, known = clock.poses, clock.known
     batch = build_batch([scenario])
     rec = recorder(batch, keep=True)
@@ -198,6 +201,10 @@ def evaluate_recording(
     t = scenario.time
     clock = on_clock(rec.tracks, t.dt, t.ticks, scenario.evaluate.max_gap_ticks, t0)
     cover, why = coverage(scenario, clock.known)
+    # the loop and the writers (numba, matplotlib) load once the recording has been read
+    from formctl.experiments.run import RunOutcome, write_run
+    from formctl.results.store import ResultFolder
+
     result = judge(scenario, clock)
     extra: dict[str, Any] = {
         "poses": "recording",

@@ -28,7 +28,7 @@ from formctl.experiments.recording.limits import (
     MAX_RECORD_BYTES,
 )
 from formctl.experiments.recording.mcap_read import from_mcap
-from formctl.experiments.recording.samples import Samples, pose_type, poses_of
+from formctl.experiments.recording.samples import Samples, pose_type, poses_of, ros2_types
 
 BAG1_MAGIC = b"#ROSBAG V2.0\n"
 _CHUNK = 0x05
@@ -82,7 +82,13 @@ def check_bag1(path: Path) -> None:
             else:
                 name = _POINTERS.get(op[0]) if op else None
                 if name:
-                    pointers.append((name, int.from_bytes(fields.get(name, b""), "little")))
+                    pos = int.from_bytes(fields.get(name, b""), "little")
+                    if not len(BAG1_MAGIC) <= pos <= f.size:
+                        hint = " (an unindexed bag: rosbag reindex)" if pos == 0 else ""
+                        raise InputError(
+                            f"{where}: at byte {start}: {name} {pos} is outside the file{hint}"
+                        )
+                    pointers.append((name, pos))
                 f.seek(m, 1)
         for name, pos in pointers:
             if pos not in starts and not (name == "index_pos" and pos == f.size):
@@ -137,9 +143,7 @@ def from_bag(path: Path, samples: Samples) -> None:
 def _with_rosbags(path: Path, samples: Samples) -> None:
     from rosbags.highlevel import AnyReader
 
-    from formctl.results.export.rosbag import typestore
-
-    with AnyReader([path], default_typestore=typestore()) as reader:
+    with AnyReader([path], default_typestore=ros2_types()) as reader:
         conns = [c for c in reader.connections if pose_type(c.msgtype)]
         for conn, log_ns, raw in reader.messages(connections=conns):
             if len(raw) > MAX_MESSAGE_BYTES:

@@ -19,8 +19,9 @@ MAX_MESSAGE_BYTES = 2**20
 #: Bytes of one top-level record of an MCAP file or ROS 1 bag: a chunk with its header.
 MAX_RECORD_BYTES = MAX_CHUNK_BYTES + 2**20
 #: Everything a recording decompresses to, as a multiple of its size on disk (floor:
-#: `MAX_CHUNK_BYTES`): zstd and lz4 reach 5–20× on pose messages, a bomb 10,000× and more.
-MAX_RATIO = 1000
+#: `MAX_CHUNK_BYTES`): zstd and lz4 reach 5–20× on pose messages, a bomb 250× (lz4) to
+#: 30,000× (zstd) and more.
+MAX_RATIO = 100
 #: Poses of all robots together: 4 million (10 robots at 100 Hz for 66 min); 32 bytes each.
 MAX_POSES = 4_000_000
 #: Distinct pose sources (topics, TF child frames, table robots).

@@ -20,7 +20,7 @@ from typing import Any
 from formctl.errors import InputError
 from formctl.experiments.recording.bounded import BoundedFile, Budget, inflate
 from formctl.experiments.recording.limits import MAX_MESSAGE_BYTES, MAX_RECORD_BYTES
-from formctl.experiments.recording.samples import Attr, Samples, pose_type, poses_of
+from formctl.experiments.recording.samples import Attr, Samples, pose_type, poses_of, ros2_types
 
 
 def _records(data: bytes, where: str) -> Iterator[Any]:
@@ -81,9 +81,7 @@ def from_mcap(path: Path, samples: Samples) -> None:
     """The poses of an MCAP file with ROS 2 (cdr) or JSON messages into ``samples``."""
     from mcap.records import Channel, Message, Schema
 
-    from formctl.results.export.rosbag import typestore
-
-    store = typestore()
+    store: Any = None  # the message types, loaded at the first CDR message
     schemas: dict[int, Any] = {}
     channels: dict[int, Any] = {}
     for record in mcap_records(path):
@@ -100,6 +98,7 @@ def from_mcap(path: Path, samples: Samples) -> None:
             if not pose_type(name):
                 continue
             if channel.message_encoding == "cdr":
+                store = store or ros2_types()
                 msg = store.deserialize_cdr(record.data, name)
             elif channel.message_encoding == "json":
                 msg = Attr(json.loads(record.data))

@@ -137,6 +137,13 @@ def poses_of(topic: str, msg: Any, log_ns: int) -> list[Pose]:
     return [(topic, _stamp(st, log_ns), float(p.x), float(p.y), yaw(pose.orientation))]
 
 
+def ros2_types() -> Any:
+    """The ROS 2 (Humble) message types of `rosbags`, which decode the CDR messages."""
+    from rosbags.typesys import Stores, get_typestore
+
+    return get_typestore(Stores.ROS2_HUMBLE)
+
+
 def pose_type(msgtype: str) -> bool:
     """Whether messages of ``msgtype`` are read as poses."""
     return any(msgtype.endswith(k) for k in POSE_TYPES)

@@ -18,14 +18,24 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pandas as pd
 
 from formctl.errors import InputError
-from formctl.experiments.recording.limits import MAX_KEYS, MAX_LINE_BYTES, MAX_TABLE_BYTES
+from formctl.experiments.recording.limits import (
+    MAX_KEYS,
+    MAX_LINE_BYTES,
+    MAX_POSES,
+    MAX_TABLE_BYTES,
+)
 from formctl.experiments.recording.samples import Samples
 
 NEEDED = ("t", "robot", "x", "y")
 COLUMNS = (*NEEDED, "psi", "variant")
+#: Rows, and bytes of rows, of a CSV parsed at a time: its parse costs a few tens of MB
+#: whatever the file's size and its lines' length.
+CSV_ROWS = 100_000
+CSV_CHUNK_BYTES = 2**20
+#: Bytes of a table scanned at a time for its rows and lines.
+SCAN_BYTES = 2**20
 
 
 def _lines(path: Path) -> Iterator[tuple[int, bytes]]:
@@ -47,24 +57,71 @@ def _pick(names: list[str], variant: str | None, path: Path) -> str:
     return pick
 
 
+def _count(path: Path, header: int) -> tuple[int, int]:
+    """(rows, longest line [bytes]) of a table: its lines after ``header`` lines, every line
+    within `MAX_LINE_BYTES`, at most `MAX_POSES` rows; scanned in blocks of 1 MiB."""
+    size = path.stat().st_size
+    if size > MAX_TABLE_BYTES:
+        raise InputError(f"{path}: {size:,} bytes, more than the limit {MAX_TABLE_BYTES:,}")
+    lines = longest = 0
+    start = 0  # the file offset where the current line began
+    with open(path, "rb") as f:
+        for block_at in range(0, size, SCAN_BYTES):
+            block = f.read(SCAN_BYTES)
+            ends = np.flatnonzero(np.frombuffer(block, np.uint8) == 10) + block_at
+            lengths = np.diff(ends, prepend=start - 1)  # each with its newline, as readline
+            if len(ends) and lengths.max() > MAX_LINE_BYTES:
+                line = lines + 1 + int(np.argmax(lengths > MAX_LINE_BYTES))
+                raise InputError(f"{path}: line {line}: longer than {MAX_LINE_BYTES:,} bytes")
+            if len(ends):
+                longest = max(longest, int(lengths.max()))
+                lines += len(ends)
+                start = int(ends[-1]) + 1
+            if block_at + len(block) - start > MAX_LINE_BYTES:
+                raise InputError(f"{path}: line {lines + 1}: longer than {MAX_LINE_BYTES:,} bytes")
+            if lines > MAX_POSES + header:
+                raise InputError(f"{path}: more than {MAX_POSES:,} rows (the limit of poses)")
+    lines += size > start  # a last line without its newline
+    return max(lines - header, 0), max(longest, size - start, 1)
+
+
 def from_csv(path: Path, samples: Samples, variant: str | None) -> None:
-    """The poses of a CSV table into ``samples``."""
-    for _ in _lines(path):  # every line within bounds before pandas reads one
-        pass
+    """The poses of a CSV table into ``samples``, read at most `CSV_CHUNK_BYTES` at a time."""
+    _, longest = _count(path, 1)  # every line within bounds before pandas reads one
+    import pandas as pd
+
     try:
-        df = pd.read_csv(
+        chunks = pd.read_csv(
             path, usecols=lambda c: c in COLUMNS, dtype={"robot": str, "variant": str},
-            skip_blank_lines=False,
+            skip_blank_lines=False, chunksize=max(1, min(CSV_ROWS, CSV_CHUNK_BYTES // longest)),
         )  # fmt: skip
+        pick: str | None = variant
+        seen: list[str] = []
+        for df in chunks:
+            missing = [c for c in NEEDED if c not in df.columns]
+            if missing:
+                raise InputError(
+                    f"{path}: missing column(s) {', '.join(missing)} (need t, robot, x, y)"
+                )
+            pick = _csv_chunk(df, path, samples, pick, seen)
     except pd.errors.EmptyDataError:
         raise InputError(f"{path}: empty (need a header t, robot, x, y)") from None
-    missing = [c for c in NEEDED if c not in df.columns]
-    if missing:
-        raise InputError(f"{path}: missing column(s) {', '.join(missing)} (need t, robot, x, y)")
-    df["line"] = np.arange(len(df)) + 2
+    if variant is not None and seen and variant not in seen:
+        _pick(seen, variant, path)
+
+
+def _csv_chunk(df: Any, path: Path, samples: Samples, pick: str | None, seen: list[str]) -> Any:
+    """The poses of rows of a CSV (a DataFrame whose index is the row number from 0) into
+    ``samples``; returns the variant read (the first seen unless ``pick`` names one)."""
+    import pandas as pd
+
+    df = df.assign(line=df.index.to_numpy() + 2)
     df = df.dropna(how="all", subset=[c for c in COLUMNS if c in df.columns])
     if "variant" in df.columns:
-        pick = _pick(list(dict.fromkeys(df["variant"].dropna())), variant, path)
+        for name in dict.fromkeys(df["variant"].dropna()):
+            if name not in seen and len(seen) < 100:
+                seen.append(str(name))
+        pick = pick or (seen[0] if seen else None)
         df = df[df["variant"] == pick]
     if df["robot"].isna().any():
         line = int(df["line"][df["robot"].isna()].iloc[0])
@@ -76,11 +133,12 @@ def from_csv(path: Path, samples: Samples, variant: str | None) -> None:
         if "psi" in df.columns
         else np.zeros(len(df))
     )
-    robot = df["robot"].str.strip().to_numpy(str)
+    robot = df["robot"].str.strip().to_numpy(object)
     lines = df["line"].to_numpy()
     for r in dict.fromkeys(robot):
         sel = robot == r
         samples.extend(str(r), t[sel], xs[0][sel], xs[1][sel], psi[sel], lines[sel])
+    return pick
 
 
 def _number(obj: dict[str, Any], key: str, k: int, path: Path, absent: float | None) -> float:
@@ -99,12 +157,18 @@ def _number(obj: dict[str, Any], key: str, k: int, path: Path, absent: float | N
 
 def from_jsonl(path: Path, samples: Samples, variant: str | None) -> None:
     """The poses of a JSON lines file into ``samples``."""
+    _count(path, 0)
     pick: str | None = variant
     seen: list[str] = []
     for k, line in _lines(path):
         if not line.strip():
             continue
-        obj = json.loads(line)
+        try:
+            obj = json.loads(line)
+        except RecursionError:
+            raise InputError(f"{path}: line {k}: nested too deep") from None
+        except ValueError as exc:
+            raise InputError(f"{path}: line {k}: not JSON: {exc}") from None
         if not isinstance(obj, dict):
             raise InputError(f"{path}: line {k}: expected a JSON object")
         if len(obj) > MAX_KEYS:

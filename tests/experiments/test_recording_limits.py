@@ -1,0 +1,210 @@
+"""The recording readers of `formctl evaluate` on hostile files: compression bombs in MCAP and
+ROS 1 bags (zstd, lz4, bz2), chunks that lie about their size, a JSON line of 200,000 keys,
+huge and wide tables. Each ends in one line naming the file and the limit, exit 2, with a peak
+resident memory under 200 MB and under 5 s of CPU, in a child process under a 3 GB address
+space (`formctl.experiments.recording.limits`, docs/evaluate.md).
+
+200 MB: the interpreter with numpy, pydantic and the scenario is about 60 MB, pandas 100 MB
+more; one chunk at the limit is 32 MiB, decompressed once and parsed in place. A reader that
+trusts a declared size or decompresses a bomb to its end needs gigabytes (1 GiB of zeros is
+32 KB of zstd and 112 bytes of bz2) and, under the 3 GB limit, dies of a MemoryError.
+
+The valid recordings (ROS 2 PoseStamped in zstd and lz4 MCAP, ROS 1 bags uncompressed, bz2
+and lz4, a rosbag2 folder) must still be read: the limits cost nothing on real data (a pose
+MCAP decompresses 5× its size on disk, the limit is 100×).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+
+from formctl.experiments.recording import read_recording
+from formctl.experiments.recording.limits import MAX_CHUNK_BYTES
+from tests.experiments import recording_files as rf
+
+ROOT = Path(__file__).resolve().parents[2]
+SCENARIO = ROOT / "scenarios" / "column3.yaml"
+G, M = 2**30, 2**20
+ADDRESS_SPACE = 3 * G
+PEAK_RSS = 200 * M
+CPU_S = 5.0
+
+
+def _sparse_csv(p: Path) -> None:
+    with open(p, "wb") as f:
+        f.write(b"t,robot,x,y\n")
+        f.truncate(2 * G)
+
+
+def _long_line(p: Path) -> None:
+    p.write_bytes(b"t,robot,x,y\n0,0,0," + b"1" * (100 * M) + b"\n")
+
+
+def _wide_names(p: Path) -> None:
+    p.write_text("t,robot,x,y\n" + "".join(f"{k / 100},{'r' * 60_000},0,0\n" for k in range(1500)))
+
+
+def _rows(p: Path) -> None:
+    p.write_text("t,robot,x,y\n" + "0,0,0,0\n" * 4_000_001)
+
+
+def _json_keys(p: Path) -> None:
+    keys = {f"k{i}": 0 for i in range(200_000)}
+    p.write_text(json.dumps({"t": 0, "robot": 0, "x": 0, "y": 0, **keys}) + "\n")
+
+
+def _json_rows(p: Path) -> None:
+    p.write_text('{"t": 0, "robot": 0, "x": 0, "y": 0}\n' * 4_000_001)
+
+
+def _json_nest(p: Path) -> None:
+    p.write_text("[" * 60_000 + "\n")
+
+
+def _zeros(n: int, how: str) -> bytes:
+    return rf.zeros_compressed(n, how)
+
+
+#: name → (file name, builder, a fragment of the one line)
+BOMBS: dict[str, tuple[str, Callable[[Path], object], str]] = {
+    "zstd MCAP declaring 1 GiB": (
+        "z.mcap",
+        lambda p: rf.mcap_file(p, [(_zeros(G, "zstd"), "zstd", G)]),
+        "declares 1,073,741,824 uncompressed bytes, more than the limit 33,554,432",
+    ),
+    "zstd MCAP declaring 1 MiB, holding 1 GiB": (
+        "z.mcap",
+        lambda p: rf.mcap_file(p, [(_zeros(G, "zstd"), "zstd", M)]),
+        "declares 1,048,576 bytes but decompresses to more bytes",
+    ),
+    "zstd MCAP of 40 honest 32 MiB chunks": (
+        "z.mcap",
+        lambda p: rf.mcap_file(
+            p, [(_zeros(MAX_CHUNK_BYTES, "zstd"), "zstd", MAX_CHUNK_BYTES)] * 40
+        ),
+        "chunk 1: a chunk holds a record of opcode 0x00",
+    ),
+    "lz4 MCAP declaring 1 MiB, holding 1 GiB": (
+        "l.mcap",
+        lambda p: rf.mcap_file(p, [(_zeros(G, "lz4"), "lz4", M)]),
+        "declares 1,048,576 bytes but decompresses to more bytes",
+    ),
+    "MCAP record declaring 2^62 bytes": (
+        "r.mcap",
+        lambda p: p.write_bytes(
+            rf.MCAP_MAGIC + b"\x06" + (2**62).to_bytes(8, "little") + b"x" * 64
+        ),
+        "record has length 4611686018427387904 that exceeds limit 81",
+    ),
+    "bz2 bag declaring 4 GiB": (
+        "b.bag",
+        lambda p: rf.bag1_file(p, [(_zeros(G // 8, "bz2"), "bz2", 2**32 - 1)]),
+        "declares 4,294,967,295 uncompressed bytes, more than the limit 33,554,432",
+    ),
+    "bz2 bag declaring 1 MiB, holding 128 MiB": (
+        "b.bag",
+        lambda p: rf.bag1_file(p, [(_zeros(G // 8, "bz2"), "bz2", M)]),
+        "declares 1,048,576 bytes but decompresses to more bytes",
+    ),
+    "bz2 bag of 40 honest 32 MiB chunks": (
+        "b.bag",
+        lambda p: rf.bag1_file(p, [(_zeros(MAX_CHUNK_BYTES, "bz2"), "bz2", MAX_CHUNK_BYTES)] * 40),
+        "decompresses to more than 33,554,432 bytes",
+    ),
+    "lz4 bag of 40 honest 32 MiB chunks": (
+        "l.bag",
+        lambda p: rf.bag1_file(p, [(_zeros(MAX_CHUNK_BYTES, "lz4"), "lz4", MAX_CHUNK_BYTES)] * 40),
+        "decompresses to more than 553,",
+    ),
+    "JSON line of 200,000 keys": ("k.jsonl", _json_keys, "line 1: longer than 65,536 bytes"),
+    "JSON lines of 4,000,001 poses": ("r.jsonl", _json_rows, "more than 4,000,000 rows"),
+    "JSON line nested 60,000 deep": ("n.jsonl", _json_nest, "line 1: nested too deep"),
+    "CSV of 2 GiB": ("s.csv", _sparse_csv, "2,147,483,648 bytes, more than the limit"),
+    "CSV line of 100 MiB": ("l.csv", _long_line, "line 2: longer than 65,536 bytes"),
+    "CSV of 4,000,001 rows": ("r.csv", _rows, "more than 4,000,000 rows"),
+    "CSV of 1500 robot names of 60 KB": ("w.csv", _wide_names, "a source name longer than 256"),
+}
+
+
+#: The child: formctl's CLI under RLIMIT_AS, writing its peak resident memory (``VmHWM`` of
+#: /proc/self/status, which starts afresh at exec, unlike wait4's ``ru_maxrss`` that keeps the
+#: forking test's) to the file argv[1] as it exits.
+CHILD = (
+    "import atexit, re, resource, runpy, sys; "
+    f"resource.setrlimit(resource.RLIMIT_AS, ({ADDRESS_SPACE}, {ADDRESS_SPACE})); "
+    "hwm = sys.argv.pop(1); "
+    "atexit.register(lambda: open(hwm, 'w').write(re.search(r'VmHWM:\\s*(\\d+)', "
+    "open('/proc/self/status').read()).group(1))); "
+    "sys.argv[0] = 'formctl'; runpy.run_module('formctl', run_name='__main__')"
+)
+
+
+def run_child(rec: Path, out: Path) -> tuple[int, str, float, float, int]:
+    """(exit code, stderr, wall [s], CPU [s], peak RSS [bytes]) of ``formctl evaluate rec``,
+    CPU from wait4, peak RSS from the child."""
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    hwm = out.with_name(out.name + ".hwm")
+    args = [sys.executable, "-c", CHILD, str(hwm), "evaluate", str(rec),
+            "--scenario", str(SCENARIO), "--no-plots", "--out", str(out)]  # fmt: skip
+    err = out.with_name(out.name + ".stderr")
+    t = time.perf_counter()
+    with open(err, "wb") as f:
+        proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=f, env=env)
+        _, status, usage = os.wait4(proc.pid, 0)
+    wall = time.perf_counter() - t
+    cpu = usage.ru_utime + usage.ru_stime
+    peak = int(hwm.read_text()) * 1024
+    return os.waitstatus_to_exitcode(status), err.read_text(), wall, cpu, peak
+
+
+@pytest.mark.parametrize("name", list(BOMBS))
+def test_a_hostile_recording_is_one_line_in_bounded_memory_and_time(name, tmp_path):
+    file, build, says = BOMBS[name]
+    rec = tmp_path / file
+    build(rec)
+    code, stderr, wall, cpu, rss = run_child(rec, tmp_path / "out")
+    print(f"\n{name}: {rec.stat().st_size:,} B, {wall:.2f} s wall, {cpu:.2f} s CPU, "
+          f"{rss / M:.0f} MB peak RSS")  # fmt: skip
+    assert code == 2, stderr
+    assert len(stderr.strip().splitlines()) == 1 and "Traceback" not in stderr, stderr
+    assert str(rec) in stderr and says in stderr, stderr
+    assert rss < PEAK_RSS, f"{rss / M:.0f} MB"
+    assert cpu < CPU_S, f"{cpu:.2f} s"
+    assert not (tmp_path / "out").exists()  # nothing written for a refused recording
+
+
+MAPPING = {f"/robot{i}/pose": i for i in range(3)}
+
+
+@pytest.mark.parametrize(
+    "name, build",
+    [
+        ("zstd.mcap", lambda p: rf.pose_mcap(p, compression="zstd")),
+        ("lz4.mcap", lambda p: rf.pose_mcap(p, compression="lz4")),
+        ("plain.bag", lambda p: rf.pose_bag1(p, compression="none")),
+        ("bz2.bag", lambda p: rf.pose_bag1(p, compression="bz2")),
+        ("lz4.bag", lambda p: rf.pose_bag1(p, compression="lz4")),
+        ("poses.rosbag2", rf.pose_rosbag2),
+    ],
+)
+def test_valid_recordings_are_read_whole(name, build, tmp_path):
+    rec = tmp_path / name
+    build(rec)
+    tracks = read_recording(rec, MAPPING, 3).tracks
+    for i in range(3):
+        t, x, y, psi = tracks[i]
+        k = range(200)
+        want = [rf.track(i, j) for j in k]
+        assert len(t) == 200
+        assert t == pytest.approx([w[0] for w in want], abs=1e-9)  # ns stamps
+        assert x == pytest.approx([w[1] for w in want], abs=1e-12)
+        assert y == pytest.approx([0.0] * 200, abs=1e-12)
+        assert psi == pytest.approx([0.0] * 200, abs=1e-12)
