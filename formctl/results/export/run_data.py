@@ -5,6 +5,13 @@ the other, each with its own clock restarting at t = 0 (a diverged variant stops
 becomes one `VariantSeries` per variant: times (T,) [s] and values (T, N, C) in the recorder's
 column order (`formctl.loop.recorder.COLUMNS`), so writers index channels by name and never by
 row arithmetic.
+
+A folder is checked against itself before any writer sees it: ``timeseries.csv`` ends with a
+newline (else it was cut), holds rows, every t finite and within `MAX_T_S`, ticks strictly
+increasing; its variants are those ``summary.json`` lists, in that order, each with the
+scenario's robots and the ticks the summary claims (fewer only for a diverged variant), within
+the scenario's duration; ``summary.json`` is at most `MAX_SUMMARY_BYTES`. Any difference is one
+line naming the file (`InputError`, exit 2).
 """
 
 from __future__ import annotations
@@ -60,12 +67,36 @@ class RunData:
         return self.variants[0].robots if self.variants else self.scenario.formation.robots
 
 
+#: Bytes of a ``summary.json`` read back (one is a few KB; a drive's with its robots' logs
+#: tens of KB).
+MAX_SUMMARY_BYTES = 16 * 2**20
+#: Largest |t| of a run's tick [s]: far beyond a scenario's longest duration (6 h), far short
+#: of what overflows a writer's nanoseconds (9.2e9 s in int64).
+MAX_T_S = 1e7
+
+
 def _variants(ts: pd.DataFrame, where: Path) -> tuple[VariantSeries, ...]:
+    if "epoch" in ts.columns:  # drive: the Unix time of each tick, a column after t
+        ts = ts.drop(columns="epoch")
     expected = ["t", "variant", "robot", *COLUMNS]
     if list(ts.columns) != expected:
         raise InputError(
             f"{where}: not a formctl time series (columns differ from {expected[:4]}…)"
         )
+    if ts.empty:
+        raise InputError(f"{where}: no rows (a header alone)")
+    for c in ("t", "variant", "robot"):
+        if ts[c].isna().any():
+            line = int(np.flatnonzero(ts[c].isna().to_numpy())[0]) + 2
+            raise InputError(f"{where}: line {line}: {c} is empty")
+    for c in ("t", "robot"):
+        if not pd.api.types.is_numeric_dtype(ts[c]):
+            raise InputError(f"{where}: column {c} holds text, not numbers")
+    t_all = ts["t"].to_numpy(float)
+    bad = ~np.isfinite(t_all) | (np.abs(t_all) > MAX_T_S)
+    if bad.any():
+        line = int(np.flatnonzero(bad)[0]) + 2
+        raise InputError(f"{where}: line {line}: t = {t_all[bad][0]:g} is not a time of a run")
     out = []
     for name in dict.fromkeys(ts["variant"].astype(str)):  # file order, first appearance
         d = ts[ts["variant"].astype(str) == name].sort_values(["t", "robot"], kind="stable")
@@ -78,8 +109,41 @@ def _variants(ts: pd.DataFrame, where: Path) -> tuple[VariantSeries, ...]:
             d["robot"].to_numpy().reshape(-1, robots)[0], np.arange(robots)
         ):
             raise InputError(f"{where}: variant {name!r}: robots 0…{robots - 1} not on one clock")
+        if len(t) > 1 and not (np.diff(t[:, 0]) > 0).all():
+            raise InputError(f"{where}: variant {name!r}: two ticks at one time")
         out.append(VariantSeries(name, t[:, 0].copy(), values))
     return tuple(out)
+
+
+def _agrees(data: RunData, where: Path) -> None:
+    """What ``summary.json`` and ``scenario.yaml`` claim (variants, ticks, robots, duration)
+    against what ``timeseries.csv`` holds; an `InputError` naming the first difference."""
+    s, sc = data.summary, data.scenario
+    claimed, held = list(s.variants), [v.name for v in data.variants]
+    if claimed != held:
+        raise InputError(
+            f"{where}: holds variant(s) {', '.join(held) or 'none'}; summary.json claims "
+            f"{', '.join(claimed) or 'none'} (truncated or edited?)"
+        )
+    dt = sc.time.dt
+    for v in data.variants:
+        if v.robots != sc.formation.robots:
+            raise InputError(
+                f"{where}: variant {v.name!r} holds {v.robots} robots; scenario.yaml has "
+                f"{sc.formation.robots}"
+            )
+        ticks, diverged = len(v.t), bool(s.variants[v.name].diverged)
+        if s.ticks is not None and (ticks > s.ticks or (ticks < s.ticks and not diverged)):
+            raise InputError(
+                f"{where}: variant {v.name!r} holds {ticks} ticks; summary.json claims "
+                f"{s.ticks} (truncated or edited?)"
+            )
+        first, last = float(v.t[0]), float(v.t[-1])
+        if not (-dt <= first and last <= sc.time.duration + dt):
+            raise InputError(
+                f"{where}: variant {v.name!r}: t from {first:g} to {last:g} s, outside "
+                f"the scenario's 0…{sc.time.duration:g} s"
+            )
 
 
 def read_run(folder: str | Path) -> RunData:
@@ -93,14 +157,28 @@ def read_run(folder: str | Path) -> RunData:
     for name in (SUMMARY, TIMESERIES, "scenario.yaml"):
         if not (path / name).is_file():
             raise InputError(f"{path}: not a run folder (no {name})")
+    size = (path / SUMMARY).stat().st_size
+    if size > MAX_SUMMARY_BYTES:
+        raise InputError(f"{path / SUMMARY}: {size:,} bytes, more than {MAX_SUMMARY_BYTES:,}")
     try:
-        summary = RunSummary.model_validate(json.loads((path / SUMMARY).read_text()))
+        summary = RunSummary.model_validate(json.loads((path / SUMMARY).read_bytes()))
+    except RecursionError:
+        raise InputError(f"{path / SUMMARY}: unreadable: nested too deep") from None
     except (ValueError, ValidationError) as exc:
         reason = str(exc).splitlines()[0]
         raise InputError(f"{path / SUMMARY}: unreadable: {reason}") from None
     scenario = load_scenario(path / "scenario.yaml")
+    where = path / TIMESERIES
+    with open(where, "rb") as f:
+        if f.seek(0, 2) and (f.seek(-1, 2), f.read(1))[1] != b"\n":
+            raise InputError(f"{where}: truncated (its last line ends without a newline)")
     try:
-        ts = pd.read_csv(path / TIMESERIES)
+        ts = pd.read_csv(where)
+    except pd.errors.EmptyDataError:
+        raise InputError(f"{where}: empty (not even a header)") from None
     except (ValueError, OSError) as exc:
-        raise InputError(f"{path / TIMESERIES}: unreadable: {exc}") from None
-    return RunData(path, summary, scenario, _variants(ts, path / TIMESERIES))
+        reason = " ".join(str(exc).split())[:300]
+        raise InputError(f"{where}: unreadable: {reason}") from None
+    data = RunData(path, summary, scenario, _variants(ts, where))
+    _agrees(data, where)
+    return data
