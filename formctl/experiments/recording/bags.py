@@ -106,8 +106,9 @@ def _rosbag2_storage(path: Path) -> tuple[str, list[Path]]:
         raise InputError(f"{meta}: no rosbag2_bagfile_information")
     mode = str(info.get("compression_mode") or "").lower()
     if mode not in ("", "none"):
+        how = str(info.get("compression_format"))[:20]
         raise InputError(
-            f"{meta}: a compressed bag ({info.get('compression_format')}, {mode} mode) is not "
+            f"{meta}: a compressed bag ({how!r}, {mode[:20]!r} mode) is not "
             "read; convert it uncompressed (ros2 bag convert) or export it as MCAP"
         )
     files = [path / PurePath(str(x)).name for x in info.get("relative_file_paths") or []]

@@ -93,7 +93,7 @@ def from_csv(path: Path, samples: Samples, variant: str | None) -> None:
     try:
         chunks = pd.read_csv(
             path, usecols=lambda c: c in COLUMNS, dtype={"robot": str, "variant": str},
-            skip_blank_lines=False, chunksize=max(1, min(CSV_ROWS, CSV_CHUNK_BYTES // longest)),
+            skip_blank_lines=False, index_col=False, chunksize=max(1, min(CSV_ROWS, CSV_CHUNK_BYTES // longest)),
         )  # fmt: skip
         pick: str | None = variant
         seen: list[str] = []
