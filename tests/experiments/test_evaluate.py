@@ -153,7 +153,7 @@ def test_a_gap_of_a_few_ticks_is_bridged_and_counted(run_dir, poses, tmp_path):
 @pytest.mark.parametrize(
     "case",
     ["nan time", "inf time", "null robot", "missing robot", "string x", "--t0 nan", "--t0 inf",
-     "--map 0=²", "csv nan time", "csv blank robot"],
+     "--map 0=²", "csv nan time", "csv blank robot", "csv extra field", "csv extra first field"],
 )  # fmt: skip
 def test_broken_times_ids_and_options_are_one_line(run_dir, poses, tmp_path, case):
     df = poses.copy()
@@ -172,6 +172,12 @@ def test_broken_times_ids_and_options_are_one_line(run_dir, poses, tmp_path, cas
         else:
             rows[7]["x"] = "occluded"
         text = "".join(json.dumps(r) + "\n" for r in rows)
+    elif case.startswith("csv extra"):
+        rec = tmp_path / "rec.csv"
+        lines = df.to_csv(index=False).splitlines(keepends=True)
+        k = 1 if case == "csv extra first field" else 10  # a field the header does not name
+        lines[k] = lines[k].rstrip("\n") + ",99\n"
+        rec.write_text("".join(lines))
     elif case.startswith("csv"):
         rec = tmp_path / "rec.csv"
         df = df.astype(object)

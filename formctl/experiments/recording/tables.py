@@ -90,14 +90,15 @@ def from_csv(path: Path, samples: Samples, variant: str | None) -> None:
     _, longest = _count(path, 1)  # every line within bounds before pandas reads one
     import pandas as pd
 
+    rows = max(1, min(CSV_ROWS, CSV_CHUNK_BYTES // longest))
     try:
         chunks = pd.read_csv(
-            path, usecols=lambda c: c in COLUMNS, dtype={"robot": str, "variant": str},
-            skip_blank_lines=False, index_col=False, chunksize=max(1, min(CSV_ROWS, CSV_CHUNK_BYTES // longest)),
+            path, dtype={"robot": str, "variant": str}, skip_blank_lines=False, index_col=False,
+            chunksize=rows,
         )  # fmt: skip
         pick: str | None = variant
         seen: list[str] = []
-        for df in chunks:
+        for df in _strict(chunks, path):
             missing = [c for c in NEEDED if c not in df.columns]
             if missing:
                 raise InputError(
@@ -110,11 +111,27 @@ def from_csv(path: Path, samples: Samples, variant: str | None) -> None:
         _pick(seen, variant, path)
 
 
+def _strict(chunks: Any, path: Path) -> Iterator[Any]:
+    """The chunks of a `pandas.read_csv` reader; a row with more fields than the header, which
+    pandas would cut with a warning, is an error."""
+    import warnings
+
+    import pandas as pd
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", pd.errors.ParserWarning)
+        try:
+            yield from chunks
+        except pd.errors.ParserWarning:
+            raise InputError(f"{path}: a row has more fields than the header") from None
+
+
 def _csv_chunk(df: Any, path: Path, samples: Samples, pick: str | None, seen: list[str]) -> Any:
     """The poses of rows of a CSV (a DataFrame whose index is the row number from 0) into
     ``samples``; returns the variant read (the first seen unless ``pick`` names one)."""
     import pandas as pd
 
+    df = df[[c for c in COLUMNS if c in df.columns]]
     df = df.assign(line=df.index.to_numpy() + 2)
     df = df.dropna(how="all", subset=[c for c in COLUMNS if c in df.columns])
     if "variant" in df.columns:
