@@ -145,3 +145,17 @@ def test_the_intact_folder_exports_every_tick(run_dir, tmp_path):
     assert f"csv-wide: {TICKS} rows" in stderr  # one row a tick, both variants' columns
     head = (tmp_path / "w.csv").read_text().splitlines()[0]
     assert "adaptive/robot2/x" in head and "baseline/robot2/x" in head
+
+
+def test_a_drive_folder_with_its_epoch_column_exports(run_dir, tmp_path):
+    d = tmp_path / "run"
+    shutil.copytree(run_dir, d)
+    ts = d / "timeseries.csv"
+    head, *rows = _lines(ts)  # drive writes the Unix time of each tick after t
+    ts.write_text(
+        head.replace("t,", "t,epoch,", 1)
+        + "".join(r.replace(",", f",{1.7e9 + float(r.split(',')[0]):.6f},", 1) for r in rows)
+    )
+    code, _, stderr = cli("export", str(d), "-f", "csv-wide", "--out", str(tmp_path / "w.csv"))
+    assert code == 0, stderr
+    assert f"csv-wide: {TICKS} rows" in stderr
