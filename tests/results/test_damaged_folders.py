@@ -159,3 +159,14 @@ def test_a_drive_folder_with_its_epoch_column_exports(run_dir, tmp_path):
     code, _, stderr = cli("export", str(d), "-f", "csv-wide", "--out", str(tmp_path / "w.csv"))
     assert code == 0, stderr
     assert f"csv-wide: {TICKS} rows" in stderr
+
+
+def test_a_diverged_variant_may_hold_fewer_ticks(run_dir, tmp_path):
+    d = tmp_path / "run"
+    shutil.copytree(run_dir, d)
+    _keep(TICKS * ROBOTS + 100 * ROBOTS)(d)  # the baseline stops after 100 ticks
+    s = json.loads((d / "summary.json").read_text())
+    s["variants"]["baseline"] |= {"diverged": True, "diverged_at_s": 0.99}
+    (d / "summary.json").write_text(json.dumps(s))
+    code, _, stderr = cli("export", str(d), "-f", "mcap", "--out", str(tmp_path / "x.mcap"))
+    assert code == 0, stderr

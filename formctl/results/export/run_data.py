@@ -132,7 +132,7 @@ def _agrees(data: RunData, where: Path) -> None:
                 f"{where}: variant {v.name!r} holds {v.robots} robots; scenario.yaml has "
                 f"{sc.formation.robots}"
             )
-        ticks, diverged = len(v.t), bool(s.variants[v.name].diverged)
+        ticks, diverged = len(v.t), bool(getattr(s.variants[v.name], "diverged", False))
         if s.ticks is not None and (ticks > s.ticks or (ticks < s.ticks and not diverged)):
             raise InputError(
                 f"{where}: variant {v.name!r} holds {ticks} ticks; summary.json claims "
