@@ -194,3 +194,22 @@ def test_broken_times_ids_and_options_are_one_line(run_dir, poses, tmp_path, cas
     code, _, stdout, stderr = evaluate(rec, run_dir, tmp_path / "out", *extra)
     assert code == 2 and len(stderr.strip().splitlines()) == 1, (stdout, stderr)
     assert "Traceback" not in stderr and not list((tmp_path / "out").glob("*/*"))
+
+
+@pytest.mark.parametrize(
+    "hz, max_gap, covered",
+    [(100, 3, 1.0), (25, 3, 1.0), (10, 3, 0.1), (10, 9, 1.0)],
+)
+def test_a_slower_recording_is_bridged_up_to_max_gap_ticks(hz, max_gap, covered):
+    # poses 1/hz apart leave about 100/hz - 1 ticks of 10 ms with no pose within 5 ms: bridged
+    # while that is at most max_gap, else all but the ticks at a pose are missing
+    from formctl.experiments.evaluate import on_clock
+
+    t = np.arange(0, 10, 1 / hz)
+    x = 0.1 * t  # 0.1 m/s: linear interpolation is exact
+    clock = on_clock({0: (t, x, 0 * t, 0 * t)}, DT, 1000, max_gap)
+    known = clock.known[:, 0]
+    assert known.mean() == pytest.approx(covered, abs=0.01)
+    k = np.flatnonzero(known)
+    assert clock.poses[k, 0, 0] == pytest.approx(0.1 * DT * k, abs=1e-12)
+    assert np.isnan(clock.poses[~known, 0, 0]).all()
