@@ -50,11 +50,13 @@ def zeros_compressed(n: int, how: str) -> bytes:
     return b"".join(cb.compress(piece) for _ in range(n // len(piece))) + cb.flush()
 
 
-def mcap_file(path: Path, chunks: list[tuple[bytes, str, int]]) -> Path:
-    """An MCAP file of chunks (compressed data, compression, declared uncompressed size)."""
+def mcap_file(path: Path, chunks: list[tuple[bytes, str, int]], pad: bytes = b"") -> Path:
+    """An MCAP file of chunks (compressed data, compression, declared uncompressed size),
+    after the records ``pad``."""
     b = RecordBuilder()
     b.write(MCAP_MAGIC)
     Header(profile="ros2", library="test").write(b)
+    b.write(pad)
     for data, how, size in chunks:
         Chunk(compression=how, data=data, message_start_time=0, message_end_time=0,
               uncompressed_crc=0, uncompressed_size=size).write(b)  # fmt: skip
@@ -66,6 +68,25 @@ def mcap_file(path: Path, chunks: list[tuple[bytes, str, int]]) -> Path:
 
 
 @functools.cache
+def schema_chunk(n: int, size: int, first_id: int = 1) -> bytes:
+    """The records of a chunk: n schemas (not of a pose type) of ``size`` zero bytes each."""
+    from mcap.records import Schema
+
+    b = RecordBuilder()
+    for k in range(n):
+        Schema(id=first_id + k, name="bulk", encoding="x", data=bytes(size)).write(b)
+    return b.end()
+
+
+def attachment(size: int) -> bytes:
+    """A top-level attachment record of ``size`` zero bytes (a file that is large on disk)."""
+    from mcap.records import Attachment
+
+    b = RecordBuilder()
+    Attachment(create_time=0, log_time=0, name="pad", media_type="x", data=bytes(size)).write(b)
+    return b.end()
+
+
 def _store() -> Any:
     from formctl.experiments.recording.samples import ros2_types
 

@@ -69,6 +69,15 @@ def _json_nest(p: Path) -> None:
     p.write_text("[" * 60_000 + "\n")
 
 
+def _schema_chunks(chunks: int, n: int, size: int) -> list[tuple[bytes, str, int]]:
+    """Chunks of n schemas of ``size`` bytes each, zstd (ids distinct: 16 bits)."""
+    out = []
+    for c in range(chunks):
+        data = rf.schema_chunk(n, size, 1 + c * n)
+        out.append((rf.compress(data, "zstd"), "zstd", len(data)))
+    return out
+
+
 def _zeros(n: int, how: str) -> bytes:
     return rf.zeros_compressed(n, how)
 
@@ -96,6 +105,11 @@ BOMBS: dict[str, tuple[str, Callable[[Path], object], str]] = {
         "l.mcap",
         lambda p: rf.mcap_file(p, [(_zeros(G, "lz4"), "lz4", M)]),
         "declares 1,048,576 bytes but decompresses to more bytes",
+    ),
+    "MCAP of 900 MiB of schemas after 10 MB of attachment": (
+        "s.mcap",
+        lambda p: rf.mcap_file(p, _schema_chunks(30, 60, 2**19), rf.attachment(10 * M)),
+        "no poses from '0' (sources with poses: none)",  # read to its end, nothing kept
     ),
     "MCAP record declaring 2^62 bytes": (
         "r.mcap",

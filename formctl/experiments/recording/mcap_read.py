@@ -6,7 +6,8 @@ refused before it is read. Each chunk is decompressed here (`bounded.inflate`: t
 uncompressed size checked first, the output cut at that size) and its records parsed here too:
 a chunk may hold only schema, channel and message records, each inside the chunk, a message at
 most `MAX_MESSAGE_BYTES`. The file is read in order, not through its index, so no offset the
-file claims is trusted.
+file claims is trusted. Only what the poses need is kept: the schemas of pose types (at most
+`MAX_MESSAGE_BYTES` each) and the channels without their metadata.
 """
 
 from __future__ import annotations
@@ -82,13 +83,22 @@ def from_mcap(path: Path, samples: Samples) -> None:
     from mcap.records import Channel, Message, Schema
 
     store: Any = None  # the message types, loaded at the first CDR message
+    # kept: the schemas of pose types (with their data, at most a message's size) and each
+    # channel without its metadata; ids are 16 bits, so at most 65,536 of each
     schemas: dict[int, Any] = {}
     channels: dict[int, Any] = {}
     for record in mcap_records(path):
         if isinstance(record, Schema):
-            schemas[record.id] = record
+            if len(record.data) > MAX_MESSAGE_BYTES:
+                raise InputError(
+                    f"{path}: schema {record.name[:80]!r} of {len(record.data):,} bytes"
+                )
+            schemas[record.id] = record if pose_type(record.name) else None
         elif isinstance(record, Channel):
-            channels[record.id] = record
+            channels[record.id] = Channel(
+                id=record.id, schema_id=record.schema_id, topic=record.topic,
+                message_encoding=record.message_encoding, metadata={},
+            )  # fmt: skip
         elif isinstance(record, Message):
             channel = channels.get(record.channel_id)
             if channel is None:
