@@ -45,6 +45,9 @@ if TYPE_CHECKING:  # the loop and the writers load on use: a hostile recording i
 BACKEND = "recording"
 #: Long gaps listed per robot in ``summary.json`` (all are counted).
 LISTED_GAPS = 20
+#: Ticks × robots a recording may span on the scenario clock (each costs about 200 bytes
+#: through the recorder): 6 h at 10 ms for 9 robots.
+MAX_ROBOT_TICKS = 20_000_000
 
 
 @dataclass(frozen=True)
@@ -83,8 +86,14 @@ def on_clock(
     k = min(int(np.floor(end / dt + 0.5 + 1e-6)) + 1, ticks) if end >= 0 else 0
     if k < 2:
         raise InputError("the recording covers less than two control periods")
-    t = np.arange(k) * dt
     n = len(tracks)
+    if k * n > MAX_ROBOT_TICKS:
+        raise InputError(
+            f"the recording spans {k:,} ticks of {dt:g} s for {n} robots, more than "
+            f"{MAX_ROBOT_TICKS:,} robot-ticks (is --t0 right? else raise time.dt or shorten "
+            "time.duration)"
+        )
+    t = np.arange(k) * dt
     poses = np.full((k, n, 3), np.nan)
     known = np.zeros((k, n), bool)
     for i in range(n):
@@ -109,23 +118,35 @@ def on_clock(
     return OnClock(poses, known, start)
 
 
+def _long_gaps(known: np.ndarray, ticks: int, longer: int) -> list[tuple[int, int]]:
+    """[first, last + 1) of each run of ticks without a pose longer than ``longer`` ticks, of a
+    (K,) mask on a clock of ``ticks`` ≥ K ticks (the ticks after K have none)."""
+    runs = _runs(~known)
+    if len(known) < ticks:
+        if runs and runs[-1][1] == len(known):
+            runs[-1] = (runs[-1][0], ticks)
+        else:
+            runs.append((len(known), ticks))
+    return [(a, b) for a, b in runs if b - a > longer]
+
+
 def coverage(scenario: Scenario, known: np.ndarray) -> tuple[dict[str, Any], str | None]:
-    """``summary.json`` ``coverage`` of known (K, N) against the scenario's steady regime, and
-    why the verdict is UNVERIFIED (None: every robot is covered)."""
+    """``summary.json`` ``coverage`` of known (K, N) against the scenario's steady regime (the
+    ticks after K have no pose), and why the verdict is UNVERIFIED (None: every robot is
+    covered)."""
     dt, ticks, settle = scenario.time.dt, scenario.time.ticks, scenario.time.settle
     need = scenario.evaluate.coverage
-    planned = np.zeros((ticks, known.shape[1]), bool)
-    planned[: len(known)] = known
     first = int(np.ceil(settle / dt - 1e-9))
-    steady = planned[first:]
+    steady = max(ticks - first, 0)
     robots: dict[str, Any] = {}
     short: list[str] = []
     for i in range(known.shape[1]):
-        gaps = [(a, b) for a, b in _runs(~planned[:, i]) if b - a > scenario.evaluate.max_gap_ticks]
+        gaps = _long_gaps(known[:, i], ticks, scenario.evaluate.max_gap_ticks)
         longest = max(gaps, key=lambda g: g[1] - g[0], default=None)
-        frac = float(steady[:, i].mean()) if len(steady) else 0.0
+        with_pose = int(known[first:, i].sum())
+        frac = with_pose / steady if steady else 0.0
         robots[str(i)] = {
-            "steady_ticks_with_pose": int(steady[:, i].sum()),
+            "steady_ticks_with_pose": with_pose,
             "coverage": frac,
             "long_gaps": len(gaps),
             "longest_gap_s": (longest[1] - longest[0]) * dt if longest else 0.0,
@@ -138,7 +159,7 @@ def coverage(scenario: Scenario, known: np.ndarray) -> tuple[dict[str, Any], str
     doc = {
         "threshold": need,
         "max_gap_ticks": scenario.evaluate.max_gap_ticks,
-        "steady_ticks": len(steady),
+        "steady_ticks": steady,
         "robots": robots,
     }
     if not short:

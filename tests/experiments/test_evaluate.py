@@ -153,7 +153,8 @@ def test_a_gap_of_a_few_ticks_is_bridged_and_counted(run_dir, poses, tmp_path):
 @pytest.mark.parametrize(
     "case",
     ["nan time", "inf time", "null robot", "missing robot", "string x", "--t0 nan", "--t0 inf",
-     "--map 0=²", "csv nan time", "csv blank robot", "csv extra field", "csv extra first field"],
+     "--map 0=²", "csv nan time", "csv blank robot", "csv extra field", "csv extra first field",
+     "--t0 -1e6 --set time.dt=1e-5 --set time.duration=21600"],
 )  # fmt: skip
 def test_broken_times_ids_and_options_are_one_line(run_dir, poses, tmp_path, case):
     df = poses.copy()
