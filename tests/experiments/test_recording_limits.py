@@ -78,6 +78,18 @@ def _schema_chunks(chunks: int, n: int, size: int) -> list[tuple[bytes, str, int
     return out
 
 
+def _laughs(p: Path) -> None:
+    """A rosbag2 whose topics list is 9^8 copies of one topic, by YAML aliases (2 KB)."""
+    rf.pose_rosbag2(p, ticks=5)
+    meta = p / "metadata.yaml"
+    lines = ["a0: &a0 [1]"] + [f"a{i}: &a{i} [" + ",".join([f"*a{i - 1}"] * 9) + "]"
+                               for i in range(1, 9)]  # fmt: skip
+    text = meta.read_text().replace(
+        "  topics_with_message_count:", "  topics_with_message_count: *a8\n  unused:"
+    )
+    meta.write_text("\n".join(lines) + "\n" + text)
+
+
 def _zeros(n: int, how: str) -> bytes:
     return rf.zeros_compressed(n, how)
 
@@ -138,6 +150,7 @@ BOMBS: dict[str, tuple[str, Callable[[Path], object], str]] = {
         lambda p: rf.bag1_file(p, [(_zeros(MAX_CHUNK_BYTES, "lz4"), "lz4", MAX_CHUNK_BYTES)] * 40),
         "decompresses to more than 553,",
     ),
+    "rosbag2 metadata of 9^8 aliases": ("l.rosbag2", _laughs, "uses YAML aliases"),
     "JSON line of 200,000 keys": ("k.jsonl", _json_keys, "line 1: longer than 65,536 bytes"),
     "JSON lines of 4,000,001 poses": ("r.jsonl", _json_rows, "more than 4,000,000 rows"),
     "JSON line nested 60,000 deep": ("n.jsonl", _json_nest, "line 1: nested too deep"),

@@ -7,7 +7,8 @@
   (the bag header's ``index_pos``, every chunk info's ``chunk_pos``) must point at a record so
   checked. `rosbags` then decompresses only chunks known to fit (a second decompression: the
   price of keeping its reader and its ROS 1 message definitions).
-* **rosbag2 folder**: ``metadata.yaml`` at most `MAX_METADATA_BYTES`; an ``mcap`` storage is read
+* **rosbag2 folder**: ``metadata.yaml`` at most `MAX_METADATA_BYTES`, without YAML aliases (a
+  billion-laughs file expands where a reader flattens it); an ``mcap`` storage is read
   by `formctl.experiments.recording.mcap_read` file by file; an ``sqlite3`` storage has its
   largest message checked in SQL (``length(data)``, no blob loaded) before `rosbags` reads it.
   A compressed bag (``compression_mode``) is refused: `rosbags` would decompress it unbounded.
@@ -101,7 +102,13 @@ def _rosbag2_storage(path: Path) -> tuple[str, list[Path]]:
         raise InputError(f"{path}: not a rosbag2 folder (no metadata.yaml)")
     if meta.stat().st_size > MAX_METADATA_BYTES:
         raise InputError(f"{meta}: larger than {MAX_METADATA_BYTES:,} bytes")
-    info = (yaml.safe_load(meta.read_text()) or {}).get("rosbag2_bagfile_information")
+    text = meta.read_text(encoding="utf-8", errors="replace")
+    if "*" in text and any(
+        isinstance(e, yaml.AliasEvent) for e in yaml.parse(text, yaml.SafeLoader)
+    ):
+        raise InputError(f"{meta}: uses YAML aliases, which rosbag2 never writes")
+    doc = yaml.safe_load(text)
+    info = doc.get("rosbag2_bagfile_information") if isinstance(doc, dict) else None
     if not isinstance(info, dict):
         raise InputError(f"{meta}: no rosbag2_bagfile_information")
     mode = str(info.get("compression_mode") or "").lower()
