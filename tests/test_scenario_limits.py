@@ -81,7 +81,7 @@ for cmd in ("validate", "run"):
     res = CliRunner().invoke(app, [cmd, {str(path)!r}, "--out", {str(tmp_path / "r")!r}]
                              if cmd == "run" else [cmd, {str(path)!r}])
     print(res.exit_code, res.stderr.strip().replace(chr(10), " | "))
-print("rss", resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+print("rss", open("/proc/self/status").read().split("VmHWM:")[1].split()[0])
 """
     proc = limited(code)
     assert proc.returncode == 0, proc.stderr[-2000:]

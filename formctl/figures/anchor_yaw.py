@@ -15,6 +15,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Arc
 from matplotlib.transforms import Affine2D
 
+from formctl.figures import palette
 from formctl.figures.palette import SERIES
 from formctl.scenario import TrackingAnchor
 from formctl.tracking.floor import Anchors
@@ -38,7 +39,7 @@ def yaw_figure(yaws: tuple[float, ...] = YAWS, marker_id: int = 46) -> Figure:
     cells = marker_cells(DICTIONARY)
     full = SIDE * (cells + 2) / cells  # with the one-cell quiet zone
     for k, yaw in enumerate(yaws):
-        ax = fig.add_subplot(1, len(yaws), k + 1, facecolor="#d9d9d9")
+        ax = fig.add_subplot(1, len(yaws), k + 1, facecolor=palette.FLOOR)
         h = full / 2
         image = ax.imshow(
             marker_bitmap(DICTIONARY, marker_id, 20),
@@ -52,11 +53,11 @@ def yaw_figure(yaws: tuple[float, ...] = YAWS, marker_id: int = 46) -> Figure:
         up = float(anchors.up[k])  # the top edge's direction [rad from +x]
         image.set_transform(Affine2D().rotate(up - np.pi / 2) + ax.transData)
         r = 0.085
-        axis = {"arrowstyle": "->", "color": "#7f7f7f", "lw": 1}
+        axis = {"arrowstyle": "->", "color": palette.GUIDE, "lw": 1}
         ax.annotate("", (0, 0.1), (0, 0), arrowprops=axis, zorder=0.5)  # under the marker
         ax.annotate("", (0.1, 0), (0, 0), arrowprops=axis, zorder=0.5)
-        ax.text(0.102, -0.004, "+x", color="#7f7f7f", va="top", fontsize=9)
-        ax.text(0.004, 0.102, "+y", color="#7f7f7f", ha="left", fontsize=9)
+        ax.text(0.102, -0.004, "+x", color=palette.GUIDE, va="top", fontsize=9)
+        ax.text(0.004, 0.102, "+y", color=palette.GUIDE, ha="left", fontsize=9)
         ax.annotate(
             "",
             (r * np.cos(up), r * np.sin(up)),

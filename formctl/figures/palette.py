@@ -22,6 +22,10 @@ BOUND = "#d62728"
 STABLE = "#2ca02c"
 LIMIT_CYCLE = "#ff7f0e"
 
+#: Neutral tones of a drawing: the floor, and axes and labels drawn into it.
+FLOOR = "#d9d9d9"
+GUIDE = "#7f7f7f"
+
 
 def series(k: int) -> str:
     """The colour of the k-th robot, run or group (k ≥ 0), as '#rrggbb'."""

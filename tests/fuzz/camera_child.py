@@ -11,12 +11,13 @@ streams tried, frames read, the failures, the peak resident memory.
 from __future__ import annotations
 
 import json
-import resource
+import re
 import socket
 import struct
 import sys
 import threading
 import traceback
+from pathlib import Path
 
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -109,5 +110,7 @@ def camera_stream(data: bytes) -> None:
 if __name__ == "__main__":
     assert struct.calcsize("<4sdHHI") == HEADER.size
     camera_stream()
-    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    # VmHWM starts afresh at exec; getrusage's ru_maxrss keeps the forking parent's peak.
+    status = Path("/proc/self/status").read_text()
+    rss = int(re.search(r"VmHWM:\s*(\d+)", status).group(1)) * 1024  # type: ignore[union-attr]
     print(json.dumps({"tried": tried, "failures": failures, "max_rss_bytes": rss}))

@@ -9,7 +9,7 @@ figures: inputs tried per property, the failures, the peak resident memory.
 from __future__ import annotations
 
 import json
-import resource
+import re
 import sys
 import tempfile
 import traceback
@@ -170,5 +170,7 @@ def ledger_lines(lines: list[str]) -> None:
 if __name__ == "__main__":
     for prop in (loader_text, loader_structure, set_assignment, sweep_grid, ledger_lines):
         prop()
-    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    # VmHWM starts afresh at exec; getrusage's ru_maxrss keeps the forking parent's peak.
+    status = Path("/proc/self/status").read_text()
+    rss = int(re.search(r"VmHWM:\s*(\d+)", status).group(1)) * 1024  # type: ignore[union-attr]
     print(json.dumps({"tried": tried, "failures": failures, "max_rss_bytes": rss}))

@@ -93,7 +93,7 @@ from formctl.cli import app
 res = CliRunner().invoke(app, ["sweep", "mu=0.001:1:1000000000", "--yes", "--no-plots",
                                 "--out", {str(tmp_path)!r}])
 print(res.exit_code, res.stderr.strip().replace(chr(10), " | "))
-print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+print(open("/proc/self/status").read().split("VmHWM:")[1].split()[0])
 """
 
     def cap() -> None:  # pragma: no cover - runs in the child
