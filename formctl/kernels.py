@@ -197,7 +197,7 @@ PlantArrays = namedtuple(
 #: (`formctl.loop.recorder.Recorder.accumulators`; `tick_metrics` documents the arrays).
 MetricArrays = namedtuple(
     "MetricArrays",
-    "settle spacing crit rows left peak sumsq count last_violation mv mw live form path",
+    "settle spacing crit places place peak sumsq count last_violation mv mw live form path",
 )
 
 
@@ -857,89 +857,138 @@ def path_distance(path, row, px, py, s, left):
     )
 
 
+@njit(cache=_CACHE, fastmath=_FAST, inline="always")
+def place_robots(path, places, b, k, t, lx, ly, live, place):
+    """The prescribed positions of variant b's robots at tick k, time t [s], from its leader's
+    true position (lx, ly) [m]: the leader's progress places.s_leader[b] (`PlanArrays`, the
+    metric's own, not the controller's) takes one Newton step of its projection on the path
+    (after four from s = 0 at k = 0, as `formctl.planning.Planner.reset`), and `plan_variant`
+    lays out the formation from it into place (7, B, N): the leader's reference on the clock,
+    each follower at its place relative to the leader. A tick whose leader pose is unknown or
+    whose variant is not live holds the progress."""
+    s_leader = places.s_leader
+    if k == 0:
+        s_leader[b] = 0.0
+        if math.isfinite(lx) and math.isfinite(ly):
+            for _ in range(4):
+                x, y, _, _, c, sn = lookup(
+                    path.table, path.delta, path.before, path.inv_ds, path.m, places.rows[b],
+                    s_leader[b],
+                )  # fmt: skip
+                s_leader[b] += (lx - x) * c + (ly - y) * sn
+    if not (live and math.isfinite(lx) and math.isfinite(ly)):
+        x, y, _, _, _, _ = lookup(
+            path.table, path.delta, path.before, path.inv_ds, path.m, places.rows[b], s_leader[b]
+        )
+        lx = x  # at the foot of the progress: the Newton step is zero
+        ly = y
+    plan_variant(path, places, b, t, lx, ly, place)
+
+
 @njit(cache=_CACHE, fastmath=_FAST)
 def tick_metrics(
-    k, counted_tick, x, y, xr, yr, sref, thv, thw, mv, mw, live, spacing, crit, path, rows, left,
+    k, t, counted_tick, x, y, xr, yr, thv, thw, mv, mw, live, spacing, crit, path, places, place,
     peak, sumsq, count, last_violation, form, pathd,
 ):  # fmt: skip
-    """One tick k of every variant (`formctl.loop.metrics`): x, y true positions, xr, yr
-    references, sref their arc lengths, thv, thw Θ, mv, mw m over the period, all (B, N);
-    live (B,) not diverged; counted_tick: the tick is in the steady regime. Writes form (B, N)
-    (distance from the prescribed position) and pathd (B, N) (distance from the lane);
-    accumulates, over counted ticks of live variants, peak and sumsq (5, B, N) of: 0 formation
+    """One tick k at time t [s] of every variant (`formctl.loop.metrics`): x, y true
+    positions, xr, yr the references the controller chased, thv, thw Θ, mv, mw m over the
+    period, all (B, N); live (B,) not diverged (and the pose known); counted_tick: the tick is
+    in the steady regime. The prescribed positions are placed from the true poses alone
+    (`place_robots` into place (7, B, N), with places the metric's `PlanArrays`). Writes form
+    (B, N) (distance from the prescribed position) and pathd (B, N) (distance from the lane);
+    accumulates, over counted ticks of live variants, peak and sumsq (6, B, N) of: 0 formation
     error, 1 path deviation, 2 |Θ_v − m_v|, 3 |Θ_ω − m_ω|, 4 the inter-robot distance error of
-    neighbours (n−1, n) at index n; count (B,); last_violation (B,): last tick at which the
-    group broke a criterion, transient included. spacing (B,); crit (B, 2)."""
+    neighbours (n−1, n) at index n, 5 the controller tracking error (distance from the
+    reference chased); count (B,); last_violation (B,): last tick at which the group broke a
+    criterion, transient included. spacing (B,); crit (B, 2)."""
     for b in range(x.shape[0]):
         metrics_variant(
-            b, k, counted_tick, x, y, xr, yr, sref, thv, thw, mv, mw, live, spacing, crit, path,
-            rows, left, peak, sumsq, count, last_violation, form, pathd,
+            b, k, t, counted_tick, x, y, xr, yr, thv, thw, mv, mw, live, spacing, crit, path,
+            places, place, peak, sumsq, count, last_violation, form, pathd,
         )  # fmt: skip
 
 
 @njit(cache=_CACHE, fastmath=_FAST, inline="always")
 def metrics_variant(
-    b, k, counted_tick, x, y, xr, yr, sref, thv, thw, mv, mw, live, spacing, crit, path, rows,
-    left, peak, sumsq, count, last_violation, form, pathd,
+    b, k, t, counted_tick, x, y, xr, yr, thv, thw, mv, mw, live, spacing, crit, path, places,
+    place, peak, sumsq, count, last_violation, form, pathd,
 ):  # fmt: skip
     """`tick_metrics` for variant b alone."""
     N = x.shape[1]
     worst_form = 0.0
     worst_path = 0.0
     alive = live[b]
+    place_robots(path, places, b, k, t, x[b, 0], y[b, 0], alive, place)
+    row = places.rows[b]
+    # The leader's own place in the formation (its progress, not its clock): the prescribed
+    # inter-robot distances are those between places, so a lagging leader is no error of them.
+    s0 = places.s_leader[b] + places.forward[b, 0]
+    lx, ly, _, _, c0, sn0 = lookup(path.table, path.delta, path.before, path.inv_ds, path.m,
+                                   row, s0)  # fmt: skip
+    prev_x = lx - places.left[b, 0] * sn0
+    prev_y = ly + places.left[b, 0] * c0
     counted = alive and counted_tick
     if counted:
         count[b] += 1
     for n in range(N):
         px = x[b, n]
         py = y[b, n]
-        e = norm(px - xr[b, n], py - yr[b, n])
-        d = path_distance(path, rows[b], px, py, sref[b, n], left[b, n])
+        sx = place[REF_X, b, n]
+        sy = place[REF_Y, b, n]
+        e = norm(px - sx, py - sy)
+        d = path_distance(path, row, px, py, s0 if n == 0 else place[REF_S, b, n],
+                          places.left[b, n])  # fmt: skip
         form[b, n] = e
         pathd[b, n] = d
         if n > 0 or N == 1:
             worst_form = max(worst_form, e)
         worst_path = max(worst_path, d)
         if not counted:
+            if n > 0:
+                prev_x = sx
+                prev_y = sy
             continue
         r_v = abs(thv[b, n] - mv[b, n])
         r_w = abs(thw[b, n] - mw[b, n])
         if not math.isfinite(r_v):  # m unknown (real robots)
             r_v = 0.0
             r_w = 0.0
-        vals = (e, d, r_v, r_w)
-        for q in range(4):
+        ctl = norm(px - xr[b, n], py - yr[b, n])
+        if not math.isfinite(ctl):  # the reference chased unknown (a recording)
+            ctl = 0.0
+        vals = (e, d, r_v, r_w, 0.0, ctl)
+        if n > 0:
+            actual = norm(px - x[b, n - 1], py - y[b, n - 1])
+            want = norm(sx - prev_x, sy - prev_y)
+            vals = (e, d, r_v, r_w, abs(actual - want), ctl)
+            prev_x = sx
+            prev_y = sy
+        for q in range(6):
             v = vals[q]
             if v > peak[q, b, n]:
                 peak[q, b, n] = v
             sumsq[q, b, n] += v * v
-        if n > 0:
-            actual = norm(px - x[b, n - 1], py - y[b, n - 1])
-            want = norm(xr[b, n] - xr[b, n - 1], yr[b, n] - yr[b, n - 1])
-            v = abs(actual - want)
-            if v > peak[4, b, n]:
-                peak[4, b, n] = v
-            sumsq[4, b, n] += v * v
     if alive and (100.0 * worst_form / spacing[b] > crit[b, 0] or worst_path > crit[b, 1]):
         last_violation[b] = k
 
 
 @njit(cache=_CACHE, fastmath=_FAST, **_NO_REFCOUNTS)
 def block_metrics(
-    buf, n_ticks, k0, steady, alive, spacing, crit, path, rows, left, peak, sumsq, count,
-    last_violation,
+    buf, n_ticks, k0, times, steady, alive, spacing, crit, path, places, place, peak, sumsq,
+    count, last_violation,
 ):  # fmt: skip
     """Evaluate the first n_ticks ticks of a recorder block (`formctl.loop.metrics`), one
     `tick_metrics` per tick: buf (C, T, B, N) gives the channels and takes C_FORM and C_PATH;
-    steady (T,) and alive (T, B) select the ticks that count; the rest as `tick_metrics`.
-    Compiled without reference counting (like `sweep_block`): it allocates nothing, and the
-    13 views a tick takes of buf would otherwise cost more than the metrics themselves."""
+    times (T,) [s]; steady (T,) and alive (T, B) select the ticks that count; the rest as
+    `tick_metrics`. Compiled without reference counting (like `sweep_block`): it allocates
+    nothing, and the 13 views a tick takes of buf would otherwise cost more than the metrics
+    themselves."""
     for t in range(n_ticks):
         tick_metrics(
-            k0 + t, steady[t], buf[C_X, t], buf[C_Y, t], buf[C_XREF, t], buf[C_YREF, t],
-            buf[C_SREF, t], buf[C_THV, t], buf[C_THW, t], buf[C_MV, t], buf[C_MW, t], alive[t],
-            spacing, crit, path, rows, left, peak, sumsq, count, last_violation, buf[C_FORM, t],
-            buf[C_PATH, t],
+            k0 + t, times[t], steady[t], buf[C_X, t], buf[C_Y, t], buf[C_XREF, t],
+            buf[C_YREF, t], buf[C_THV, t], buf[C_THW, t], buf[C_MV, t], buf[C_MW, t], alive[t],
+            spacing, crit, path, places, place, peak, sumsq, count, last_violation,
+            buf[C_FORM, t], buf[C_PATH, t],
         )  # fmt: skip
 
 
@@ -1006,7 +1055,7 @@ def sweep_block(
     theta, diverged, u = state.theta, state.diverged, state.u
     tick0 = state.tick[0]
     x, y, thv, thw = true[:, :, 0], true[:, :, 1], theta[:, :, 0], theta[:, :, 1]
-    rx, ry, rs = ref[REF_X], ref[REF_Y], ref[REF_S]
+    rx, ry = ref[REF_X], ref[REF_Y]
     done = 0
     for b in range(B):
         if diverged[b]:
@@ -1020,9 +1069,9 @@ def sweep_block(
             for n in range(N):
                 acc.mv[b, n], acc.mw[b, n] = period_m(mv, mw, j, d, n)
             metrics_variant(
-                b, k0 + j, t >= acc.settle - 1e-9, x, y, rx, ry, rs, thv,
-                thw, acc.mv, acc.mw, acc.live, acc.spacing, acc.crit, path, acc.rows, acc.left,
-                acc.peak, acc.sumsq, acc.count, acc.last_violation, acc.form, acc.path,
+                b, k0 + j, t, t >= acc.settle - 1e-9, x, y, rx, ry, thv, thw, acc.mv, acc.mw,
+                acc.live, acc.spacing, acc.crit, path, acc.places, acc.place, acc.peak, acc.sumsq,
+                acc.count, acc.last_violation, acc.form, acc.path,
             )  # fmt: skip
             integrate_variant(true, u, mv[j], mw[j], d, h, b)
             if (k0 + j + 1) % sense_every == 0:
@@ -1150,9 +1199,9 @@ def sim_block(
                 for n in range(N):
                     acc.mv[b, n], acc.mw[b, n] = period_m(mv, mw, j, didx[b], n)
             tick_metrics(
-                k0 + j, t >= acc.settle - 1e-9, true[:, :, 0], true[:, :, 1], ref[REF_X],
-                ref[REF_Y], ref[REF_S], theta[:, :, 0], theta[:, :, 1], acc.mv, acc.mw, acc.live,
-                acc.spacing, acc.crit, path, acc.rows, acc.left, acc.peak, acc.sumsq, acc.count,
+                k0 + j, t, t >= acc.settle - 1e-9, true[:, :, 0], true[:, :, 1], ref[REF_X],
+                ref[REF_Y], theta[:, :, 0], theta[:, :, 1], acc.mv, acc.mw, acc.live,
+                acc.spacing, acc.crit, path, acc.places, acc.place, acc.peak, acc.sumsq, acc.count,
                 acc.last_violation, acc.form, acc.path,
             )  # fmt: skip
         if keep:

@@ -203,7 +203,8 @@ def recorder(batch: Batch, keep: bool = True, block: int = 256) -> Recorder:
         settle=s0.time.settle,
         paths=batch.paths,
         path_index=batch.path_index,
-        left=batch.offsets[..., 1],
+        offsets=batch.offsets,
+        speed=batch.planner.speed,
         spacing=np.array([s.formation.spacing for s in batch.scenarios]),
         criteria=np.array(
             [[s.criteria.formation_error_pct, s.criteria.path_deviation_m] for s in batch.scenarios]

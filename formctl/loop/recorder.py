@@ -58,8 +58,10 @@ _CSV = [CHANNELS.index(c) for c in COLUMNS]
 class Recorder:
     """Records B variants × N robots, in blocks of ``block`` ticks.
 
-    paths/path_index/left: the lanes, for path deviation; spacing (B,) [m]; criteria (B, 2);
-    settle [s]; keep: keep the full time series (else metrics only). ``buf`` (C, block, B, N),
+    paths/path_index: the paths; offsets (B, N, 2) [forward, left] the formation's places and
+    speed (B,) [m/s] the target point's, from which the metrics place every robot's prescribed
+    position (`formctl.kernels.place_robots`); spacing (B,) [m]; criteria (B, 2); settle [s];
+    keep: keep the full time series (else metrics only). ``buf`` (C, block, B, N),
     ``t`` (block,) and ``alive`` (block, B) are filled tick by tick, by `record` or by the
     fused simulator loop (through `slots` and `filled`), and evaluated by `flush`.
     """
@@ -72,7 +74,8 @@ class Recorder:
         settle: float,
         paths: PathTable,
         path_index: Array,
-        left: Array,
+        offsets: Array,
+        speed: Array,
         spacing: Array,
         criteria: Array,
         keep: bool = True,
@@ -81,8 +84,18 @@ class Recorder:
         self.batch, self.robots, self.dt = batch, robots, dt
         self.settle = settle
         self.paths = paths
-        self.rows = paths.rows(np.asarray(path_index))
-        self.left = np.ascontiguousarray(left, dtype=float)
+        index = np.asarray(path_index, np.intp)
+        offsets = np.asarray(offsets, dtype=float)
+        # The metric's own planner arrays: its leader progress follows the true poses.
+        self.places = kernels.PlanArrays(
+            paths.rows(index),
+            np.ascontiguousarray(speed, dtype=float),
+            np.ascontiguousarray(paths.length[index], dtype=float),
+            np.ascontiguousarray(offsets[..., 0]),
+            np.ascontiguousarray(offsets[..., 1]),
+            np.zeros(batch),
+        )
+        self.place = np.zeros((7, batch, robots))
         self.keep = keep
         self.block = block
         self.metrics = MetricAccumulator(batch, robots, spacing, criteria, dt)
@@ -148,7 +161,7 @@ class Recorder:
         if self._acc is None:
             mt, shape = self.metrics, (self.batch, self.robots)
             self._acc = kernels.MetricArrays(
-                float(self.settle), mt.spacing, mt.criteria, self.rows, self.left, mt.peak,
+                float(self.settle), mt.spacing, mt.criteria, self.places, self.place, mt.peak,
                 mt.sumsq, mt.count, mt.last_violation, np.zeros(shape), np.zeros(shape),
                 np.ones(self.batch, bool), np.zeros(shape), np.zeros(shape),
             )  # fmt: skip
@@ -183,8 +196,8 @@ class Recorder:
             pose[2][unknown] = 0.0
             counted = alive & ~unknown.any(axis=2)
         kernels.block_metrics(
-            b, n, self._k0, t >= self.settle - 1e-9, counted, mt.spacing, mt.criteria,
-            self.paths.kernel_args(), self.rows, self.left, mt.peak, mt.sumsq, mt.count,
+            b, n, self._k0, t, t >= self.settle - 1e-9, counted, mt.spacing, mt.criteria,
+            self.paths.kernel_args(), self.places, self.place, mt.peak, mt.sumsq, mt.count,
             mt.last_violation,
         )  # fmt: skip
         if unknown.any():

@@ -111,6 +111,15 @@ METRICS: tuple[Metric, ...] = (
     Metric(
         "leader_tracking_error_max_m", "leader tracking error, max", "m", table=True, ratio=True
     ),
+    # The follower against the reference the controller chased (placed from the leader's
+    # measured pose): what sensor noise and delay do to the references, never the verdict.
+    Metric("controller_tracking_error_max_m", "controller tracking error, max", "m"),
+    Metric(
+        "controller_tracking_error_max_pct",
+        "controller tracking error, max",
+        "%",
+        axis_label="controller tracking error, max [% of spacing]",
+    ),
     Metric("settle_time_s", "settle time", "s", table=True, brief=True),
     Metric(
         "theta_residual_v_max",
