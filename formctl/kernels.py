@@ -857,6 +857,10 @@ def path_distance(path, row, px, py, s, left):
     )
 
 
+#: [m] a Newton step of the metric's leader progress beyond which it takes more (`place_robots`)
+CATCH_UP = 0.01
+
+
 @njit(cache=_CACHE, fastmath=_FAST, inline="always")
 def place_robots(path, places, b, k, t, lx, ly, live, place):
     """The prescribed positions of variant b's robots at tick k, time t [s], from its leader's
@@ -865,7 +869,9 @@ def place_robots(path, places, b, k, t, lx, ly, live, place):
     (after four from s = 0 at k = 0, as `formctl.planning.Planner.reset`), and `plan_variant`
     lays out the formation from it into place (7, B, N): the leader's reference on the clock,
     each follower at its place relative to the leader. A tick whose leader pose is unknown or
-    whose variant is not live holds the progress."""
+    whose variant is not live holds the progress; when the poses return (a gap in a recording)
+    and the step exceeds `CATCH_UP`, up to three more steps bring the progress to the leader's
+    projection (a run, whose leader moves speed·dt ≤ 2 mm a tick, never takes them)."""
     s_leader = places.s_leader
     if k == 0:
         s_leader[b] = 0.0
@@ -882,7 +888,13 @@ def place_robots(path, places, b, k, t, lx, ly, live, place):
         )
         lx = x  # at the foot of the progress: the Newton step is zero
         ly = y
+    before = s_leader[b]
     plan_variant(path, places, b, t, lx, ly, place)
+    for _ in range(3):
+        if abs(s_leader[b] - before) <= CATCH_UP:
+            break
+        before = s_leader[b]
+        plan_variant(path, places, b, t, lx, ly, place)
 
 
 @njit(cache=_CACHE, fastmath=_FAST)

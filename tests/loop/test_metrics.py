@@ -53,3 +53,45 @@ def test_the_sweep_accumulates_the_metrics_a_run_records(name):
                 assert np.isclose(got, want, rtol=1e-12, atol=0), (name, key, got, want)
             else:
                 assert got == want, (name, key)
+
+
+def _judged(s, poses: np.ndarray) -> np.ndarray:
+    """formation_error (K, N) [m] of poses (K, N, 3) on the scenario's clock, ticks with a NaN
+    pose unknown (as `formctl evaluate` records a recording with gaps: the planner's leader
+    held at its last known position)."""
+    from formctl.controller import ControlOutput
+    from formctl.loop.batch import build_batch, recorder
+
+    batch = build_batch([s])
+    rec, planner = recorder(batch, keep=True), batch.planner
+    K, N = poses.shape[:2]
+    planner.reset(poses[:1, 0, 0], poses[:1, 0, 1])
+    last = poses[0, 0, :2]
+    nan2, nan1 = np.full((1, N, 2), np.nan), np.full((1, N), np.nan)
+    for k in range(K):
+        if np.isfinite(poses[k, 0]).all():
+            last = poses[k, 0, :2]
+        ref = planner.plan(k * s.time.dt, last[:1], last[1:])
+        out = ControlOutput(u=nan2, theta=nan2, F_psi=nan1, psi_rate=nan1,
+                            psi_ref=ref.heading, diverged=np.zeros(1, bool))  # fmt: skip
+        rec.record(k * s.time.dt, poses[None, k], ref, out, None)
+    return rec.columns(["recording"])["formation_error"].reshape(K, N)
+
+
+def test_after_a_gap_the_places_catch_up_with_the_leader():
+    """A 2 s gap in every robot's poses holds the metric's leader progress; the leader moves
+    Δs = 0.12 m meanwhile, and one Newton step along the tangent of column3's sinusoid there
+    (κ ≈ 1.5 /m) falls short by κ²Δs³/6 ≈ 0.6 mm (with one step alone the formation error
+    after the gap is 0.26 mm off). The steps the progress takes when the poses return bring it
+    to the projection, so from the first tick after the gap the formation error is the
+    ungapped one (to 1e-6 m; a tick's 0.6 mm leaves κ²(0.6 mm)³/6 ≈ 1e-10 m)."""
+    s = load_scenario(BUNDLED / "column3.yaml", ["time.duration=12", "time.settle=2"])
+    cols = simulate([s], keep=True).recorder.columns(["adaptive"])
+    K, N = s.time.ticks, s.formation.robots
+    poses = np.stack([cols[c].reshape(K, N) for c in ("x", "y", "psi")], axis=2)
+    full = _judged(s, poses)
+    gap = poses.copy()
+    gap[400:600] = np.nan  # 4 s ≤ t < 6 s
+    gapped = _judged(s, gap)
+    assert np.isnan(gapped[400:600]).all()
+    np.testing.assert_allclose(gapped[600:], full[600:], rtol=0, atol=1e-6)
