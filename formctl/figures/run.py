@@ -2,7 +2,9 @@
 
 * `trajectories` — Fig. 2: the group's paths without (a) and with (b) the tuned parameter Θ;
 * `deviations` — Fig. 3a: each robot's deviation from its prescribed position over time;
-* `heading_and_theta` — Fig. 3b: desired vs actual heading rate, and Θ against the true m.
+* `heading_and_theta` — Fig. 3b: desired vs actual heading rate, and Θ against the true m; the
+  panels of signals a table does not hold (a recording judged by ``formctl evaluate`` has poses
+  only) are left out and the figure says why.
 
 Figures are built with `matplotlib.figure.Figure` (no pyplot, no global state, no display).
 Input is the ``timeseries.csv`` table (`formctl.loop.recorder.COLUMNS`): a mapping of columns
@@ -29,7 +31,11 @@ _VARIANT_TITLES = {
     "adaptive": r"with $\Theta$ (adaptive)",
 }
 #: Legends sit outside the axes, to the right, never on the data.
-_OUTSIDE = {"loc": "upper left", "bbox_to_anchor": (1.01, 1.0), "borderaxespad": 0.0}
+_OUTSIDE: dict[str, Any] = {
+    "loc": "upper left",
+    "bbox_to_anchor": (1.01, 1.0),
+    "borderaxespad": 0.0,
+}
 
 
 def within(path_xy: np.ndarray, x: np.ndarray, y: np.ndarray, pad: float) -> np.ndarray:
@@ -160,39 +166,77 @@ _FIG3B = ("t", "psi_rate", "omega", "m_omega", "F_psi", "theta_omega", "theta_v"
 
 
 def heading_and_theta(ts: Any, robot: int = 0, title: str = "") -> Figure:
-    """Fig. 3b: desired F_ψ vs measured ψ̇, and Θ vs the true disturbance m, for one robot."""
+    """Fig. 3b: desired F_ψ vs measured ψ̇, and Θ vs the true disturbance m, for one robot.
+
+    A panel whose signals the table does not hold (all NaN: a recording judged by ``formctl
+    evaluate`` has poses only, a baseline has no Θ) is left out, and the figure says which and
+    why; with none left it is a single note."""
     series = _Series(ts)
     d = series.rows("adaptive", robot)
     if not len(d["t"]):
         d = series.rows(None, robot)
     d = {k: d[k].astype(float) for k in _FIG3B}
     t = d["t"]
-    fig = Figure(figsize=(9.0, 7.0), layout="constrained")
-    ax1, ax2, ax3 = fig.subplots(3, 1, sharex=True)
+
+    def held(*cols: str) -> bool:
+        return any(bool(np.isfinite(d[c]).any()) for c in cols)
+
+    rate, theta = held("F_psi", "psi_rate"), held("theta_omega", "theta_v")
+    left_out = [
+        text
+        for shown, text in (
+            (rate, r"heading rate ($F_\psi$, $\dot\psi$)"),
+            (theta, r"tuned $\Theta$ against $m$"),
+        )
+        if not shown
+    ]
+    panels = int(rate) + 2 * int(theta)
+    name = "leader" if robot == 0 else f"robot {robot}"
+    suptitle = title or rf"{name}: heading rate and the tuned parameter $\Theta$"
+    why = (
+        "not recorded: "
+        + " and ".join(left_out)
+        + " (a recording holds poses only; Θ exists only with adaptation)"
+    )
+    if panels == 0:
+        fig = Figure(figsize=(9.0, 1.5), layout="constrained")
+        fig.text(0.5, 0.45, f"Fig. 3b: {why}.", ha="center", va="center", wrap=True)
+        fig.suptitle(suptitle)
+        return fig
+    fig = Figure(figsize=(9.0, 1.0 + 2.0 * panels), layout="constrained")
+    axes = list(fig.subplots(panels, 1, sharex=True, squeeze=False)[:, 0])
     known = bool(np.isfinite(d["m_omega"]).any())  # m is known in simulation only
-    _line(ax1, t, d["psi_rate"], color="0.75", lw=0.5, label=r"measured $\dot\psi$ (filtered)")
-    if known:  # the true rate ψ̇ = ω − m_ω of model (1)
-        _line(ax1, t, d["omega"] - d["m_omega"], color="k", lw=0.9,
-              label=r"actual $\dot\psi = \omega - m_\omega$")  # fmt: skip
-    _line(ax1, t, d["F_psi"], color=palette.series(1), lw=1.0, ls="--", label=r"desired $F_\psi$")
-    ax1.set_ylabel(r"heading rate $\dot\psi$, $F_\psi$ [rad/s]")
-    _line(ax2, t, d["theta_omega"], color=palette.series(0), lw=0.8, label=r"tuned $\Theta_\omega$")
-    _line(ax3, t, d["theta_v"], color=palette.series(2), lw=0.8, label=r"tuned $\Theta_v$")
-    if known:
-        _line(ax2, t, d["m_omega"], color="k", lw=1.2, ls="--", label=r"true $m_\omega$",
-              zorder=3)  # fmt: skip
-        _line(ax3, t, d["m_v"], color="k", lw=1.2, ls="--", label="true $m_v$", zorder=3)
-        ax2.set_ylabel(r"$\Theta_\omega$, $m_\omega$ [rad/s]")
-        ax3.set_ylabel(r"$\Theta_v$, $m_v$ [m/s]")
-    else:
-        ax2.set_ylabel(r"$\Theta_\omega$ [rad/s]")
-        ax3.set_ylabel(r"$\Theta_v$ [m/s]")
-    ax3.set_xlabel("$t$ [s]")
-    for ax in (ax1, ax2, ax3):
+    if rate:
+        ax1 = axes.pop(0)
+        _line(ax1, t, d["psi_rate"], color="0.75", lw=0.5, label=r"measured $\dot\psi$ (filtered)")
+        if known:  # the true rate ψ̇ = ω − m_ω of model (1)
+            _line(ax1, t, d["omega"] - d["m_omega"], color="k", lw=0.9,
+                  label=r"actual $\dot\psi = \omega - m_\omega$")  # fmt: skip
+        _line(ax1, t, d["F_psi"], color=palette.series(1), lw=1.0, ls="--",
+              label=r"desired $F_\psi$")  # fmt: skip
+        ax1.set_ylabel(r"heading rate $\dot\psi$, $F_\psi$ [rad/s]")
+    if theta:
+        ax2, ax3 = axes
+        _line(ax2, t, d["theta_omega"], color=palette.series(0), lw=0.8,
+              label=r"tuned $\Theta_\omega$")  # fmt: skip
+        _line(ax3, t, d["theta_v"], color=palette.series(2), lw=0.8, label=r"tuned $\Theta_v$")
+        if known:
+            _line(ax2, t, d["m_omega"], color="k", lw=1.2, ls="--", label=r"true $m_\omega$",
+                  zorder=3)  # fmt: skip
+            _line(ax3, t, d["m_v"], color="k", lw=1.2, ls="--", label="true $m_v$", zorder=3)
+            ax2.set_ylabel(r"$\Theta_\omega$, $m_\omega$ [rad/s]")
+            ax3.set_ylabel(r"$\Theta_v$, $m_v$ [m/s]")
+        else:
+            ax2.set_ylabel(r"$\Theta_\omega$ [rad/s]")
+            ax3.set_ylabel(r"$\Theta_v$ [m/s]")
+    drawn = fig.axes
+    drawn[-1].set_xlabel("$t$ [s]")
+    for ax in drawn:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8, **_OUTSIDE)
-    name = "leader" if robot == 0 else f"robot {robot}"
-    fig.suptitle(title or rf"{name}: heading rate and the tuned parameter $\Theta$")
+    if left_out:
+        fig.supxlabel(f"Panels left out, {why}.", fontsize=8)
+    fig.suptitle(suptitle)
     return fig
 
 

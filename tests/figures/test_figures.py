@@ -42,6 +42,28 @@ def robot_run(ts: pd.DataFrame) -> pd.DataFrame:
     return ts.assign(m_v=np.nan, m_omega=np.nan)
 
 
+def recording(ts: pd.DataFrame) -> pd.DataFrame:
+    """The run as `formctl evaluate` judges a recording of it: poses only."""
+    unknown = ("v", "omega", "theta_v", "theta_omega", "m_v", "m_omega", "F_psi", "psi_rate")
+    return ts.assign(**dict.fromkeys(unknown, np.nan))
+
+
+def test_fig3b_leaves_out_what_a_recording_does_not_hold_and_says_so(sim):
+    ts, path = sim
+    note = run_figures(recording(ts), path, 0.01, 2.0, "column3")["fig3b_heading_theta.png"]
+    FigureCanvasAgg(note).draw()
+    assert note.axes == []  # no empty panels
+    assert any("recording holds poses only" in t.get_text() for t in note.texts)
+    # Θ absent, the heading rates recorded: the heading panel alone, and the figure says why.
+    no_theta = ts.assign(theta_v=np.nan, theta_omega=np.nan)
+    fig = run_figures(no_theta, path, 0.01, 2.0, "column3")["fig3b_heading_theta.png"]
+    _check(fig)
+    assert len(fig.axes) == 1 and "heading rate" in fig.axes[0].get_ylabel()
+    assert "Theta" in fig.get_supxlabel() and "heading rate" not in fig.get_supxlabel()
+    full = run_figures(ts, path, 0.01, 2.0, "column3")["fig3b_heading_theta.png"]
+    assert len(full.axes) == 3 and full.get_supxlabel() == ""
+
+
 def _check(fig) -> None:
     FigureCanvasAgg(fig).draw()
     for ax in fig.axes:
