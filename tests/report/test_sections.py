@@ -105,3 +105,30 @@ def test_report_folder_inside_results_is_not_listed(tree: Tree, tmp_path: Path) 
     assert (root / "report" / "index.html").exists()
     doc = json.loads(cli("report", "--results", str(root), "--json").stdout)
     assert [e["kind"] for e in doc["entries"]] == ["sweep"]
+
+
+def test_a_judged_recording_shows_its_metrics(tmp_path: Path) -> None:
+    """`formctl evaluate` judges one variant, ``recording``: the verdicts table shows its
+    formation error and path deviation where a run shows the adaptive variant's, and its
+    section's table has the recording's column."""
+    from formctl.report.sections.text import fmt
+
+    from .folders import SCENARIO, SHORT, fresh_run
+
+    root = tmp_path / "results"
+    run = fresh_run(root, "--no-plots")
+    before = set(root.glob("*/*"))
+    cli("evaluate", str(run / "timeseries.csv"), "--scenario", str(SCENARIO), *SHORT,
+        "--variant", "adaptive", "--out", str(root), "--no-plots")  # fmt: skip
+    (judged,) = set(root.glob("*/*")) - before
+    got = json.loads((judged / "summary.json").read_text())["variants"]["recording"]
+    cli("report", str(judged), "--format", "md", "--out", str(tmp_path / "report"))
+    md = (tmp_path / "report" / "report.md").read_text()
+    (row,) = [line for line in md.splitlines() if line.startswith("| [column3/")]
+    # formation error max / baseline's, path deviation max / baseline's: no baseline judged
+    fe, dev = (
+        f"{fmt(got['formation_error_max_pct'])} / —",
+        f"{fmt(got['path_deviation_max_m'])} / —",
+    )
+    assert f"| {fe} | {dev} |" in row
+    assert "| metric | recording | criterion |" in md

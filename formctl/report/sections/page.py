@@ -44,7 +44,11 @@ SWEEP_COLUMNS = [
 
 def _run_row(e: RunEntry) -> list[Content]:
     kp = key_params(e)
-    a, b = e.variants.get("adaptive", {}), e.variants.get("baseline", {})
+    # "with Θ": the adaptive variant, or the run's only judged one when it has no adaptive and
+    # is no baseline (a recording judged by `formctl evaluate`, variant ``recording``)
+    main = e.main_variant or ""
+    a = e.variants.get(main, {}) if main != "baseline" else {}
+    b = e.variants.get("baseline", {})
     imp = e.improvement()
     # a diverged variant's metrics cover only the ticks before it diverged: not shown
     shown = [{} if v.get("diverged") else v for v in (a, b)]

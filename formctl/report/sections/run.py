@@ -197,7 +197,7 @@ def run_section(e: RunEntry, out_dir: Path, regenerate: bool = True) -> Section:
             [
                 Heading(
                     4,
-                    "Adaptive vs baseline"
+                    ("Adaptive vs baseline" if len(e.variants) > 1 else "Metrics")
                     + (f" — steady regime t ≥ {fmt(settle)} s" if settle else ""),
                 ),
                 comparison_table(e),
