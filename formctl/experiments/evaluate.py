@@ -17,12 +17,15 @@ to ``time.duration``) on which it has a pose. Below ``evaluate.coverage`` the ve
 UNVERIFIED (``pass: null``, ``summary.json`` ``unverified`` says which robot, its coverage and
 longest gap): a recording cannot pass on poses it does not have.
 
-Each tick then goes through the very pieces a run uses: the planner (`formctl.planning.Planner`,
-the leader's progress from its recorded position, held at the last valid one while the leader is
-missing) gives the prescribed positions, the recorder (`formctl.loop.recorder.Recorder`)
-accumulates the metrics, and `formctl.experiments.run.write_run` writes the folder. Nothing the
-recording cannot know is invented: commands, Θ and m are not recorded (NaN in the time series;
-no Θ residual), the heading reference is the lane tangent.
+Each tick then goes through the very pieces a run uses: the recorder
+(`formctl.loop.recorder.Recorder`, whose compiled `formctl.kernels.block_metrics` places every
+robot's prescribed position from the recorded leader and computes the metrics, as for a run:
+`formctl.loop.metrics`) accumulates them, and `formctl.experiments.run.write_run` writes the
+folder. Nothing the recording cannot know is invented: commands, Θ and m are not recorded (NaN
+in the time series; no Θ residual), nor is the reference the controller chased (no controller
+tracking error; the x_ref, y_ref columns are the planner's references from the recorded leader,
+held at its last valid pose while it is missing), and the heading reference is the lane
+tangent.
 """
 
 from __future__ import annotations
@@ -176,6 +179,7 @@ def judge(scenario: Scenario, clock: OnClock, name: str = BACKEND) -> LoopResult
     poses, known = clock.poses, clock.known
     batch = build_batch([scenario])
     rec = recorder(batch, keep=True)
+    rec.metrics.chased_known = False
     planner = batch.planner
     dt = scenario.time.dt
     lead = known[:, 0]

@@ -78,11 +78,36 @@ def mcap_records(path: Path) -> Iterator[Any]:
                 yield record
 
 
+def _protobuf_decoders(path: Path) -> Any:
+    """mcap's protobuf decoder factory (the ``mcap-protobuf-support`` package, interop extra)."""
+    try:
+        from mcap_protobuf.decoder import DecoderFactory
+    except ImportError:
+        raise InputError(
+            f"{path}: protobuf messages need mcap-protobuf-support: pip install 'formctl[interop]'"
+        ) from None
+    return DecoderFactory()
+
+
+def _bad_protobuf() -> tuple[type[BaseException], ...]:
+    """What decoding a protobuf schema or message of a foreign file raises."""
+    from google.protobuf.message import Error
+    from mcap.exceptions import McapError
+
+    return (Error, McapError, TypeError, ValueError)
+
+
 def from_mcap(path: Path, samples: Samples) -> None:
-    """The poses of an MCAP file with ROS 2 (cdr) or JSON messages into ``samples``."""
+    """The poses of an MCAP file with ROS 2 (cdr), protobuf or JSON messages into ``samples``.
+
+    Protobuf messages (formctl's own export, `formctl export -f mcap`, and any Foxglove
+    ``PoseInFrame`` recording) are decoded by `mcap_protobuf` from the descriptor set their
+    schema carries."""
     from mcap.records import Channel, Message, Schema
 
     store: Any = None  # the message types, loaded at the first CDR message
+    protobuf: Any = None  # mcap_protobuf's decoder factory, made at the first protobuf message
+    decoders: dict[int, Any] = {}  # schema id -> decoder of its protobuf messages
     # kept: the schemas of pose types (with their data, at most a message's size) and each
     # channel without its metadata; ids are 16 bits, so at most 65,536 of each
     schemas: dict[int, Any] = {}
@@ -112,10 +137,33 @@ def from_mcap(path: Path, samples: Samples) -> None:
                 msg = store.deserialize_cdr(record.data, name)
             elif channel.message_encoding == "json":
                 msg = Attr(json.loads(record.data))
+            elif channel.message_encoding == "protobuf" and schema is not None:
+                if schema.id not in decoders:
+                    protobuf = protobuf or _protobuf_decoders(path)
+                    try:
+                        decoders[schema.id] = protobuf.decoder_for("protobuf", schema)
+                    except _bad_protobuf() as e:  # a descriptor set that does not parse
+                        raise InputError(
+                            f"{path}: {channel.topic}: schema {name}: not a protobuf descriptor "
+                            f"set ({type(e).__name__})"
+                        ) from None
+                decode = decoders[schema.id]
+                if decode is None:
+                    raise InputError(
+                        f"{path}: {channel.topic}: schema {name} ({schema.encoding}) is not a "
+                        "protobuf descriptor set"
+                    )
+                try:
+                    msg = decode(record.data)
+                except _bad_protobuf() as e:  # bytes that are not a message of the schema
+                    raise InputError(
+                        f"{path}: {channel.topic}: a message that is not a {name} "
+                        f"({type(e).__name__})"
+                    ) from None
             else:
                 raise InputError(
                     f"{path}: {channel.topic}: {channel.message_encoding} messages are not read; "
-                    "give ROS 2 (cdr) or JSON messages, or a rosbag2 (formctl export -f rosbag2)"
+                    "give ROS 2 (cdr), protobuf or JSON messages, or a rosbag2"
                 )
             for src, t, x, y, psi in poses_of(channel.topic, msg, record.log_time):
                 samples.add(src, t, x, y, psi, channel.topic)

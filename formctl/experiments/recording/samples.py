@@ -109,8 +109,15 @@ class Attr:
 def _stamp(header_stamp: Any, log_ns: int) -> float:
     if header_stamp is None:
         return log_ns * 1e-9
-    sec = float(getattr(header_stamp, "sec", 0))
-    nsec = float(getattr(header_stamp, "nanosec", getattr(header_stamp, "nsec", 0)))
+    # ROS 2: sec, nanosec; ROS 1 and Foxglove JSON: sec, nsec; protobuf Timestamp: seconds, nanos
+    sec = float(getattr(header_stamp, "sec", getattr(header_stamp, "seconds", 0)))
+    nsec = float(
+        getattr(
+            header_stamp,
+            "nanosec",
+            getattr(header_stamp, "nsec", getattr(header_stamp, "nanos", 0)),
+        )
+    )
     t = sec + nsec * 1e-9
     return t if t > 0 else log_ns * 1e-9
 
