@@ -1,7 +1,8 @@
 # epuck3-real — epuck3 (three e-puck2 robots in a column along a table-top sinusoid at 20 Hz) on
 # the robot as measured, not on model (1): a link delay, a camera delay and frame rate, whole
-# wheel steps, a small motor lag (the `plant:` section; docs/plant.md), and the mu the sweep
-# recommends for them. `formctl run scenarios/epuck3-real.yaml` simulates it; `formctl emulate`
+# wheel steps, a small motor lag (the `plant:` section; docs/plant.md), and a mu chosen with
+# formctl's own sweep and edge search to pass on noise seeds 1-20 at up to twice the camera delay
+# (see controller.mu). `formctl run scenarios/epuck3-real.yaml` simulates it; `formctl emulate`
 # of this file applies the same plant to the emulated robots.
 # Rehearse it without hardware: `formctl emulate scenarios/epuck3.yaml --tracker udp://127.0.0.1:5005`
 # in one terminal, then in another
@@ -65,7 +66,13 @@ disturbance:                 # m_i(t) of model (1); real robots bring their own,
 
 controller:
   A: [0.5, 0.5, 1.5]         # diagonal of A in F = A(x_r - x) [1/s] (eq. 13)
-  mu: 0.3
+  mu: 0.5                    # [s] stable from 0.205 (0.1 s camera), 0.305 (0.15 s), 0.433 (0.2 s):
+                             #   `formctl sweep --scenario scenarios/epuck3-real.yaml 'mu=edge'
+                             #   plant.pose_delay=0.1,0.15,0.2 --seeds 5`; the grid
+                             #   `'mu=logspace(-1,0,11)' plant.pose_delay=0.1,0.15 --seeds 20` meets
+                             #   the criteria on all 20 seeds from 0.25 (0.32 at 0.15 s) up, best at
+                             #   0.25-0.4; 0.5 keeps 20 of 20 at 1x, 1.5x and 2x the camera delay
+                             #   (`formctl run … --seeds 20 --set plant.pose_delay=0.15`)
   adaptive: true             # include Theta; `formctl drive --set controller.adaptive=false` = baseline
   feedforward: true          # add the reference velocity to F and steer toward the lane
   differentiator:

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pytest
 from typer.testing import CliRunner
 
 from formctl.cli import app
@@ -13,13 +14,22 @@ from formctl.cli import app
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def test_epuck3_real_passes_its_criteria(tmp_path):
+@pytest.mark.parametrize("camera", ["as shipped", "1.5x camera delay"])
+def test_epuck3_real_passes_on_twenty_seeds(tmp_path, camera):
+    """The bundled e-puck scenario's verdict holds on noise seeds 1–20, and with a camera 1.5×
+    slower than the file says (0.15 s instead of 0.1: the stable edge moves from μ = 0.205 to
+    0.305, docs/plant.md); the baseline fails on every seed."""
     args = ["run", str(ROOT / "scenarios" / "epuck3-real.yaml"), "--out", str(tmp_path)]
-    result = CliRunner().invoke(app, [*args, "--no-plots", "--json", "--check"])
+    sets = ["--set", "plant.pose_delay=0.15"] if camera != "as shipped" else []
+    result = CliRunner().invoke(
+        app, [*args, *sets, "--no-plots", "--json", "--check", "--seeds", "20"]
+    )
     assert result.exit_code == 0, result.output
-    out = json.loads(result.stdout)
-    adaptive = out["variants"]["adaptive"]
-    assert adaptive["pass"] and not out["variants"]["baseline"]["pass"]
+    spread = json.loads(result.stdout)["seeds"]
+    assert spread["seeds"] == list(range(1, 21))
+    adaptive, baseline = spread["variants"]["adaptive"], spread["variants"]["baseline"]
+    assert adaptive["passed"] == 20 and adaptive["diverged"] == 0
+    assert baseline["passed"] == 0
 
 
 def test_a_negative_delay_is_one_line_and_exit_2(tmp_path):
