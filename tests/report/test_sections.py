@@ -132,3 +132,23 @@ def test_a_judged_recording_shows_its_metrics(tmp_path: Path) -> None:
     )
     assert f"| {fe} | {dev} |" in row
     assert "| metric | recording | criterion |" in md
+
+
+def test_a_run_over_seeds_shows_its_spread(tmp_path: Path) -> None:
+    """`formctl run --seeds 3`: the run's section adds the passes over the seeds and the worst
+    case of each criterion with the seed that gave it, the numbers of its summary.json."""
+    from formctl.report.sections.text import fmt
+
+    from .folders import fresh_run
+
+    root = tmp_path / "results"
+    run = fresh_run(root, "--no-plots", "--seeds", "3")
+    spread = json.loads((run / "summary.json").read_text())["seeds"]["variants"]
+    cli("report", str(run), "--format", "md", "--out", str(tmp_path / "report"))
+    md = (tmp_path / "report" / "report.md").read_text()
+    a, b = spread["adaptive"], spread["baseline"]
+    (passed,) = [line for line in md.splitlines() if line.startswith("| passed, seeds 1–3 |")]
+    assert f"| {a['passed']} / 3 | {b['passed']} / 3 |" in passed
+    worst = a["worst"]["formation_error_max_pct"]
+    (row,) = [line for line in md.splitlines() if line.startswith("| worst formation error")]
+    assert f"{fmt(worst['value'])} % (seed {worst['seed']})" in row

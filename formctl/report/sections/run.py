@@ -42,11 +42,36 @@ def comparison_table(e: RunEntry) -> Table:
         rows.append(row)
     verdicts: list[Content] = ["verdict", *[variant_badge(e, n) for n in names], ""]
     rows.append(verdicts + ([""] if both else []))
+    rows += [row + ([""] if both else []) for row in _seed_rows(e, names)]
     return Table(
         header,
         rows,
         numeric=set(range(1, len(names) + 1)) | ({len(header) - 1} if both else set()),
     )
+
+
+def _seed_rows(e: RunEntry, names: list[str]) -> list[list[Content]]:
+    """`formctl run --seeds`: per variant the passes over the seeds and the worst case of each
+    criterion with its seed (``summary.json`` ``seeds``); none for a single-seed run."""
+    spread = e.summary.seeds if e.summary is not None else None
+    if spread is None or not spread.seeds:
+        return []
+    seeds = spread.seeds
+    span = f"{seeds[0]}–{seeds[-1]}" if len(seeds) > 1 else str(seeds[0])
+    by = [spread.variants.get(n) for n in names]
+    rows: list[list[Content]] = [
+        [f"passed, seeds {span}", *[f"{v.passed} / {v.runs}" if v else "—" for v in by], ""]
+    ]
+    for m in TABLE:
+        if not m.criterion:
+            continue
+        cells: list[Content] = []
+        for v in by:
+            w = v.worst.get(m.key) if v else None
+            cells.append(f"{m.fmt(w.value)} (seed {w.seed})" if w else "—")
+        crit = f"≤ {m.fmt(e.criteria.get(m.criterion))}"
+        rows.append([f"worst {m.label}", *cells, crit])
+    return rows
 
 
 def _param_table(e: RunEntry) -> list[Block]:
