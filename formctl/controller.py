@@ -55,6 +55,20 @@ Choices formctl makes, where the paper leaves room:
   0.19 mm with it, tests/test_plant.py). The metrics still judge the true pose against the
   reference of now.
 
+* **The law** (``controller.law``, beyond the paper: the alternatives it is compared with).
+  ``adaptive`` is the law above. ``none`` drops Θ (the baseline, u = fᵀF; ``adaptive: false``
+  names it too). ``integral`` replaces (12) by integral action on the feedback part of F, per
+  body channel: Θ_I = k_i ∫ fᵀ(x)(x_r − x) dt, the along-track error [m] for v and the heading
+  error ψ_r − ψ [rad] for ω, so u = fᵀF + Θ_I with k_i [1/s²]. Per body channel, because m
+  enters (1) there: its steady state Θ_I = m is a constant for a constant m whatever the path's
+  heading, where an integrator of the world-frame errors x, y would have to follow m_v turning
+  with the robot. Θ_I takes Θ's place in (6), so the metrics of Θ − m and the divergence
+  detector judge it alike. Anti-windup: a robot whose last command was saturated, or stopped
+  by the backend, does not integrate over the tick (conditional integration: while the
+  wheels saturate Θ_I holds). It uses no differentiator, so τ does not enter its loop;
+  `formctl.stability.integral_bound` gives its edge in k_i. ``docs/laws.md`` compares the
+  three and derives Θ as a disturbance observer.
+
 All arrays are batched: (B, N) per robot quantity, (B, N, 2) for u and Θ, (B, 3, 3) for A.
 """
 
@@ -70,6 +84,9 @@ from formctl import kernels
 from formctl.differentiator import stage_gain
 from formctl.planning import References
 
+#: ``controller.law`` by its code in the kernels (`formctl.kernels.LAW_NONE` …).
+LAWS = ("none", "adaptive", "integral")
+
 Array = NDArray[Any]  # float arrays; shapes are in the docstrings
 
 
@@ -81,7 +98,9 @@ class ControllerParams:
     theta_limit: (B, 2) [m/s, rad/s]; diverge_error: (B,) [m];
     wheel_radius, axle, wheel_limit, steps_per_rev: (B, N) [m, m, steps/s, steps];
     predict: (B,) bool latency compensation over lead (B,) known delay ticks (command + pose),
-    the reference carried ahead over ahead (B,) ticks (the command delay's).
+    the reference carried ahead over ahead (B,) ticks (the command delay's); law (B,) the
+    law's code (`LAWS`; default: adaptive where ``adaptive``, else none), ki (B,) [1/s²] the
+    integral gain of law integral.
     """
 
     A: Array
@@ -99,6 +118,8 @@ class ControllerParams:
     predict: NDArray[np.bool_] | None = None
     lead: NDArray[np.intp] | None = None
     ahead: NDArray[np.intp] | None = None
+    law: NDArray[np.intp] | None = None
+    ki: Array | None = None
 
 
 @dataclass
@@ -140,7 +161,14 @@ class Controller:
         self.psi_rate = np.zeros(shape)
         self.diverged = np.zeros(b, bool)
         self.diverged_at = np.full(b, np.nan)
-        self.gain = np.where(p.adaptive, 1.0 / p.mu, 0.0)  # μ⁻¹, or 0 for the baseline
+        law = (
+            np.where(p.adaptive, kernels.LAW_ADAPTIVE, kernels.LAW_NONE) if p.law is None else p.law
+        )
+        self.law = np.ascontiguousarray(law, np.intp)
+        # μ⁻¹ for Θ (12), 0 for the baseline and the integral law
+        self.gain = np.where(self.law == kernels.LAW_ADAPTIVE, 1.0 / p.mu, 0.0)
+        self.ki = np.zeros(b) if p.ki is None else np.ascontiguousarray(p.ki, float)
+        self.held = np.zeros(shape)
         self.ff = p.feedforward.astype(float)
         self.theta_limit = np.ascontiguousarray(p.theta_limit, dtype=float)
         self.err2 = np.asarray(p.diverge_error, float) ** 2
@@ -184,6 +212,8 @@ class Controller:
             self.predict,
             self.lead,
             self.ahead,
+            self.law,
+            self.ki,
         )
 
     def state(self) -> kernels.ControlState:
@@ -203,6 +233,7 @@ class Controller:
             self.fresh,
             self.hist,
             self.tick,
+            self.held,
         )
 
     def step(
@@ -220,6 +251,11 @@ class Controller:
     def applied(self, u: Array) -> None:
         """The backend applied u (B, N, 2) instead of the command computed (a robot stopped,
         rate-limited, rounded to whole steps): (12) compares the measured motion with the F that
-        u realises, u − Θ, so Θ does not wind up while the robots are held."""
+        u realises, u − Θ, so Θ does not wind up while the robots are held. The integral law
+        does not integrate over the next tick where a robot was stopped (u = 0 against a
+        command that was not); rate limits and rounding, small against the command, do not
+        stop it."""
         np.subtract(u, self.theta, out=self.expected)
+        stopped = np.all(u == 0.0, axis=-1) & np.any(self.u != 0.0, axis=-1)
+        self.held[stopped] = 1.0
         self.hist[(self.tick[0] - 1) % len(self.hist)] = u

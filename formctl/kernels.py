@@ -180,12 +180,15 @@ PathArrays = namedtuple("PathArrays", "table delta before inv_ds m knots knot_pt
 PlanArrays = namedtuple("PlanArrays", "rows speed length forward left s_leader")
 #: The controller's parameters (`control_tick` documents each).
 Gains = namedtuple(
-    "Gains", "A gain ff order alpha theta_lim err2 half_axle lim_ms predict lead ahead"
+    "Gains", "A gain ff order alpha theta_lim err2 half_axle lim_ms predict lead ahead law ki"
 )
+#: Codes of ``controller.law`` in `Gains.law`: the baseline, the paper's Θ (12), integral action.
+LAW_NONE, LAW_ADAPTIVE, LAW_INTEGRAL = range(3)
 #: The controller's state and per-tick outputs, updated in place.
 ControlState = namedtuple(
     "ControlState",
-    "theta prev prev_ok stages expd psi_rate diverged diverged_at u fpsi psiref fresh hist tick",
+    "theta prev prev_ok stages expd psi_rate diverged diverged_at u fpsi psiref fresh hist tick "
+    "held",
 )
 #: The plant beyond model (1) (`formctl.plant`): parameters, state and this block's signals.
 PlantArrays = namedtuple(
@@ -444,14 +447,17 @@ def control_tick(poses, ref, dt, t, gains, state):
     ff (B,) 1/0 feedforward; order: filter stages; alpha (B,) stage gain 1 − e^{−dt/τ};
     theta_lim (B, 2); err2 (B,) squared divergence error [m²]; half_axle, lim_ms (B, N) [m, m/s];
     predict (B,) 1/0 latency compensation over lead (B,) known delay ticks (command + pose),
-    the law's reference carried ahead ahead (B,) ticks (the command delay) along its velocity.
+    the law's reference carried ahead ahead (B,) ticks (the command delay) along its velocity;
+    law (B,) the law's code (``LAW_*``), ki (B,) the integral gain [1/s²] (law integral).
     `ControlState`, updated in place: theta (B, N, 2), prev (B, N, 3) the previous pose and
     prev_ok (B, N) whether it was fresh, stages (zero at the start) (3, max(order, 1), B, N),
     expd (B, N, 2) = fᵀF realised by the last command, psi_rate (B, N), diverged (B,),
     diverged_at (B,); fresh (B, N), input: whether this tick's pose is fresh. Where it is not
     (a lost pose on real robots), or the previous one was not, the tuning law (12) and the
     differentiator pause: a difference involving a stale pose measures nothing.
-    hist (R, B, N, 2): the commands sent, tick k in row k mod R (R > max lead); tick (1,): k.
+    hist (R, B, N, 2): the commands sent, tick k in row k mod R (R > max lead); tick (1,): k;
+    held (B, N): 1 where the last command was not applied as computed (saturated, or held by
+    the backend: `formctl.controller.Controller.applied`).
     Outputs: u (B, N, 2), fpsi (B, N) desired heading rate, psiref (B, N).
 
     **Latency compensation** (``predict``, `formctl.controller` explains it): the velocity
@@ -461,6 +467,12 @@ def control_tick(poses, ref, dt, t, gains, state):
     lead commands already sent and not yet seen, with m estimated by Θ, against the reference
     of the time that state is reached (ahead ticks from now, first order along the reference's
     velocity and heading rate).
+
+    **Integral action** (law integral, `formctl.controller`): Θ holds k_i·∫fᵀ(x)(x_r − x) dt
+    per body channel, Θ_k = Θ_{k−1} + k_i·dt·(e_along, e_ψ) with this tick's errors (those F's
+    feedback part is made of), before the law (6) uses it; the tuning law (12) is off
+    (gain 0). Anti-windup: a robot whose last command was not applied as computed (``held``)
+    does not integrate.
     """
     B = poses.shape[0]
     k_now = state.tick[0]
@@ -472,9 +484,12 @@ def control_tick(poses, ref, dt, t, gains, state):
 @njit(cache=_CACHE, fastmath=_FAST, inline="always")
 def control_variant(poses, ref, dt, t, gains, state, b, k_now):
     """`control_tick` for variant b alone at tick k_now (``state.tick`` is left as it is)."""
-    A, gain, ff, order, alpha, theta_lim, err2, half_axle, lim_ms, predict, lead, ahead = gains
+    A, gain, ff, order, alpha, theta_lim, err2, half_axle, lim_ms, predict, lead, ahead = gains[:12]
+    law, ki = gains[12:]
     theta, prev, prev_ok, stages, expd, psi_rate, diverged, diverged_at = state[:8]
-    u, fpsi_out, psiref_out, fresh, hist, _ = state[8:]
+    u, fpsi_out, psiref_out, fresh, hist, _, held = state[8:]
+    integral = law[b] == LAW_INTEGRAL
+    gi = ki[b] * dt  # [1/s]: the integral's step per unit of error
     N = poses.shape[1]
     R = hist.shape[0]
     bad = False
@@ -566,12 +581,16 @@ def control_variant(poses, ref, dt, t, gains, state, b, k_now):
         Fx = Gx
         Fy = Gy
         Fpsi = rate_ff + A[b, 2, 0] * ex + A[b, 2, 1] * ey + A[b, 2, 2] * epsi
+        if integral and fresh[b, n] and held[b, n] == 0.0:
+            theta[b, n, 0] += gi * (cp * ex + sp * ey)  # the along-track error [m]
+            theta[b, n, 1] += gi * epsi
 
         th_v = theta[b, n, 0]
         th_w = theta[b, n, 1]
         v = cp * Fx + sp * Fy + th_v
         om = Fpsi + th_w
         k = saturation(v, om, half_axle[b, n], lim_ms[b, n])
+        held[b, n] = 1.0 if k < 1.0 else 0.0
         u[b, n, 0] = v * k
         u[b, n, 1] = om * k
         fpsi_out[b, n] = Fpsi

@@ -259,7 +259,25 @@ class ControllerConfig(_Model):
         le=1e3,
         description="small parameter of the fast contour (12) [s]; 1 ns-1000 s (1/mu is a gain)",
     )
-    adaptive: bool = Field(True, description="include the tuned vector Theta in the law (6)")
+    law: Literal["adaptive", "integral", "none"] = Field(
+        "adaptive",
+        description="what compensates m in the law (6): adaptive, the tuned vector Theta of "
+        "(12); integral, integral action on the feedback part of F per body channel (v, omega) "
+        "with gain ki; none, neither (the baseline)",
+    )
+    ki: float = Field(
+        30.0,
+        ge=0.0,
+        le=1e6,
+        description="law integral: gain of the integral action [1/s^2]; u gains "
+        "ki * integral of f^T(x)(x_r - x) dt",
+    )
+    adaptive: bool = Field(
+        True,
+        exclude=True,
+        description="false is the alias of law: none (the baseline without Theta); true "
+        "leaves law as it is",
+    )
     feedforward: bool = Field(
         True,
         description="add the reference velocity to F and steer the heading toward the desired "
@@ -288,6 +306,14 @@ class ControllerConfig(_Model):
         "plant.command_delay and plant.pose_delay (set it to judge a predictor whose "
         "delays are wrong: the real camera slower than the file says)",
     )
+
+    @model_validator(mode="after")
+    def _law_alias(self) -> ControllerConfig:
+        """``adaptive: false`` names the baseline; ``adaptive`` then says whether Θ is in (6)."""
+        if not self.adaptive and self.law == "adaptive":
+            self.law = "none"
+        self.adaptive = self.law == "adaptive"
+        return self
 
     @field_validator("A")
     @classmethod

@@ -90,6 +90,10 @@ def _by_sections(base: Scenario, assignments: dict[str, Any]) -> Scenario | None
     return s
 
 
+#: Fields that a section's validator sets from one another (`ControllerConfig`'s law alias).
+COUPLED = frozenset({"controller.adaptive", "controller.law"})
+
+
 def scenario_with_checked(base: Scenario, assignments: dict[str, Any]) -> Scenario:
     """`scenario_with` for values already validated with ``base`` (a sweep's plan validates
     every point before a batch rebuilds it): a plain number, bool or string that replaces a
@@ -97,9 +101,12 @@ def scenario_with_checked(base: Scenario, assignments: dict[str, Any]) -> Scenar
     validation (a third of `scenario_with`'s cost); anything else (a list, a section, a value
     validation would convert, a path through a list) goes through `scenario_with`. The
     scenario's validators only check, never rewrite, so the copy equals what validation would
-    give."""
+    give; the fields one validator rewrites from another (`COUPLED`: ``controller.adaptive``
+    is the alias of ``controller.law: none``) are validated."""
     s = base
     for key, value in assignments.items():
+        if key in COUPLED:
+            return scenario_with(base, assignments)
         copied = _copied_leaf(s, key.split("."), value)
         if copied is None:
             return scenario_with(base, assignments)

@@ -47,7 +47,7 @@ disturbance:                 # m_i(t) of model (1): wheel slip, load, battery
 controller:
   A: [0.5, 0.5, 1.5]         # diagonal of A in F = A(x_r - x) [1/s] (eq. 13)
   mu: 0.05                   # small parameter of the fast contour (12) [s] (eq. 13)
-  adaptive: true             # include Theta; `formctl run` adds the baseline without it
+  law: adaptive              # adaptive (Theta, eq. 12) | integral | none; `formctl run` adds the baseline
   feedforward: true          # add the reference velocity to F and steer toward the lane
   differentiator:
     kind: lowpass            # difference | lowpass | tracking

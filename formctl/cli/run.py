@@ -26,7 +26,7 @@ from formctl.cli.common import (
     out,
     say_stopping_simulation,
 )
-from formctl.experiments.run import backend_of, run_experiment
+from formctl.experiments.run import backend_of, parse_laws, run_experiment
 
 
 def _progress_callback(enabled: bool) -> tuple[Any, Any]:
@@ -108,9 +108,18 @@ def run(
             help="judge noise seeds seed, seed+1, …: pass rate and worst case (--check: all)",
         ),
     ] = 1,
+    laws: Annotated[
+        str | None,
+        typer.Option(
+            "--laws",
+            help="one variant per control law, same seed: adaptive,integral,none "
+            "(default: the scenario's law and the baseline)",
+        ),
+    ] = None,
 ) -> None:
     """Simulate a scenario with and without the adaptive contour and judge both."""
     s = load(scenario, set_)
+    law_list = parse_laws(laws) if laws is not None else None
     formats = figure_formats(figures)
     backend = backend_of(s, backend)
     if backend == "sim" and s.physics.disturbed():
@@ -143,6 +152,7 @@ def run(
             formats=formats,
             backend=backend,
             seeds=seeds,
+            laws=law_list,
         )
     if holder.held:
         err.print(f"interrupted after the results were written: {outcome.folder}", markup=False)
@@ -172,8 +182,9 @@ def run(
         from formctl.cli.export import serve_live
 
         serve_live(outcome.folder, live_port, origins=live_origin or [])
-    failed = any((not v["pass"]) for n, v in summary["variants"].items() if n == "adaptive")
-    spread = (summary.get("seeds") or {}).get("variants", {}).get("adaptive")
+    first = next(iter(summary["variants"]))  # the scenario's own law, or the first of --laws
+    failed = any(not v["pass"] for n, v in summary["variants"].items() if n == first != "baseline")
+    spread = (summary.get("seeds") or {}).get("variants", {}).get(first)
     if spread is not None:
         failed = failed or spread["passed"] < spread["runs"]
     diverged = any(v["diverged"] for v in summary["variants"].values())

@@ -1,7 +1,9 @@
 """One experiment, as `formctl run` performs it: the paper's comparison, written to results/.
 
-The scenario is simulated with adaptation and, unless asked not to, with the baseline that drops
-Θ (``controller.adaptive: false``) — same seed, same disturbances, same noise, one batch of B=2.
+The scenario is simulated with its law (``controller.law``, the paper's Θ by default) and, unless
+asked not to, with the baseline that drops it (``controller.law: none``) — same seed, same
+disturbances, same noise, one batch of B=2; or with one variant per law of ``laws``
+(``formctl run --laws adaptive,integral,none``), named by law (`VARIANT_OF_LAW`).
 Both are evaluated in the steady regime and written to a new results folder:
 
     scenario.yaml     the resolved scenario (after overrides)
@@ -36,17 +38,47 @@ from formctl.results.store import SUMMARY, ResultFolder
 from formctl.scenario import Scenario, dump_scenario
 from formctl.trajectory import dense_points
 
+#: A variant's name by its ``controller.law``: the law's own, the baseline for ``none``.
+VARIANT_OF_LAW = {"adaptive": "adaptive", "integral": "integral", "none": "baseline"}
 
-def variants_of(scenario: Scenario, baseline: bool = True) -> tuple[list[str], list[Scenario]]:
-    """The variants of one run: the scenario as given (``adaptive`` unless it says otherwise)
-    and its baseline without Θ."""
-    first = "adaptive" if scenario.controller.adaptive else "baseline"
-    names, scenarios = [first], [scenario]
-    if baseline and scenario.controller.adaptive:
+
+def variant_name(scenario: Scenario) -> str:
+    """The name of a scenario's variant: its law's (`VARIANT_OF_LAW`)."""
+    return VARIANT_OF_LAW[scenario.controller.law]
+
+
+def with_law(scenario: Scenario, law: str) -> Scenario:
+    """``scenario`` with ``controller.law`` set to ``law``."""
+    ctl = scenario.controller.model_copy(update={"law": law, "adaptive": law == "adaptive"})
+    return scenario.model_copy(update={"controller": ctl})
+
+
+def variants_of(
+    scenario: Scenario, baseline: bool = True, laws: Sequence[str] | None = None
+) -> tuple[list[str], list[Scenario]]:
+    """The variants of one run: the scenario as given (named by its law, `variant_name`) and
+    its baseline without Θ (law none); with ``laws``, one variant per law instead, in that
+    order, each the scenario with its ``controller.law``."""
+    if laws is not None:
+        scenarios = [with_law(scenario, law) for law in laws]
+        return [variant_name(v) for v in scenarios], scenarios
+    names, scenarios = [variant_name(scenario)], [scenario]
+    if baseline and scenario.controller.law != "none":
         names.append("baseline")
-        ctl = scenario.controller.model_copy(update={"adaptive": False})
-        scenarios.append(scenario.model_copy(update={"controller": ctl}))
+        scenarios.append(with_law(scenario, "none"))
     return names, scenarios
+
+
+def parse_laws(text: str) -> list[str]:
+    """``--laws adaptive,integral,none`` → the laws, each known and given once (`InputError`)."""
+    laws = [t.strip() for t in text.split(",") if t.strip()]
+    known = tuple(VARIANT_OF_LAW)
+    bad = [t for t in laws if t not in known]
+    if bad or not laws:
+        raise InputError(f"--laws {text!r}: laws are {', '.join(known)}, comma-separated")
+    if len(set(laws)) < len(laws):
+        raise InputError(f"--laws {text!r}: a law is named twice")
+    return laws
 
 
 BACKENDS = ("sim", "physics")
@@ -227,6 +259,7 @@ def run_experiment(
     formats: Sequence[str] = ("png",),
     backend: str | None = None,
     seeds: int = 1,
+    laws: Sequence[str] | None = None,
 ) -> RunOutcome:
     """Validate-time checks done, simulate and write one run; returns its folder and summary.
 
@@ -239,13 +272,15 @@ def run_experiment(
     `~formctl.loop.budget.MAX_RUN_BYTES` needs ``yes`` (an `InputError` otherwise).
 
     ``backend``: ``sim`` (model (1)) or ``physics`` (MuJoCo); default: `backend_of`.
+    ``laws``: one variant per ``controller.law`` instead of the scenario and its baseline
+    (`variants_of`), all on the same seed, disturbances, noise and plant.
     """
     backend = backend_of(scenario, backend)
     if backend == "physics":  # without MuJoCo: the install hint, before anything is written
         from formctl.backends.physics import require_mujoco
 
         require_mujoco()
-    names, scenarios = variants_of(scenario, baseline)
+    names, scenarios = variants_of(scenario, baseline, laws)
     budget.check(
         budget.run_bytes(scenario, len(names)),
         budget.MAX_RUN_BYTES,

@@ -29,6 +29,7 @@ from formctl.results.store import PNG_DPI
 _VARIANT_TITLES = {
     "baseline": r"without $\Theta$ (baseline)",
     "adaptive": r"with $\Theta$ (adaptive)",
+    "integral": r"integral action (integral)",
 }
 #: Legends sit outside the axes, to the right, never on the data.
 _OUTSIDE: dict[str, Any] = {
@@ -89,7 +90,7 @@ def trajectories(ts: Any, path_xy: np.ndarray, title: str = "") -> Figure:
     robots' tracks so that a long flat path does not leave a page of white.
     """
     series = _Series(ts)
-    variants = series.ordered(("baseline", "adaptive"))
+    variants = series.ordered(("baseline", "integral", "adaptive"))
     rx, ry = series.cols["x"].astype(float), series.cols["y"].astype(float)
     rx, ry = rx[np.isfinite(rx)], ry[np.isfinite(ry)]
     if len(rx):
@@ -134,7 +135,7 @@ def trajectories(ts: Any, path_xy: np.ndarray, title: str = "") -> Figure:
 def deviations(ts: Any, criterion_m: float, settle: float, title: str = "") -> Figure:
     """Fig. 3a: deviation e of every robot from its prescribed position [m] over time [s]."""
     series = _Series(ts)
-    variants = series.ordered(("adaptive", "baseline"))
+    variants = series.ordered(("adaptive", "integral", "baseline"))
     fig = Figure(figsize=(9.0, 2.6 * len(variants) + 0.6), layout="constrained")
     axes = fig.subplots(len(variants), 1, squeeze=False, sharex=True)[:, 0]
     robots = series.robots

@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from formctl.backends.sim import SimBackend
-from formctl.controller import Controller, ControllerParams
+from formctl.controller import LAWS, Controller, ControllerParams
 from formctl.differentiator import ORDER
 from formctl.disturbance import Disturbance
 from formctl.errors import InputError, RunError
@@ -155,6 +155,8 @@ def build_batch(scenarios: list[Scenario]) -> Batch:
         predict=np.array([s.controller.predict for s in scenarios]),
         lead=delays.sum(axis=1),  # command + pose delay [ticks]
         ahead=delays[:, 0].copy(),  # command delay [ticks], contiguous as the kernels take it
+        law=np.array([LAWS.index(s.controller.law) for s in scenarios], np.intp),
+        ki=np.array([s.controller.ki for s in scenarios], float),
     )
     disturbance = Disturbance.build([s.disturbance for s in scenarios], n)
     initial = _initial_poses(scenarios, planner)
@@ -231,7 +233,7 @@ class LoopResult:
 
     def summary(self) -> list[dict[str, object]]:
         c = self.controller
-        return self.recorder.metrics.summary(c.diverged, c.diverged_at, c.p.adaptive)
+        return self.recorder.metrics.summary(c.diverged, c.diverged_at, c.law != LAWS.index("none"))
 
     def timeseries(self, variants: list[str]) -> Any:
         """The time series as a pandas DataFrame (`Recorder.dataframe`; imports pandas)."""

@@ -12,8 +12,10 @@ sweep that ran every run (tests/sweep/test_share.py holds them equal).
 
 What a run ignores (`IGNORED`, by what the simulator reads): the scenario's ``name`` and
 ``description``, the real-robot sections (``drive``, a robot's ``port`` and ``tracker_id``),
-and, for a variant without Θ (``controller.adaptive: false``), the fields of the adaptive
-contour (``controller.mu``, ``controller.theta_limit``): with Θ ≡ 0 neither enters the loop.
+and the fields of the laws a variant does not run (`LAW_IGNORED`): for the baseline
+(``controller.law: none``) those of the adaptive contour and of integral action
+(``controller.mu``, ``controller.theta_limit``, ``controller.ki``: with Θ ≡ 0 none enters the
+loop), ``controller.ki`` for the adaptive law, ``controller.mu`` for the integral one.
 Everything else counts, so a new scenario section is part of the key until it is listed here.
 
 Batches. Units whose scenarios share `shape_key` form a group (first appearance order); a
@@ -50,7 +52,9 @@ IGNORED: tuple[tuple[str, ...], ...] = (("name",), ("description",), ("drive",))
 #: Fields of each robot entry only the real-robot loop reads.
 ROBOT_IGNORED = ("port", "tracker_id")
 #: Fields a variant without Θ ignores.
-NON_ADAPTIVE_IGNORED = ("mu", "theta_limit")
+NON_ADAPTIVE_IGNORED = ("mu", "theta_limit", "ki")
+#: Fields each law ignores (`NON_ADAPTIVE_IGNORED` for none: with Θ ≡ 0 neither enters).
+LAW_IGNORED = {"none": NON_ADAPTIVE_IGNORED, "adaptive": ("ki",), "integral": ("mu",)}
 
 #: (point, seed, variant) of one run.
 RunId = tuple[int, int, str]
@@ -124,8 +128,7 @@ def _ignored(s: Scenario) -> dict[str, Any]:
     out["seed"] = True
     if s.robots:
         out["robots"] = {"__all__": set(ROBOT_IGNORED)}
-    if not s.controller.adaptive:
-        out["controller"] = set(NON_ADAPTIVE_IGNORED)
+    out["controller"] = set(LAW_IGNORED[s.controller.law])
     return out
 
 
