@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 from formctl import kernels
 from formctl.disturbance import Disturbance
 from formctl.scenario import ChannelDisturbance, FormationConfig, Scenario
-from formctl.stability import Loop, Noise, noise_bound, stability_bound
+from formctl.stability import Loop, Noise, integral_bound, noise_bound, stability_bound
 
 Array = NDArray[Any]  # float arrays; shapes are in the docstrings
 
@@ -176,6 +176,26 @@ def mu_bound(s: Scenario) -> float:
     d = c.differentiator
     lag = s.plant.actuator_tau
     return _mu_bound(s.time.dt, d.kind, d.tau, dc, dp, lag, outer_gains(s), noise_of(s))
+
+
+def ki_bound(s: Scenario) -> float:
+    """Largest ``controller.ki`` [1/s²] at which scenario ``s``'s integral law is stable
+    (`formctl.stability.integral_bound` (25)–(26)): its dt, the plant's command and pose delays
+    in ticks (none with ``controller.predict``, whose law acts on the pose carried over them),
+    its motor lag, A_xx (the larger of A_xx, A_yy) forward, A_ψψ for the heading, steered by
+    A_yy with ``controller.feedforward``."""
+    c = s.controller
+    dc, dp = (0, 0) if c.predict else s.plant.delay_ticks(s.time.dt)
+    A = c.A_matrix()
+    along = max(A[0][0], A[1][1], 0.0)
+    return integral_bound(
+        s.time.dt,
+        dc + dp,
+        s.plant.actuator_tau,
+        along,
+        max(A[2][2], 0.0),
+        along if c.feedforward else 0.0,
+    )
 
 
 def outer_gains(s: Scenario) -> tuple[float, float]:

@@ -65,7 +65,41 @@ Two edges follow:
   projected on the heading) and σ_ψ [rad] for the heading; w [m/s, rad/s] is the wheel noise
   and the rounding to whole steps (uniform, std q/√12).
 
-`formctl.plant.mu_bound` applies both to a scenario. What a finished run's Θ − m says about
+**Integral action** (``controller.law: integral``, `formctl.controller`). The same channel,
+(14)–(16), with the integrator in Θ's place: the kernel adds this tick's error before (6)
+uses it, Θ_k = Θ_{k−1} + k_i·dt·e_k. Forward, e = −x̂ (the along-track error) and
+
+    (24)  (z − 1)·Θ = −z·k_i·dt·x̂,   dt·u = −c·x̂ + dt·Θ,   c = A_xx·dt,
+
+which with (14)–(16), m and the noise set aside ((z − 1)(z − b)z^D·x̂ = dt·N(z)·u), gives
+
+    (25)  p(z) = (z − 1)·K(z) + κ·z·N(z),   κ = k_i·dt²,   K(z) as in (22).
+
+The heading is not (25) with A_c = A_ψψ + A_yy: the integrator sees e = ψ_r − ψ̂, and the
+steered reference ψ_r = −A_yy·ŷ/v moves with the lateral error ŷ, which integrates the heading
+((z − 1)·y = v·dt·(z + 1)/2·ψ, the chord along the mean heading). The feed-forward's
+ψ̇_r = −A_yy·ψ̂ stays outside the integral: ω = A_ψψ·e − A_yy·ψ̂ + Θ. With c_ψ = A_ψψ·dt,
+c_y = A_yy·dt and H(z) = 2(z − 1) + c_y(z + 1), clearing 2(z − 1)²:
+
+    (26)  p(z) = (z − 1)·[2(z − 1)²(z − b)z^D + 2c_y·N(z)(z − 1) + c_ψ·N(z)·H(z)]
+                 + κ·z·H(z)·N(z),
+
+which at c_y = 0 is 2(z − 1)·(25) with c = c_ψ. No differentiator enters either: the law uses no
+measured rate, so the filter's τ leaves its edge (it shapes only the recorded ψ̇). At κ → 0
+the integrator's root z = 1 moves to 1 − κ/c inside the circle, so the edge is the least
+κ > 0 with a root on the circle: κ* = the least positive real value of −(z − 1)[…]/(z·H·N) on
+z = e^{jω} (`integral_critical`), k_i* = κ*/dt², the smaller channel's (`integral_bound`).
+Without delay or lag the roots cross at z = −1, k_i* ≈ 4/dt² (4·10⁴ s⁻² at 10 ms, far above
+any useful gain). Delay brings the crossing to low frequency: for the forward channel the
+continuous s² + A_xx·s + k_i with e^{−sDdt} crosses at k_i ≈ A_xx/(D·dt) (the phase
+atan(A_xx/ω) of the proportional part, ω ≈ √k_i, used up by ω·D·dt): on column3
+(A_xx = 0.5) 24.8, 9.9 and 4.9 s⁻² at 2, 5 and 10 ticks, below the heading's 73, 29 and 14;
+tests/test_laws.py holds the forward edge against the simulated loop, and (26) against its
+recursion. Without proportional gain (c = 0) no k_i > 0 is stable: an integrator on an
+integrator.
+
+`formctl.plant.mu_bound` applies both to a scenario, `formctl.plant.ki_bound` the integral
+law's edge. What a finished run's Θ − m says about
 the loop (diverged, limit cycle, noise-driven, stable) is `formctl.regime`.
 """
 
@@ -369,3 +403,84 @@ def noise_bound(mu_min: float, dt: float, loops: Loops, noise: Noise) -> float:
         mid = math.sqrt(lo * hi)
         lo, hi = (lo, mid) if inside(mid) else (mid, hi)
     return hi
+
+
+def integral_critical(
+    dt: float,
+    command: int = 0,
+    pose: int = 0,
+    lag: float = 0.0,
+    outer: float = 0.0,
+    lateral: float = 0.0,
+) -> float:
+    """κ* = k_i*·dt² of one channel (26): the least κ > 0 at which p(z) has a root on the unit
+    circle; ``outer`` its proportional gain A_c [1/s] (for the heading A_ψψ alone), ``lateral``
+    the steering gain A_yy [1/s] of the heading channel (0: the forward channel, (25)); 0 when
+    the channel has no proportional gain or its loop is unstable without the integral."""
+    if outer <= 0:
+        return 0.0
+    loop = Loop.of(dt, "difference", 1.0, command=command, pose=pose, lag=lag, outer=outer)
+    cy = lateral * dt
+    if _least_real(lambda w: _integral_parts(loop, cy, w)[2], loop.delay + 4) <= 1.0:
+        return 0.0  # the proportional loop alone (26 at κ = 0, its factor z − 1 aside) is unstable
+
+    def crossing(w: Array) -> Array:
+        inner, hzn, _ = _integral_parts(loop, cy, w)
+        return np.asarray(-(np.exp(1j * w) - 1.0) * inner / hzn)
+
+    return _least_real(crossing, loop.delay + 4)
+
+
+def _integral_parts(loop: Loop, cy: float, w: Array) -> tuple[Array, Array, Array]:
+    """At z = e^{jω}: the bracket of (26), z·H(z)·N(z), and the gain s at which the bracket
+    with c_ψ·s in place of c_ψ has a root there (its own loop's critical multiple)."""
+    z = np.exp(1j * w)
+    zb = z - loop.b if loop.lag else z
+    zn = (1.0 - loop.beta) * z + loop.beta - loop.b if loop.lag else z
+    h = 2.0 * (z - 1.0) + cy * (z + 1.0)
+    plant = 2.0 * (z - 1.0) ** 2 * zb * np.exp(1j * w * loop.delay) + 2.0 * cy * zn * (z - 1.0)
+    inner = plant + loop.outer * zn * h
+    return inner, z * h * zn, -plant / (loop.outer * zn * h)
+
+
+def integral_characteristic(
+    dt: float,
+    ki: float,
+    command: int = 0,
+    pose: int = 0,
+    lag: float = 0.0,
+    outer: float = 0.0,
+    lateral: float = 0.0,
+) -> Array:
+    """p(z) (26) as a polynomial (highest power first), to check its roots directly."""
+    loop = Loop.of(dt, "difference", 1.0, command=command, pose=pose, lag=lag, outer=outer)
+    b, beta, cy = loop.b, loop.beta, lateral * dt
+    zb = np.array([1.0, -b]) if lag > 0 else np.array([1.0, 0.0])
+    zn = np.array([1.0 - beta, beta - b]) if lag > 0 else np.array([1.0, 0.0])
+    one = np.array([1.0, -1.0])
+    if cy == 0:  # (25): (26) without steering is 2(z − 1)·(25)
+        k = np.polyadd(np.polymul(np.polymul(one, zb), _z(loop.delay)), loop.outer * zn)
+        return np.polyadd(np.polymul(one, k), ki * dt * dt * np.polymul(_z(1), zn))
+    h = np.polyadd(2.0 * one, cy * np.array([1.0, 1.0]))
+    moved = np.polymul(np.polymul(2.0 * np.polymul(one, one), zb), _z(loop.delay))
+    plant = np.polyadd(moved, 2.0 * cy * np.polymul(zn, one))
+    inner = np.polyadd(plant, loop.outer * np.polymul(zn, h))
+    return np.polyadd(np.polymul(one, inner), ki * dt * dt * np.polymul(_z(1), np.polymul(h, zn)))
+
+
+def integral_bound(
+    dt: float,
+    delay: int = 0,
+    lag: float = 0.0,
+    forward: float = 0.0,
+    heading: float = 0.0,
+    lateral: float = 0.0,
+) -> float:
+    """Largest k_i [1/s²] below which the integral law's loop (26) is stable in both channels,
+    for dt [s], ``delay`` ticks (command + pose), a motor lag [s], the forward channel's gain
+    A_xx and the heading's A_ψψ [1/s], and the steering gain A_yy [1/s] (0 with
+    ``controller.feedforward`` off, whose heading reference is the path's tangent); 0 when a
+    channel has no proportional gain."""
+    v = integral_critical(dt, delay, 0, lag, forward)
+    w = integral_critical(dt, delay, 0, lag, heading, lateral)
+    return min(v, w) / (dt * dt)

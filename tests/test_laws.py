@@ -8,7 +8,9 @@ from formctl.errors import InputError
 from formctl.experiments.run import parse_laws, variants_of
 from formctl.loop.runner import simulate
 from formctl.planning import References
+from formctl.plant import ki_bound
 from formctl.scenario import load_scenario
+from formctl.stability import integral_characteristic, integral_critical
 
 QUIET = ["sensing.noise_xy=0", "sensing.noise_psi=0"]
 #: A constant m on every robot, on a straight path (the sinusoid of amplitude 0).
@@ -111,3 +113,78 @@ def test_laws_are_named_once_each():
     for bad in ("adaptive,pid", "", "none,none"):
         with pytest.raises(InputError, match="--laws"):
             parse_laws(bad)
+
+
+def _edge_runs(delay_ticks: int, factors: list[float]) -> tuple[float, list[float]]:
+    """The growth of one robot's along-track error from t = 5–10 s to 15–20 s at k_i =
+    factor × the predicted edge (`ki_bound`), its loop excited by a constant m_v = 10 mm/s on a
+    straight path, noise off: below the edge the integral's oscillation decays, above it grows
+    (the detector does not see that slow growth; a diverged run counts as growing)."""
+    sets = QUIET + [
+        "trajectory.amplitude=0",
+        "formation.robots=1",
+        "time.duration=20",
+        "time.settle=5",
+        f"plant.command_delay={delay_ticks * 0.01}",
+        "controller.law=integral",
+        "disturbance.robots=[{v: {bias: 0.01}}]",
+    ]
+    predicted = ki_bound(load_scenario(None, sets))
+    scenarios = [load_scenario(None, [*sets, f"controller.ki={predicted * f}"]) for f in factors]
+    r = simulate(scenarios)
+    names = [f"k{i}" for i in range(len(factors))]
+    ts = r.timeseries_columns(names)
+    growth = []
+    for name, summary in zip(names, r.summary(), strict=True):
+        mine = ts["variant"] == name
+        t = ts["t"][mine]
+        e = np.hypot(ts["x"][mine] - ts["x_ref"][mine], ts["y"][mine] - ts["y_ref"][mine])
+        early, late = e[(t > 5) & (t <= 10)], e[t > 15]
+        if summary["diverged"] or not len(late):
+            growth.append(np.inf)
+        else:
+            growth.append(float(late.max() / early.max()))
+    return predicted, growth
+
+
+@pytest.mark.parametrize(("ticks", "edge"), [(0, 39600.0), (2, 24.84), (5, 9.889)])
+def test_the_integral_laws_edge_in_ki_is_where_25_predicts(ticks, edge):
+    """(25) on column3's forward channel (A_xx = 0.5, dt = 10 ms): k_i* = 24.8 s⁻² at 2 ticks,
+    close to the continuous A_xx/(D·dt) = 25, 9.9 at 5 (10); without delay the roots cross at
+    z = −1, first in the heading channel (26): 3.96·10⁴ s⁻², against the forward channel's
+    2(2 − c)/dt² = 3.99·10⁴.
+    The simulated loop decays at 0.9 k_i* and grows at 1.1 k_i*: the edge within 10 %."""
+    predicted, (below, above) = _edge_runs(ticks, [0.9, 1.1])
+    assert predicted == pytest.approx(edge, rel=1e-3)
+    assert below < 1.0 < above
+
+
+def test_26_is_the_heading_loops_own_recursion():
+    """(26) against the heading channel's recursion written out (the law of the kernel on
+    model (1) linearised about straight motion at v): e = ψ_r − ψ̂, ψ_r = −A_yy·y/v,
+    Θ += k_i·dt·e, ω = A_ψψ·e − A_yy·ψ̂ + Θ, D ticks late; the arc's chord along the mean
+    heading. At 0.97 and 1.03 k_i* the recursion's error decays and grows as (26)'s roots
+    say."""
+    dt, D, a_psi, a_yy, v = 0.01, 2, 1.5, 0.5, 0.06
+    kappa = integral_critical(dt, D, 0, 0.0, a_psi, a_yy)
+    ki_star = kappa / dt**2
+    assert ki_star == pytest.approx(73.3, rel=1e-3)  # above the forward channel's 24.8
+
+    def growth(ki: float) -> float:
+        psi = y = theta = 0.0
+        sent = [0.0] * (D + 1)
+        e_abs = []
+        for _ in range(4000):
+            e = -a_yy * y / v - psi
+            theta += ki * dt * e
+            sent.append(a_psi * e - a_yy * psi + theta)
+            new = psi + dt * (sent[-1 - D] - 0.1)
+            y += v * dt * (psi + new) / 2
+            psi = new
+            e_abs.append(abs(e))
+        return max(e_abs[3000:]) / max(e_abs[1000:2000])
+
+    for f in (0.97, 1.03):
+        root = np.abs(np.roots(integral_characteristic(dt, f * ki_star, D, 0, 0.0, a_psi, a_yy)))
+        assert (root.max() < 1.0) == (f < 1.0)
+        assert (growth(f * ki_star) < 1.0) == (f < 1.0)

@@ -168,7 +168,8 @@ def _report(outcome: SweepOutcome, spec: SweepSpec) -> None:
     table = _table(outcome, spec, metric)
     if table is not None:
         out.print(table)
-    variants = "adaptive + baseline" if spec.baseline else "adaptive only"
+    law = "each law" if "controller.law" in spec.params else spec.base.controller.law
+    variants = f"{law} + baseline" if spec.baseline else f"{law} only"
     seeds = len(spec.seeds)
     out.print(
         f"{spec.base.name} — {' × '.join(spec.params)}: {spec.points} points × {seeds} "

@@ -12,7 +12,7 @@ from __future__ import annotations
 SERIES = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2")
 
 #: The two variants of a run, where a figure shows both.
-VARIANTS = {"adaptive": "#1f77b4", "baseline": "#7f7f7f"}
+VARIANTS = {"adaptive": "#1f77b4", "integral": "#d62728", "baseline": "#7f7f7f"}
 
 #: Marks of a sweep or an edge search: a diverged run and the predicted μ bound (red), the
 #: stable range, the criteria met and a found edge (green), a limit cycle at the wheel limit

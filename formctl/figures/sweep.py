@@ -109,7 +109,7 @@ def sweep_line(
             ax.plot(
                 x[o],
                 y,
-                "o-" if name == "adaptive" else "s--",
+                "o-" if name != "baseline" else "s--",
                 ms=3,
                 lw=1.2,
                 color=palette.VARIANTS.get(name, "k"),
@@ -121,7 +121,7 @@ def sweep_line(
                 ax.plot(x[o][cy], np.full(cy.sum(), 0.04), "o", mfc="none",
                         color=palette.LIMIT_CYCLE, ms=5, mew=1.2,
                         transform=ax.get_xaxis_transform(),
-                        label=f"{name} limit cycle" if name == "adaptive" else None)  # fmt: skip
+                        label=f"{name} limit cycle" if name != "baseline" else None)  # fmt: skip
             if dv.any():
                 ax.plot(
                     x[o][dv],
@@ -131,7 +131,7 @@ def sweep_line(
                     ms=6,
                     mew=1.5,
                     transform=ax.get_xaxis_transform(),
-                    label=f"{name} diverged" if name == "adaptive" else None,
+                    label=f"{name} diverged" if name != "baseline" else None,
                 )
         if m in criteria:
             ax.axhline(criteria[m], color="k", ls="--", lw=0.9, label=f"criterion {criteria[m]:g}")
@@ -294,7 +294,7 @@ def seed_bands(
     if group is None:
         series = [(n, palette.VARIANTS.get(n, "k"), a) for n, a in curves.items()]
     else:
-        agg = curves["adaptive"]
+        agg = next(iter(curves.values()))
         for k, (value, g) in enumerate(agg.groupby(group, sort=True)):
             series.append(
                 (

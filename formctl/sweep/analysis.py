@@ -17,8 +17,9 @@ Definitions (documented in docs/sweep.md):
   scenario, the smallest μ at which the discrete fast contour is stable and its noise keeps
   |Θ| inside the limit (`formctl.stability`).
 
-Everything here reads the primary variant ("adaptive"; "baseline" only if no adaptive row exists)
-unless told otherwise.
+Everything here reads the primary variant (`primary_of`: the law's, adaptive or integral; every
+point's own law's when ``controller.law`` is swept; "baseline" only if nothing else ran) unless
+told otherwise.
 """
 
 from __future__ import annotations
@@ -36,7 +37,7 @@ from formctl.results.schema import DEFAULT_METRIC, JUDGED, METRICS, SweepSummary
 from formctl.results.store import SUMMARY, ResultFolder
 from formctl.sweep import aggregate
 from formctl.sweep.bound import predicted_bound, predicted_curve
-from formctl.sweep.rows import VARIANT_ORDER, RowStore, cell
+from formctl.sweep.rows import PRIMARY, VARIANT_ORDER, RowStore, cell
 from formctl.sweep.spec import SweepSpec
 
 if TYPE_CHECKING:  # pandas is imported where a frame is built: a --json sweep needs none
@@ -89,10 +90,17 @@ def points_frame(rows: Sequence[dict[str, Any]], spec: SweepSpec) -> pd.DataFram
     return df[lead + rest].reset_index(drop=True)
 
 
-def primary_variant(df: pd.DataFrame) -> str:
-    if "variant" in df and bool((df["variant"] == "adaptive").any()):
+def primary_of(variants: set[str]) -> str:
+    """The variant a sweep is judged by: its law's (adaptive or integral), `PRIMARY` when the
+    law is swept (each point's own), the baseline when only it ran (or nothing yet: adaptive)."""
+    laws = [v for v in VARIANT_ORDER if v in variants and v != "baseline"]
+    if not variants:
         return "adaptive"
-    return "baseline"
+    return laws[0] if len(laws) == 1 else PRIMARY if laws else "baseline"
+
+
+def primary_variant(df: pd.DataFrame) -> str:
+    return primary_of(set(df["variant"].astype(str)) if "variant" in df else set())
 
 
 def per_point(df: pd.DataFrame, spec: SweepSpec, variant: str, metric: str) -> pd.DataFrame:
@@ -103,7 +111,12 @@ def per_point(df: pd.DataFrame, spec: SweepSpec, variant: str, metric: str) -> p
     ``_mean``/``_p5``/``_p95``/``_worst`` over the non-diverged seeds (NaN when none)."""
     import pandas as pd
 
-    sub = df[df["variant"] == variant] if len(df) else df
+    if not len(df):
+        sub = df
+    else:
+        sub = (
+            df[df["variant"] != "baseline"] if variant == PRIMARY else df[df["variant"] == variant]
+        )
     if sub.empty:
         return pd.DataFrame(columns=["point", *spec.params, "runs", "diverged", "pass"])
     point = sub["point"].astype(int)
@@ -267,7 +280,7 @@ def write_results(
     ``rows``: every row, shared ones included; the aggregates read only the columns they need
     of one variant (`RowStore.frame`, `kept_columns`)."""
     variants = rows.variants()
-    variant = "adaptive" if "adaptive" in variants or not variants else "baseline"
+    variant = primary_of(variants)
     metrics = shown_metrics(metric)
     cols = rows.arrays(variant, [*AGGREGATED, *metrics]) if len(rows) else {"point": np.zeros(0)}
     stats = aggregate.point_stats(cols, {}, len(spec.seeds), metrics)
@@ -287,7 +300,7 @@ def write_results(
     written: list[str] = []
     if plots and len(stats):
         agg = per_point(rows.frame(variant, [*AGGREGATED, *metrics]), spec, variant, metric)
-        written = _figures(folder, spec, rows, agg, metric, stable, passing, bound)
+        written = _figures(folder, spec, rows, agg, metric, stable, passing, bound, variant)
     summary: dict[str, Any] = {
         **summary_head(folder, spec, created, status, spec.baseline, started),
         "runs_done": units_done,
@@ -322,15 +335,16 @@ def _figures(
     stable: dict[str, float] | None,
     passing: dict[str, float] | None,
     bound: dict[str, float | None] | None,
+    variant: str = "adaptive",
 ) -> list[str]:
     from formctl.figures import sweep as sweep_plots  # matplotlib only when figures are wanted
 
     crit = spec.base.criteria.model_dump()
     criteria = {m: float(crit[c]) for m, c in JUDGED.items()}
     title = f"{spec.base.name}: sweep of {' × '.join(spec.params)}"
-    curves = {"adaptive": agg}
+    curves = {variant: agg}
     variants = rows.variants()
-    if spec.baseline and "baseline" in variants and "adaptive" in variants:
+    if spec.baseline and "baseline" in variants and variant != "baseline":
         needed = [*AGGREGATED, *shown_metrics(metric)]
         curves["baseline"] = per_point(rows.frame("baseline", needed), spec, "baseline", metric)
     written = []
@@ -369,7 +383,7 @@ def _figures(
         p = spec.params[0]
         group = spec.params[1] if len(spec.params) == 2 else None
         fig = sweep_plots.seed_bands(
-            curves if group is None else {"adaptive": agg},
+            curves if group is None else {variant: agg},
             p,
             metric,
             criteria.get(metric),

@@ -19,10 +19,11 @@ edges for μ: too fast diverges or fails, too slow lags). The edge is reported a
 end that meets the criterion, with the bracket; a point whose start values all agree has no
 edge (``edges: []``, ``everywhere`` says which verdict).
 
-Only the adaptive variant runs (the baseline has no Θ, and so no μ). Resumable like any sweep:
-the rounds are a pure function of the spec and of the results so far, batches are numbered in
-the order they are planned, and the ledger holds each finished batch; ``--resume`` replays the
-rounds, takes the batches in the ledger and runs the others (`run_edge_sweep`).
+Only the base scenario's law runs (the adaptive variant, or with ``controller.law: integral`` the
+integral one; the baseline has neither). Resumable like any sweep: the rounds are a pure
+function of the spec and of the results so far, batches are numbered in the order they are
+planned, and the ledger holds each finished batch; ``--resume`` replays the rounds, takes the
+batches in the ledger and runs the others (`run_edge_sweep`).
 """
 
 from __future__ import annotations
@@ -253,10 +254,11 @@ def run_rounds(
     executor: Executor | None,
     progress: Callable[[float], None] | None,
     stop: Callable[[], object] | None = None,
+    variant: str = "adaptive",
 ) -> list[PointEdges]:
     """`search` with rounds run as batches: ``pack(units, first_index)`` plans a round,
     batches in ``done`` (the ledger) are taken from it, the others run (`execute`, which reads
-    ``stop``)."""
+    ``stop``); each run is the base's law's ``variant`` (`formctl.experiments.run.variant_name`)."""
     rows: dict[Key, dict[str, Any]] = {}
     for entry in done.values():
         for r in entry["rows"]:
@@ -265,7 +267,7 @@ def run_rounds(
 
     def evaluate(_round: int, asks: list[tuple[int, float]]) -> dict[tuple[int, float], bool]:
         nonlocal next_index
-        units = [(p, s, {**points[p], edge.param: v}, ["adaptive"]) for p, v in asks for s in seeds]
+        units = [(p, s, {**points[p], edge.param: v}, [variant]) for p, v in asks for s in seeds]
         tasks = pack(units, next_index)
         next_index += len(tasks)
         for t in tasks:

@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from formctl.errors import InputError, RunError
+from formctl.experiments.run import variant_name
 from formctl.results.schema import DEFAULT_METRIC, SweepSummary
 from formctl.results.store import SUMMARY, ResultFolder
 from formctl.scenario_update import scenario_with
@@ -107,6 +108,7 @@ def run_edge_sweep(
             executor,
             None if progress is None else lambda u: progress(len(rows) + u, planned[0]),
             stop,
+            variant_name(spec.base),
         )
     except InputError as exc:
         raise InputError(f"--resume {folder.path}: {LEDGER}: {exc.problems[0]}") from None
@@ -185,7 +187,7 @@ def write_edge_results(
         **analysis.summary_head(folder, spec, created, status, baseline=False),
         "runs_done": len(df),
         "runs_total": len(df),
-        "variant": "adaptive",
+        "variant": variant_name(spec.base),
         "metric": metric,
         "criteria": spec.base.criteria.model_dump(),
         "predicted_bound": None,

@@ -29,7 +29,10 @@ if TYPE_CHECKING:
 
     from formctl.sweep.spec import SweepSpec
 
-VARIANT_ORDER = ("adaptive", "baseline")
+VARIANT_ORDER = ("adaptive", "integral", "baseline")
+#: The rows of every point's own law (every variant but the baseline): the primary variant of a
+#: sweep over ``controller.law``.
+PRIMARY = "law"
 _LEAD = ("point", "seed", "variant")
 #: the data of a column whose cells a `RowStore` does not keep
 _NOT_KEPT = np.empty(0)
@@ -282,7 +285,7 @@ class RowStore:
         """`frame`'s columns as numpy arrays (of the dtypes pandas would give them)."""
         point, seed, var = (self._column(c) for c in ("point", "seed", "variant"))
         order = self._order(point, seed, var)
-        mine = order[var[order] == variant]
+        mine = order[(var[order] != "baseline") if variant == PRIMARY else (var[order] == variant)]
         cols = {"point": point[mine], "variant": var[mine]}
         present = self._names
         for name in names:

@@ -197,8 +197,8 @@ def build_spec(
         baseline = False
         _check_value(base, edge.param, edge.start[0])
         _check_value(base, edge.param, edge.start[-1])
-        if not base.controller.adaptive:
-            raise InputError("--edge: the base scenario has controller.adaptive false (no Θ)")
+        if base.controller.law == "none":
+            raise InputError("--edge: the base scenario has controller.law none (no Θ)")
         if edge.param in [resolve_param(t.partition("=")[0]) for t in tokens]:
             raise InputError(f"sweep {edge.param}: swept and searched for an edge at once")
     variants = 2 if baseline else 1
