@@ -29,6 +29,16 @@ def test_run_laws_writes_a_variant_a_column_and_a_panel_per_law(tmp_path):
     assert v["adaptive"]["pass"] and v["integral"]["pass"] and not v["baseline"]["pass"]
     ts = pd.read_csv(folder / "timeseries.csv")
     assert list(pd.unique(ts["variant"])) == ["adaptive", "integral", "baseline"]
+    # The report's run section compares every law with the baseline, as adaptive alone.
+    report = tmp_path / "report"
+    got = CliRunner().invoke(app, ["report", str(folder), "--format", "md", "--out", str(report)])
+    assert got.exit_code == 0, got.output
+    page = (report / "report.md").read_text()
+    head = "| metric | adaptive | integral | baseline | criterion | baseline / adaptive | "
+    assert head + "baseline / integral |" in page
+    row = next(line for line in page.splitlines() if line.startswith("| path deviation, max"))
+    b, i = v["baseline"]["path_deviation_max_m"], v["integral"]["path_deviation_max_m"]
+    assert f"{b / i:.3g}×" in row
     # Fig. 2 stacks one panel per variant: three panels are taller than the default run's two.
     tall = imread(folder / "fig2_trajectories.png").shape[0]
     CliRunner().invoke(app, [*args, "--out", str(tmp_path / "two")])

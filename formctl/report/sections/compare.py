@@ -21,9 +21,16 @@ from formctl.results.schema import TABLE, default_criteria, metric
 OVERLAY_COLUMNS = ["t", "variant", "robot", "x", "y", "formation_error", "path_deviation"]
 
 
+_TITLES = {
+    "adaptive": "with Θ (adaptive)",
+    "integral": "with integral action (integral)",
+    "baseline": "without Θ (baseline)",
+}
+
+
 def _metrics_tables(c: Comparison) -> list[Block]:
     blocks: list[Block] = []
-    for variant in ("adaptive", "baseline"):
+    for variant in ("adaptive", "integral", "baseline"):
         if not any(variant in e.variants for e in c.runs):
             continue
         rows: list[list[Content]] = [
@@ -31,7 +38,7 @@ def _metrics_tables(c: Comparison) -> list[Block]:
             for m in TABLE
         ]
         rows.append(["verdict", *[variant_badge(e, variant) for e in c.runs]])
-        title = "with Θ (adaptive)" if variant == "adaptive" else "without Θ (baseline)"
+        title = _TITLES[variant]
         blocks += [
             Heading(2, f"Metrics {title}", f"metrics-{variant}"),
             Table(["metric", *c.labels], rows, numeric=set(range(1, len(c.runs) + 1))),

@@ -1,5 +1,5 @@
-"""A run's section of the report: verdicts, the adaptive-vs-baseline table (the rows of
-`formctl.results.schema.TABLE`), parameters, eq. (2) bounds, the paper's figures, the resolved
+"""A run's section of the report: verdicts, the table of its laws against the baseline (the rows
+of `formctl.results.schema.TABLE`), parameters, eq. (2) bounds, the paper's figures, the resolved
 scenario and links to the data."""
 
 from __future__ import annotations
@@ -25,29 +25,38 @@ from formctl.results.schema import RUN_FIGURES, TABLE, default_criteria
 
 
 def comparison_table(e: RunEntry) -> Table:
-    """One row per `TABLE` metric: each variant's value, the criterion, baseline / adaptive."""
-    names: list[str] = [n for n in ("adaptive", "baseline") if n in e.variants]
+    """One row per `TABLE` metric: each variant's value, the criterion, and baseline / law for
+    each law that compensates m (adaptive, integral: `formctl run --laws`) beside a baseline."""
+    names: list[str] = [n for n in ("adaptive", "integral", "baseline") if n in e.variants]
     names += [n for n in e.variants if n not in names]
-    both = "adaptive" in e.variants and "baseline" in e.variants
-    header = ["metric", *names, "criterion"] + (["baseline / adaptive"] if both else [])
+    laws = [n for n in ("adaptive", "integral") if n in e.variants] if "baseline" in names else []
+    header = ["metric", *names, "criterion", *[f"baseline / {n}" for n in laws]]
     rows: list[list[Content]] = []
     for m in TABLE:
         crit = f"≤ {m.fmt(e.criteria.get(m.criterion))}" if m.criterion else ""
         row: list[Content] = [m.label, *[m.fmt(e.variants[n][m.key]) for n in names], crit]
-        if both:
-            a, b = e.variants["adaptive"], e.variants["baseline"]
-            shown = m.ratio and not (a["diverged"] or b["diverged"])
-            r = ratio(b[m.key], a[m.key]) if shown else None
+        b = e.variants["baseline"] if laws else None
+        for n in laws:
+            a = e.variants[n]
+            shown = b is not None and m.ratio and not (a["diverged"] or b["diverged"])
+            r = ratio(b[m.key], a[m.key]) if shown and b is not None else None
             row.append(factor(r) if r is not None else "")
         rows.append(row)
     verdicts: list[Content] = ["verdict", *[variant_badge(e, n) for n in names], ""]
-    rows.append(verdicts + ([""] if both else []))
-    rows += [row + ([""] if both else []) for row in _seed_rows(e, names)]
-    return Table(
-        header,
-        rows,
-        numeric=set(range(1, len(names) + 1)) | ({len(header) - 1} if both else set()),
-    )
+    rows.append(verdicts + [""] * len(laws))
+    rows += [row + [""] * len(laws) for row in _seed_rows(e, names)]
+    ratios = set(range(len(header) - len(laws), len(header)))
+    return Table(header, rows, numeric=set(range(1, len(names) + 1)) | ratios)
+
+
+def _heading(e: RunEntry) -> str:
+    """The table's heading: Metrics for one variant (a recording, a single law), else the
+    variants compared, "Adaptive vs baseline" for a default run (`formctl run --laws`: each)."""
+    if len(e.variants) <= 1:
+        return "Metrics"
+    names: list[str] = [n for n in ("adaptive", "integral", "baseline") if n in e.variants]
+    names += [n for n in e.variants if n not in names]
+    return " vs ".join(names).capitalize()
 
 
 def _seed_rows(e: RunEntry, names: list[str]) -> list[list[Content]]:
@@ -222,8 +231,7 @@ def run_section(e: RunEntry, out_dir: Path, regenerate: bool = True) -> Section:
             [
                 Heading(
                     4,
-                    ("Adaptive vs baseline" if len(e.variants) > 1 else "Metrics")
-                    + (f" — steady regime t ≥ {fmt(settle)} s" if settle else ""),
+                    _heading(e) + (f" — steady regime t ≥ {fmt(settle)} s" if settle else ""),
                 ),
                 comparison_table(e),
             ]
