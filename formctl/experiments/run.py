@@ -108,6 +108,7 @@ def parameters(s: Scenario) -> dict[str, Any]:
     """The key parameters shown in summaries and reports (`RunParameters` names them)."""
     return RunParameters(
         mu=s.controller.mu,
+        ki=s.controller.ki,
         A=s.controller.A_matrix(),
         dt=s.time.dt,
         duration=s.time.duration,

@@ -275,6 +275,7 @@ class RunParameters(_Doc):
     1/s. A file written before a field existed reads as None there."""
 
     mu: float | None = None
+    ki: float | None = None  # 1/s², the integral law's gain
     A: list[list[float]] | None = None
     dt: float | None = None
     duration: float | None = None

@@ -39,6 +39,7 @@ def test_run_laws_writes_a_variant_a_column_and_a_panel_per_law(tmp_path):
     row = next(line for line in page.splitlines() if line.startswith("| path deviation, max"))
     b, i = v["baseline"]["path_deviation_max_m"], v["integral"]["path_deviation_max_m"]
     assert f"{b / i:.3g}×" in row
+    assert "| k\\_i (integral action) | 30 s⁻² |" in page  # the default gain, beside μ
     # Fig. 2 stacks one panel per variant: three panels are taller than the default run's two.
     tall = imread(folder / "fig2_trajectories.png").shape[0]
     CliRunner().invoke(app, [*args, "--out", str(tmp_path / "two")])

@@ -117,6 +117,8 @@ def _param_table(e: RunEntry) -> list[Block]:
         ],
         ["seed", fmt(p.get("seed"))],
     ]
+    if "integral" in e.variants:
+        rows.insert(1, ["k_i (integral action)", fmt(p.get("ki"), " s⁻²")])
     blocks: list[Block] = [Heading(4, "Parameters"), Table(["parameter", "value"], rows)]
     if e.bounds and len(e.bounds) <= 12:
         brow: list[list[Content]] = [
