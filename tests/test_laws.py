@@ -5,6 +5,7 @@ import pytest
 
 from formctl.controller import Controller, ControllerParams
 from formctl.errors import InputError
+from formctl.experiments.drive import check_mu
 from formctl.experiments.run import parse_laws, variants_of
 from formctl.loop.runner import simulate
 from formctl.planning import References
@@ -188,3 +189,14 @@ def test_26_is_the_heading_loops_own_recursion():
         root = np.abs(np.roots(integral_characteristic(dt, f * ki_star, D, 0, 0.0, a_psi, a_yy)))
         assert (root.max() < 1.0) == (f < 1.0)
         assert (growth(f * ki_star) < 1.0) == (f < 1.0)
+
+
+def test_drive_warns_when_ki_is_near_the_integral_laws_edge():
+    """A real link has at least one tick of delay: column3's forward edge (25) at one tick is
+    49.75 s⁻² (≈ A_xx/dt = 50), so k_i = 40 leaves too little margin and k_i = 30 does not."""
+    notices: list[str] = []
+    check_mu(load_scenario(None, ["controller.law=integral", "controller.ki=40"]), notices.append)
+    (text,) = notices
+    assert "1 tick(s) of delay" in text and "above ki = 49.8 1/s^2" in text
+    check_mu(load_scenario(None, ["controller.law=integral", "controller.ki=30"]), notices.append)
+    assert len(notices) == 1

@@ -37,7 +37,7 @@ from formctl.backends.epuck.truth import check_truth
 from formctl.errors import InputError, RunError
 from formctl.experiments.run import variants_of, write_run
 from formctl.loop.runner import build_batch, recorder, run_loop, warm_up
-from formctl.plant import mu_bound
+from formctl.plant import ki_bound, mu_bound
 from formctl.results import provenance
 from formctl.results.store import ResultFolder
 from formctl.results.table import compile_writer
@@ -133,8 +133,11 @@ def drive_timing(
 def check_mu(s: Scenario, notice: Notice) -> None:
     """A notice when μ leaves little margin over the fast contour's bound with the plant's
     command and pose delays (at least one tick of link delay), motor lag and the scenario's
-    sensor noise (`formctl.plant.mu_bound`)."""
+    sensor noise (`formctl.plant.mu_bound`); for the integral law, when k_i leaves little
+    margin below its edge (`_check_ki`)."""
     c = s.controller
+    if c.law == "integral":
+        _check_ki(s, notice)
     if not c.adaptive:
         return
     dc, dp = s.plant.delay_ticks(s.time.dt)
@@ -155,6 +158,22 @@ def check_mu(s: Scenario, notice: Notice) -> None:
             f"controller.mu = {c.mu:g} s leaves little margin at {1 / s.time.dt:g} Hz: {what} "
             f"the fast contour is unstable below mu = {bound:.3g} s "
             f"(try --set controller.mu={3 * bound:.2g})"
+        )
+
+
+def _check_ki(s: Scenario, notice: Notice) -> None:
+    """The integral law's notice: k_i at or past 2/3 of its edge (`formctl.plant.ki_bound`)
+    with the plant's delays, at least one tick of link delay."""
+    dc, dp = s.plant.delay_ticks(s.time.dt)
+    if not s.controller.predict and dc + dp < 1:
+        s = scenario_with(s, {"plant.command_delay": s.time.dt})
+        dc = 1
+    bound = ki_bound(s)
+    if s.controller.ki > bound / 1.5:
+        notice(
+            f"controller.ki = {s.controller.ki:g} 1/s^2 leaves little margin at "
+            f"{1 / s.time.dt:g} Hz: with {dc + dp} tick(s) of delay the integral law is "
+            f"unstable above ki = {bound:.3g} 1/s^2 (try --set controller.ki={bound / 3:.2g})"
         )
 
 

@@ -30,7 +30,11 @@ from formctl.trajectory import dense_points
 Array = NDArray[Any]
 BODY_RADIUS = 0.037  # e-puck2 [m]
 TRAIL = 3.0  # [s]
-_TITLES = {"adaptive": "with Θ (adaptive)", "baseline": "without Θ (baseline)"}
+_TITLES = {
+    "adaptive": "with Θ (adaptive)",
+    "integral": "integral action (integral)",
+    "baseline": "without Θ (baseline)",
+}
 
 
 def frame_ticks(data: RunData, fps: float, speed: float) -> Array:
@@ -112,7 +116,8 @@ def frames(
     width = max(16, int(width) // 16 * 16)
     height = max(16, int(round(width * 9 / 16)) // 16 * 16)
     dpi = 100.0
-    variants = [v for n in ("adaptive", "baseline") for v in data.variants if v.name == n]
+    order = ("adaptive", "integral", "baseline")
+    variants = [v for n in order for v in data.variants if v.name == n]
     variants += [v for v in data.variants if v not in variants]
     fig = Figure(figsize=(width / dpi, height / dpi), dpi=dpi, layout="constrained")
     canvas = FigureCanvasAgg(fig)

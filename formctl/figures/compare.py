@@ -24,7 +24,11 @@ from formctl.figures import palette
 from formctl.figures.encode import write_png
 from formctl.results import schema
 
-_VARIANT_TITLES = {"adaptive": "with Θ (adaptive)", "baseline": "without Θ (baseline)"}
+_VARIANT_TITLES = {
+    "adaptive": "with Θ (adaptive)",
+    "integral": "integral action (integral)",
+    "baseline": "without Θ (baseline)",
+}
 _ROBOT_STYLES = ["-", "--", ":", "-."]
 
 
@@ -58,7 +62,7 @@ def _order(v: object) -> tuple[bool, float, str]:
 
 def _variants(df: pd.DataFrame) -> list[str]:
     present = [str(v) for v in pd.unique(df["variant"])] if "variant" in df else ["adaptive"]
-    order = [v for v in ("adaptive", "baseline") if v in present]
+    order = [v for v in ("adaptive", "integral", "baseline") if v in present]
     return order + sorted(v for v in present if v not in order)
 
 
