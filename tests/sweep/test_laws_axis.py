@@ -5,7 +5,9 @@ from __future__ import annotations
 import json
 
 import pandas as pd
+from typer.testing import CliRunner
 
+from formctl.cli import app
 from formctl.sweep.run import run_sweep
 
 
@@ -33,3 +35,13 @@ def test_a_sweep_of_law_by_delay_has_a_point_per_pair_judged_by_its_own_law(
     by = laws.set_index(["controller.law", "plant.command_delay"])["path_deviation_max_m"]
     assert by[("integral", 0.05)] > 3 * by[("integral", 0.0)]
     assert by[("adaptive", 0.05)] < 2 * by[("adaptive", 0.0)]
+    # The report counts a point as passing when its own law passes, and tabulates each law.
+    report = tmp_path / "report"
+    got = CliRunner().invoke(
+        app, ["report", str(outcome.folder), "--format", "md", "--out", str(report)]
+    )
+    assert got.exit_code == 0, got.output
+    page = (report / "report.md").read_text()
+    passing = int((laws["pass"]).sum())
+    assert f"({passing}/4 points)" in page
+    assert "| integral: pass | integral: diverged |" in page

@@ -35,8 +35,12 @@ SWEEP_DATA = ("points.csv", "ledger.jsonl", "sweep.yaml", "summary.json")
 
 
 def _adaptive_rows(df: pd.DataFrame) -> pd.DataFrame:
-    """The rows of the adaptive variant (all rows when the table has no ``variant``)."""
-    return df[df["variant"].astype(str) == "adaptive"] if "variant" in df else df
+    """The rows of each point's law (adaptive or integral, every variant but the baseline:
+    `formctl.sweep.rows.PRIMARY`; all rows when the table has no ``variant``)."""
+    if "variant" not in df:
+        return df
+    v = df["variant"].astype(str)
+    return df[v.isin(["adaptive", "integral"])]
 
 
 def _variants(d: pd.DataFrame) -> list[Variant]:
@@ -44,7 +48,7 @@ def _variants(d: pd.DataFrame) -> list[Variant]:
 
 
 def _points_counts(e: SweepEntry) -> None:
-    """n_points, n_diverged, n_pass from points.csv: a point passes when its adaptive variant
+    """n_points, n_diverged, n_pass from points.csv: a point passes when its law's variant
     passes in every seed (recomputed against the sweep's criteria), diverges if any seed did."""
     df = e.points
     if df is None or df.empty:

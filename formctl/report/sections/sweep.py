@@ -61,7 +61,8 @@ def _points_table(s: SweepEntry) -> list[Block]:
     if not keys:
         return []
     name = s.metric if s.metric in df else None
-    variants = [v for v in ("adaptive", "baseline") if v in set(df["variant"].astype(str))]
+    laws = ("adaptive", "integral", "baseline")
+    variants = [v for v in laws if v in set(df["variant"].astype(str))]
     cells: dict[tuple[Any, ...], dict[str, list[Content]]] = {}
     for key, g in df.groupby([*keys, "variant"], sort=True, dropna=False):
         *vals, variant = key if isinstance(key, tuple) else (key,)
@@ -80,7 +81,7 @@ def _points_table(s: SweepEntry) -> list[Block]:
         rows.append(row)
     header = list(keys)
     for v in variants:
-        tag = "with Θ" if v == "adaptive" else "without Θ"
+        tag = {"adaptive": "with Θ", "integral": "integral"}.get(v, "without Θ")
         header += [f"{tag}: pass", f"{tag}: diverged", f"{tag}: {name or 'metric'} (median)"]
     shown = rows[:MAX_POINT_ROWS]
     table = Table(header, shown, numeric=set(range(len(header))))
