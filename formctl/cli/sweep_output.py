@@ -159,6 +159,8 @@ def _interval_text(iv: dict[str, float] | None, param: str, edge: dict[str, bool
 def _bound_text(bound: float | None, param: str) -> str:
     if bound is None:
         return "none: the disturbance's peak |m| leaves |Θ| no room inside controller.theta_limit"
+    if param == "controller.ki":  # the integral law's edge is an upper one
+        return f"{param} ≤ {bound:.4g}"
     return f"{param} ≥ {bound:.4g}"
 
 
@@ -187,13 +189,12 @@ def _report(outcome: SweepOutcome, spec: SweepSpec) -> None:
         )
         if s["predicted_bound"] is not None:
             d = spec.base.controller.differentiator
-            lines.append(
-                (
-                    "predicted bound",
-                    _bound_text(s["predicted_bound"][p], p)
-                    + f" (dt {spec.base.time.dt:g} s, {d.kind} τ {d.tau:g} s, delays, lag, noise)",
-                )
+            given = (
+                f" (dt {spec.base.time.dt:g} s, delays, lag)"
+                if p == "controller.ki"
+                else f" (dt {spec.base.time.dt:g} s, {d.kind} τ {d.tau:g} s, delays, lag, noise)"
             )
+            lines.append(("predicted bound", _bound_text(s["predicted_bound"][p], p) + given))
         crit = s["criteria"]
         fe, pd_ = crit["formation_error_pct"], crit["path_deviation_m"]
         lines.append(
@@ -206,7 +207,7 @@ def _report(outcome: SweepOutcome, spec: SweepSpec) -> None:
         lines.append(
             (
                 "predicted bound",
-                _bound_text(s["predicted_bound"]["controller.mu"], "controller.mu")
+                "; ".join(_bound_text(v, k) for k, v in s["predicted_bound"].items())
                 + " for the base",
             )
         )

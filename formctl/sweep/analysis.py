@@ -15,7 +15,8 @@ Definitions (documented in docs/sweep.md):
   non-diverged ones (`formctl.sweep.aggregate.recommended`).
 * **predicted bound** — for sweeps of ``controller.mu``: `formctl.plant.mu_bound` of the base
   scenario, the smallest μ at which the discrete fast contour is stable and its noise keeps
-  |Θ| inside the limit (`formctl.stability`).
+  |Θ| inside the limit (`formctl.stability`); for sweeps of ``controller.ki`` with the integral
+  law, `formctl.plant.ki_bound`, the largest stable k_i (docs/laws.md).
 
 Everything here reads the primary variant (`primary_of`: the law's, adaptive or integral; every
 point's own law's when ``controller.law`` is swept; "baseline" only if nothing else ran) unless
@@ -357,7 +358,7 @@ def _figures(
             criteria,
             stable,
             passing,
-            None if bound is None else bound["controller.mu"],
+            None if bound is None else bound.get(p),
             log_axis(p, spec.grid[p]),
             title,
         )

@@ -1,19 +1,24 @@
-"""The predicted μ bound of a sweep: `formctl.plant.mu_bound` of its base scenario, or a curve
-of it along a second axis (`formctl.stability`, docs/plant.md)."""
+"""The predicted bound of a sweep: `formctl.plant.mu_bound` of its base scenario, or a curve of it
+along a second axis (`formctl.stability`, docs/plant.md); for the integral law's k_i,
+`formctl.plant.ki_bound` (docs/laws.md)."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from formctl.errors import InputError
-from formctl.plant import mu_bound
+from formctl.plant import ki_bound, mu_bound
 from formctl.scenario_update import scenario_with
 from formctl.sweep.spec import SweepSpec
 
 
 def predicted_bound(spec: SweepSpec) -> dict[str, float | None] | None:
     """{"controller.mu": μ_min} for sweeps of μ: `mu_bound` of the base scenario; μ_min None
-    when no μ works (the disturbance's peak |m| leaves |Θ| no room inside its limit)."""
+    when no μ works (the disturbance's peak |m| leaves |Θ| no room inside its limit).
+    {"controller.ki": k_i*} for sweeps of k_i with the integral law: `ki_bound` of the base, an
+    upper bound."""
+    if "controller.ki" in spec.params and spec.base.controller.law == "integral":
+        return {"controller.ki": float(ki_bound(spec.base))}
     if "controller.mu" not in spec.params:
         return None
     bound = float(mu_bound(spec.base))
