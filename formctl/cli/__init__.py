@@ -56,6 +56,11 @@ COMMANDS: tuple[tuple[str, str, str], ...] = (
         "formctl.cli.export",
         "Judge an external recording (rosbag2, MCAP, CSV) by the metrics.",
     ),
+    (
+        "identify",
+        "formctl.cli.identify",
+        "Identify a recording's plant: command delay, motor lag, efficiency.",
+    ),
     ("init", "formctl.cli.project", "Start a project folder with the built-in scenarios."),
     ("schema", "formctl.cli.check", "Print the JSON Schema of the scenario format (editors)."),
     ("compile", "formctl.cli.run", "Compile the simulation kernels now (the first run would)."),

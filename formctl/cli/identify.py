@@ -1,0 +1,108 @@
+"""`formctl identify`: the plant a recorded run was made on (`formctl.identify`)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from formctl.cli.common import ForceOption, app, err, handles_errors, out
+
+
+@app.command()
+@handles_errors
+def identify(
+    run_dir: Annotated[
+        Path, typer.Argument(help="a run or drive folder (results/<scenario>/<stamp>)")
+    ],
+    variant: Annotated[
+        str, typer.Option("--variant", help="the variant of the run's timeseries.csv")
+    ] = "adaptive",
+    out_path: Annotated[
+        Path | None,
+        typer.Option(
+            "--out",
+            help="the plant: YAML fragment to write; default: the run's identified-plant.yaml",
+        ),
+    ] = None,
+    force: ForceOption = False,
+    check: Annotated[
+        bool,
+        typer.Option(
+            "--check", help="replay the commands through the identified and the ideal plant"
+        ),
+    ] = False,
+    max_delay: Annotated[
+        float, typer.Option("--max-delay", help="longest command delay considered [s]")
+    ] = 0.5,
+    resamples: Annotated[
+        int, typer.Option("--resamples", help="bootstrap resamples of the intervals")
+    ] = 200,
+    as_json: Annotated[bool, typer.Option("--json", help="print the estimates as JSON")] = False,
+) -> None:
+    """Identify the plant of a recording: command delay, motor lag and efficiency per channel."""
+    from rich.table import Table
+
+    from formctl import identify as ident
+    from formctl.errors import InputError
+    from formctl.results.target import claim
+
+    if not run_dir.is_dir():
+        raise InputError(f"{run_dir}: no such folder")
+    if not 0.0 <= max_delay <= 10.0:
+        raise InputError(f"--max-delay {max_delay:g}: must be within 0 … 10 s")
+    if not 20 <= resamples <= 10000:
+        raise InputError(f"--resamples {resamples}: must be within 20 … 10000")
+    target = claim(out_path, run_dir / ident.FRAGMENT, force=force)
+    rec = ident.read_run(run_dir, variant)
+    fit = ident.identify(rec, max_delay=max_delay, resamples=resamples)
+    result = fit.as_dict()
+    checked = ident.check(rec, fit) if check else None
+    if checked is not None:
+        result["check"] = {"identified": checked.identified, "ideal": checked.ideal}
+    ident.write_fragment(target, ident.fragment(fit, str(run_dir)))
+    result["fragment"] = str(target)
+    if as_json:
+        out.print_json(json.dumps(result))
+        return
+    table = Table(title=f"identified plant ({fit.robots} robots, {fit.ticks} ticks)")
+    for col in ("parameter", "estimate", "95 % interval", "R²", "residual RMS"):
+        table.add_column(col, justify="right" if col != "parameter" else "left")
+    d = fit.delay_ticks
+    table.add_row(
+        "command delay",
+        f"{d.value * fit.dt:g} s ({d.value:g} ticks)",
+        f"{d.low * fit.dt:g} … {d.high * fit.dt:g} s",
+        "",
+        "",
+    )
+    for name, c in fit.channels.items():
+        unit = "m/s" if name == "v" else "rad/s"
+        table.add_row(
+            f"actuator τ, {name}", f"{c.tau.value:.4g} s",
+            f"{c.tau.low:.4g} … {c.tau.high:.4g} s", f"{c.r2:.5f}", f"{c.rms:.3g} {unit}",
+        )  # fmt: skip
+        table.add_row(
+            f"efficiency, {name}", f"{c.efficiency.value:.4g}",
+            f"{c.efficiency.low:.4g} … {c.efficiency.high:.4g}", "", "",
+        )  # fmt: skip
+        if c.bias is not None:
+            table.add_row(
+                f"m bias, {name}", f"{c.bias.value:.4g} {unit}",
+                f"{c.bias.low:.4g} … {c.bias.high:.4g} {unit}", "", "",
+            )  # fmt: skip
+    out.print(table)
+    if checked is not None:
+        ck = Table(title="replay of the commands (pose error against the recording)")
+        for col in ("plant", "position RMS", "position max", "heading max"):
+            ck.add_column(col, justify="right" if col != "plant" else "left")
+        for label, e in (("identified", checked.identified), ("ideal", checked.ideal)):
+            ck.add_row(
+                label, f"{e['position_rms_m']:.3g} m", f"{e['position_max_m']:.3g} m",
+                f"{e['heading_max_rad']:.3g} rad",
+            )  # fmt: skip
+        out.print(ck)
+    sets = " ".join(f"--set '{a}'" for a in ident.set_args(fit))
+    err.print(f"plant: fragment written to {target}; as overrides: {sets}", markup=False)
