@@ -23,7 +23,8 @@ minimises the channels' summed 1 − R²; τ_c is refined between its grid neigh
 estimate's 95 % interval comes from a moving-block bootstrap over ticks (blocks of 1 s, the
 same blocks for every robot and channel). A parameter the recording does not excite —
 a channel whose command is nearly constant, a delay or lag whose change moves the prediction
-by less than `EXCITATION` of the signal — is refused with the reason (`NotExcitedError`).
+by less than `EXCITATION` of the signal (the lag: in either channel) — is refused with the
+reason (`NotExcitedError`).
 """
 
 from __future__ import annotations
@@ -351,12 +352,18 @@ def identify(
                       math.sqrt(float(sse[0]) / y.size))  # fmt: skip
 
     excitation = _excitation(chans, d, fits, dt)
-    for what, ratio in excitation.items():
+    # One lag drives both wheels: a recording that excites it in one channel identifies it
+    # (`Identified.tau` weights the channels by their intervals).
+    judged = {
+        "motor lag": max(excitation[f"{c} lag"] for c in chans),
+        "command delay": excitation["command delay"],
+    }
+    for what, ratio in judged.items():
         if ratio < EXCITATION:
             raise NotExcitedError(
                 f"the recording does not excite the {what}: changing it moves the predicted "
                 f"velocity by {100 * ratio:.2g} % RMS (needs ≥ {100 * EXCITATION:g} %); "
-                "drive a trajectory with steps in v and ω (scenarios/excite1.yaml)"
+                "drive a trajectory with steps in v and ω (formctl drive excite3)"
             )
 
     # Moving-block bootstrap: weights = how often each tick is drawn; each channel's lag on a

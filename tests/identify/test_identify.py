@@ -28,10 +28,10 @@ PLANT = [
 ]  # fmt: skip
 
 
-def simulate(tmp: Path, scenario: str) -> Path:
+def simulate(tmp: Path, scenario: str, duration: float = 20.0) -> Path:
     result = CliRunner().invoke(
         app,
-        ["run", scenario, *PLANT, "--set", "time.duration=20", "--set", "time.settle=5",
+        ["run", scenario, *PLANT, "--set", f"time.duration={duration:g}", "--set", "time.settle=5",
          "--out", str(tmp), "--no-plots", "--json"],
     )  # fmt: skip
     assert result.exit_code == 0, result.output
@@ -43,14 +43,21 @@ def column3(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return simulate(tmp_path_factory.mktemp("column3"), "column3")
 
 
+@pytest.fixture(scope="module")
+def excite3(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return simulate(tmp_path_factory.mktemp("excite3"), "excite3", duration=50.0)
+
+
 def recovered(result: dict) -> None:
-    assert abs(result["command_delay_ticks"]["value"] - 3) <= 1
+    """Each parameter within 10 %, the delay within one tick (0.03 s is 3 ticks of column3's
+    0.01 s, 1.5 of excite3's 0.02 s, which the simulator rounds to 2)."""
+    assert abs(result["command_delay_s"]["value"] - 0.03) <= result["dt"] + 1e-9
     for name in ("v", "omega"):
         assert result["channels"][name]["actuator_tau"]["value"] == pytest.approx(0.05, rel=0.1)
     assert result["channels"]["v"]["efficiency"]["value"] == pytest.approx(0.85, rel=0.1)
     assert result["channels"]["omega"]["efficiency"]["value"] == pytest.approx(1.0, rel=0.1)
     plant = result["plant"]
-    assert plant["command_delay"] == pytest.approx(0.03, abs=0.01)
+    assert abs(plant["command_delay"] - 0.03) <= result["dt"] + 1e-9
     assert plant["actuator_tau"] == pytest.approx(0.05, rel=0.1)
 
 
@@ -64,6 +71,15 @@ def test_identify_recovers_the_simulated_plant_on_column3(column3: Path) -> None
     assert got["check"]["identified"]["position_max_m"] < 1e-3
     assert got["check"]["ideal"]["position_max_m"] > 0.05
     assert Path(got["fragment"]) == column3 / ident.FRAGMENT
+
+
+def test_identify_recovers_the_simulated_plant_on_the_excitation_scenario(excite3: Path) -> None:
+    result = CliRunner().invoke(app, ["identify", str(excite3), "--json", "--check"])
+    assert result.exit_code == 0, result.output
+    got = json.loads(result.stdout)
+    recovered(got)
+    assert got["check"]["identified"]["position_max_m"] < 1e-3
+    assert got["check"]["ideal"]["position_max_m"] > 0.05
 
 
 def test_the_fragment_is_a_plant_section_the_scenario_accepts(column3: Path) -> None:
