@@ -85,7 +85,9 @@ class Recording:
 
 def read_run(folder: Path, variant: str = "adaptive") -> Recording:
     """The recording of ``variant`` in a formctl results folder (``timeseries.csv``; dt and
-    substeps from its ``scenario.yaml`` where it has one, else from the time column)."""
+    substeps from its ``scenario.yaml`` where it has one, else from the time column). Its m(t)
+    is known in a simulated run; in a drive of real robots (``summary.json`` ``backend:
+    robots``) it is not, whatever the m columns hold."""
     import pandas as pd
     import yaml
 
@@ -112,19 +114,23 @@ def read_run(folder: Path, variant: str = "adaptive") -> Recording:
         raise InputError(f"{csv}: t: not numbers on every row") from None
     if len(t) < 50 or any(len(f) != len(t) for f in frames):
         raise InputError(f"{csv}: needs ≥ 50 ticks per robot, every robot on the same ticks")
-    steps = np.diff(t)
-    dt = float(np.median(steps))
-    if not dt > 0 or np.abs(steps - dt).max() > 0.01 * dt:
-        raise InputError(f"{csv}: t is not on a fixed control period (identify needs one)")
     substeps = 1
+    dt = float(np.median(np.diff(t)))
     spec = folder / "scenario.yaml"
     if spec.is_file():
         try:
             time = (yaml.safe_load(spec.read_text()) or {}).get("time", {})
-            dt = float(time.get("dt", dt))
+            scenario_dt = float(time.get("dt", dt))
             substeps = int(time.get("substeps", 1))
         except (yaml.YAMLError, AttributeError, TypeError, ValueError):
             raise InputError(f"{spec}: unreadable time section") from None
+        if not abs(dt - scenario_dt) <= 0.1 * scenario_dt:
+            raise InputError(
+                f"{csv}: its ticks are {dt:g} s apart, the scenario's dt is {scenario_dt:g} s"
+            )
+        dt = scenario_dt
+    if not dt > 0:
+        raise InputError(f"{csv}: t does not advance")
 
     def cols(*names: str) -> Array:
         try:
@@ -134,11 +140,25 @@ def read_run(folder: Path, variant: str = "adaptive") -> Recording:
 
     pose, u = cols("x", "y", "psi"), cols("v", "omega")
     m = cols("m_v", "m_omega") if {"m_v", "m_omega"} <= set(ts.columns) else None
-    if m is not None and not np.isfinite(m).all():
+    if m is not None and (not np.isfinite(m).all() or _robots(folder)):
         m = None
     if not (np.isfinite(pose).all() and np.isfinite(u).all()):
-        raise InputError(f"{csv}: poses and commands must be finite on every tick")
+        raise InputError(
+            f"{csv}: poses and commands must be finite on every tick (a drive's stale truth "
+            "poses are empty)"
+        )
     return Recording(dt=dt, pose=pose, u=u, m=m, substeps=max(substeps, 1))
+
+
+def _robots(folder: Path) -> bool:
+    """Whether ``folder`` is a `formctl drive` of real robots (its m(t) is not known)."""
+    import json
+
+    try:
+        summary = json.loads((folder / "summary.json").read_text())
+    except (OSError, ValueError):
+        return False
+    return isinstance(summary, dict) and summary.get("backend") == "robots"
 
 
 def lagged(c: Array, tau: float, dt: float) -> Array:

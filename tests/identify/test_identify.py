@@ -178,20 +178,39 @@ def test_a_folder_without_a_timeseries_is_one_line_and_exit_2(tmp_path: Path) ->
     assert "no timeseries.csv" in result.output
 
 
+def write_run(folder: Path, rec: ident.Recording) -> None:
+    """``rec`` (one robot) as a formctl timeseries.csv with m columns of zeros."""
+    t = np.arange(rec.pose.shape[1]) * rec.dt
+    rows = ["t,variant,robot,x,y,psi,v,omega,m_v,m_omega"] + [
+        f"{t[k]:.6f},adaptive,0,{float(p[0])!r},{float(p[1])!r},{float(p[2])!r},"
+        f"{float(u[0])!r},{float(u[1])!r},0,0"
+        for k, (p, u) in enumerate(zip(rec.pose[0], rec.u[0], strict=True))
+    ]
+    (folder / "timeseries.csv").write_text("\n".join(rows) + "\n")
+
+
 def test_a_refusal_is_one_line_and_exit_2(tmp_path: Path) -> None:
     u = np.tile([0.08, 0.3], (3000, 1))
-    rec = recording(u, np.zeros_like(u), plant(3, 0.05, 0.85, 1.0))
-    t = np.arange(3000) * 0.01
-    rows = ["t,variant,robot,x,y,psi,v,omega,m_v,m_omega"] + [
-        f"{t[k]:.2f},adaptive,0,{float(p[0])!r},{float(p[1])!r},{float(p[2])!r},0.08,0.3,0,0"
-        for k, p in enumerate(rec.pose[0])
-    ]
-    (tmp_path / "timeseries.csv").write_text("\n".join(rows) + "\n")
+    write_run(tmp_path, recording(u, np.zeros_like(u), plant(3, 0.05, 0.85, 1.0)))
     result = CliRunner().invoke(app, ["identify", str(tmp_path)])
     assert result.exit_code == 2
     lines = [line for line in result.output.splitlines() if line.strip()]
     assert len(lines) == 1 and "does not excite" in lines[0], result.output
     assert not (tmp_path / ident.FRAGMENT).exists()
+
+
+def test_a_drive_of_real_robots_has_its_disturbance_fitted_as_a_bias(tmp_path: Path) -> None:
+    """Real robots do not report m: a drive folder's m columns (zeros) are not taken as m."""
+    t = np.arange(3000) * 0.01
+    u = np.stack([0.06 + 0.03 * np.sign(np.sin(t / 0.3)), 0.8 * np.sign(np.sin(t / 0.5))], 1)
+    write_run(tmp_path, recording(u, np.tile([0.01, 0.0], (len(t), 1)), plant(3, 0.05, 1, 1)))
+    (tmp_path / "summary.json").write_text(json.dumps({"backend": "robots"}))
+    result = CliRunner().invoke(app, ["identify", str(tmp_path), "--json", "--resamples", "20"])
+    assert result.exit_code == 0, result.output
+    got = json.loads(result.stdout)
+    assert got["disturbance"] == "unknown (bias fitted)"
+    assert got["channels"]["v"]["bias"]["value"] == pytest.approx(0.01, rel=0.05)
+    assert got["channels"]["v"]["efficiency"]["value"] == pytest.approx(1.0, rel=0.02)
 
 
 def test_a_column_that_is_not_numbers_is_one_line_and_exit_2(tmp_path: Path) -> None:
