@@ -260,13 +260,27 @@ class Identified:
         }
 
 
+def smoothed(a: Array, ticks: int) -> Array:
+    """The causal mean of a (..., T) over ``ticks`` ticks (zero before the recording: the
+    robots stand before it starts). Linear and time-invariant, so it commutes with the delay
+    and the lag, and the model holds between the smoothed velocity and smoothed prediction."""
+    if ticks <= 1:
+        return a
+    return lfilter(np.full(ticks, 1.0 / ticks), [1.0], a, axis=-1)
+
+
 class _Channel:
     """One channel's data: y (N, T−1) the velocity plus the known m, u (N, T−1) its command,
-    z (G, N, T−1) the lag grid's outputs."""
+    z (G, N, T−1) the lag grid's outputs, each smoothed over ``box`` ticks."""
 
-    def __init__(self, y: Array, u: Array, dt: float, bias: bool):
-        self.y, self.u, self.dt, self.bias = y, u, dt, bias
-        self.z = np.stack([lagged(u, tau, dt) for tau in TAU_GRID])
+    def __init__(self, y: Array, u: Array, dt: float, bias: bool, box: int = 1):
+        self.u, self.dt, self.bias, self.box = u, dt, bias, box
+        self.y = smoothed(y, box)
+        self.z = np.stack([self.pred(tau) for tau in TAU_GRID])
+
+    def pred(self, tau: float) -> Array:
+        """The command (N, T−1) through the lag τ [s], smoothed like y."""
+        return smoothed(lagged(self.u, tau, self.dt), self.box)
 
     def sse(self, z: Array, w: Array) -> tuple[Array, Array, Array]:
         """SSE, K, b of y ≈ K z + b (b = 0 without bias) for z (G, N, T') with tick weights
@@ -312,7 +326,7 @@ def _refine(ch: _Channel, d: int, w: Array, g: int) -> float:
         return float(TAU_GRID[g])
 
     def cost(tau: float) -> float:
-        z = delayed(lagged(ch.u, tau, ch.dt)[None], d)[..., d:]
+        z = delayed(ch.pred(tau)[None], d)[..., d:]
         return float(ch.sse(z, w[d:])[0][0])
 
     best = minimize_scalar(cost, bounds=(lo, hi), method="bounded", options={"xatol": 1e-5})
@@ -321,13 +335,21 @@ def _refine(ch: _Channel, d: int, w: Array, g: int) -> float:
 
 
 def identify(
-    rec: Recording, *, max_delay: float = 0.5, resamples: int = 200, seed: int = 0
+    rec: Recording,
+    *,
+    max_delay: float = 0.5,
+    resamples: int = 200,
+    seed: int = 0,
+    smooth: float = 0.0,
 ) -> Identified:
     """The plant of recording ``rec``: command delay up to ``max_delay`` [s], each channel's lag
     and efficiency (and bias where m is unknown), each with its 95 % interval from
     ``resamples`` block-bootstrap draws (seeded: the same recording gives the same numbers).
+    ``smooth`` [s]: fit the velocities and predictions averaged over that long (`smoothed`),
+    for a pose stream that repeats or skips frames against the control ticks.
     NotExcitedError where the recording does not excite a parameter."""
     dt = rec.dt
+    box = max(int(round(smooth / dt)), 1)
     meas = rec.velocities()  # (N, T−1, 2)
     ticks = meas.shape[1]
     m = None if rec.m is None else 0.5 * (rec.m[:, :-1] + rec.m[:, 1:])
@@ -343,7 +365,7 @@ def identify(
                 f"{spread:.2g} RMS (needs ≥ {MIN_COMMAND[j]:g}); its efficiency is unknown"
             )
         y = meas[..., j] + (0.0 if m is None else m[..., j])
-        chans[name] = _Channel(y, u, dt, bias)
+        chans[name] = _Channel(y, u, dt, bias, box)
     D = max(0, min(int(round(max_delay / dt)), ticks // 4))
     ones = np.ones(ticks)
 
@@ -364,7 +386,7 @@ def identify(
     fits: dict[str, tuple[float, float, float, float, float]] = {}
     for name, ch in chans.items():
         tau = _refine(ch, d, ones, grid[name])
-        z = delayed(lagged(ch.u, tau, dt)[None], d)[..., d:]
+        z = delayed(ch.pred(tau)[None], d)[..., d:]
         sse, K, b = ch.sse(z, ones[d:])
         y = ch.y[:, d:]
         tss = float(((y - y.mean()) ** 2).sum())
@@ -439,7 +461,7 @@ class _Window:
     def __init__(self, ch: _Channel, tau: float, near: list[int], skip: int):
         self.taus = tau * np.linspace(0.5, 1.5, 41) if tau > 0 else np.linspace(0.0, ch.dt, 41)
         self.bias, self.skip = ch.bias, skip
-        z = np.stack([lagged(ch.u, t, ch.dt) for t in self.taus])  # (G, N, T)
+        z = np.stack([ch.pred(t) for t in self.taus])  # (G, N, T)
         y = ch.y[:, skip:]
         self.sy = y.sum(axis=0)
         self.syy = (y * y).sum(axis=0)

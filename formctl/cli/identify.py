@@ -40,6 +40,14 @@ def identify(
     resamples: Annotated[
         int, typer.Option("--resamples", help="bootstrap resamples of the intervals")
     ] = 200,
+    smooth: Annotated[
+        float,
+        typer.Option(
+            "--smooth",
+            help="fit velocities averaged over this long [s] (a pose stream that "
+            "repeats or skips frames); 0: per tick",
+        ),
+    ] = 0.0,
     as_json: Annotated[bool, typer.Option("--json", help="print the estimates as JSON")] = False,
 ) -> None:
     """Identify the plant of a recording: command delay, motor lag and efficiency per channel."""
@@ -55,9 +63,11 @@ def identify(
         raise InputError(f"--max-delay {max_delay:g}: must be within 0 … 10 s")
     if not 20 <= resamples <= 10000:
         raise InputError(f"--resamples {resamples}: must be within 20 … 10000")
+    if not 0.0 <= smooth <= 5.0:
+        raise InputError(f"--smooth {smooth:g}: must be within 0 … 5 s")
     target = claim(out_path, run_dir / ident.FRAGMENT, force=force)
     rec = ident.read_run(run_dir, variant)
-    fit = ident.identify(rec, max_delay=max_delay, resamples=resamples)
+    fit = ident.identify(rec, max_delay=max_delay, resamples=resamples, smooth=smooth)
     result = fit.as_dict()
     checked = ident.check(rec, fit) if check else None
     if checked is not None:

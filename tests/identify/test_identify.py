@@ -167,6 +167,11 @@ def test_an_unknown_constant_disturbance_is_identified_as_a_bias() -> None:
         assert c.efficiency.value == pytest.approx(k, rel=0.02)
         assert c.bias is not None and c.bias.value == pytest.approx(bias, rel=0.05)
         assert c.tau.low <= c.tau.value <= c.tau.high
+    # Averaging velocity and prediction alike over 0.1 s keeps the model exact.
+    smooth = ident.identify(blind, resamples=20, smooth=0.1)
+    assert smooth.delay_ticks.value == 4
+    assert smooth.channels["omega"].tau.value == pytest.approx(0.08, rel=0.02)
+    assert smooth.channels["v"].efficiency.value == pytest.approx(0.9, rel=0.02)
     known = ident.identify(rec, resamples=20)
     assert all(c.bias is None for c in known.channels.values())
     assert known.channels["v"].efficiency.value == pytest.approx(0.9, rel=0.02)
