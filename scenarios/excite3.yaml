@@ -60,3 +60,9 @@ sensing:                     # pose noise of `formctl run` and of the emulated t
 criteria:                    # a loose verdict: this run is for identification, not for the claims
   formation_error_pct: 25.0  # max formation error [% of spacing]
   path_deviation_m: 0.05     # max deviation from the path [m]
+
+drive:                       # the real-robot loop (`formctl drive`); command-line options override
+  accel_v: 5.0               # |dv/dt| limit [m/s^2] and
+  accel_omega: 100.0         # |domega/dt| limit [rad/s^2]: a step reaches the wheels in one tick,
+                             # as identify assumes (it reads the controller's command; epuck3's
+                             # 0.5 and 10 turn a 1.6 rad/s step into a 0.16 s ramp, lag to it)
