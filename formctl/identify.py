@@ -106,6 +106,8 @@ def read_run(folder: Path, variant: str = "adaptive") -> Recording:
         if variant not in names:
             raise InputError(f"{csv}: no variant {variant!r} (it holds {', '.join(names)})")
         ts = ts[ts["variant"].astype(str) == variant]
+    if ts.empty:
+        raise InputError(f"{csv}: no rows" + (f" of variant {variant!r}" if variant else ""))
     robots = sorted(ts["robot"].unique())
     frames = [ts[ts["robot"] == r].sort_values("t") for r in robots]
     try:

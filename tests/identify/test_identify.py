@@ -218,6 +218,13 @@ def test_a_drive_of_real_robots_has_its_disturbance_fitted_as_a_bias(tmp_path: P
     assert got["channels"]["v"]["efficiency"]["value"] == pytest.approx(1.0, rel=0.02)
 
 
+def test_a_timeseries_without_rows_is_one_line_and_exit_2(tmp_path: Path) -> None:
+    (tmp_path / "timeseries.csv").write_text("t,robot,x,y,psi,v,omega\n")
+    result = CliRunner().invoke(app, ["identify", str(tmp_path)])
+    assert result.exit_code == 2
+    assert "no rows" in result.output
+
+
 def test_a_column_that_is_not_numbers_is_one_line_and_exit_2(tmp_path: Path) -> None:
     rows = ["t,robot,x,y,psi,v,omega"] + [f"{k / 100},0,{k},0,0,fast,0" for k in range(60)]
     (tmp_path / "timeseries.csv").write_text("\n".join(rows) + "\n")
