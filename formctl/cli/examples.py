@@ -53,7 +53,7 @@ EXAMPLES: dict[str, tuple[tuple[str, str], ...]] = {
         ("formctl animate results/column3/20261215-120000 --gif --fps 10", "a small GIF"),
     ),
     "identify": (
-        ("formctl identify results/excite1/20261215-120000", "the plant of a drive, a table"),
+        ("formctl identify results/excite3/20261215-120000", "the plant of a drive, a table"),
         ("formctl identify results/column3/20261215-120000 --check", "and its replay error"),
         ("formctl identify RUN --json --out plant.yaml", "JSON; the fragment to plant.yaml"),
     ),
