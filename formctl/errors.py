@@ -6,7 +6,7 @@ Exit codes (stable, documented in the README):
 * 1 — ``--check`` found a failed criterion or a diverged variant;
 * 2 — bad input: a scenario, an override, a grid, a missing file (`InputError`);
 * 3 — a run could not be carried out: a robot link failed, the results folder is unwritable
-  (`RunError`);
+  or another formctl process is writing it (`RunError`, `formctl.results.lock`);
 * 130 — interrupted by Ctrl-C, SIGTERM, SIGHUP or SIGQUIT, all alike (not 128 + the signal's
   number: 130 means "interrupted, results up to the interrupt kept"; which signal it was is
   printed and, for `drive`, recorded in summary.json). Ctrl-Z in `drive` suspends, it does not

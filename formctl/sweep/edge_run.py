@@ -22,6 +22,7 @@ import numpy as np
 
 from formctl.errors import InputError, RunError
 from formctl.experiments.run import variant_name
+from formctl.results.lock import FolderLock
 from formctl.results.schema import DEFAULT_METRIC, SweepSummary
 from formctl.results.store import SUMMARY, ResultFolder
 from formctl.scenario_update import scenario_with
@@ -53,17 +54,36 @@ def run_edge_sweep(
     """Run (or finish) the edge search of ``spec`` and write its folder; an interrupt, a set
     ``stop`` flag (`formctl.sweep.exec.execute`) or a failed batch leaves the ledger,
     ``points.csv`` and a ``summary.json`` with ``status: interrupted`` (resume with
-    ``--resume``)."""
-    edge = spec.edge
-    assert edge is not None
+    ``--resume``). The folder is locked while the search writes it (`FolderLock`): a second
+    writer is refused."""
+    assert spec.edge is not None
     analysis.check_metric(metric)
-    if resume is None:
+    folder = ResultFolder.create(root, "sweeps", spec.label) if resume is None else resume[0]
+    with FolderLock(folder.path):
+        doc = None if resume is None else resume[1]
+        return _run_edge_sweep(spec, spec.edge, folder, doc, executor, progress, plots, metric,
+                               stop)  # fmt: skip
+
+
+def _run_edge_sweep(
+    spec: SweepSpec,
+    edge: EdgeSearch,
+    folder: ResultFolder,
+    resumed: dict[str, Any] | None,
+    executor: Executor | None,
+    progress: Progress | None,
+    plots: bool,
+    metric: str,
+    stop: Callable[[], object] | None,
+) -> SweepOutcome:
+    """`run_edge_sweep` in a folder it holds: a new one, or one to finish (``resumed``: its
+    sweep.yaml)."""
+    if resumed is None:
         created = datetime.now().isoformat(timespec="seconds")
-        folder = ResultFolder.create(root, "sweeps", spec.label)
         write_document(folder, SWEEP_YAML, spec.document(created))
         done: dict[int, dict[str, Any]] = {}
     else:
-        folder, doc = resume
+        doc = resumed
         created = str(doc.get("created") or datetime.now().isoformat(timespec="seconds"))
         done = read_ledger(folder)
     points = list(spec.assignments())

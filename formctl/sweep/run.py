@@ -26,6 +26,7 @@ from typing import Any
 
 from formctl.errors import InputError, RunError
 from formctl.results import provenance
+from formctl.results.lock import FolderLock
 from formctl.results.schema import DEFAULT_METRIC
 from formctl.results.store import ResultFolder
 from formctl.sweep import analysis as sweep_analysis
@@ -118,20 +119,39 @@ def run_sweep(
     the ledger, ``points.csv`` and a ``summary.json`` with ``status: interrupted``.
 
     ``progress(units_done, units_total)`` reports after each batch (and during in-process ones);
-    ``stop``: a flag that ends the simulating as an interrupt once set (`execute`)."""
+    ``stop``: a flag that ends the simulating as an interrupt once set (`execute`). The folder
+    is locked while the sweep writes it (`FolderLock`): a second writer is refused."""
     sweep_analysis.check_metric(metric)
     tasks = spec.tasks or plan(spec)
+    folder = ResultFolder.create(root, "sweeps", spec.label) if resume is None else resume[0]
+    with FolderLock(folder.path):
+        doc = None if resume is None else resume[1]
+        return _run_sweep(spec, tasks, folder, doc, executor, progress, plots, metric, stop)
+
+
+def _run_sweep(
+    spec: SweepSpec,
+    tasks: list[Task],
+    folder: ResultFolder,
+    resumed: dict[str, Any] | None,
+    executor: Executor | None,
+    progress: Progress | None,
+    plots: bool,
+    metric: str,
+    stop: Callable[[], object] | None,
+) -> SweepOutcome:
+    """`run_sweep` in a folder it holds: a new one, or one to finish (``resumed``: its
+    sweep.yaml)."""
     started = provenance.now()
-    if resume is None:
+    if resumed is None:
         created = started
-        folder = ResultFolder.create(root, "sweeps", spec.label)
         doc = spec.document(created)
         doc["provenance"] = provenance.collect(created) | {"finished": None}  # summary.json's
         write_document(folder, SWEEP_YAML, doc)
         done: dict[int, list[list[int]]] = {}
         store = RowStore(sweep_analysis.kept_columns(spec, metric))
     else:
-        folder, doc = resume
+        doc = resumed
         created = str(doc.get("created") or provenance.now())
         store, done = _load(folder, spec, metric)
         by_index = {t.index: t for t in tasks}

@@ -225,6 +225,7 @@ def test_interrupt_keeps_finished_batches_and_resumes(tmp_path, reference, sig, 
     assert s["status"] == "interrupted" and 2 <= s["runs_done"] < 12
     assert (folder / "INCOMPLETE").exists()
     assert len(pd.read_csv(folder / "points.csv")) == 2 * s["runs_done"]
+    assert not (folder / ".lock").exists()  # let go on the interrupt
 
     changed = runner.invoke(app, ["sweep", "mu=0.01,0.05", "--resume", str(folder)])
     assert changed.exit_code == 2 and "differs" in changed.stderr
@@ -233,6 +234,45 @@ def test_interrupt_keeps_finished_batches_and_resumes(tmp_path, reference, sig, 
     assert (folder / "points.csv").read_bytes() == reference
     again = runner.invoke(app, ["sweep", "--resume", str(folder)])
     assert again.exit_code == 0 and "already complete" in again.stderr
+
+
+def test_a_second_resume_of_a_running_sweep_refuses_naming_the_first(tmp_path, reference):
+    """Two resumes of one folder: the second is refused at once (exit 3, one line naming the
+    first one's PID) and the first finishes the sweep alone, each batch once in the ledger. The
+    lock a SIGKILLed sweep left behind holds nobody back."""
+    killed, folder = _start_and_signal(tmp_path, signal.SIGKILL)
+    killed.communicate()
+    lock = folder / ".lock"
+    assert lock.read_text().strip() == str(killed.pid)
+    slower = CHILD.replace("time.sleep(0.25)", "time.sleep(1.0)")  # ≥ 5 batches left: ≥ 5 s
+    first = subprocess.Popen(
+        [sys.executable, "-c", slower, "sweep", "--resume", str(folder), "--json"],
+        cwd=ROOT,
+        text=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
+    deadline = time.monotonic() + 120  # a safety net for a wedged child, not a measurement
+    while not (lock.exists() and lock.read_text().strip() == str(first.pid)):
+        if first.poll() is not None or time.monotonic() > deadline:
+            first.kill()
+            pytest.fail(f"the first resume never took the lock: {first.communicate()}")
+        time.sleep(0.02)
+    second = runner.invoke(app, ["sweep", "--resume", str(folder)])
+    still_running = first.poll() is None
+    stdout, stderr = first.communicate(timeout=120)
+    assert still_running
+    assert second.exit_code == 3, second.output
+    (line,) = second.stderr.strip().splitlines()
+    assert line == (
+        f"error: {folder}: in use by another formctl (PID {first.pid}); "
+        "wait for it to end or stop it"
+    )
+    assert first.returncode == 0, stderr
+    assert json.loads(stdout)["status"] == "complete"
+    assert (folder / "points.csv").read_bytes() == reference
+    assert len((folder / "ledger.jsonl").read_text().splitlines()) == BATCHES
+    assert not lock.exists()
 
 
 def test_edge_through_the_cli(tmp_path):
