@@ -16,9 +16,10 @@ import time
 
 import pytest
 
-from formctl.live import RATE
-
+pytest.importorskip("foxglove")  # the interop extra: pip install 'formctl[interop]'
 websockets = pytest.importorskip("websockets")
+
+from formctl.live import RATE  # noqa: E402
 
 
 def _free_port() -> int:

@@ -49,21 +49,24 @@ def _line(f: dict[str, Any]) -> str:
 @handles_errors
 def validate(
     scenario: Annotated[
-        list[Path], typer.Argument(metavar="SCENARIO...", help=SCENARIO_HELP, show_default=False)
-    ],
+        list[Path] | None,
+        typer.Argument(metavar="SCENARIO", help=SCENARIO_HELP, show_default=False),
+    ] = None,
     set_: SetOption = None,
     as_json: Annotated[
         bool, typer.Option("--json", help="print one JSON object per file, in a list")
     ] = False,
 ) -> None:
     reports: list[dict[str, Any]] = []
-    for arg in scenario:
+    given: list[Path | None] = list(scenario or []) or [None]  # none: what `run` would run
+    for arg in given:
+        name = str(arg if arg is not None else scenario_file(None))
         try:
             path = scenario_file(arg)
             facts = _facts(load_scenario(path, set_ or []))
-            reports.append({"file": str(arg), "ok": True, "scenario": facts, "errors": []})
+            reports.append({"file": name, "ok": True, "scenario": facts, "errors": []})
         except FormctlError as exc:
-            reports.append({"file": str(arg), "ok": False, "errors": list(exc.problems)})
+            reports.append({"file": name, "ok": False, "errors": list(exc.problems)})
     if as_json:
         sys.stdout.write(json.dumps(reports, indent=2, allow_nan=False) + "\n")
     else:

@@ -128,7 +128,9 @@ _WORDS = {int: "N", float: "NUMBER", str: "TEXT", Path: "PATH", bool: "BOOL"}
 def in_words(command: Any) -> Any:
     """Placeholders in words in ``command``'s help: a parameter's own ``metavar`` alone
     (``SCENARIO``, ``FIELD=VALUE``), else a word for its type (``N``, ``PATH``), never typer's
-    ``<list[Path]>``."""
+    ``<list[Path]>``; a group's sub-commands (``track markers``) alike."""
+    for sub in dict(getattr(command, "commands", None) or {}).values():
+        in_words(sub)
     for param in getattr(command, "params", []):
         if getattr(param, "_in_words", False) or getattr(param, "is_flag", False):
             continue

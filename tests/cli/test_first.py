@@ -60,10 +60,18 @@ def test_every_command_has_two_or_three_examples_whose_options_exist(name):
         assert line in help_text
 
 
-def test_placeholders_are_words_not_python_types():
-    for name in ("run", "validate", "sweep", "report", "drive"):
-        text = cli(name, "--help").stdout
-        assert not re.search(r"<(list\[|int>|float>|str>|path>|bool>)", text), f"{name}: {text}"
+@pytest.mark.parametrize(
+    "name",
+    ["run", "validate", "sweep", "report", "drive", "track", "track markers", "track board",
+     "track calibrate", "track check"],
+)  # fmt: skip
+def test_placeholders_are_words_not_python_types(name):
+    text = cli(*name.split(), "--help").stdout
+    assert not re.search(r"<(list\[|int>|float>|str>|path>|bool>)", text), f"{name}: {text}"
+    assert re.search(r" (PATH|N|NUMBER|TEXT|FILE|SCENARIO)\b", text), f"{name}: {text}"
+
+
+def test_placeholders_name_the_fields():
     assert "FIELD=VALUE" in cli("run", "--help").stdout
     assert "SCENARIO" in cli("validate", "--help").stdout
 
@@ -175,6 +183,20 @@ def test_validate_reports_every_file_and_exits_2_if_any_is_bad(tmp_path):
     assert "column3: ok — column3: 3 robots" in err and "polyline3: ok" in err
     assert f"{bad}:2" in err and "missing.yaml: no such file" in err
     assert "2 of 4 files ok" in err
+
+
+def test_validate_with_no_argument_checks_the_scenario_run_would_run(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # no project here: the built-in column3
+    res = cli("validate")
+    assert res.exit_code == 0, res.output
+    assert res.stderr == f"{builtin.resolve(None)}: ok — column3: 3 robots, column, sinusoid, " \
+        "60 s at dt=0.01 s, mu=0.05; |m_v| ≤ 0.035 m/s, |m_ω| ≤ 0.45 rad/s\n"  # fmt: skip
+    cli("init", tmp_path)  # inside a project: its scenarios/column3.yaml, as `formctl run`
+    (tmp_path / "scenarios" / "column3.yaml").write_text("controller:\n  mu: -1\n")
+    res = cli("validate")
+    assert res.exit_code == 2 and res.stderr.startswith("error: scenarios/column3.yaml:2"), (
+        res.stderr
+    )
 
 
 def test_validate_json_gives_one_object_per_file(tmp_path):

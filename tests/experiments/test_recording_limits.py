@@ -26,7 +26,9 @@ from pathlib import Path
 
 import pytest
 
-from formctl.experiments.recording import read_recording
+pytest.importorskip("mcap")  # the interop extra: pip install 'formctl[interop]'
+
+from formctl.experiments.recording import read_recording  # noqa: E402
 from formctl.experiments.recording.limits import MAX_CHUNK_BYTES
 from tests.experiments import recording_files as rf
 

@@ -8,7 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from formctl.scenario import TrackingAnchor
+pytest.importorskip("cv2")  # the camera extra: pip install 'formctl[camera]'
+
+from formctl.scenario import TrackingAnchor  # noqa: E402
 from formctl.tracking.camera import Calibration, CameraPose
 from formctl.tracking.floor import Anchors
 from formctl.tracking.render import Scene, overhead_camera
