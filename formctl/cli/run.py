@@ -25,8 +25,10 @@ from formctl.cli.common import (
     load,
     out,
     say_stopping_simulation,
+    scenario_file,
 )
 from formctl.experiments.run import backend_of, parse_laws, run_experiment
+from formctl.results.label import RunLabel
 
 
 def _progress_callback(enabled: bool) -> tuple[Any, Any]:
@@ -116,9 +118,27 @@ def run(
             "(default: the scenario's law and the baseline)",
         ),
     ] = None,
+    name: Annotated[
+        str | None,
+        typer.Option(
+            "--name",
+            metavar="TEXT",
+            help="name the run: in summary.json, the report and the "
+            "folder's name (results/<scenario>/<stamp>-<name>)",
+        ),
+    ] = None,
+    tag: Annotated[
+        list[str] | None,
+        typer.Option("--tag", metavar="TAG", help="tag the run (summary.json, report); repeatable"),
+    ] = None,
+    note: Annotated[
+        str | None,
+        typer.Option("--note", metavar="TEXT", help="a note on the run (summary.json, report)"),
+    ] = None,
 ) -> None:
     """Simulate a scenario with and without the adaptive contour and judge both."""
     s = load(scenario, set_)
+    label = RunLabel.of(name, tag, note)
     law_list = parse_laws(laws) if laws is not None else None
     formats = figure_formats(figures)
     backend = backend_of(s, backend)
@@ -153,6 +173,8 @@ def run(
             backend=backend,
             seeds=seeds,
             laws=law_list,
+            label=label,
+            source=scenario_file(scenario),
         )
     if holder.held:
         err.print(f"interrupted after the results were written: {outcome.folder}", markup=False)

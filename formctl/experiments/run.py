@@ -33,6 +33,7 @@ from formctl.loop import budget
 from formctl.loop.recorder import COLUMNS
 from formctl.loop.runner import LoopResult, Progress, build_batch, simulate
 from formctl.results import provenance
+from formctl.results.label import RunLabel
 from formctl.results.schema import METRICS, OUTCOME, RunParameters, RunSummary, unverified
 from formctl.results.store import SUMMARY, ResultFolder
 from formctl.scenario import Scenario, dump_scenario
@@ -177,6 +178,7 @@ def write_run(
     formats: Sequence[str] = ("png",),
     epoch0: float | None = None,
     started: str | None = None,
+    source: str | Path | None = None,
 ) -> dict[str, Any]:
     """Write every file of a run folder (summary.json last) and mark it complete; the figures in
     each of ``formats`` (`formctl.results.store.FIGURE_FORMATS`).
@@ -187,7 +189,8 @@ def write_run(
     ``epoch0``: the Unix time [s] of t = 0, which adds an ``epoch`` column (µs, as text:
     ``%.9g`` would round it to 10 s) after ``t`` in timeseries.csv (drives, to line up with
     tracker logs and video). ``started``: when the run began (`formctl.results.provenance.now`;
-    default: now), for ``created`` and the provenance."""
+    default: now), for ``created`` and the provenance; ``source``: the scenario's file, whose
+    repository's commit the provenance records (``scenario_git``)."""
     started = started or provenance.now()
     folder.write_text("scenario.yaml", dump_scenario(scenario))
     columns = result.timeseries_columns(names)
@@ -228,7 +231,7 @@ def write_run(
     if unverified(summary["poses"], summary.get("unverified")):
         for v in result_variants.values():
             v["pass"] = None
-    summary["provenance"] = provenance.collect(started)
+    summary["provenance"] = provenance.collect(started, source)
     summary = RunSummary.model_validate(summary).document()
     folder.write_json(SUMMARY, summary)
     if not result.interrupted:
@@ -261,6 +264,8 @@ def run_experiment(
     backend: str | None = None,
     seeds: int = 1,
     laws: Sequence[str] | None = None,
+    label: RunLabel | None = None,
+    source: str | Path | None = None,
 ) -> RunOutcome:
     """Validate-time checks done, simulate and write one run; returns its folder and summary.
 
@@ -275,6 +280,8 @@ def run_experiment(
     ``backend``: ``sim`` (model (1)) or ``physics`` (MuJoCo); default: `backend_of`.
     ``laws``: one variant per ``controller.law`` instead of the scenario and its baseline
     (`variants_of`), all on the same seed, disturbances, noise and plant.
+    ``label``: the run's name (also in its folder's name), tags and note; ``source``: the
+    scenario's file (`write_run`).
     """
     backend = backend_of(scenario, backend)
     if backend == "physics":  # without MuJoCo: the install hint, before anything is written
@@ -306,13 +313,17 @@ def run_experiment(
         else:
             field, spread_table = spread(names, seed_run, [result.summary(), *others])
             extra = {"seeds": field}
+    if label is not None:
+        extra = (extra or {}) | label.fields()
     with writing():
-        folder = ResultFolder.create(root, scenario.name)
+        folder = ResultFolder.create(
+            root, scenario.name, name=None if label is None else label.name
+        )
         if spread_table is not None:
             folder.write_csv("seeds.csv", spread_table)
         summary = write_run(
             folder, scenario, result, names, backend=backend, plots=plots, formats=formats,
-            started=started, extra=extra,
+            started=started, extra=extra, source=source,
         )  # fmt: skip
     return RunOutcome(folder.path, summary, spread_interrupted)
 

@@ -5,6 +5,9 @@
 
 * ``formctl``: the version; ``git``: the commit and whether the work tree had changes
   (``dirty``), when formctl runs from a git checkout (None for an installed wheel);
+* ``scenario_git``: the same of the git repository holding the scenario file (the lab's own
+  repository: the commit a reader of the results asks for), None when it is in none (a run
+  and a sweep record it: their scenario is a file);
 * ``python`` and the versions of the libraries the numbers depend on (`LIBRARIES`, read from
   the installed distributions' metadata: nothing is imported for it);
 * ``command``: the command line as typed (``shlex.join`` of ``sys.argv``), ``host`` and
@@ -52,10 +55,10 @@ def library_versions() -> dict[str, str | None]:
     return out
 
 
-def _git(*args: str) -> str | None:
+def _git(*args: str, where: Path = _SOURCE) -> str | None:
     try:
         done = subprocess.run(
-            ["git", "-C", str(_SOURCE), *args],
+            ["git", "-C", str(where), *args],
             capture_output=True,
             text=True,
             timeout=2,
@@ -66,14 +69,17 @@ def _git(*args: str) -> str | None:
     return done.stdout.strip() if done.returncode == 0 else None
 
 
-def git_state() -> dict[str, Any] | None:
-    """``{"commit": sha, "dirty": bool}`` of the checkout formctl runs from, or None."""
-    if not (_SOURCE / ".git").exists():  # an installed package: site-packages is no checkout
-        return None
-    commit = _git("rev-parse", "HEAD")
+def git_state(where: Path | None = None) -> dict[str, Any] | None:
+    """``{"commit": sha, "dirty": bool}`` of the checkout formctl runs from, or of the
+    repository holding the folder ``where`` (git looks up from it); None outside one."""
+    if where is None:
+        where = _SOURCE
+        if not (_SOURCE / ".git").exists():  # an installed package: site-packages is no checkout
+            return None
+    commit = _git("rev-parse", "HEAD", where=where)
     if not commit:
         return None
-    status = _git("status", "--porcelain", "--untracked-files=no")
+    status = _git("status", "--porcelain", "--untracked-files=no", where=where)
     return {"commit": commit, "dirty": bool(status) if status is not None else None}
 
 
@@ -86,11 +92,14 @@ def command_line() -> str:
     return shlex.join(argv)
 
 
-def collect(started: str) -> dict[str, Any]:
-    """The provenance of a result that began at ``started`` (`now`) and ends now."""
-    return {
-        "formctl": formctl.__version__,
-        "git": git_state(),
+def collect(started: str, scenario: str | Path | None = None) -> dict[str, Any]:
+    """The provenance of a result that began at ``started`` (`now`) and ends now; with
+    ``scenario`` (its file), the state of the repository holding it."""
+    found: dict[str, Any] = {"formctl": formctl.__version__, "git": git_state()}
+    if scenario is not None:
+        where = Path(scenario).resolve().parent
+        found["scenario_git"] = git_state(where) if where.is_dir() else None
+    return found | {
         "python": platform.python_version(),
         "libraries": library_versions(),
         "command": command_line(),

@@ -254,12 +254,14 @@ class GitState(_Doc):
 
 class Provenance(_Doc):
     """What produced a result (`formctl.results.provenance.collect` fills it): formctl's
-    version, the git commit and dirty flag of a checkout (None for an installed package), Python
+    version, the git commit and dirty flag of a checkout (None for an installed package), the
+    same of the repository holding the scenario file (``scenario_git``; None outside one), Python
     and library versions, the command line, host and platform, start and end as ISO 8601 local
     times with their UTC offset (``finished`` is null in a sweep.yaml, written first)."""
 
     formctl: str | None = None
     git: GitState | None = None
+    scenario_git: GitState | None = None
     python: str | None = None
     libraries: dict[str, str | None] = Field(default_factory=dict)
     command: str | None = None
@@ -326,6 +328,9 @@ class RunSummary(_Doc):
     run_dir: str | None = None
     scenario: str | None = None
     description: str | None = None
+    name: str | None = Field(None, description="run --name: the run's own name")
+    tags: list[str] | None = Field(None, description="run --tag: the run's tags, in order given")
+    note: str | None = Field(None, description="run --note: a free-text note")
     created: str | None = None
     backend: str | None = None
     poses: str | None = Field(None, description="what the metrics were measured on: POSES")

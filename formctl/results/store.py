@@ -2,7 +2,7 @@
 
 Layout::
 
-    results/<scenario>/<YYYYmmdd-HHMMSS>[-n]/          one `formctl run` or `formctl drive`
+    results/<scenario>/<YYYYmmdd-HHMMSS>[-name][-n]/   one `formctl run` or `formctl drive`
     results/sweeps/<scenario>-<params>/<YYYYmmdd-HHMMSS>[-n]/   one `formctl sweep`
 
 A folder is created together with a file ``INCOMPLETE``; every file is written to a temporary
@@ -47,6 +47,13 @@ def _slug(text: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "-", text).strip("-") or "run"
 
 
+def slug(name: str) -> str:
+    """A run's ``--name`` as a folder-name part: each run of characters other than ASCII
+    letters, digits, ``_``, ``.`` and ``-`` becomes one ``-``, no ``-`` or ``.`` at either end
+    (``"μ = 0.1, tuned"`` → ``"0.1-tuned"``), at most 60 characters, never empty (``run``)."""
+    return re.sub(r"[^A-Za-z0-9_.-]+", "-", name).strip("-.")[:60].strip("-.") or "run"
+
+
 class ResultFolder:
     """One run or sweep folder, written file by file, atomically."""
 
@@ -66,10 +73,15 @@ class ResultFolder:
         return cls(path)
 
     @classmethod
-    def create(cls, root: str | Path, *parts: str, now: datetime | None = None) -> ResultFolder:
-        """Make ``root/<parts…>/<timestamp>[-n]/`` with its INCOMPLETE marker; never reuses one."""
+    def create(
+        cls, root: str | Path, *parts: str, now: datetime | None = None, name: str | None = None
+    ) -> ResultFolder:
+        """Make ``root/<parts…>/<timestamp>[-name][-n]/`` with its INCOMPLETE marker (``name``
+        slugged: `slug`); never reuses one."""
         base = Path(root).joinpath(*(_slug(p) for p in parts))
         stamp = (now or datetime.now()).strftime("%Y%m%d-%H%M%S")
+        if name:
+            stamp = f"{stamp}-{slug(name)}"
         try:
             base.mkdir(parents=True, exist_ok=True)
             for n in range(10_000):

@@ -258,7 +258,7 @@ def summary_head(
         "seeds": len(spec.seeds),
         "baseline": baseline,
         "fingerprint": spec.fingerprint,
-        "provenance": provenance.collect(started or created),
+        "provenance": provenance.collect(started or created, spec.source.get("file")),
     }
 
 

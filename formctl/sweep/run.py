@@ -146,7 +146,8 @@ def _run_sweep(
     if resumed is None:
         created = started
         doc = spec.document(created)
-        doc["provenance"] = provenance.collect(created) | {"finished": None}  # summary.json's
+        source = spec.source.get("file")
+        doc["provenance"] = provenance.collect(created, source) | {"finished": None}  # summary's
         write_document(folder, SWEEP_YAML, doc)
         done: dict[int, list[list[int]]] = {}
         store = RowStore(sweep_analysis.kept_columns(spec, metric))

@@ -29,13 +29,14 @@ from formctl.results.store import SUMMARY
 #: The largest summary.json / scenario.yaml / sweep.yaml a report reads [bytes]; formctl writes
 #: a few kB, so anything near this is not a formctl file.
 MAX_DOCUMENT_BYTES = 16 * 2**20
-#: The name of a timestamped results folder: ``YYYYMMDD-HHMMSS`` with an optional ``-k``.
-STAMP = re.compile(r"^\d{8}-\d{6}(-\d+)?$")
+#: The name of a timestamped results folder: ``YYYYMMDD-HHMMSS``, then optionally the run's
+#: slugged ``--name`` (`formctl.results.store.slug`) and ``-k``.
+STAMP = re.compile(r"^\d{8}-\d{6}(-[A-Za-z0-9_.-]+)?$")
 Model = TypeVar("Model", bound=BaseModel)
 
 
 def stamp_time(name: str) -> datetime | None:
-    """The time in a folder name ``YYYYMMDD-HHMMSS[-k]``, or None."""
+    """The time in a folder name ``YYYYMMDD-HHMMSS[-name][-k]``, or None."""
     try:
         return datetime.strptime(name[:15], "%Y%m%d-%H%M%S") if STAMP.match(name) else None
     except ValueError:

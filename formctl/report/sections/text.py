@@ -12,7 +12,7 @@ from typing import Any
 from formctl.report.doc import Badge, Content, Details, Link, Mono, Para, Table
 from formctl.report.read.compare import MISSING
 from formctl.report.read.entries import Entry, RunEntry, SweepEntry
-from formctl.results.schema import JUDGED, Provenance, metric
+from formctl.results.schema import JUDGED, GitState, Provenance, metric
 
 #: The badge style of each verdict or state.
 BADGE_KIND = {
@@ -129,15 +129,21 @@ def provenance_block(p: Provenance | None) -> Details | None:
     folder predates provenance."""
     if p is None:
         return None
-    git = "—"
-    if p.git is not None and p.git.commit:
-        git = f"{p.git.commit[:12]}" + (" (uncommitted changes)" if p.git.dirty else "")
     libs = ", ".join(f"{k} {v}" for k, v in p.libraries.items() if v)
-    rows: list[list[Content]] = [
-        ["formctl", f"{p.formctl or '?'} · git {git}"],
+    rows: list[list[Content]] = [["formctl", f"{p.formctl or '?'} · git {_commit(p.git)}"]]
+    if "scenario_git" in p.model_fields_set:  # a run's or sweep's: the scenario file's repository
+        rows.append(["scenario's repository", f"git {_commit(p.scenario_git)}"])
+    rows += [
         ["command", Mono(p.command or "?")],
         ["started → finished", f"{p.started or '?'} → {p.finished or '?'}"],
         ["host", f"{p.host or '?'} · {p.platform or '?'}"],
         ["Python, libraries", f"Python {p.python or '?'}; {libs}"],
     ]
     return Details("Provenance: what produced this result", [Table([], rows, css="facts")])
+
+
+def _commit(git: GitState | None) -> str:
+    """``0123456789ab (uncommitted changes)``, or ``—`` outside a repository."""
+    if git is None or not git.commit:
+        return "—"
+    return git.commit[:12] + (" (uncommitted changes)" if git.dirty else "")
