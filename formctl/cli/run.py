@@ -27,6 +27,7 @@ from formctl.cli.common import (
     say_stopping_simulation,
     scenario_file,
 )
+from formctl.errors import InputError
 from formctl.experiments.run import backend_of, parse_laws, run_experiment
 from formctl.results.label import RunLabel
 
@@ -52,7 +53,6 @@ def _progress_callback(enabled: bool) -> tuple[Any, Any]:
 
 def figure_formats(text: str) -> tuple[str, ...]:
     """``--figures png,pdf,svg`` → the formats, each known (`FIGURE_FORMATS`), or an InputError."""
-    from formctl.errors import InputError
     from formctl.results.store import FIGURE_FORMATS
 
     formats = tuple(dict.fromkeys(f.strip().lower() for f in text.split(",") if f.strip()))
@@ -135,17 +135,26 @@ def run(
         str | None,
         typer.Option("--note", metavar="TEXT", help="a note on the run (summary.json, report)"),
     ] = None,
+    quiet: Annotated[
+        bool,
+        typer.Option(
+            "--quiet", "-q", help="print only the results folder's path (errors still on stderr)"
+        ),
+    ] = False,
 ) -> None:
     """Simulate a scenario with and without the adaptive contour and judge both."""
+    if quiet and as_json:
+        raise InputError("--quiet and --json exclude each other: --json prints the summary")
     s = load(scenario, set_)
     label = RunLabel.of(name, tag, note)
     law_list = parse_laws(laws) if laws is not None else None
     formats = figure_formats(figures)
     backend = backend_of(s, backend)
-    if backend == "sim" and s.physics.disturbed():
+    if backend == "sim" and s.physics.disturbed() and not quiet:
         err.print("note: the physics: section is ignored by the kinematic simulator", markup=False)
-    compile_notice()
-    bar, update = _progress_callback(not as_json)
+    if not quiet:
+        compile_notice()
+    bar, update = _progress_callback(not (as_json or quiet))
 
     holder = InterruptsHeld("the results folder")
     with (
@@ -197,6 +206,8 @@ def run(
         sys.stdout.write(
             json.dumps(brief_json(summary, outcome.folder), indent=2, allow_nan=False) + "\n"
         )
+    elif quiet:
+        sys.stdout.write(f"{outcome.folder}\n")
     else:
         out.print(comparison_table(summary))
         out.print(f"results: {outcome.folder}", markup=False)
