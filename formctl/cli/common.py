@@ -232,6 +232,26 @@ SetOption = Annotated[
     ),
 ]
 
+#: ``--name``, ``--tag`` and ``--note`` of the commands that write a run folder
+#: (`formctl.results.label.RunLabel`).
+NameOption = Annotated[
+    str | None,
+    typer.Option(
+        "--name",
+        metavar="TEXT",
+        help="name the run: in summary.json, the report and the folder's name "
+        "(results/<scenario>/<stamp>-<name>)",
+    ),
+]
+TagOption = Annotated[
+    list[str] | None,
+    typer.Option("--tag", metavar="TAG", help="tag the run (summary.json, report); repeatable"),
+]
+NoteOption = Annotated[
+    str | None,
+    typer.Option("--note", metavar="TEXT", help="a note on the run (summary.json, report)"),
+]
+
 
 def scenario_file(arg: Path | None) -> Path:
     """The file a scenario argument means (`formctl.builtin.resolve`); an InputError naming the

@@ -15,7 +15,10 @@ import typer
 
 from formctl.cli.common import (
     ForceOption,
+    NameOption,
+    NoteOption,
     SetOption,
+    TagOption,
     app,
     brief_json,
     comparison_table,
@@ -23,6 +26,7 @@ from formctl.cli.common import (
     handles_errors,
     load,
     out,
+    scenario_file,
     verdict_text,
 )
 
@@ -141,6 +145,9 @@ def evaluate(
     check: Annotated[
         bool, typer.Option("--check", help="exit 1 unless the verdict is PASS (UNVERIFIED fails)")
     ] = False,
+    name: NameOption = None,
+    tag: TagOption = None,
+    note: NoteOption = None,
 ) -> None:
     """Judge an external recording by the scenario's criteria, like a run (backend: recording).
 
@@ -148,11 +155,15 @@ def evaluate(
     verdict is UNVERIFIED; gaps longer than evaluate.max_gap_ticks stay missing, never
     interpolated. Exit 0 with any verdict, 1 with --check unless PASS, 2 for bad input."""
     from formctl.experiments.evaluate import evaluate_recording
+    from formctl.results.label import RunLabel
 
+    label = RunLabel.of(name, tag, note)
     if recording.is_dir() or recording.suffix in (".bag", ".mcap"):
         needs("recording")
     s = load(scenario, set_)
-    outcome = evaluate_recording(recording, s, _mapping(map_), out_dir, variant, t0, plots)
+    outcome = evaluate_recording(
+        recording, s, _mapping(map_), out_dir, variant, t0, plots, label, scenario_file(scenario)
+    )
     summary = outcome.summary
     why = summary.get("unverified")
     for i, r in summary["coverage"]["robots"].items():

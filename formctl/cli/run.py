@@ -15,7 +15,10 @@ from formctl.cli.common import (
     SCENARIO_HELP,
     Interrupts,
     InterruptsHeld,
+    NameOption,
+    NoteOption,
     SetOption,
+    TagOption,
     app,
     brief_json,
     comparison_table,
@@ -118,23 +121,9 @@ def run(
             "(default: the scenario's law and the baseline)",
         ),
     ] = None,
-    name: Annotated[
-        str | None,
-        typer.Option(
-            "--name",
-            metavar="TEXT",
-            help="name the run: in summary.json, the report and the "
-            "folder's name (results/<scenario>/<stamp>-<name>)",
-        ),
-    ] = None,
-    tag: Annotated[
-        list[str] | None,
-        typer.Option("--tag", metavar="TAG", help="tag the run (summary.json, report); repeatable"),
-    ] = None,
-    note: Annotated[
-        str | None,
-        typer.Option("--note", metavar="TEXT", help="a note on the run (summary.json, report)"),
-    ] = None,
+    name: NameOption = None,
+    tag: TagOption = None,
+    note: NoteOption = None,
     quiet: Annotated[
         bool,
         typer.Option(

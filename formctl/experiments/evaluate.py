@@ -43,6 +43,7 @@ from formctl.experiments.recording import Recording, Tracks, read_recording
 if TYPE_CHECKING:  # the loop and the writers load on use: a hostile recording is refused first
     from formctl.experiments.run import RunOutcome
     from formctl.loop.batch import LoopResult
+    from formctl.results.label import RunLabel
     from formctl.scenario import Scenario
 
 BACKEND = "recording"
@@ -214,8 +215,12 @@ def evaluate_recording(
     variant: str | None = None,
     t0: float | None = None,
     plots: bool = True,
+    label: RunLabel | None = None,
+    source: str | Path | None = None,
 ) -> RunOutcome:
-    """Read, put on the clock, judge and write; the folder is ``<root>/<scenario>/<stamp>/``.
+    """Read, put on the clock, judge and write; the folder is ``<root>/<scenario>/<stamp>/``
+    (``<stamp>-<name>`` with a ``label``, `formctl.results.label`; ``source``: the scenario's
+    file, for the provenance).
 
     ``summary.json`` says ``poses: recording`` with ``recording`` (file, format, mapping, the
     recording time of t = 0), ``coverage`` per robot and, below the threshold, ``unverified``."""
@@ -238,8 +243,11 @@ def evaluate_recording(
     }
     if why:
         extra["unverified"] = why
-    folder = ResultFolder.create(root, scenario.name)
+    if label is not None:
+        extra |= label.fields()
+    folder = ResultFolder.create(root, scenario.name, name=None if label is None else label.name)
     summary = write_run(
-        folder, scenario, result, [BACKEND], backend=BACKEND, plots=plots, extra=extra
-    )
+        folder, scenario, result, [BACKEND], backend=BACKEND, plots=plots, extra=extra,
+        source=source,
+    )  # fmt: skip
     return RunOutcome(folder.path, summary)

@@ -113,3 +113,22 @@ def test_provenance_holds_the_commit_of_the_scenarios_repository(tmp_path):
     loose = tmp_path / "loose.yaml"  # tmp_path is in no repository
     shutil.copy(ROOT / "scenarios" / "column3.yaml", loose)
     assert _run(loose, tmp_path / "none")["provenance"]["scenario_git"] is None
+
+
+def test_evaluate_takes_the_same_name_tags_and_note(tmp_path):
+    """A recording judged by `formctl evaluate` (here a run's own timeseries.csv) is labelled
+    as a run is, and its provenance holds the scenario file's repository too."""
+    run = _run(ROOT / "scenarios" / "column3.yaml", tmp_path / "runs")
+    res = runner.invoke(
+        app,
+        ["evaluate", str(Path(run["run_dir"]) / "timeseries.csv"), "--scenario",
+         str(ROOT / "scenarios" / "column3.yaml"), "--set", "time.duration=1", "--set",
+         "time.settle=0.5", "--variant", "adaptive", "--out", str(tmp_path / "judged"),
+         "--no-plots", "--name", "bench replay", "--tag", "replay", "--note", "from a run"],
+    )  # fmt: skip
+    assert res.exit_code == 0, res.output
+    (folder,) = (tmp_path / "judged" / "column3").iterdir()
+    assert folder.name.endswith("-bench-replay")
+    doc = json.loads((folder / "summary.json").read_text())
+    assert (doc["name"], doc["tags"], doc["note"]) == ("bench replay", ["replay"], "from a run")
+    assert doc["provenance"]["scenario_git"] == run["provenance"]["scenario_git"]
