@@ -11,7 +11,10 @@ import typer
 from formctl.cli.common import (
     SCENARIO_HELP,
     Interrupts,
+    NameOption,
+    NoteOption,
     SetOption,
+    TagOption,
     app,
     compile_notice,
     err,
@@ -24,6 +27,7 @@ from formctl.cli.common import (
 from formctl.cli.sweep_output import SweepProgress, finish_output, print_json
 from formctl.errors import InputError
 from formctl.experiments.run import BACKENDS
+from formctl.results.label import RunLabel
 from formctl.results.schema import DEFAULT_METRIC
 from formctl.sweep import analysis as sweep_analysis
 from formctl.sweep.edge import split_edge
@@ -117,11 +121,17 @@ def sweep(
     rtol: Annotated[
         float, typer.Option("--rtol", help="relative width of an edge's final bracket")
     ] = 0.01,
+    name: NameOption = None,
+    tag: TagOption = None,
+    note: NoteOption = None,
 ) -> None:
     """Sweep scenario fields over a grid; report the stable interval, the best value, the
     predicted bound of μ, and write points.csv, figures and summary.json. With --edge
     (or 'mu=edge') find the stability edge by batched bisection instead of a grid."""
     sweep_analysis.check_metric(metric)
+    label = RunLabel.of(name, tag, note)
+    if label is not None and resume is not None:
+        raise InputError("--name, --tag and --note name a new sweep; a resume keeps the folder's")
     if backend is not None:  # the base scenario carries the choice: resumes and batches see it
         if backend not in BACKENDS:
             raise InputError(f"--backend {backend}: expected one of {', '.join(BACKENDS)}")
@@ -158,6 +168,7 @@ def sweep(
             source=source,
             edge=search,
         )
+        spec.named = {} if label is None else label.fields()
     compile_notice()
     # The first stop signal is held and read by the engine between blocks of ticks (`execute`),
     # which ends the sweep as interrupted and keeps what finished; a second one ends it at once.

@@ -370,6 +370,9 @@ class SweepSummary(_Doc):
     formctl: str | None = None
     sweep_dir: str | None = None
     scenario: str | None = None
+    name: str | None = Field(None, description="sweep --name: the sweep's own name")
+    tags: list[str] | None = Field(None, description="sweep --tag: its tags, in order given")
+    note: str | None = Field(None, description="sweep --note: a free-text note")
     created: str | None = None
     status: Literal["complete", "interrupted", "failed"] = "complete"
     params: list[str] = Field(default_factory=list)

@@ -250,6 +250,7 @@ def summary_head(
         "formctl": formctl.__version__,
         "sweep_dir": str(folder.path),
         "scenario": spec.base.name,
+        **spec.named,
         "created": created,
         "status": status,
         "params": spec.params,

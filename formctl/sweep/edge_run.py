@@ -58,7 +58,10 @@ def run_edge_sweep(
     writer is refused."""
     assert spec.edge is not None
     analysis.check_metric(metric)
-    folder = ResultFolder.create(root, "sweeps", spec.label) if resume is None else resume[0]
+    if resume is None:
+        folder = ResultFolder.create(root, "sweeps", spec.label, name=spec.named.get("name"))
+    else:
+        folder = resume[0]
     with FolderLock(folder.path):
         doc = None if resume is None else resume[1]
         return _run_edge_sweep(spec, spec.edge, folder, doc, executor, progress, plots, metric,

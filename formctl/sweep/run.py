@@ -123,7 +123,10 @@ def run_sweep(
     is locked while the sweep writes it (`FolderLock`): a second writer is refused."""
     sweep_analysis.check_metric(metric)
     tasks = spec.tasks or plan(spec)
-    folder = ResultFolder.create(root, "sweeps", spec.label) if resume is None else resume[0]
+    if resume is None:
+        folder = ResultFolder.create(root, "sweeps", spec.label, name=spec.named.get("name"))
+    else:
+        folder = resume[0]
     with FolderLock(folder.path):
         doc = None if resume is None else resume[1]
         return _run_sweep(spec, tasks, folder, doc, executor, progress, plots, metric, stop)

@@ -89,7 +89,8 @@ class SweepSpec:
     """Everything that defines a sweep's results: base scenario, grid, seeds, baseline, batches.
 
     ``source`` records where the base came from ({"file": path | None, "set": [...]}) so a resume
-    can re-read it and notice an edited scenario file.
+    can re-read it and notice an edited scenario file. ``named``: the sweep's ``--name``,
+    ``--tag`` and ``--note`` (`formctl.results.label.RunLabel.fields`), kept by a resume.
     """
 
     base: Scenario
@@ -103,6 +104,7 @@ class SweepSpec:
     edge: EdgeSearch | None = None
     #: shared run → the identical earlier run whose row it copies (set by `plan`)
     shared: dict[RunId, RunId] = field(default_factory=dict, repr=False, compare=False)
+    named: dict[str, Any] = field(default_factory=dict, compare=False)
 
     @property
     def params(self) -> list[str]:
@@ -157,7 +159,7 @@ class SweepSpec:
         doc["batch_size"] = self.batch_size
         doc["source"] = self.source
         doc["created"] = created
-        return doc
+        return doc | self.named
 
 
 def _check_value(base: Scenario, param: str, value: Any) -> None:
@@ -356,6 +358,12 @@ def _document_problem(doc: dict[str, Any]) -> str | None:
         sets = source.get("set") or []
         if not isinstance(sets, list) or not all(isinstance(x, str) for x in sets):
             return "source.set: expected a list of dotted.key=value strings"
+    for key in ("name", "note"):
+        if not isinstance(doc.get(key, ""), str):
+            return f"{key}: expected a text"
+    tags = doc.get("tags", [])
+    if not isinstance(tags, list) or not all(isinstance(x, str) for x in tags):
+        return "tags: expected a list of texts"
     return None
 
 
@@ -427,4 +435,5 @@ def resume_spec(
             f"--resume {path}: the sweep there differs ({change}); "
             "refusing to mix results — start a new sweep instead"
         )
+    spec.named = {k: doc[k] for k in ("name", "tags", "note") if k in doc}
     return spec, folder, doc

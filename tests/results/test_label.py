@@ -11,6 +11,7 @@ import subprocess
 from pathlib import Path
 
 import pytest
+import yaml
 from typer.testing import CliRunner
 
 from formctl.cli import app
@@ -132,3 +133,33 @@ def test_evaluate_takes_the_same_name_tags_and_note(tmp_path):
     doc = json.loads((folder / "summary.json").read_text())
     assert (doc["name"], doc["tags"], doc["note"]) == ("bench replay", ["replay"], "from a run")
     assert doc["provenance"]["scenario_git"] == run["provenance"]["scenario_git"]
+
+
+def test_a_sweep_takes_them_too_and_a_resume_keeps_the_folders(tmp_path):
+    res = runner.invoke(
+        app,
+        ["sweep", "mu=0.02,0.05", "--scenario", str(ROOT / "scenarios" / "column3.yaml"),
+         "--set", "time.duration=1", "--set", "time.settle=0.5", "--no-plots", "--out",
+         str(tmp_path), "--name", "mu scan", "--tag", "paper", "--note", "two points"],
+    )  # fmt: skip
+    assert res.exit_code == 0, res.output
+    (folder,) = (tmp_path / "sweeps" / "column3-mu").iterdir()
+    assert re.fullmatch(r"\d{8}-\d{6}-mu-scan", folder.name)
+    summary = json.loads((folder / "summary.json").read_text())
+    stored = yaml.safe_load((folder / "sweep.yaml").read_text())
+    for doc in (summary, stored):
+        assert (doc["name"], doc["tags"], doc["note"]) == ("mu scan", ["paper"], "two points")
+    again = runner.invoke(app, ["sweep", "--resume", str(folder), "--name", "other"])
+    assert again.exit_code == 2
+    assert again.stderr.strip() == (
+        "error: --name, --tag and --note name a new sweep; a resume keeps the folder's"
+    )
+    kept = runner.invoke(app, ["sweep", "--resume", str(folder)])
+    assert kept.exit_code == 0 and "already complete" in kept.stderr
+    report = tmp_path / "report"
+    res = runner.invoke(
+        app, ["report", "--results", str(tmp_path), "--format", "md", "--out", str(report)]
+    )
+    assert res.exit_code == 0, res.output
+    page = (report / "report.md").read_text()
+    assert "“mu scan” · tags: paper" in page and "Note: two points" in page

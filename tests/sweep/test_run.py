@@ -169,6 +169,19 @@ def test_a_stop_flag_ends_the_sweep_as_interrupted_and_it_resumes(base, tmp_path
     ).read_bytes()
 
 
+def test_a_resumed_sweep_keeps_its_name_tags_and_note(base, tmp_path, spec_of):
+    spec = spec_of(base, "mu=0.005,0.01,0.05,0.2", batch_size=2)
+    spec.named = {"name": "μ scan", "tags": ["paper"], "note": "four points"}
+    flag = _FlagAfter(2)
+    cut = run_sweep(spec, tmp_path, None, flag.progress, plots=False, stop=flag)
+    assert cut.status == "interrupted" and cut.folder.name.endswith("-scan")
+    spec2, folder, doc = resume_spec(cut.folder)
+    done = run_sweep(spec2, resume=(folder, doc), plots=False)
+    summary = json.loads((done.folder / "summary.json").read_text())
+    assert done.status == "complete" and done.folder == cut.folder
+    assert {k: summary[k] for k in ("name", "tags", "note")} == spec.named
+
+
 def test_resume_refuses_a_changed_grid_or_scenario(base, tmp_path, spec_of, source):
     column3, short = source
     cut = run_sweep(

@@ -16,6 +16,7 @@ from formctl.report.sections.text import (
     diag,
     factor,
     fmt,
+    label_paras,
     links,
     provenance_block,
     variant_badge,
@@ -217,15 +218,13 @@ def run_section(e: RunEntry, out_dir: Path, regenerate: bool = True) -> Section:
     if s is not None and s.ticks is not None:
         facts.append(f" · {s.ticks} of {s.ticks_planned} ticks")
     blocks: list[Block] = [Heading(3, f"Run {e.name}", None), Para(facts)]
-    if s is not None and (s.name or s.tags):  # the user's name and tags of the run
-        said = [f"“{s.name}”"] if s.name else []
-        said += [f"tags: {', '.join(s.tags)}"] if s.tags else []
-        blocks.append(Para(" · ".join(said)))
+    if s is not None:
+        blocks += label_paras(s.name, s.tags, None)
     description = (s.description if s else None) or e.scenario_data.get("description")
     if description:
         blocks.append(Para(str(description)))
-    if s is not None and s.note:
-        blocks.append(Para(f"Note: {s.note}"))
+    if s is not None:
+        blocks += label_paras(None, None, s.note)
     if e.reason:
         blocks.append(Para(f"{e.state.capitalize()}: {e.reason}.", "note"))
     if e.unverified:

@@ -11,7 +11,14 @@ import pandas as pd
 from formctl.report.doc import Block, Content, Details, Figure, Heading, Mono, Para, Section, Table
 from formctl.report.read.entries import HEADLINE, SweepEntry, variant_verdict
 from formctl.report.read.files import variant_row
-from formctl.report.sections.text import badge, criteria_text, fmt, links, provenance_block
+from formctl.report.sections.text import (
+    badge,
+    criteria_text,
+    fmt,
+    label_paras,
+    links,
+    provenance_block,
+)
 from formctl.report.sections.thumbs import file_url, thumbnail
 from formctl.results.schema import JUDGED, metric
 
@@ -129,6 +136,8 @@ def sweep_section(s: SweepEntry, out_dir: Path) -> Section:
     when = s.created.strftime("%Y-%m-%d %H:%M:%S") if s.created else "date unknown"
     head: list[Content] = [badge(s.overall), f"  {when} · scenario {s.scenario}"]
     blocks: list[Block] = [Heading(3, f"Sweep {s.name}"), Para(head)]
+    if s.summary is not None:
+        blocks += label_paras(s.summary.name, s.summary.tags, s.summary.note)
     if s.reason:
         blocks.append(Para(f"{s.state.capitalize()}: {s.reason}.", "note"))
     for n in s.notes:

@@ -147,3 +147,10 @@ def _commit(git: GitState | None) -> str:
     if git is None or not git.commit:
         return "—"
     return git.commit[:12] + (" (uncommitted changes)" if git.dirty else "")
+
+
+def label_paras(name: str | None, tags: Sequence[str] | None, note: str | None) -> list[Para]:
+    """A run's or sweep's ``--name`` and ``--tag`` in one paragraph, its ``--note`` in another
+    (none for what was not given)."""
+    said = ([f"“{name}”"] if name else []) + ([f"tags: {', '.join(tags)}"] if tags else [])
+    return ([Para(" · ".join(said))] if said else []) + ([Para(f"Note: {note}")] if note else [])
