@@ -6,14 +6,8 @@ checked here."""
 
 from __future__ import annotations
 
-import json
-import resource
-import subprocess
-import sys
-from pathlib import Path
+from .limited import run_child
 
-ROOT = Path(__file__).resolve().parents[2]
-LIMIT = int(1.5 * 2**30)  # address space of the child [bytes]
 EXAMPLES = 150  # per property; six properties
 PROPERTIES = {
     "mcap mutated", "mcap chunks", "bag mutated", "rosbag2 mutated", "jsonl generated",
@@ -22,19 +16,7 @@ PROPERTIES = {
 
 
 def test_generated_recordings_raise_only_formctl_errors_within_a_memory_bound():
-    def cap() -> None:  # pragma: no cover - runs in the child
-        resource.setrlimit(resource.RLIMIT_AS, (LIMIT, LIMIT))
-
-    proc = subprocess.run(
-        [sys.executable, str(Path(__file__).with_name("recording_child.py")), str(EXAMPLES)],
-        capture_output=True,
-        text=True,
-        timeout=600,
-        preexec_fn=cap,
-        cwd=ROOT,
-    )
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    figures = json.loads(proc.stdout.splitlines()[-1])
+    figures = run_child("recording_child.py", EXAMPLES, timeout=600)
     tried, outcomes = figures["tried"], figures["outcomes"]
     print(
         f"\nrecording fuzz: {tried}, {outcomes}, peak RSS {figures['max_rss_bytes'] / 1e6:.0f} MB"
