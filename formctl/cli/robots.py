@@ -34,8 +34,7 @@ from formctl.cli.common import (
 from formctl.errors import InputError
 from formctl.experiments.drive import MAX_SERIAL_RATE, SERIAL_RATE, drive_experiment
 from formctl.results.schema import unverified
-from formctl.scenario import DriveConfig, Scenario
-from formctl.scenario_update import scenario_with
+from formctl.scenario import DriveConfig, Scenario, scenario_with
 
 NO_WATCHDOG = (
     "The e-puck firmware has no watchdog: a robot whose link dies, or whose host exits without "

@@ -41,8 +41,7 @@ from formctl.plant import ki_bound, mu_bound
 from formctl.results import provenance
 from formctl.results.store import ResultFolder
 from formctl.results.table import compile_writer
-from formctl.scenario import DriveConfig, Scenario
-from formctl.scenario_update import scenario_with
+from formctl.scenario import DriveConfig, Scenario, scenario_with
 
 MAX_SERIAL_RATE = 50.0
 """The highest control rate a serial e-puck sustains (epuck.md: 10–50 Hz) [Hz]."""

@@ -8,7 +8,7 @@ import numpy as np
 
 from formctl.errors import InputError
 from formctl.plant import ki_bound, mu_bound
-from formctl.scenario_update import scenario_with
+from formctl.scenario import scenario_with
 from formctl.sweep.spec import SweepSpec
 
 

@@ -25,7 +25,7 @@ from formctl.experiments.run import variant_name
 from formctl.results.lock import FolderLock
 from formctl.results.schema import DEFAULT_METRIC, SweepSummary
 from formctl.results.store import SUMMARY, ResultFolder
-from formctl.scenario_update import scenario_with
+from formctl.scenario import scenario_with
 from formctl.sweep import analysis
 from formctl.sweep.document import write_document
 from formctl.sweep.edge import EdgeSearch, PointEdges, edges_of, run_rounds

@@ -41,8 +41,7 @@ from formctl.experiments.run import backend_of, variants_of
 from formctl.loop.runner import simulate
 from formctl.regime import classify
 from formctl.results.schema import jsonable
-from formctl.scenario import Scenario
-from formctl.scenario_update import scenario_with_checked
+from formctl.scenario import Scenario, scenario_with_checked
 
 
 @dataclass

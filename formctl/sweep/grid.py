@@ -25,7 +25,7 @@ from pydantic import BaseModel
 
 from formctl.errors import InputError, ScenarioError
 from formctl.scenario import Scenario
-from formctl.scenario_yaml import parse_yaml_value, shown
+from formctl.scenario.reader import parse_yaml_value, shown
 
 #: Short names of the fields swept most often.
 SHORTHANDS: dict[str, str] = {

@@ -40,8 +40,7 @@ from formctl.errors import InputError, ScenarioError
 from formctl.experiments.run import variants_of
 from formctl.loop import budget
 from formctl.loop.batch import geometry_key, shape_key
-from formctl.scenario import Scenario
-from formctl.scenario_update import scenario_with
+from formctl.scenario import Scenario, scenario_with
 from formctl.sweep.exec import Task
 
 if TYPE_CHECKING:
@@ -82,7 +81,7 @@ def _digests(s: Scenario, seeds: Sequence[int], text: _KeyText | None = None) ->
 class _KeyText:
     """`run_key`'s JSON without the seed, assembled from the JSON of each top-level field, the
     last one of each field kept with its object: the points of a sweep share their untouched
-    sections with the base (`formctl.scenario_update`), so a μ sweep serialises one section a
+    sections with the base (`formctl.scenario.overrides`), so a μ sweep serialises one section a
     point, not the whole scenario (5 µs, not 20), and holds one section's text per field, however
     many points. Pydantic writes a model as ``{"field":value,…}`` in field order with no spaces,
     so the pieces join to its very text (tests/sweep/test_share.py holds them equal)."""
@@ -233,7 +232,7 @@ class _Costs:
     def set(self, i: int, s: Scenario) -> None:
         robots = s.formation.robots
         # The last point's sections, kept by their objects: a sweep's points share untouched
-        # sections with the base (`formctl.scenario_update`), so their geometry is not rebuilt.
+        # sections with the base (`formctl.scenario.overrides`), so their geometry is not rebuilt.
         last = self._last
         if last is None or last[0] is not s.trajectory or last[1] is not s.formation:
             key = geometry_key(s)

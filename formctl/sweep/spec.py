@@ -37,10 +37,9 @@ from typing import Any
 from formctl.errors import InputError, ScenarioError
 from formctl.loop import budget
 from formctl.results.store import ResultFolder
-from formctl.scenario import Scenario, load_scenario
-from formctl.scenario_source import read_text_bounded
-from formctl.scenario_update import scenario_with
-from formctl.scenario_yaml import load_bounded
+from formctl.scenario import Scenario, load_scenario, scenario_with
+from formctl.scenario.reader import load_bounded
+from formctl.scenario.source import read_text_bounded
 from formctl.sweep.edge import CRITERIA, EdgeSearch
 from formctl.sweep.exec import Task
 from formctl.sweep.grid import grid_size, parse_grid, resolve_param, short_name

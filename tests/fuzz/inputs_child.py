@@ -22,8 +22,7 @@ from hypothesis import strategies as st
 
 from formctl.errors import FormctlError
 from formctl.results.store import ResultFolder
-from formctl.scenario import Scenario, load_scenario
-from formctl.scenario_source import ScenarioSource
+from formctl.scenario import Scenario, ScenarioSource, load_scenario
 from formctl.sweep.run import LEDGER, read_ledger
 from formctl.sweep.spec import build_spec
 

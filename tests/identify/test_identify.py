@@ -85,7 +85,7 @@ def test_identify_recovers_the_simulated_plant_on_the_excitation_scenario(excite
 def test_the_fragment_is_a_plant_section_the_scenario_accepts(column3: Path) -> None:
     import yaml
 
-    from formctl.scenario_plant import PlantConfig
+    from formctl.scenario import PlantConfig
 
     out = CliRunner().invoke(app, ["identify", str(column3), "--resamples", "20"])
     assert out.exit_code == 0, out.output

@@ -5,8 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from formctl.loop.batch import build_batch
-from formctl.scenario import load_scenario
-from formctl.scenario_update import scenario_with
+from formctl.scenario import load_scenario, scenario_with
 from formctl.trajectory import PathTable
 
 

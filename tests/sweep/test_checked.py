@@ -5,8 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from formctl.scenario import load_scenario
-from formctl.scenario_update import scenario_with, scenario_with_checked
+from formctl.scenario import load_scenario, scenario_with, scenario_with_checked
 
 BASE = load_scenario("scenarios/column3.yaml")
 

@@ -76,7 +76,7 @@ def test_plain_numbers_are_read_as_yaml_reads_them_without_a_yaml_parse():
     value (and type) `parse_yaml_value` gives, and leaves what YAML reads otherwise to YAML."""
     import numpy as np
 
-    from formctl.scenario_yaml import parse_yaml_value
+    from formctl.scenario.reader import parse_yaml_value
     from formctl.sweep import grid
 
     texts = [repr(float(v)) for v in np.logspace(-300, 300, 301)]

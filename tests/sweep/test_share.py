@@ -64,8 +64,7 @@ def test_the_plans_key_text_is_run_keys_text():
     base or not, the same text in every order of calls."""
     from pathlib import Path
 
-    from formctl.scenario import load_scenario
-    from formctl.scenario_update import scenario_with
+    from formctl.scenario import load_scenario, scenario_with
     from formctl.sweep.plan import _KeyText
 
     text = _KeyText()

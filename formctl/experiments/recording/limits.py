@@ -9,7 +9,7 @@ reasons.
 
 from __future__ import annotations
 
-from formctl.scenario_base import MAX_COORD_M
+from formctl.scenario.base import MAX_COORD_M
 
 #: Uncompressed bytes of one MCAP chunk or ROS 1 bag chunk: 32 MiB, 8× the largest default
 #: chunk of the writers (rosbag2's MCAP plugin 4 MiB, mcap 1 MiB, ROS 1 768 KiB).
@@ -38,7 +38,7 @@ MAX_TABLE_BYTES = 2**30
 MAX_METADATA_BYTES = 2**20
 #: Largest |t| of a pose [s]: 10^11 s, thirty times the Unix time of today.
 MAX_TIME_S = 1e11
-#: Largest |x|, |y| of a valid pose [m]: `formctl.scenario_base.MAX_COORD_M`; a pose farther
+#: Largest |x|, |y| of a valid pose [m]: `formctl.scenario.base.MAX_COORD_M`; a pose farther
 #: away is counted as no pose (a tracker's glitch), like NaN.
 MAX_COORD = MAX_COORD_M
 

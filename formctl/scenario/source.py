@@ -9,7 +9,7 @@ and turns pydantic's errors into lines that name where the problem is: the file'
 unknown literal values one from the allowed choices. The models themselves are in
 `formctl.scenario`; this module knows none of them.
 
-YAML is read by `formctl.scenario_yaml.load_bounded` (size, depth, alias expansion, duplicate
+YAML is read by `formctl.scenario.reader.load_bounded` (size, depth, alias expansion, duplicate
 keys checked before anything is walked). Validation is strict (`ScenarioSource.validate`): no
 bool or string where a number is expected, no NaN or infinity.
 """
@@ -25,8 +25,8 @@ from typing import Any, TypeVar
 from pydantic import BaseModel, ValidationError
 
 from formctl.errors import InputError, ScenarioError
-from formctl.scenario_yaml import MAX_BYTES, MAX_DEPTH, load_bounded, shown
-from formctl.scenario_yaml import parse_yaml_value as parse_yaml_value  # re-exported
+from formctl.scenario.reader import MAX_BYTES, MAX_DEPTH, load_bounded, shown
+from formctl.scenario.reader import parse_yaml_value as parse_yaml_value  # re-exported
 
 M = TypeVar("M", bound=BaseModel)
 

@@ -1,4 +1,4 @@
-"""formctl.scenario_update: a scenario with fields replaced, validated section by section, is
+"""formctl.scenario.overrides: a scenario with fields replaced, validated section by section, is
 the scenario the whole validation gives, and a bad value is named as a ``--set`` names it."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ import pytest
 
 from formctl.errors import ScenarioError
 from formctl.scenario import load_scenario
-from formctl.scenario_update import _by_sections, revalidated, scenario_with
+from formctl.scenario.overrides import _by_sections, revalidated, scenario_with
 
 FILES = sorted(Path("scenarios").glob("*.yaml"))
 

@@ -9,7 +9,7 @@ from typing import Literal
 
 from pydantic import Field, NonNegativeFloat, PositiveFloat, field_validator
 
-from formctl.scenario_base import Model as _Model
+from formctl.scenario.base import Model as _Model
 
 
 class DriveConfig(_Model):

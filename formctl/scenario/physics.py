@@ -8,8 +8,8 @@ from typing import Literal
 
 from pydantic import Field, NonNegativeFloat, PositiveFloat, field_validator
 
-from formctl.scenario_base import Model as _Model
-from formctl.scenario_base import per_robot
+from formctl.scenario.base import Model as _Model
+from formctl.scenario.base import per_robot
 
 
 class PhysicsRobot(_Model):

@@ -13,7 +13,7 @@ against 135 µs for a μ point of column3; planning a 20,000-point sweep took 1.
 Whatever only a whole validation decides is validated whole (`revalidated`): a top-level field
 (``seed``, ``robots``), a section replaced at once, and every assignment that fails. The failure
 is reported by the whole validation, so a bad value is named exactly as a ``--set`` names it.
-tests/test_scenario_update.py holds the two equal, value for value.
+tests/scenario/test_overrides.py holds the two equal, value for value.
 """
 
 from __future__ import annotations
@@ -24,8 +24,8 @@ from typing import Any
 from pydantic import BaseModel
 
 from formctl.errors import ScenarioError
-from formctl.scenario import Scenario
-from formctl.scenario_source import ScenarioSource
+from formctl.scenario.model import Scenario
+from formctl.scenario.source import ScenarioSource
 
 
 def _cross_section_checks() -> tuple[str, ...] | None:

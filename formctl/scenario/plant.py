@@ -7,16 +7,16 @@ plant (model (1) exactly, today's behaviour bit for bit); `formctl.plant` turns 
 the batched arrays of the compiled kernels (`formctl.kernels`, section "Plant").
 
 Signals that vary in time (efficiency k(t), slip) reuse the disturbance channel of
-`formctl.scenario_disturbance`: bias + steps + ramps + harmonics.
+`formctl.scenario.disturbance`: bias + steps + ramps + harmonics.
 """
 
 from __future__ import annotations
 
 from pydantic import Field, NonNegativeFloat
 
-from formctl.scenario_base import Model as _Model
-from formctl.scenario_base import per_robot
-from formctl.scenario_disturbance import ChannelDisturbance
+from formctl.scenario.base import Model as _Model
+from formctl.scenario.base import per_robot
+from formctl.scenario.disturbance import ChannelDisturbance
 
 #: Longest delay [s]: 10 s is 100x a Bluetooth link's worst latency; the ring buffer holds it.
 MAX_DELAY = 10.0

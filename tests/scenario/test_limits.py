@@ -19,9 +19,9 @@ from formctl.cli import app
 from formctl.errors import FormctlError, ScenarioError
 from formctl.loop import budget
 from formctl.scenario import load_scenario
-from formctl.scenario_yaml import MAX_DEPTH, MAX_NODES, load_bounded
+from formctl.scenario.reader import MAX_DEPTH, MAX_NODES, load_bounded
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 COLUMN3 = ROOT / "scenarios" / "column3.yaml"
 runner = CliRunner()
 LIMIT = int(1.5 * 2**30)  # address space of the hostile-input subprocesses [bytes]

@@ -7,8 +7,8 @@ import math
 
 from pydantic import Field, NonNegativeFloat
 
-from formctl.scenario_base import MAX_DISTURBANCE, per_robot
-from formctl.scenario_base import Model as _Model
+from formctl.scenario.base import MAX_DISTURBANCE, per_robot
+from formctl.scenario.base import Model as _Model
 
 
 class Harmonic(_Model):
