@@ -1,0 +1,120 @@
+"""A recording to identify a plant from: N robots' poses and commands at a fixed control
+period, read from a formctl run or drive folder."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from formctl.errors import InputError
+
+Array = NDArray[Any]  # float arrays; shapes are in the docstrings
+
+
+CHANNELS = ("v", "omega")
+
+
+@dataclass(frozen=True)
+class Recording:
+    """N robots' recording at a fixed control period.
+
+    dt [s]; pose (N, T, 3) [m, m, rad]; u (N, T, 2) commands [m/s, rad/s]; m (N, T, 2) the
+    disturbance [m/s, rad/s], or None where it is unknown; substeps: of the simulator."""
+
+    dt: float
+    pose: Array
+    u: Array
+    m: Array | None
+    substeps: int = 1
+
+    def velocities(self) -> Array:
+        """The body velocities (N, T − 1, 2) [m/s, rad/s] over each tick, from the poses."""
+        x, y, psi = (self.pose[..., i] for i in range(3))
+        dpsi = np.angle(np.exp(1j * np.diff(psi, axis=1)))
+        mid = psi[:, :-1] + dpsi / 2.0
+        chord = np.diff(x, axis=1) * np.cos(mid) + np.diff(y, axis=1) * np.sin(mid)
+        return np.stack([chord / np.sinc(dpsi / (2.0 * np.pi)), dpsi], axis=-1) / self.dt
+
+
+def read_run(folder: Path, variant: str = "adaptive") -> Recording:
+    """The recording of ``variant`` in a formctl results folder (``timeseries.csv``; dt and
+    substeps from its ``scenario.yaml`` where it has one, else from the time column). Its m(t)
+    is known in a simulated run; in a drive of real robots (``summary.json`` ``backend:
+    robots``) it is not, whatever the m columns hold."""
+    import pandas as pd
+    import yaml
+
+    csv = folder / "timeseries.csv"
+    if not csv.is_file():
+        raise InputError(f"{folder}: no timeseries.csv (not a formctl run or drive folder)")
+    try:
+        ts = pd.read_csv(csv)
+    except (OSError, ValueError) as exc:
+        raise InputError(f"{csv}: unreadable: {exc}") from None
+    need = {"t", "robot", "x", "y", "psi", "v", "omega"}
+    if missing := sorted(need - set(ts.columns)):
+        raise InputError(f"{csv}: missing column(s) {', '.join(missing)}")
+    if "variant" in ts.columns:
+        names = list(dict.fromkeys(ts["variant"].astype(str)))
+        if variant not in names:
+            raise InputError(f"{csv}: no variant {variant!r} (it holds {', '.join(names)})")
+        ts = ts[ts["variant"].astype(str) == variant]
+    if ts.empty:
+        raise InputError(f"{csv}: no rows" + (f" of variant {variant!r}" if variant else ""))
+    robots = sorted(ts["robot"].unique())
+    frames = [ts[ts["robot"] == r].sort_values("t") for r in robots]
+    try:
+        t = frames[0]["t"].to_numpy(float)
+    except (TypeError, ValueError):
+        raise InputError(f"{csv}: t: not numbers on every row") from None
+    if len(t) < 50 or any(len(f) != len(t) for f in frames):
+        raise InputError(f"{csv}: needs ≥ 50 ticks per robot, every robot on the same ticks")
+    substeps = 1
+    dt = float(np.median(np.diff(t)))
+    spec = folder / "scenario.yaml"
+    if spec.is_file():
+        try:
+            time = (yaml.safe_load(spec.read_text()) or {}).get("time", {})
+            scenario_dt = float(time.get("dt", dt))
+            substeps = int(time.get("substeps", 1))
+        except (yaml.YAMLError, AttributeError, TypeError, ValueError):
+            raise InputError(f"{spec}: unreadable time section") from None
+        if not abs(dt - scenario_dt) <= 0.1 * scenario_dt:
+            raise InputError(
+                f"{csv}: its ticks are {dt:g} s apart, the scenario's dt is {scenario_dt:g} s"
+            )
+        dt = scenario_dt
+    if not dt > 0:
+        raise InputError(f"{csv}: t does not advance")
+
+    def cols(*names: str) -> Array:
+        try:
+            return np.stack([f[list(names)].to_numpy(float) for f in frames])
+        except (TypeError, ValueError):
+            raise InputError(f"{csv}: {', '.join(names)}: not numbers on every row") from None
+
+    pose, u = cols("x", "y", "psi"), cols("v", "omega")
+    m = cols("m_v", "m_omega") if {"m_v", "m_omega"} <= set(ts.columns) else None
+    if m is not None and (not np.isfinite(m).all() or _robots(folder)):
+        m = None
+    if not (np.isfinite(pose).all() and np.isfinite(u).all()):
+        raise InputError(
+            f"{csv}: poses and commands must be finite on every tick (a drive's stale truth "
+            "poses are empty)"
+        )
+    return Recording(dt=dt, pose=pose, u=u, m=m, substeps=max(substeps, 1))
+
+
+def _robots(folder: Path) -> bool:
+    """Whether ``folder`` is a `formctl drive` of real robots (its m(t) is not known)."""
+    import json
+
+    try:
+        summary = json.loads((folder / "summary.json").read_text())
+    except (OSError, ValueError):
+        return False
+    return isinstance(summary, dict) and summary.get("backend") == "robots"
