@@ -14,23 +14,23 @@ from formctl.scenario import load_scenario
 from formctl.stability import (
     Loop,
     Noise,
-    _white_variance,
     noise_bound,
     noise_rms,
     stability_bound,
 )
+from formctl.stability.zplane import white_variance
 
 DT, TAU = 0.01, 0.03
 
 
 def test_the_variance_of_an_ar1_process_is_one_over_one_minus_a_squared():
     for a in (0.0, 0.5, 0.9, 0.999):
-        assert _white_variance(np.array([1.0, 0.0]), np.array([1.0, -a])) == pytest.approx(
+        assert white_variance(np.array([1.0, 0.0]), np.array([1.0, -a])) == pytest.approx(
             1.0 / (1.0 - a * a), rel=1e-9
         )
     # a pure gain and a two-tap moving average: d², and 1 + 1
-    assert _white_variance(np.array([3.0]), np.array([1.0])) == pytest.approx(9.0)
-    assert _white_variance(np.array([1.0, 1.0]), np.array([1.0, 0.0])) == pytest.approx(2.0)
+    assert white_variance(np.array([3.0]), np.array([1.0])) == pytest.approx(9.0)
+    assert white_variance(np.array([1.0, 1.0]), np.array([1.0, 0.0])) == pytest.approx(2.0)
 
 
 def _recursion(mu: float, delay: int, ticks: int, seed: int = 0) -> float:
@@ -180,7 +180,7 @@ def test_a_long_loops_noise_gain_is_the_lyapunov_sum_by_its_spectrum(monkeypatch
     """Beyond NOISE_MAX_DEGREE `Loop.rms` integrates |H|² over frequency: 70 ticks of delay at
     0.9 g*, the same RMS as the Lyapunov sum to 1e-4, for pose noise held for 3 ticks and
     wheel noise."""
-    import formctl.stability as st
+    import formctl.stability.loop as st
 
     loop = Loop.of(DT, "lowpass", TAU, command=50, pose=20, lag=0.01, outer=0.01)
     g = 0.9 * loop.critical_gain()
