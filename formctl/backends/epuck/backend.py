@@ -16,6 +16,8 @@ deadline, not a sleep of dt); a tick whose work ends past its deadline is counte
 the schedule skips ahead rather than bursting. `Observation.t` is the measured time of the pose
 reading, so consumers can use the real tick interval.
 
+The links, the pose readings and the run's figures are `formctl.backends.epuck.group`.
+
 Ground truth (``drive.truth``, `formctl.backends.epuck.truth`): a second pose source read with
 the control poses, returned as `Observation.true_poses` (NaN where stale) for the metrics only.
 
@@ -39,13 +41,13 @@ from numpy.typing import ArrayLike, NDArray
 
 from formctl.backends.base import NotRunningError, Observation
 from formctl.backends.epuck import protocol as proto
+from formctl.backends.epuck.group import RobotGroup
 from formctl.backends.epuck.guardian import GuardedLink, Guardian
 from formctl.backends.epuck.link import EpuckLink, LinkError
 from formctl.backends.epuck.linklog import LinkLog, robots_summary
-from formctl.backends.epuck.poses import OdometrySource, PoseReading, PoseSource
+from formctl.backends.epuck.poses import PoseSource
 from formctl.backends.epuck.sanity import PoseSanity
-from formctl.backends.epuck.trackers import open_pose_source
-from formctl.backends.epuck.truth import TruthStream, measured_on
+from formctl.backends.epuck.truth import TruthStream
 from formctl.backends.epuck.watchdog import CommandWatchdog
 from formctl.backends.epuck.wheels import WheelCommander
 from formctl.errors import InputError, RunError
@@ -55,7 +57,7 @@ from formctl.scenario import DriveConfig, RobotConfig
 Array = NDArray[np.float64]
 
 
-class EpuckBackend:
+class EpuckBackend(RobotGroup):
     """One group (B = 1) of N serial robots driven in real time; implements `Backend`.
 
     robots: N robot configurations (geometry, wheel limit, tracker id); ports: N port URLs;
@@ -137,67 +139,6 @@ class EpuckBackend:
         self.pauses = 0
         self.intervals: list[float] = []
         self.log = LinkLog()
-
-    # -- helpers ------------------------------------------------------------------------------
-
-    def _each(self, fn: Callable[[int, EpuckLink], Any]) -> list[Any]:
-        """fn(i, link) for every link, in parallel when N > 1; all link errors in one RunError."""
-        if self._pool is None:
-            return [fn(i, link) for i, link in enumerate(self.links)]
-        futures = [self._pool.submit(fn, i, link) for i, link in enumerate(self.links)]
-        results, problems = [], []
-        for f in futures:
-            try:
-                results.append(f.result())
-            except RunError as exc:
-                problems += exc.problems
-        if problems:
-            raise LinkError(*problems)
-        return results
-
-    def _stop_all(self) -> list[bool]:
-        """Zero speeds to every robot, best effort, in parallel; never raises."""
-        try:
-            acks = self._each(lambda _i, link: link.stop())
-        except Exception:  # noqa: BLE001 - e.g. the pool is already shut down
-            acks = [link.stop() for link in self.links]
-        self.commander.reset()
-        return acks
-
-    def _pose_reading(self) -> tuple[PoseReading, float]:
-        """Poses now: reads the counters for odometry. Returns (reading, host time [s])."""
-        assert self.source is not None
-        if isinstance(self.source, OdometrySource):
-            counters = self._each(lambda _i, link: link.read_counters())
-            now = max(c.t for c in counters)
-            self.source.feed([c.left for c in counters], [c.right for c in counters], now)
-        else:
-            now = time.monotonic()
-        if self.truth is not None:
-            self.truth.read(now, tick=self.watchdog.armed)
-        return self.source.read(now), now
-
-    def _open(self, spec: str) -> PoseSource:
-        return open_pose_source(
-            spec,
-            initial=self.initial,
-            ids=self.ids,
-            stale_after=self.cfg.stale_after,
-            allow=self.cfg.allow,
-            sanity=self.sanity,
-            key=self.pose_key,
-            **self._geometry,
-        )
-
-    def _brake(self) -> None:
-        """The watchdog's brake (its own thread): zeros on every link, one after the other."""
-        for link in self.links:
-            link.stop()
-
-    @property
-    def expired(self) -> int:
-        """Times the watchdog braked: no control output for cmd_timeout."""
-        return self.watchdog.expired
 
     # -- Backend ------------------------------------------------------------------------------
 
@@ -417,28 +358,6 @@ class EpuckBackend:
             self._pool.shutdown(wait=True, cancel_futures=True)
 
     # -- reporting ----------------------------------------------------------------------------
-
-    @property
-    def pose_loss(self) -> str | None:
-        """Why the robots are stopped for lost poses at the moment (None: poses are fresh)."""
-        if self._lost_since is None:
-            return None
-        return (
-            f"poses from {self.source.spec if self.source else '?'} lost at "
-            f"t = {self._lost_since - self._t0:.2f} s (stale after {self.cfg.stale_after:g} s); "
-            "robots stopped"
-        )
-
-    @property
-    def measured_on(self) -> str:
-        """What the metrics are measured on (`formctl.backends.epuck.truth.measured_on`)."""
-        if self.truth is not None:
-            return measured_on(self.truth.spec, self.truth.source)
-        return measured_on(self.cfg.poses, self.source)
-
-    def link_table(self) -> dict[str, list[Any]]:
-        """Per tick and robot: commanded wheels, link latency, counts, battery (link.csv)."""
-        return self.log.table()
 
     def summary(self) -> dict[str, Any]:
         """Figures of the run for summary.json (`formctl.backends.epuck.linklog.robots_summary`)."""
