@@ -166,8 +166,9 @@ def tracker_bench(frames: int) -> None:
     from formctl.scenario import TrackingAnchor
     from formctl.tracking.floor import Anchors
     from formctl.tracking.frames import from_images
+    from formctl.tracking.outputs import datagram
     from formctl.tracking.render import Scene, SyntheticCamera, overhead_camera
-    from formctl.tracking.tracker import Tracker, TrackerSetup, datagram
+    from formctl.tracking.tracker import Tracker, TrackerSetup
 
     cv2.setNumThreads(1)
     corners = [(0.05, 0.05), (1.95, 0.05), (1.95, 1.45), (0.05, 1.45)]

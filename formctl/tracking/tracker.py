@@ -1,45 +1,19 @@
-"""The tracker loop: frames → marker poses → datagrams in the UDP pose format → ``track.csv``.
+"""The tracker: a frame → the robots' marker poses on the floor (`Tracker.process`).
 
-A datagram per frame, in the batch form `formctl.backends.epuck.trackers.parse_message` reads::
-
-    {"t": 1718000000.123, "src": "camera", "anchor_px": 0.12,
-     "robots": [{"id": 1, "x": 0.412, "y": -0.075, "theta": 1.571, "sd": 0.0003}, …]}
-
-``t`` is the capture time of the frame (epoch seconds); ``src`` says the poses are measured by
-a camera (readers ignore keys they do not know; a results folder can say what its metrics were
-measured on); ``anchor_px`` is the floor frame's anchor reprojection RMS [px], ``"degraded":
-true`` is added while it is above ``tracking.max_anchor_px`` (`formctl.tracking.selfcheck`);
-``sd`` is each position's standard uncertainty [m] (`formctl.tracking.floor.position_sd`).
-A robot not seen in a frame is absent
-from it (drive's staleness rule then stops the robots if it stays unseen), and so is one whose
-fit is off (`MAX_REPROJ_PX`) or whose id is seen twice. The floor frame (camera pose, or floor
-homography without a calibration) is re-fitted on every frame that shows ≥ 4 anchors and kept
-otherwise.
-
-``track.csv``, one row per robot seen per frame: ``t`` (capture, epoch s), ``frame``,
-``frame_time`` (s in the stream), ``id``, ``x``, ``y`` [m], ``theta`` [rad], ``reproj_px``
-(RMS of the fitted marker square against the detected corners), ``latency_s`` (capture → sent),
-``sd`` [m], ``anchor_px`` and ``floor_mm`` (the frame's floor fit: anchors' reprojection RMS
-[px], their RMS error on the floor [mm]), ``flag`` (empty, ``degraded`` or ``predicted``).
+A robot not seen in a frame is absent from it (drive's staleness rule then stops the robots if
+it stays unseen), and so is one whose fit is off (`MAX_REPROJ_PX`) or whose id is seen twice.
+The floor frame (camera pose, or floor homography without a calibration) is re-fitted on every
+frame that shows ≥ 4 anchors and kept otherwise. Where its poses go is `formctl.tracking.outputs`;
+the loop over frames is `formctl.tracking.run`.
 """
 
 from __future__ import annotations
 
-import csv
-import ipaddress
-import json
-import socket
-import time
-from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
-from pathlib import Path
-from typing import IO, Any
-from urllib.parse import urlsplit
 
 import numpy as np
 
-from formctl.backends.epuck.auth import Signer
-from formctl.errors import InputError, RunError
+from formctl.errors import InputError
 from formctl.scenario import Scenario
 from formctl.tracking.camera import Calibration, read_calibration
 from formctl.tracking.filter import PoseFilter
@@ -56,26 +30,6 @@ from formctl.tracking.markers import MarkerDetector, dictionary_size
 from formctl.tracking.selfcheck import FloorWatch, radial_spread
 
 MAX_REPROJ_PX = 1.5
-"""A robot marker whose detected corners sit farther than this (RMS, px) from the fitted flat
-square at the marker height is not sent: a wrong pose steers a robot, a missing one stops it
-(drive's staleness rule). Well-fitted markers sit at 0.03-0.15 px on the synthetic frames; a
-marker of another size or height, bent, or half-covered but still decoded does not."""
-
-LOG_COLUMNS = [
-    "t",
-    "frame",
-    "frame_time",
-    "id",
-    "x",
-    "y",
-    "theta",
-    "reproj_px",
-    "latency_s",
-    "sd",
-    "anchor_px",
-    "floor_mm",
-    "flag",
-]
 
 
 @dataclass
@@ -233,207 +187,3 @@ class Tracker:
             fixes = self.filter.step(frame.stream_t, fixes)
         problem = f"frame {frame.index}: {'; '.join(problems)}" if problems else None
         return TrackedFrame(frame, fixes, self.floor, problem, kind, self.watch.degraded, notes)
-
-
-def datagram(tf: TrackedFrame) -> bytes | None:
-    """The batch-form JSON message of a frame's robots (None when no robot was seen)."""
-    if len(tf.robots.ids) == 0:
-        return None
-    robots = [
-        {
-            "id": int(i),
-            "x": round(float(p[0]), 6),
-            "y": round(float(p[1]), 6),
-            "theta": round(float(p[2]), 6),
-            "sd": round(float(sd), 6),
-            **({"predicted": True} if pred else {}),
-        }
-        for i, p, sd, pred in zip(
-            tf.robots.ids, tf.robots.poses, tf.robots.sd, tf.robots.predicted, strict=True
-        )
-    ]
-    msg: dict[str, Any] = {"t": round(tf.frame.t, 6), "src": "camera", "robots": robots}
-    if tf.floor is not None:
-        msg["anchor_px"] = round(tf.floor.rms_px, 4)
-    if tf.degraded:
-        msg["degraded"] = True
-    return json.dumps(msg).encode()
-
-
-def _is_loopback(host: str) -> bool:
-    try:
-        return ipaddress.ip_address(socket.gethostbyname(host)).is_loopback
-    except (OSError, ValueError):
-        return False
-
-
-class UdpSender:
-    """Sends datagrams to ``udp://HOST:PORT``; a host off this machine needs ``allow_remote``
-    (poses steer robots: a typo in an address must not feed another lab's robots). With a pose
-    ``key`` each message is signed (`formctl.backends.epuck.auth.Signer`, ``"src": "camera"``),
-    as `formctl drive` requires when it has the key too."""
-
-    def __init__(self, spec: str, allow_remote: bool = False, key: bytes | None = None) -> None:
-        parts = urlsplit(spec)
-        try:
-            port = parts.port
-        except ValueError:
-            port = None
-        if (
-            parts.scheme != "udp"
-            or port is None
-            or not parts.hostname
-            or parts.path not in ("", "/")
-        ):
-            raise InputError(f"--send {spec}: expected udp://HOST:PORT, e.g. udp://127.0.0.1:5005")
-        host = parts.hostname
-        if not _is_loopback(host) and not allow_remote:
-            raise InputError(
-                f"--send {spec}: {host} is not this machine; add --allow-remote to send poses "
-                "over the network"
-            )
-        self.spec = spec
-        self.address = (host, port)
-        self.sent = 0
-        self.failed = 0
-        self.signer = Signer(key, "camera") if key is not None else None
-        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-
-    def send(self, data: bytes) -> None:
-        """Send the pose message ``data`` (a JSON object), signed when there is a key."""
-        if self.signer is not None:
-            data = self.signer.sign_json(data)
-        try:
-            self._sock.sendto(data, self.address)
-            self.sent += 1
-        except OSError:  # nobody listening yet (ICMP refused), a full buffer: a lost datagram
-            self.failed += 1
-
-    def close(self) -> None:
-        self._sock.close()
-
-
-class TrackLog:
-    """``track.csv``, written row by row and flushed every frame (a log survives a crash). The
-    file is created at the first frame tracked, so a run refused up front leaves none; a file
-    that exists then is left as it is (RunError) unless ``replace``."""
-
-    def __init__(self, path: str | Path, replace: bool = False) -> None:
-        self.path = Path(path)
-        self.replace = replace
-        self._file: IO[str] | None = None
-
-    def _open(self) -> Any:
-        try:
-            mode = "w" if self.replace else "x"
-            self._file = open(self.path, mode, newline="", encoding="utf-8")  # noqa: SIM115
-        except FileExistsError:
-            raise RunError(f"{self.path}: exists; not replaced (--force replaces it)") from None
-        except OSError as exc:
-            raise RunError(f"{self.path}: cannot write: {exc.strerror or exc}") from None
-        out = csv.writer(self._file)
-        out.writerow(LOG_COLUMNS)
-        return out
-
-    def write(self, tf: TrackedFrame, latency: float) -> None:
-        """The rows of one tracked frame."""
-        out = self._open() if self._file is None else csv.writer(self._file)
-        f, r = tf.frame, tf.robots
-        anchor_px = f"{tf.floor.rms_px:.4f}" if tf.floor is not None else ""
-        floor_mm = f"{tf.floor.floor_mm:.3f}" if tf.floor is not None else ""
-        for i, p, e, sd, pred in zip(r.ids, r.poses, r.reproj_px, r.sd, r.predicted, strict=True):
-            flag = "predicted" if pred else ("degraded" if tf.degraded else "")
-            out.writerow(
-                [
-                    f"{f.t:.6f}",
-                    f.index,
-                    f"{f.stream_t:.6f}",
-                    int(i),
-                    f"{p[0]:.6f}",
-                    f"{p[1]:.6f}",
-                    f"{p[2]:.6f}",
-                    "" if pred else f"{e:.4f}",
-                    f"{latency:.6f}",
-                    f"{sd:.6f}",
-                    anchor_px,
-                    floor_mm,
-                    flag,
-                ]
-            )
-        assert self._file is not None
-        self._file.flush()
-
-    def close(self) -> None:
-        if self._file is not None:
-            self._file.close()
-
-
-@dataclass
-class TrackStats:
-    """What a run of the loop did: frames read and processed, poses sent (measured, and
-    predicted through a missed detection), latency per frame with poses [s], frames per problem
-    kind (`TrackedFrame.kind`), frames whose poses were marked degraded."""
-
-    frames: int = 0
-    processed: int = 0
-    poses: int = 0
-    predicted: int = 0
-    degraded: int = 0
-    latency: list[float] = field(default_factory=list)
-    problems: dict[str, int] = field(default_factory=dict)
-
-
-def run_tracker(
-    frames: Iterable[Frame],
-    tracker: Tracker,
-    send: Callable[[bytes], None] | None,
-    log: TrackLog | None,
-    *,
-    rate: float | None = None,
-    pace: float | None = None,
-    stop: Callable[[], object] | None = None,
-    on_frame: Callable[[TrackedFrame], None] | None = None,
-    duration: float | None = None,
-) -> TrackStats:
-    """Track every frame (at most ``rate`` per second of stream time) until ``duration`` [s]
-    of stream time; ``pace``: play a recorded stream at this many frames per second of wall
-    time (None: as fast as it decodes), each frame captured at its scheduled time (start +
-    index / pace: ``t`` and the latency count from it)."""
-    stats = TrackStats()
-    next_t = -np.inf
-    start, start_t = time.monotonic(), time.time()
-    for frame in frames:
-        if duration is not None and frame.stream_t >= duration - 1e-9:
-            break
-        stats.frames += 1
-        if stop is not None and stop():
-            break
-        if pace:
-            due = frame.index / pace
-            wait = start + due - time.monotonic()
-            if wait > 0:
-                time.sleep(wait)
-            frame.mono, frame.t = start + due, start_t + due
-        if rate is not None:
-            if frame.stream_t < next_t - 1e-6:
-                continue
-            next_t = max(next_t, frame.stream_t) + 1.0 / rate
-        tf = tracker.process(frame)
-        stats.processed += 1
-        if tf.kind is not None:
-            stats.problems[tf.kind] = stats.problems.get(tf.kind, 0) + 1
-        data = datagram(tf)
-        if data is not None and send is not None:
-            send(data)
-        latency = time.monotonic() - frame.mono
-        if len(tf.robots.ids):
-            n_pred = int(tf.robots.predicted.sum())
-            stats.poses += len(tf.robots.ids) - n_pred
-            stats.predicted += n_pred
-            stats.degraded += tf.degraded
-            stats.latency.append(latency)
-        if log is not None:
-            log.write(tf, latency)
-        if on_frame is not None:
-            on_frame(tf)
-    return stats

@@ -205,7 +205,7 @@ def test_track_keeps_an_existing_log_and_pdfs(tmp_path):
 
 def test_a_track_log_that_appears_meanwhile_is_not_replaced(tmp_path):
     from formctl.errors import RunError
-    from formctl.tracking.tracker import TrackLog
+    from formctl.tracking.outputs import TrackLog
 
     path = tmp_path / "track.csv"
     log = TrackLog(path)

@@ -16,7 +16,8 @@ from formctl.tracking.filter import PoseFilter
 from formctl.tracking.floor import RobotFixes
 from formctl.tracking.frames import from_images
 from formctl.tracking.render import Scene, SyntheticCamera
-from formctl.tracking.tracker import Tracker, TrackerSetup, run_tracker
+from formctl.tracking.run import run_tracker
+from formctl.tracking.tracker import Tracker, TrackerSetup
 from tests.tracking.conftest import HEIGHT, SIZE, anchors, camera
 
 IDS = [1, 2, 3]

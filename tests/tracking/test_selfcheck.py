@@ -27,8 +27,9 @@ from formctl.tracking.camera import Calibration
 from formctl.tracking.floor import locate_floor, robot_poses
 from formctl.tracking.frames import from_images
 from formctl.tracking.markers import MarkerDetector
+from formctl.tracking.outputs import datagram
 from formctl.tracking.render import Scene, SyntheticCamera
-from formctl.tracking.tracker import Tracker, TrackerSetup, datagram
+from formctl.tracking.tracker import Tracker, TrackerSetup
 from tests.tracking.conftest import (
     EDGE_ANCHORS,
     HEIGHT,

@@ -12,15 +12,10 @@ import pytest
 from formctl.backends.epuck.trackers import UdpSource, parse_message
 from formctl.errors import InputError, RunError
 from formctl.tracking.frames import _capture_frames, from_images
+from formctl.tracking.outputs import LOG_COLUMNS, TrackLog, UdpSender
 from formctl.tracking.render import SyntheticCamera
-from formctl.tracking.tracker import (
-    LOG_COLUMNS,
-    Tracker,
-    TrackerSetup,
-    TrackLog,
-    UdpSender,
-    run_tracker,
-)
+from formctl.tracking.run import run_tracker
+from formctl.tracking.tracker import Tracker, TrackerSetup
 from tests.tracking.conftest import HEIGHT, SIZE, anchors, camera, random_poses, scene
 
 IDS = [1, 2, 3]

@@ -98,7 +98,9 @@ def track(
     if ctx.invoked_subcommand is not None:
         return
     need_opencv()
-    from formctl.tracking.tracker import Tracker, TrackerSetup, TrackLog, UdpSender, run_tracker
+    from formctl.tracking.outputs import TrackLog, UdpSender
+    from formctl.tracking.run import run_tracker
+    from formctl.tracking.tracker import Tracker, TrackerSetup
 
     s = load_scenario(scenario, set_ or [])
     log = claim(log, Path("track.csv"), force=force, option="--log")  # before any frame
