@@ -34,6 +34,7 @@ from formctl.sweep.edge import split_edge
 from formctl.sweep.edge_run import run_edge_sweep
 from formctl.sweep.exec import SCHEDULER_TIMEOUT_S, open_executor
 from formctl.sweep.grid import grid_size
+from formctl.sweep.resume import resume_spec
 from formctl.sweep.run import SweepOutcome, run_sweep
 from formctl.sweep.spec import (
     BATCHES_PER_WORKER,
@@ -42,7 +43,6 @@ from formctl.sweep.spec import (
     SweepSpec,
     build_spec,
     default_batch,
-    resume_spec,
 )
 
 

@@ -15,8 +15,8 @@ from formctl.scenario import load_scenario
 from formctl.stability import stability_bound
 from formctl.sweep.edge import split_edge
 from formctl.sweep.edge_run import run_edge_sweep
+from formctl.sweep.resume import resume_spec
 from formctl.sweep.run import LEDGER, run_sweep
-from formctl.sweep.spec import resume_spec
 
 from .conftest import ROOT
 

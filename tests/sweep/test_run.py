@@ -13,8 +13,9 @@ import yaml
 from formctl.errors import InputError
 from formctl.results.store import INCOMPLETE, ResultFolder
 from formctl.sweep.exec import WorkerThreads, open_executor
+from formctl.sweep.resume import resume_spec
 from formctl.sweep.run import LEDGER, read_ledger, run_sweep
-from formctl.sweep.spec import plan, resume_spec
+from formctl.sweep.spec import plan
 
 # ---------------------------------------------------------------------------------- running
 
