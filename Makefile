@@ -18,7 +18,7 @@ $(STAMP): pyproject.toml
 install: $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/formctl run scenarios/column3.yaml
+	$(BIN)/formctl run column3
 
 test: $(STAMP)
 	$(BIN)/python -m pytest

@@ -67,7 +67,7 @@ from formctl.sweep.run import run_sweep
 from formctl.sweep.spec import build_spec
 
 ROOT = Path(__file__).resolve().parents[1]
-COLUMN3 = ROOT / "scenarios" / "column3.yaml"
+COLUMN3 = ROOT / "formctl" / "scenarios" / "column3.yaml"
 BIN = Path(sys.executable).parent
 
 

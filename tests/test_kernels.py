@@ -304,7 +304,7 @@ import numpy as np
 from formctl.loop.runner import simulate
 from formctl.results.table import csv_bytes
 from formctl.scenario import load_scenario
-s = load_scenario("scenarios/column3.yaml", {overrides!r})
+s = load_scenario("formctl/scenarios/column3.yaml", {overrides!r})
 summary = simulate([s], keep=False).summary()
 for module in ("numba.np.arrayobj", "numba.np.npyimpl"):  # 40-60 ms of imports to load them
     assert module not in sys.modules, f"a kernel's cached code needed {{module}}"
@@ -320,7 +320,9 @@ print(json.dumps(summary))
         [sys.executable, "-c", code], capture_output=True, text=True, timeout=300, check=False
     )
     assert done.returncode == 0, done.stderr[-2000:]
-    here = simulate([load_scenario("scenarios/column3.yaml", overrides)], keep=False).summary()
+    here = simulate(
+        [load_scenario("formctl/scenarios/column3.yaml", overrides)], keep=False
+    ).summary()
     assert json.loads(done.stdout) == json.loads(json.dumps(here))
 
 

@@ -141,7 +141,7 @@ def test_steps_and_ramps_of_m_in_the_kernel_match_their_numpy_twin():
 
 def test_the_fused_loop_and_the_per_tick_loop_agree_with_a_plant():
     s = load_scenario(
-        "scenarios/column3.yaml",
+        "formctl/scenarios/column3.yaml",
         [
             "time.duration=3",
             "time.settle=1",
@@ -174,7 +174,7 @@ def test_the_fast_contour_turns_unstable_within_25_percent_of_the_bound(delay):
     """With delay the root locus sets the edge; without, the pose noise does (column3's 0.5 mm
     and 3 mrad per frame drive |Θ_v| past its 0.5 m/s limit at 2.9× the root-locus edge)."""
     base = ["time.duration=20", "time.settle=10", f"plant.command_delay={delay}"]
-    s = load_scenario("scenarios/column3.yaml", base)
+    s = load_scenario("formctl/scenarios/column3.yaml", base)
     bound = mu_bound(s)
     root_locus = stability_bound(0.01, "lowpass", 0.03, delay=round(delay / 0.01), outer=(0.5, 2.0))
     if delay:
@@ -182,20 +182,20 @@ def test_the_fast_contour_turns_unstable_within_25_percent_of_the_bound(delay):
     else:
         assert bound > 2 * root_locus
     assert not _oscillates(
-        load_scenario("scenarios/column3.yaml", [*base, f"controller.mu={1.25 * bound}"])
+        load_scenario("formctl/scenarios/column3.yaml", [*base, f"controller.mu={1.25 * bound}"])
     )
     assert _oscillates(
-        load_scenario("scenarios/column3.yaml", [*base, f"controller.mu={0.75 * bound}"])
+        load_scenario("formctl/scenarios/column3.yaml", [*base, f"controller.mu={0.75 * bound}"])
     )
 
 
 def test_latency_compensation_recovers_the_undelayed_range():
     base = ["time.duration=20", "time.settle=10", "plant.pose_delay=0.06"]
-    s = load_scenario("scenarios/column3.yaml", [*base, "controller.mu=0.02"])
+    s = load_scenario("formctl/scenarios/column3.yaml", [*base, "controller.mu=0.02"])
     assert mu_bound(s) > 0.04  # 6 ticks of camera delay: μ = 0.02 is far below the bound
     assert _oscillates(s)
     p = load_scenario(
-        "scenarios/column3.yaml", [*base, "controller.mu=0.02", "controller.predict=true"]
+        "formctl/scenarios/column3.yaml", [*base, "controller.mu=0.02", "controller.predict=true"]
     )
     assert mu_bound(p) < 0.005
     assert not _oscillates(p)
@@ -209,7 +209,7 @@ def test_the_predicted_law_aims_where_the_state_will_be(delay):
     0.06 m/s: measured 3.000 and 6.001 mm before the reference was carried ahead). m and the
     pose noise are off, so nothing else moves the robots along the path."""
     s = load_scenario(
-        "scenarios/column3.yaml",
+        "formctl/scenarios/column3.yaml",
         [
             "time.duration=30", "time.settle=10", "disturbance.scale=0", "sensing.noise_xy=0",
             "sensing.noise_psi=0", "controller.mu=0.1", "controller.predict=true",

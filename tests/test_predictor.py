@@ -20,14 +20,17 @@ BASE = [
 
 
 def _run(*sets):
-    s = load_scenario("scenarios/column3.yaml", [*BASE, *sets])
+    s = load_scenario("formctl/scenarios/column3.yaml", [*BASE, *sets])
     r = simulate([s], keep=True)
     return r.summary()[0], r.timeseries(["adaptive"])
 
 
 def _unstable(sets: tuple[str, ...], summary) -> bool:
     """Diverged or in a limit cycle (`formctl.regime.classify`)."""
-    return classify(load_scenario("scenarios/column3.yaml", [*BASE, *sets]), summary) in UNSTABLE
+    return (
+        classify(load_scenario("formctl/scenarios/column3.yaml", [*BASE, *sets]), summary)
+        in UNSTABLE
+    )
 
 
 def test_the_default_assumes_the_plants_delays():
@@ -46,4 +49,4 @@ def test_a_predictor_that_assumes_no_delay_loses_the_range_it_recovers():
 
 def test_an_assumed_delay_past_the_plants_bound_is_refused():
     with pytest.raises(InputError, match="predict_delay"):
-        load_scenario("scenarios/column3.yaml", ["controller.predict_delay=[0.0, 11]"])
+        load_scenario("formctl/scenarios/column3.yaml", ["controller.predict_delay=[0.0, 11]"])

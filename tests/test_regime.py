@@ -19,7 +19,7 @@ SHORT = ["time.duration=20", "time.settle=10"]
 
 
 def _column3(*sets: str):
-    return load_scenario("scenarios/column3.yaml", [*SHORT, *sets])
+    return load_scenario("formctl/scenarios/column3.yaml", [*SHORT, *sets])
 
 
 @pytest.mark.parametrize(("delay", "mu"), [(0.02, 0.015), (0.05, 0.03)])

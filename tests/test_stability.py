@@ -91,12 +91,13 @@ def test_column3s_noise_sets_its_edge_and_the_simulator_agrees_with_the_theory()
     """column3 (0.5 mm, 3 mrad): the noise bound is 2.9× the root-locus one; a run at twice
     the bound has the Θ_v error RMS the theory gives, within 15 % (m's own slow variation
     and the nonlinear projection of the pose difference account for the rest)."""
-    s = load_scenario("scenarios/column3.yaml", ["time.duration=20", "time.settle=5"])
+    s = load_scenario("formctl/scenarios/column3.yaml", ["time.duration=20", "time.settle=5"])
     bound = mu_bound(s)
     assert bound == pytest.approx(2.9 * stability_bound(DT, "lowpass", TAU), rel=0.1)
     mu = 2 * bound
     run = load_scenario(
-        "scenarios/column3.yaml", ["time.duration=20", "time.settle=5", f"controller.mu={mu}"]
+        "formctl/scenarios/column3.yaml",
+        ["time.duration=20", "time.settle=5", f"controller.mu={mu}"],
     )
     (g,) = simulate([run], keep=False).summary()
     sigma_v, sigma_w = noise_rms(mu, DT, loops_of(run), noise_of(run))

@@ -56,7 +56,9 @@ def test_conformance_with_the_kinematic_simulator(name):
     jitter (contacts, the wheels' acceleration limit) shows in the peak (adaptive: 1.53, 1.42,
     1.63× on column3, polyline3, wedge5-spline; RMS 1.10–1.14×, path deviation 1.01–1.14×);
     a backend that lost the adaptation would be 30× off (the baselines' 40 %)."""
-    s = load_scenario(ROOT / "scenarios" / f"{name}.yaml", ["time.duration=25", "time.settle=10"])
+    s = load_scenario(
+        ROOT / "formctl" / "scenarios" / f"{name}.yaml", ["time.duration=25", "time.settle=10"]
+    )
     assert not s.physics.disturbed() and s.physics.friction >= 1.0
     _, variants = variants_of(s)
     sim = simulate(variants, keep=False).summary()
@@ -158,9 +160,11 @@ def test_payload_adds_its_mass_to_the_body():
 
 def test_variants_share_a_model_where_they_can_and_run_independently():
     sets = ["time.duration=3", "time.settle=1"]
-    s = load_scenario(ROOT / "scenarios" / "column3.yaml", sets)
+    s = load_scenario(ROOT / "formctl" / "scenarios" / "column3.yaml", sets)
     mu = s.model_copy(update={"controller": s.controller.model_copy(update={"mu": 0.1})})
-    slope = load_scenario(ROOT / "scenarios" / "column3.yaml", [*sets, "physics.slope=4"])
+    slope = load_scenario(
+        ROOT / "formctl" / "scenarios" / "column3.yaml", [*sets, "physics.slope=4"]
+    )
     be = physics_backend(build_batch([s, mu, slope]))
     assert be.models[0] is be.models[1] and be.models[2] is not be.models[0]
     assert be.data[0] is not be.data[1]
@@ -171,7 +175,9 @@ def test_variants_share_a_model_where_they_can_and_run_independently():
 
 
 def test_same_scenario_same_numbers():
-    s = load_scenario(ROOT / "scenarios" / "column3.yaml", ["time.duration=2", "time.settle=1"])
+    s = load_scenario(
+        ROOT / "formctl" / "scenarios" / "column3.yaml", ["time.duration=2", "time.settle=1"]
+    )
     one = simulate([s], backend="physics").timeseries(["a"])
     two = simulate([s], backend="physics").timeseries(["a"])
     assert one.equals(two)

@@ -49,7 +49,7 @@ def late():
     open({str(thread)!r}, "w").write("ran")
 threading.Thread(target=late).start()
 """
-    done = _formctl(code, "validate", "scenarios/column3.yaml")
+    done = _formctl(code, "validate", "formctl/scenarios/column3.yaml")
     assert done.returncode == 0, done.stderr
     assert thread.read_text() == "ran"  # the usual exit waited for it
     assert handler.read_text() == "ran"
@@ -148,7 +148,7 @@ def test_a_stop_signal_ends_a_simulation_between_blocks_as_an_interrupt(tmp_path
     end: exit 130, one line saying so, no traceback, the folder written as interrupted. (Raised
     inside numpy by the signal handler, an interrupt once came out as a TypeError: exit 1. And a
     sweep stopped before its first batch finished could not write its empty table: exit 1.)"""
-    column3 = str(ROOT / "scenarios" / "column3.yaml")
+    column3 = str(ROOT / "formctl" / "scenarios" / "column3.yaml")
     long = ["--set", "time.duration=120", "--set", "time.settle=10"]
     for command in (
         ["run", column3, "--no-plots", *long],

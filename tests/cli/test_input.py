@@ -11,7 +11,7 @@ from formctl.cli import app
 ROOT = Path(__file__).resolve().parents[2]
 runner = CliRunner()
 
-GOOD = (ROOT / "scenarios" / "column3.yaml").read_text()
+GOOD = (ROOT / "formctl" / "scenarios" / "column3.yaml").read_text()
 
 
 def line_of(fragment):
@@ -84,7 +84,7 @@ def test_missing_file_and_bad_override(tmp_path):
         app,
         [
             "run",
-            str(ROOT / "scenarios" / "column3.yaml"),
+            str(ROOT / "formctl" / "scenarios" / "column3.yaml"),
             "--set",
             "controller.mu=-1",
             "--out",
@@ -97,7 +97,7 @@ def test_missing_file_and_bad_override(tmp_path):
         app,
         [
             "run",
-            str(ROOT / "scenarios" / "column3.yaml"),
+            str(ROOT / "formctl" / "scenarios" / "column3.yaml"),
             "--set",
             "controller.nu=1",
             "--out",
@@ -115,7 +115,7 @@ def test_exponent_without_dot_is_a_number(tmp_path):
 
 
 def test_every_shipped_scenario_validates():
-    files = sorted((ROOT / "scenarios").glob("*.yaml"))
+    files = sorted((ROOT / "formctl" / "scenarios").glob("*.yaml"))
     assert len(files) >= 3
     res = runner.invoke(app, ["validate", *map(str, files)])
     assert res.exit_code == 0, res.output

@@ -16,7 +16,13 @@ SHORT = ["--set", "time.duration=8", "--set", "time.settle=4"]
 
 
 def test_run_laws_writes_a_variant_a_column_and_a_panel_per_law(tmp_path):
-    args = ["run", str(ROOT / "scenarios" / "column3.yaml"), "--out", str(tmp_path), *SHORT]
+    args = [
+        "run",
+        str(ROOT / "formctl" / "scenarios" / "column3.yaml"),
+        "--out",
+        str(tmp_path),
+        *SHORT,
+    ]
     result = CliRunner().invoke(app, [*args, "--laws", "adaptive,integral,none"])
     assert result.exit_code == 0, result.output
     header = next(line for line in result.stdout.splitlines() if "metric" in line)
@@ -48,7 +54,7 @@ def test_run_laws_writes_a_variant_a_column_and_a_panel_per_law(tmp_path):
 
 
 def test_an_unknown_law_is_one_line_and_exit_2(tmp_path):
-    args = ["run", str(ROOT / "scenarios" / "column3.yaml"), "--out", str(tmp_path)]
+    args = ["run", str(ROOT / "formctl" / "scenarios" / "column3.yaml"), "--out", str(tmp_path)]
     result = CliRunner().invoke(app, [*args, "--laws", "adaptive,pid"])
     assert result.exit_code == 2
     lines = [line for line in result.output.splitlines() if line.strip()]

@@ -19,7 +19,7 @@ def test_epuck3_real_passes_on_twenty_seeds(tmp_path, camera):
     """The bundled e-puck scenario's verdict holds on noise seeds 1–20, and with a camera 1.5×
     slower than the file says (0.15 s instead of 0.1: the stable edge moves from μ = 0.205 to
     0.305, docs/plant.md); the baseline fails on every seed."""
-    args = ["run", str(ROOT / "scenarios" / "epuck3-real.yaml"), "--out", str(tmp_path)]
+    args = ["run", str(ROOT / "formctl" / "scenarios" / "epuck3-real.yaml"), "--out", str(tmp_path)]
     sets = ["--set", "plant.pose_delay=0.15"] if camera != "as shipped" else []
     result = CliRunner().invoke(
         app, [*args, *sets, "--no-plots", "--json", "--check", "--seeds", "20"]
@@ -33,7 +33,7 @@ def test_epuck3_real_passes_on_twenty_seeds(tmp_path, camera):
 
 
 def test_a_negative_delay_is_one_line_and_exit_2(tmp_path):
-    args = ["run", str(ROOT / "scenarios" / "column3.yaml"), "--out", str(tmp_path)]
+    args = ["run", str(ROOT / "formctl" / "scenarios" / "column3.yaml"), "--out", str(tmp_path)]
     result = CliRunner().invoke(app, [*args, "--set", "plant.command_delay=-0.1"])
     assert result.exit_code == 2
     lines = [line for line in result.output.splitlines() if line.strip()]

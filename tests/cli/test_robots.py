@@ -28,7 +28,7 @@ from formctl.scenario import load_scenario
 from tests.conftest import session_pose_key
 
 ROOT = Path(__file__).resolve().parents[2]
-SCENARIO = str(ROOT / "scenarios" / "epuck3.yaml")
+SCENARIO = str(ROOT / "formctl" / "scenarios" / "epuck3.yaml")
 FORMCTL = str(Path(sys.executable).parent / "formctl")
 
 
@@ -360,7 +360,7 @@ def test_the_scenarios_drive_section_is_read_and_validated():
         app, ["drive", "-n", "1", "-p", "socket://127.0.0.1:9", "--set", "drive.cmd_timeout=-1"]
     )
     assert res.exit_code == 2 and "drive.cmd_timeout: Input should be greater than 0" in res.stderr
-    s = load_scenario(ROOT / "scenarios" / "epuck3.yaml")
+    s = load_scenario(ROOT / "formctl" / "scenarios" / "epuck3.yaml")
     assert s.drive.poses == "odom" and s.drive.stale_after == 0.3
 
 

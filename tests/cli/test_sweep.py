@@ -17,7 +17,7 @@ from typer.testing import CliRunner
 from formctl.cli import app
 
 ROOT = Path(__file__).resolve().parents[2]
-COLUMN3 = ROOT / "scenarios" / "column3.yaml"
+COLUMN3 = ROOT / "formctl" / "scenarios" / "column3.yaml"
 SHORT = ["--set", "time.duration=6", "--set", "time.settle=3"]
 
 runner = CliRunner()

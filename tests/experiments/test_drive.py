@@ -25,7 +25,7 @@ from formctl.loop.runner import build_batch
 from formctl.scenario import DriveConfig, Scenario, load_scenario
 
 ROOT = Path(__file__).resolve().parents[2]
-SCENARIO = ROOT / "scenarios" / "epuck3.yaml"
+SCENARIO = ROOT / "formctl" / "scenarios" / "epuck3.yaml"
 
 
 def epuck3(*sets: str) -> Scenario:
@@ -167,7 +167,7 @@ def test_the_mu_warning_counts_the_outer_loop_through_the_camera_delay():
     is stable from μ = 0.204, with the heading loop through F only from 0.408 (measured 0.429:
     docs/plant.md), so μ = 0.5 leaves too little margin and the warning says so; μ = 0.7 does
     not."""
-    real = "scenarios/epuck3-real.yaml"
+    real = "formctl/scenarios/epuck3-real.yaml"
     notices: list[str] = []
     check_mu(load_scenario(real, ["plant.pose_delay=0.2", "controller.mu=0.5"]), notices.append)
     (text,) = notices

@@ -41,7 +41,7 @@ def test_drive_on_the_emulated_plant_agrees_with_the_simulated_plant(tmp_path, s
         "sensing.noise_psi=0",
         f"drive.poses=udp://127.0.0.1:{port}",
     ]
-    s = load_scenario(ROOT / "scenarios" / "epuck3-real.yaml", sets)
+    s = load_scenario(ROOT / "formctl" / "scenarios" / "epuck3-real.yaml", sets)
     n = s.formation.robots
     dist = Disturbance.build([s.disturbance], n)
     tracker = TrackerConfig(

@@ -33,7 +33,7 @@ from formctl.experiments.recording.limits import MAX_CHUNK_BYTES
 from tests.experiments import recording_files as rf
 
 ROOT = Path(__file__).resolve().parents[2]
-SCENARIO = ROOT / "scenarios" / "column3.yaml"
+SCENARIO = ROOT / "formctl" / "scenarios" / "column3.yaml"
 G, M = 2**30, 2**20
 ADDRESS_SPACE = 3 * G
 PEAK_RSS = 200 * M

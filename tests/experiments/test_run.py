@@ -12,7 +12,7 @@ from formctl.cli import app
 from formctl.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[2]
-SCENARIOS = ROOT / "scenarios"
+SCENARIOS = ROOT / "formctl" / "scenarios"
 runner = CliRunner()
 
 

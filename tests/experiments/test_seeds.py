@@ -10,7 +10,7 @@ from typer.testing import CliRunner
 from formctl.cli import app
 
 ROOT = Path(__file__).resolve().parents[2]
-COLUMN3 = ROOT / "scenarios" / "column3.yaml"
+COLUMN3 = ROOT / "formctl" / "scenarios" / "column3.yaml"
 SHORT = ["time.duration=8", "time.settle=2"]
 runner = CliRunner()
 

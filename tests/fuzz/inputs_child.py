@@ -27,7 +27,7 @@ from formctl.sweep.run import LEDGER, read_ledger
 from formctl.sweep.spec import build_spec
 
 ROOT = Path(__file__).resolve().parents[2]
-COLUMN3 = ROOT / "scenarios" / "column3.yaml"
+COLUMN3 = ROOT / "formctl" / "scenarios" / "column3.yaml"
 BASE = load_scenario(COLUMN3, ["time.duration=2", "time.settle=1"])
 EXAMPLES = int(sys.argv[1]) if len(sys.argv) > 1 else 200
 

@@ -35,7 +35,9 @@ from tests.experiments import recording_files as rf  # noqa: E402
 
 EXAMPLES = int(sys.argv[1]) if len(sys.argv) > 1 else 150
 DEBUG = len(sys.argv) > 2  # each problem on stderr
-SCENARIO = load_scenario(ROOT / "scenarios" / "column3.yaml", ["time.duration=2", "time.settle=1"])
+SCENARIO = load_scenario(
+    ROOT / "formctl" / "scenarios" / "column3.yaml", ["time.duration=2", "time.settle=1"]
+)
 MAPPING = {f"/robot{i}/pose": i for i in range(3)}
 WORK = Path(tempfile.mkdtemp(prefix="formctl-fuzz-rec-"))
 

@@ -10,7 +10,7 @@ from formctl.trajectory import PathTable
 
 
 def test_equal_geometry_reuses_the_table_other_geometry_builds_its_own():
-    base = load_scenario("scenarios/column3.yaml")
+    base = load_scenario("formctl/scenarios/column3.yaml")
     one = build_batch([scenario_with(base, {"controller.mu": m}) for m in (0.01, 0.02)])
     two = build_batch([scenario_with(base, {"trajectory.speed": 0.09})])  # speed: same table
     other = build_batch([scenario_with(base, {"trajectory.amplitude": 0.3})])
@@ -27,7 +27,7 @@ def test_shared_disturbance_sections_build_what_copies_build():
     every variant sees are those of a build from equal copies."""
     from formctl.disturbance import Disturbance
 
-    base = load_scenario("scenarios/column3.yaml")
+    base = load_scenario("formctl/scenarios/column3.yaml")
     other = scenario_with(base, {"disturbance.scale": 0.5})
     shared = [base.disturbance, other.disturbance, base.disturbance, base.disturbance]
     copies = [c.model_copy(deep=True) for c in shared]
@@ -42,6 +42,6 @@ def test_large_path_tables_are_not_kept(monkeypatch):
     from formctl.loop import batch
 
     monkeypatch.setattr(batch, "_PATHS_MAX_BYTES", 0)
-    base = load_scenario("scenarios/column3.yaml")
+    base = load_scenario("formctl/scenarios/column3.yaml")
     s = scenario_with(base, {"trajectory.amplitude": 0.21})
     assert build_batch([s]).paths is not build_batch([s]).paths

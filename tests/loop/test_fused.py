@@ -7,7 +7,7 @@ from formctl.experiments.run import variants_of
 from formctl.loop.runner import build_batch, recorder, run_loop, simulate, simulator
 from formctl.scenario import load_scenario
 
-SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
+SCENARIOS = Path(__file__).resolve().parents[2] / "formctl" / "scenarios"
 
 
 def test_per_tick_loop_and_fused_loop_agree_bit_for_bit():

@@ -22,7 +22,7 @@ from formctl.experiments.run import run_experiment
 from formctl.scenario import dump_scenario, load_scenario
 
 REPO = Path(__file__).resolve().parents[2]
-SCENARIO = REPO / "scenarios" / "column3.yaml"
+SCENARIO = REPO / "formctl" / "scenarios" / "column3.yaml"
 SHORT = ["--set", "time.duration=8", "--set", "time.settle=3"]
 PNG = b"\x89PNG\r\n\x1a\n"
 

@@ -18,6 +18,7 @@ from formctl.cli import app
 from formctl.results.store import slug
 
 ROOT = Path(__file__).resolve().parents[2]
+COLUMN3 = ROOT / "formctl" / "scenarios" / "column3.yaml"
 SHORT = ["--set", "time.duration=1", "--set", "time.settle=0.5", "--no-plots"]
 runner = CliRunner()
 
@@ -43,7 +44,7 @@ def _run(scenario: Path, out: Path, *extra: str) -> dict:
 
 def test_name_tags_and_note_are_in_the_summary_the_folder_name_and_the_report(tmp_path):
     doc = _run(
-        ROOT / "scenarios" / "column3.yaml", tmp_path / "results",
+        COLUMN3, tmp_path / "results",
         "--name", "μ = 0.05, tuned", "--tag", "paper", "--tag", "fig2", "--tag", "paper",
         "--note", "first try <b>",
     )  # fmt: skip
@@ -65,7 +66,7 @@ def test_name_tags_and_note_are_in_the_summary_the_folder_name_and_the_report(tm
 
 
 def test_a_run_without_them_has_no_such_fields_and_a_bare_stamp(tmp_path):
-    doc = _run(ROOT / "scenarios" / "column3.yaml", tmp_path)
+    doc = _run(COLUMN3, tmp_path)
     assert not {"name", "tags", "note"} & set(doc)
     assert re.fullmatch(r"\d{8}-\d{6}", Path(doc["run_dir"]).name)
 
@@ -99,7 +100,7 @@ def test_provenance_holds_the_commit_of_the_scenarios_repository(tmp_path):
     lab = tmp_path / "lab"
     (lab / "scenarios").mkdir(parents=True)
     scenario = lab / "scenarios" / "column3.yaml"
-    shutil.copy(ROOT / "scenarios" / "column3.yaml", scenario)
+    shutil.copy(COLUMN3, scenario)
     _git(lab, "init", "-q")
     _git(lab, "add", ".")
     _git(lab, "commit", "-q", "-m", "the lab's scenarios")
@@ -112,18 +113,18 @@ def test_provenance_holds_the_commit_of_the_scenarios_repository(tmp_path):
         "commit": head, "dirty": True,
     }  # fmt: skip
     loose = tmp_path / "loose.yaml"  # tmp_path is in no repository
-    shutil.copy(ROOT / "scenarios" / "column3.yaml", loose)
+    shutil.copy(COLUMN3, loose)
     assert _run(loose, tmp_path / "none")["provenance"]["scenario_git"] is None
 
 
 def test_evaluate_takes_the_same_name_tags_and_note(tmp_path):
     """A recording judged by `formctl evaluate` (here a run's own timeseries.csv) is labelled
     as a run is, and its provenance holds the scenario file's repository too."""
-    run = _run(ROOT / "scenarios" / "column3.yaml", tmp_path / "runs")
+    run = _run(COLUMN3, tmp_path / "runs")
     res = runner.invoke(
         app,
         ["evaluate", str(Path(run["run_dir"]) / "timeseries.csv"), "--scenario",
-         str(ROOT / "scenarios" / "column3.yaml"), "--set", "time.duration=1", "--set",
+         str(COLUMN3), "--set", "time.duration=1", "--set",
          "time.settle=0.5", "--variant", "adaptive", "--out", str(tmp_path / "judged"),
          "--no-plots", "--name", "bench replay", "--tag", "replay", "--note", "from a run"],
     )  # fmt: skip
@@ -138,7 +139,7 @@ def test_evaluate_takes_the_same_name_tags_and_note(tmp_path):
 def test_a_sweep_takes_them_too_and_a_resume_keeps_the_folders(tmp_path):
     res = runner.invoke(
         app,
-        ["sweep", "mu=0.02,0.05", "--scenario", str(ROOT / "scenarios" / "column3.yaml"),
+        ["sweep", "mu=0.02,0.05", "--scenario", str(COLUMN3),
          "--set", "time.duration=1", "--set", "time.settle=0.5", "--no-plots", "--out",
          str(tmp_path), "--name", "mu scan", "--tag", "paper", "--note", "two points"],
     )  # fmt: skip

@@ -68,7 +68,7 @@ def test_a_sweep_records_its_provenance_in_sweep_yaml_and_summary(tmp_path, monk
     summary = json.loads((folder.parent / "summary.json").read_text())
     _check(summary["provenance"], "formctl sweep")
     assert _aware(summary["provenance"]["finished"]) >= _aware(spec["provenance"]["started"])
-    # the base scenario's file, scenarios/column3.yaml here, lies in formctl's own checkout
+    # the base scenario's file, the built-in column3 here, lies in formctl's own checkout
     for doc in (spec, summary):
         assert doc["provenance"]["scenario_git"] == doc["provenance"]["git"]
 

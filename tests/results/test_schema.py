@@ -88,7 +88,7 @@ def test_a_variant_summary_round_trips_and_keeps_pass_under_its_json_name():
 
 
 def test_a_runs_parameters_are_typed_and_an_older_file_reads_with_what_it_has():
-    s = load_scenario("scenarios/column3.yaml")
+    s = load_scenario("formctl/scenarios/column3.yaml")
     given = parameters(s)
     assert list(given) == list(RunParameters.model_fields)  # every field, in the model's order
     row = _accumulated_summary()
@@ -143,7 +143,7 @@ def test_a_run_folder_is_written_in_the_format_its_readers_use(tmp_path):
     from formctl.experiments.run import run_experiment
     from formctl.scenario import load_scenario
 
-    scenario = Path(__file__).resolve().parents[2] / "scenarios" / "column3.yaml"
+    scenario = Path(__file__).resolve().parents[2] / "formctl" / "scenarios" / "column3.yaml"
     s = load_scenario(scenario, ["time.duration=4", "time.settle=1"])
     outcome = run_experiment(s, tmp_path, plots=False)
     on_disk = json.loads((outcome.folder / "summary.json").read_text())

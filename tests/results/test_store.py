@@ -39,7 +39,7 @@ def read_only_disk(tmp_path):
 
 def test_a_full_disk_is_one_line_and_exit_3_before_the_run(small_disk):
     res = CliRunner().invoke(
-        app, ["run", str(ROOT / "scenarios/column3.yaml"), "--out", str(small_disk)]
+        app, ["run", str(ROOT / "formctl/scenarios/column3.yaml"), "--out", str(small_disk)]
     )
     assert res.exit_code == 3, res.output
     lines = res.output.strip().splitlines()
@@ -50,7 +50,8 @@ def test_a_full_disk_is_one_line_and_exit_3_before_the_run(small_disk):
 
 def test_a_read_only_results_root_is_one_line_and_exit_3(read_only_disk):
     res = CliRunner().invoke(
-        app, ["run", str(ROOT / "scenarios/column3.yaml"), "--out", str(read_only_disk / "r")]
+        app,
+        ["run", str(ROOT / "formctl/scenarios/column3.yaml"), "--out", str(read_only_disk / "r")],
     )
     assert res.exit_code == 3, res.output
     assert res.output.strip().count("\n") == 0

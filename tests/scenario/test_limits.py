@@ -22,7 +22,7 @@ from formctl.scenario import load_scenario
 from formctl.scenario.reader import MAX_DEPTH, MAX_NODES, load_bounded
 
 ROOT = Path(__file__).resolve().parents[2]
-COLUMN3 = ROOT / "scenarios" / "column3.yaml"
+COLUMN3 = ROOT / "formctl" / "scenarios" / "column3.yaml"
 runner = CliRunner()
 LIMIT = int(1.5 * 2**30)  # address space of the hostile-input subprocesses [bytes]
 

@@ -11,7 +11,7 @@ from formctl.errors import ScenarioError
 from formctl.scenario import load_scenario
 from formctl.scenario.overrides import _by_sections, revalidated, scenario_with
 
-FILES = sorted(Path("scenarios").glob("*.yaml"))
+FILES = sorted(Path("formctl/scenarios").glob("*.yaml"))
 
 #: Assignments a sweep or a drive makes: one leaf, nested leaves, two sections, a list, a path
 #: through a list, an int for a float, text, a section's cross-field check.
@@ -57,7 +57,7 @@ def test_sections_validated_alone_give_the_whole_validations_scenario(path, valu
 
 @pytest.mark.parametrize("values", BAD)
 def test_a_bad_value_is_reported_as_the_whole_validation_reports_it(values):
-    base = load_scenario("scenarios/column3.yaml")
+    base = load_scenario("formctl/scenarios/column3.yaml")
     with pytest.raises(ScenarioError) as whole:
         revalidated(base, values)
     with pytest.raises(ScenarioError) as got:
@@ -70,13 +70,13 @@ def test_a_bad_value_is_reported_as_the_whole_validation_reports_it(values):
     "values", [{"seed": 3}, {"name": "x"}, {"robots": [{"axle": 0.05}]}, {"time": {"dt": 0.02}}]
 )
 def test_top_level_fields_and_whole_sections_are_validated_whole(values):
-    base = load_scenario("scenarios/column3.yaml")
+    base = load_scenario("formctl/scenarios/column3.yaml")
     assert _by_sections(base, values) is None
     assert scenario_with(base, values) == revalidated(base, values)
 
 
 def test_untouched_sections_are_the_bases_own():
-    base = load_scenario("scenarios/column3.yaml")
+    base = load_scenario("formctl/scenarios/column3.yaml")
     s = scenario_with(base, {"controller.mu": 0.02})
     assert s.controller.mu == 0.02 and base.controller.mu == 0.05
     assert s.trajectory is base.trajectory and s.disturbance is base.disturbance

@@ -10,7 +10,7 @@ from formctl.scenario import load_scenario
 from formctl.sweep.spec import build_spec
 
 ROOT = Path(__file__).resolve().parents[2]
-COLUMN3 = ROOT / "scenarios" / "column3.yaml"
+COLUMN3 = ROOT / "formctl" / "scenarios" / "column3.yaml"
 SHORT = ["time.duration=6", "time.settle=3"]
 
 

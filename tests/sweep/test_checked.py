@@ -7,7 +7,7 @@ import pytest
 
 from formctl.scenario import load_scenario, scenario_with, scenario_with_checked
 
-BASE = load_scenario("scenarios/column3.yaml")
+BASE = load_scenario("formctl/scenarios/column3.yaml")
 
 
 @pytest.mark.parametrize(
@@ -22,7 +22,7 @@ BASE = load_scenario("scenarios/column3.yaml")
 def test_scalar_leaves_are_copied_into_the_validated_scenario(values):
     checked = scenario_with_checked(BASE, values)
     assert checked == scenario_with(BASE, values)
-    assert load_scenario("scenarios/column3.yaml") == BASE  # the base is left as it was
+    assert load_scenario("formctl/scenarios/column3.yaml") == BASE  # the base is left as it was
 
 
 @pytest.mark.parametrize(

@@ -19,7 +19,7 @@ pytest.importorskip("distributed")
 
 ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
-COLUMN3 = ROOT / "scenarios" / "column3.yaml"
+COLUMN3 = ROOT / "formctl" / "scenarios" / "column3.yaml"
 PRELOAD = Path(__file__).with_name("dask_slow_preload.py")
 GRID = ["mu=logspace(-3.5,-1,12)", "scale=0.5,1", "--batch-size", "2", "--no-plots"]
 SHORT = ["--set", "time.duration=6", "--set", "time.settle=3"]

@@ -119,7 +119,7 @@ def test_a_noisy_stable_loop_keeps_the_edge_near_the_linear_one(base, tmp_path, 
 def test_the_real_e_pucks_edge_is_the_bound_with_the_outer_loop(tmp_path, spec_of):
     """epuck3-real (20 Hz, one tick of link, 0.2 s of camera: 5 ticks; noise off): the search
     finds the edge `mu_bound` predicts within 10 %, twice the edge of the contour alone."""
-    real = ROOT / "scenarios" / "epuck3-real.yaml"
+    real = ROOT / "formctl" / "scenarios" / "epuck3-real.yaml"
     sets = ["plant.pose_delay=0.2", "sensing.noise_xy=0", "sensing.noise_psi=0"]
     s = load_scenario(real, sets)
     spec = edge_spec(spec_of, s, "mu=edge", source={"file": str(real), "set": sets})

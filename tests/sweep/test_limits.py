@@ -18,7 +18,7 @@ from formctl.loop import budget
 from formctl.results.store import INCOMPLETE
 
 ROOT = Path(__file__).resolve().parents[2]
-COLUMN3 = ROOT / "scenarios" / "column3.yaml"
+COLUMN3 = ROOT / "formctl" / "scenarios" / "column3.yaml"
 SHORT = ["--set", "time.duration=6", "--set", "time.settle=3"]
 LIMIT = int(1.5 * 2**30)  # address space of the hostile-input subprocess [bytes]
 runner = CliRunner()

@@ -69,7 +69,7 @@ def test_the_plans_key_text_is_run_keys_text():
 
     text = _KeyText()
     scenarios = []
-    for path in sorted(Path("scenarios").glob("*.yaml")):
+    for path in sorted(Path("formctl/scenarios").glob("*.yaml")):
         base = load_scenario(path)
         for values in ({}, {"controller.mu": 0.02}, {"robots.0.port": "/dev/ttyX", "seed": 4}):
             scenarios += variants_of(scenario_with(base, values))[1]

@@ -28,7 +28,7 @@ import pytest
 from tests.cli.test_robots import free_tcp_ports, free_udp_port
 
 ROOT = Path(__file__).resolve().parents[2]
-SCENARIO = str(ROOT / "scenarios" / "epuck3.yaml")
+SCENARIO = str(ROOT / "formctl" / "scenarios" / "epuck3.yaml")
 FORMCTL = str(Path(sys.executable).parent / "formctl")
 ANCHORS = (
     "tracking.anchors=[{id: 46, position: [-0.45, -0.3]}, {id: 47, position: [0.75, -0.3]}, "

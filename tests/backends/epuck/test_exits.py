@@ -32,7 +32,7 @@ from formctl.loop.runner import build_batch
 from formctl.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[3]
-SCENARIO = str(ROOT / "scenarios" / "epuck3.yaml")
+SCENARIO = str(ROOT / "formctl" / "scenarios" / "epuck3.yaml")
 
 # formctl's own entry point, with an exception injected into the loop for the "exception" case
 LAUNCHER = textwrap.dedent(
