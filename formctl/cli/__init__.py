@@ -9,10 +9,10 @@ matplotlib, the serial link, the report) loads only when that command runs, and 
 
 **Adding a command** is one row here plus the module that defines it::
 
-    ("track", "formctl.cli.track", "Track robots with a camera and write their poses."),
+    ("run", "formctl.cli.run", "Simulate a scenario with and without the adaptive contour."),
 
-with, in ``formctl/cli/track.py``, ``from formctl.cli.common import app`` and
-``@app.command()`` on the function named ``track`` (or ``@app.command(name="track")``). Keep
+with, in ``formctl/cli/run.py``, ``from formctl.cli.common import app`` and
+``@app.command()`` on the function named ``run`` (or ``@app.command(name="run")``). Keep
 optional stacks (OpenCV, MuJoCo, pyarrow) inside the command function: the module loads for
 that command's ``--help`` too. Its examples go in `formctl.cli.examples`.
 ``tests/cli/test_first.py`` checks that every row's module registers its command, that no
