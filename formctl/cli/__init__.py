@@ -19,9 +19,10 @@ that command's ``--help`` too. Its examples go in `formctl.cli.examples`.
 module registers a command missing here, and that every command has its examples. What the
 commands share is in `formctl.cli.common`.
 
-`main` installs the stop-signal handling (SIGTERM, SIGHUP, SIGQUIT end like Ctrl-C: exit 130)
-first, before a command module is imported (a few tenths of a second), so that a signal in that
-window ends the command cleanly too; ``formctl.cli.app`` is the typer app.
+`main` installs the stop-signal handling (SIGTERM, SIGHUP, SIGQUIT end like Ctrl-C: exit 130;
+those of them the platform has, `formctl.posix.signals`) first, before a command module is
+imported (a few tenths of a second), so that a signal in that window ends the command cleanly
+too; ``formctl.cli.app`` is the typer app.
 """
 
 from __future__ import annotations
@@ -33,6 +34,8 @@ import signal
 import sys
 import threading
 from typing import Any
+
+from formctl import posix
 
 __all__ = ["COMMANDS", "app", "main"]
 
@@ -66,7 +69,8 @@ COMMANDS: tuple[tuple[str, str, str], ...] = (
     ("compile", "formctl.cli.run", "Compile the simulation kernels now (the first run would)."),
 )
 
-_EARLY = (signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT)
+#: The stop signals `main` catches before a command takes over (those this platform has).
+_EARLY = posix.signals("SIGTERM", "SIGHUP", "SIGQUIT")
 
 
 def _early_stop(signum: int, frame: object) -> None:

@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Annotated, Any, TypeVar
 import typer
 from rich.console import Console
 
-from formctl import builtin
+from formctl import builtin, posix
 from formctl.cli.lazy import LazyGroup, root
 from formctl.errors import FormctlError, InputError
 from formctl.printable import printable
@@ -70,15 +70,11 @@ def fail(exc: FormctlError) -> typer.Exit:
     return typer.Exit(exc.exit_code)
 
 
-STOP_SIGNALS: tuple[signal.Signals, ...] = (
-    signal.SIGINT,
-    signal.SIGTERM,
-    signal.SIGHUP,
-    signal.SIGQUIT,
-)
+STOP_SIGNALS: tuple[signal.Signals, ...] = posix.signals("SIGINT", "SIGTERM", "SIGHUP", "SIGQUIT")
 """The signals that end a command like Ctrl-C: Ctrl-C, ``kill``, a closed terminal or ssh
-session, Ctrl-\\. Each ends through the same clean-up paths (robots stopped, results kept) and
-exit code 130, whichever it was (its name is printed and recorded)."""
+session, Ctrl-\\ (those this platform has: Windows has the first two). Each ends through the
+same clean-up paths (robots stopped, results kept) and exit code 130, whichever it was (its
+name is printed and recorded)."""
 
 
 def handles_errors(fn: F) -> F:
@@ -127,7 +123,7 @@ class Interrupts:
     * ``Interrupts(first=say, pause=True)`` also takes Ctrl-Z (SIGTSTP): it only raises a flag
       (`pausing`); the loop that reads it brings the robots to a stop and then calls `suspend`,
       which suspends the process for real (SIGTSTP with its default action) and returns once it
-      is continued (``fg``, SIGCONT).
+      is continued (``fg``, SIGCONT). Where there is no SIGTSTP (Windows), nothing pauses.
 
     The previous handlers come back when the block ends. Outside the main thread, where signals
     cannot be handled, it does nothing.
@@ -139,7 +135,7 @@ class Interrupts:
         first: Callable[[int], None] | None = None,
         pause: bool = False,
     ) -> None:
-        self.signals = signals + ((signal.SIGTSTP,) if pause else ())
+        self.signals = signals + (posix.signals("SIGTSTP") if pause else ())
         self.first = first
         self.held: list[int] = []
         self.pauses = 0
@@ -170,7 +166,7 @@ class Interrupts:
             signal.signal(signal.SIGTSTP, previous)
 
     def _handle(self, signum: int, frame: object) -> None:
-        if signum == signal.SIGTSTP:
+        if signum == getattr(signal, "SIGTSTP", None):
             self._pause_asked = True
             return
         if self.first is None or self.held:

@@ -17,6 +17,7 @@ from typing import Annotated, Any
 import numpy as np
 import typer
 
+from formctl import posix
 from formctl.backends.epuck.auth import key_for
 from formctl.backends.epuck.emulator import Emulator, TrackerConfig, parse_fault
 from formctl.backends.epuck.trackers import parse_pose_spec
@@ -127,6 +128,7 @@ def emulate(
     ] = None,
     camera_size: Annotated[str, typer.Option(help="camera frame size [px]")] = "1280x720",
 ) -> None:
+    posix.require("emulate")
     s = load_robot_scenario(scenario, set_, robots)
     n = s.formation.robots
     seed = s.seed if seed is None else seed

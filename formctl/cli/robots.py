@@ -15,6 +15,7 @@ import typer
 from pydantic import ValidationError
 from rich.table import Table
 
+from formctl import posix
 from formctl.backends.epuck.auth import key_for
 from formctl.backends.epuck.ports import list_ports
 from formctl.backends.epuck.trackers import parse_pose_spec
@@ -133,7 +134,8 @@ def drive(
         typer.Option(
             "--port",
             "-p",
-            help="serial port or pyserial URL, once per robot in order "
+            help="serial port or pyserial URL, once per robot in order: /dev/ttyACM0 "
+            "(Linux), /dev/cu.usbmodem1411 (macOS), COM3 (Windows), socket://HOST:PORT "
             "(default: robots[i].port of the scenario)",
         ),
     ] = None,
@@ -206,6 +208,7 @@ def drive(
         typer.Option("--json", help="print the summary (or the --list-ports list) as JSON"),
     ] = False,
 ) -> None:
+    posix.require("drive")
     if list_ports_:
         _list_ports(as_json)
         return

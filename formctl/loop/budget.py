@@ -19,7 +19,6 @@ the machine's memory (`ceiling`: physical RAM, or a lower RLIMIT_AS) even with `
 from __future__ import annotations
 
 import os
-import resource
 
 from formctl.errors import InputError
 from formctl.scenario import Scenario
@@ -39,12 +38,24 @@ MAX_SWEEP_BYTES = 2_000_000_000
 MAX_SWEEP_ROBOT_TICKS = 10_000_000_000
 
 
+#: `ceiling` where the platform tells neither its RAM nor a limit: no machine bound [bytes].
+UNKNOWN_CEILING = 1 << 62
+
+
 def ceiling() -> int:
-    """The memory this process can have at most [bytes]: physical RAM or RLIMIT_AS, the lower."""
+    """The memory this process can have at most [bytes]: physical RAM or RLIMIT_AS, the lower.
+
+    Both are POSIX (``os.sysconf``, the ``resource`` module); where one is missing (Windows)
+    the other bounds alone, and where both are, `UNKNOWN_CEILING`: only the documented limits
+    (`MAX_RUN_BYTES`, …) are checked then."""
     try:
         phys = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
-    except (ValueError, OSError):  # pragma: no cover - not POSIX
-        phys = 1 << 62
+    except (AttributeError, ValueError, OSError):  # no sysconf (Windows), or no such name
+        phys = UNKNOWN_CEILING
+    try:
+        import resource
+    except ImportError:  # not POSIX: no RLIMIT_AS to respect
+        return phys
     soft, _ = resource.getrlimit(resource.RLIMIT_AS)
     return min(phys, soft) if soft != resource.RLIM_INFINITY else phys
 

@@ -3,7 +3,9 @@
 The lock is the file ``<folder>/.lock``, held with the operating system's advisory lock on the
 open file (``fcntl.flock`` on POSIX, ``msvcrt.locking`` on Windows) and holding its holder's PID
 as text. The system drops the lock when the holder's process ends, however it ends (SIGKILL
-included), so a file a killed process left is no lock: the next writer takes it over. The holder
+included), so a file a killed process left is no lock: the next writer takes it over. A system
+with neither takes the lock by creating ``.lock.held`` exclusively, holding the PID too, and
+takes over one whose PID names no live process (`_exclusive_lock`). The holder
 removes the file when it lets go (`FolderLock.__exit__`, which an interrupt runs too); a second
 writer is refused at once with a `RunError` naming the holder's PID, it never waits.
 """
@@ -22,10 +24,61 @@ LOCK = ".lock"
 #: Windows locks a byte range and forbids reading it: the lock is on one byte past the PID text.
 _WINDOWS_BYTE = 1 << 20
 
+#: The lock of the fallback (`_exclusive_lock`): created exclusively, holding the holder's PID.
+HELD = ".lock.held"
+
+
+def _exclusive_lock(fd: int, path: Path) -> bool:
+    """Take the lock by creating `HELD` beside ``path`` (``O_CREAT | O_EXCL``: one creator
+    wins) with this process's PID; a file whose PID names no live process is taken over. For a
+    system with neither ``fcntl`` nor ``msvcrt``. Unlike the system's locks it can be fooled by
+    a reused PID, and two writers taking over the same dead holder's file at the same instant
+    may both win: the price of needing nothing but the file system."""
+    held = path.with_name(HELD)
+    for _ in range(2):
+        try:
+            h = os.open(held, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+        except FileExistsError:
+            pid = _pid_of(held)
+            if pid is None or _alive(pid):  # being written, or held: refused
+                return False
+            _remove(held)  # left by a process that ended
+            continue
+        with os.fdopen(h, "w") as f:
+            f.write(f"{os.getpid()}\n")
+        return True
+    return False
+
+
+def _exclusive_unlock(fd: int, path: Path) -> None:
+    _remove(path.with_name(HELD))
+
+
+def _pid_of(path: Path) -> int | None:
+    try:
+        text = path.read_text("ascii", "replace").strip()
+    except OSError:
+        return None
+    return int(text) if text.isdigit() else None
+
+
+def _alive(pid: int) -> bool:
+    """Whether process ``pid`` exists (POSIX's signal 0; elsewhere assumed alive)."""
+    if os.name != "posix":
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # exists, another user's
+        return True
+    return True
+
+
 if sys.platform == "win32":
     import msvcrt
 
-    def _try_lock(fd: int) -> bool:
+    def _try_lock(fd: int, path: Path) -> bool:
         os.lseek(fd, _WINDOWS_BYTE, os.SEEK_SET)
         try:
             msvcrt.locking(fd, msvcrt.LK_NBLCK, 1)
@@ -33,23 +86,27 @@ if sys.platform == "win32":
             return False
         return True
 
-    def _unlock(fd: int) -> None:
+    def _unlock(fd: int, path: Path) -> None:
         os.lseek(fd, _WINDOWS_BYTE, os.SEEK_SET)
         with contextlib.suppress(OSError):
             msvcrt.locking(fd, msvcrt.LK_UNLCK, 1)
 
 else:
-    import fcntl
+    try:
+        import fcntl
+    except ImportError:  # a POSIX-like system without flock
+        _try_lock, _unlock = _exclusive_lock, _exclusive_unlock
+    else:
 
-    def _try_lock(fd: int) -> bool:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            return False
-        return True
+        def _try_lock(fd: int, path: Path) -> bool:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                return False
+            return True
 
-    def _unlock(fd: int) -> None:
-        fcntl.flock(fd, fcntl.LOCK_UN)
+        def _unlock(fd: int, path: Path) -> None:
+            fcntl.flock(fd, fcntl.LOCK_UN)
 
 
 class FolderLock:
@@ -71,7 +128,7 @@ class FolderLock:
                 fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666)
             except OSError as exc:
                 raise RunError(f"{self.folder}: cannot lock the folder: {exc.strerror}") from None
-            if not _try_lock(fd):
+            if not _try_lock(fd, self.path):
                 holder = _read_pid(fd)
                 os.close(fd)
                 raise RunError(
@@ -84,7 +141,7 @@ class FolderLock:
                 same = False
             if same:
                 break
-            _unlock(fd)
+            _unlock(fd, self.path)
             os.close(fd)
         else:
             raise RunError(f"{self.folder}: cannot lock the folder: its lock file keeps changing")
@@ -105,7 +162,7 @@ class FolderLock:
             return
         # Removed while still locked (POSIX), so a waiter that opened it sees a removed file.
         removed = _remove(self.path)
-        _unlock(fd)
+        _unlock(fd, self.path)
         os.close(fd)
         if not removed:  # Windows removes no open file
             _remove(self.path)

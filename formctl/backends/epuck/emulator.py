@@ -23,12 +23,10 @@ from __future__ import annotations
 import contextlib
 import json
 import os
-import pty
 import select
 import socket
 import threading
 import time
-import tty
 from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -182,6 +180,9 @@ class Emulator:
 
     def _open_endpoint(self, i: int) -> _Endpoint:
         if self.transport == "pty":
+            import pty  # POSIX only (`formctl.posix`): imported where a pty is opened
+            import tty
+
             master, slave = pty.openpty()
             tty.setraw(slave)  # no echo, no line discipline: bytes as they are
             return _Endpoint(os.ttyname(slave), master=master, slave=slave)

@@ -50,6 +50,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
 
+from formctl import posix
 from formctl.backends.epuck import protocol as proto
 from formctl.errors import RunError
 
@@ -222,7 +223,7 @@ def main(stdin: IO[bytes] | None = None, stdout: IO[bytes] | None = None) -> int
     disarmed."""
     stdin = stdin or sys.stdin.buffer
     stdout = stdout or sys.stdout.buffer
-    for sig in (signal.SIGTERM, signal.SIGINT, signal.SIGHUP):
+    for sig in posix.signals("SIGTERM", "SIGINT", "SIGHUP"):
         # a stop asked of every process at once (systemctl stop, scancel) is the driver's to
         # carry out; the guardian ends with it, or acts if it dies instead
         signal.signal(sig, signal.SIG_IGN)

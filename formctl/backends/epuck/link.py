@@ -23,8 +23,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-import serial  # pyserial
-
 from formctl.backends.epuck import protocol as proto
 from formctl.backends.epuck.ports import open_port, programmer_warning
 from formctl.errors import RunError
@@ -94,7 +92,7 @@ class EpuckLink:
         with self.lock:
             try:
                 ser = open_port(self.url, self.timeout)
-            except (serial.SerialException, OSError, ValueError) as exc:
+            except (OSError, ValueError) as exc:  # pyserial's SerialException is an OSError
                 raise LinkError(f"{self.name} ({self.url}): cannot open: {exc}") from None
             self._ser = ser
             self._failed = False
@@ -143,7 +141,7 @@ class EpuckLink:
                 corrupt += 1
                 self.stats.corrupt += 1
                 last = f"corrupt reply ({exc})"
-            except (serial.SerialException, OSError) as exc:
+            except OSError as exc:  # pyserial's SerialException among them
                 raise self._fail(f"link lost during {what}: {exc}") from None
         raise self._fail(
             f"{what} failed {1 + self.retries} times ({timeouts} timeouts, {corrupt} corrupt "

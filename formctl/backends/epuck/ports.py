@@ -1,10 +1,13 @@
 """Serial ports of the e-puck driver: opening a port or pyserial URL, listing this machine's ports,
 and telling the robot's USB port from its programmer's.
 
-A port is a device path (``/dev/ttyACM0``, ``/dev/serial/by-id/…``) or any pyserial URL
-(``hwgrep://0483:5740``, ``socket://127.0.0.1:7777``, ``loop://`` …). `open_port` opens it at
+A port is a device name — ``/dev/ttyACM0`` or ``/dev/serial/by-id/…`` on Linux, ``/dev/cu.*``
+on macOS (``/dev/cu.usbmodem1411``; the call-out device, not the ``/dev/tty.*`` that waits for
+carrier), ``COM3`` on Windows — or any pyserial URL (``hwgrep://0483:5740``,
+``socket://127.0.0.1:7777``, ``loop://`` …). `open_port` opens it at
 115200 8N1 with no flow control, exclusive where the port type supports it (a native port: a
-second program cannot open it too).
+second program cannot open it too). pyserial is imported where a port is opened or listed: on
+a system without its native backend (`formctl.posix`) the rest of formctl still imports.
 """
 
 from __future__ import annotations
@@ -13,9 +16,6 @@ import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
-
-import serial  # pyserial
-import serial.tools.list_ports
 
 ROBOT_VID_PID = (0x0483, 0x5740)
 """USB id of the e-puck2's main processor (the robot, selector 8)."""
@@ -28,6 +28,8 @@ def open_port(url: str, timeout: float) -> Any:
     """Open ``url`` at 115200 8N1, exclusive where possible; reads wait ``timeout`` [s], writes
     at least 0.5 s. Raises what pyserial raises (`serial.SerialException`, OSError, ValueError).
     """
+    import serial  # pyserial
+
     ser = serial.serial_for_url(url, do_not_open=True)
     ser.baudrate = BAUDRATE
     ser.bytesize = serial.EIGHTBITS
@@ -67,6 +69,8 @@ class PortInfo:
 
 def list_ports() -> list[PortInfo]:
     """Serial ports with their USB ids, sorted by device name."""
+    import serial.tools.list_ports
+
     return sorted(
         (
             PortInfo(p.device, p.vid, p.pid, p.description or "", p.serial_number)

@@ -1,0 +1,143 @@
+"""formctl where POSIX is not: simulation, sweeps, reports, exports and evaluation run on a
+Python without the terminal's signals (SIGHUP, SIGQUIT, SIGTSTP, SIGCONT) and without the
+``resource``, ``pty``, ``fcntl`` and ``termios`` modules, as on Windows (docs/platforms.md);
+``drive`` and ``emulate`` say in one line that they need a POSIX system.
+
+A child process removes all of these before it imports formctl, then runs the commands through
+the CLI; the last one through `formctl.cli.main`, the console script's entry point.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+#: What the child takes away before formctl is imported.
+WITHOUT_POSIX = """
+import signal, sys
+for name in ("SIGHUP", "SIGQUIT", "SIGTSTP", "SIGCONT"):
+    if hasattr(signal, name):
+        delattr(signal, name)
+for name in ("resource", "pty", "fcntl", "termios"):
+    sys.modules[name] = None  # import raises ImportError
+"""
+
+#: Runs the commands of argv[1] (JSON list of argument lists): all but the last through the typer
+#: app, printing their exit codes, then the last through `main`, whose exit code ends the process.
+CHILD = (
+    WITHOUT_POSIX
+    + """
+import json
+import formctl.cli
+
+*first, last = json.loads(sys.argv[1])
+codes = []
+for argv in first:
+    try:
+        formctl.cli.app(argv, prog_name="formctl")
+    except SystemExit as done:
+        codes.append(done.code)
+print("CODES " + json.dumps(codes), file=sys.stderr, flush=True)
+sys.argv = ["formctl", *last]
+formctl.cli.main()
+"""
+)
+
+#: column3 shortened (18 s of the 60 s path: the formation settles by 10 s, `time.settle`).
+SHORT = ["--set", "time.duration=18", "--set", "time.settle=10"]
+
+
+def _child(commands: list[list[str]], cwd: Path) -> tuple[list[int], subprocess.CompletedProcess]:
+    env = {"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin", "HOME": str(cwd)}
+    import os
+
+    for key in ("NUMBA_CACHE_DIR", "MPLBACKEND", "LANG", "TMPDIR"):
+        if key in os.environ:
+            env[key] = os.environ[key]
+    done = subprocess.run(
+        [sys.executable, "-c", CHILD, json.dumps(commands)],
+        cwd=cwd,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
+    line = next((x for x in done.stderr.splitlines() if x.startswith("CODES ")), None)
+    assert line is not None, done.stderr[-3000:]
+    return json.loads(line.removeprefix("CODES ")), done
+
+
+def test_the_child_really_lacks_the_posix_parts(tmp_path):
+    probe = WITHOUT_POSIX + (
+        "import importlib\n"
+        "gone = []\n"
+        "for m in ('resource', 'pty', 'fcntl', 'termios'):\n"
+        "    try:\n"
+        "        importlib.import_module(m)\n"
+        "    except ImportError:\n"
+        "        gone.append(m)\n"
+        "print(gone, [hasattr(signal, n) for n in ('SIGHUP', 'SIGQUIT', 'SIGTSTP', 'SIGCONT')])\n"
+    )
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True)
+    assert (
+        done.stdout.strip()
+        == "['resource', 'pty', 'fcntl', 'termios'] [False, False, False, False]"
+    )
+
+
+def test_run_sweep_report_export_and_evaluate_run_without_posix(tmp_path):
+    mcap = importlib.util.find_spec("mcap") is not None
+    fmt = "mcap" if mcap else "csv-wide"
+    # the run first, alone: its folder's name is needed by the commands after it
+    codes, done = _child(
+        [["run", "column3", "--out", "results", *SHORT, "--json"], ["report", "--format", "md"]],
+        tmp_path,
+    )
+    assert codes == [0] and done.returncode == 0, done.stderr[-3000:]
+    brief, _ = json.JSONDecoder().raw_decode(done.stdout)  # the run's, before the report's
+    run_dir = tmp_path / brief["run_dir"]
+    summary = json.loads((run_dir / "summary.json").read_text())
+    # the paper's result on column3: the adaptive contour meets the criteria, the baseline not
+    assert summary["variants"]["adaptive"]["pass"] and not summary["variants"]["baseline"]["pass"]
+    report = (tmp_path / "results" / "report" / "report.md").read_text()
+    assert run_dir.name in report
+
+    out = tmp_path / f"rec.{fmt}"
+    evaluate = ["evaluate", str(out), "--scenario", str(run_dir / "scenario.yaml"),
+                "--out", "judged", "--no-plots", "--json"]  # fmt: skip
+    if mcap:
+        evaluate[4:4] = [f"--map=/adaptive/robot{i}/pose={i}" for i in range(3)]
+    codes, done = _child(
+        [
+            ["sweep", "mu=0.01,0.05", "--scenario", "column3", "--out", "results", *SHORT],
+            ["export", str(run_dir), "--format", fmt, "--out", str(out)],
+            evaluate,
+        ],
+        tmp_path,
+    )
+    assert codes == [0, 0] and done.returncode == 0, done.stderr[-3000:]
+    (sweep,) = (tmp_path / "results").glob("sweeps/*/*/summary.json")
+    swept = json.loads(sweep.read_text())
+    assert swept["status"] == "complete" and swept["runs_done"] == 2
+    # both μ meet the criteria on column3 (the paper's stable interval holds 0.01 … 0.05)
+    assert swept["stable_interval"] == {"low": 0.01, "high": 0.05}
+    judged = json.loads(done.stdout[done.stdout.index("{") :])
+    recording = json.loads((Path(tmp_path, judged["run_dir"]) / "summary.json").read_text())
+    assert recording["variants"]["recording"]["pass"] == summary["variants"]["adaptive"]["pass"]
+
+
+@pytest.mark.parametrize("command", ["drive", "emulate"])
+def test_drive_and_emulate_say_in_one_line_that_they_need_posix(tmp_path, command):
+    codes, done = _child([[command, "epuck3"], ["validate", "column3"]], tmp_path)
+    assert codes == [2], done.stderr
+    said = done.stderr[: done.stderr.index("CODES ")]  # what the command said, before `validate`
+    (line,) = said.splitlines()
+    assert line.startswith(f"error: formctl {command} needs a POSIX system (Linux or macOS)")
+    assert "termios" in line and "fcntl" in line
