@@ -33,6 +33,7 @@ def _run(cmd: list[str], cwd: Path, env: dict[str, str]) -> subprocess.Completed
 
 def test_the_wheel_installs_in_a_fresh_venv_and_runs_column3_by_name(tmp_path):
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
+    env["NUMBA_CACHE_DIR"] = str(tmp_path / "numba-cache")  # a fresh install's empty cache
     dist, venv, work = tmp_path / "dist", tmp_path / "venv", tmp_path / "elsewhere"
     work.mkdir()
     _run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(dist), str(ROOT)],
@@ -49,7 +50,11 @@ def test_the_wheel_installs_in_a_fresh_venv_and_runs_column3_by_name(tmp_path):
     assert (pkg / "scenarios" / "column3.yaml").is_file()
 
     ran = _run([str(bin_ / "formctl"), "run", "column3", "--no-plots", "--json"], work, env)
-    assert "compiling the simulation kernels once" in ran.stderr  # a fresh install compiles
+    notice = "compiling the simulation kernels once"
+    assert ran.stderr.count(notice) == 1  # a fresh install compiles, and says so once
+    again = _run([str(bin_ / "formctl"), "run", "column3", "--no-plots", "--json"], work, env)
+    assert notice not in again.stderr  # loaded from the cache the first run wrote
+    assert json.loads(again.stdout)["variants"] == json.loads(ran.stdout)["variants"]
     doc = json.loads(ran.stdout)
     assert doc["variants"]["adaptive"]["pass"] and not doc["variants"]["baseline"]["pass"]
     run_dir = work / doc["run_dir"]  # results/column3/<stamp>, under the current folder

@@ -10,7 +10,7 @@ from __future__ import annotations
 import contextlib
 import os
 import signal
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from functools import wraps
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any, TypeVar
@@ -265,17 +265,38 @@ def load(path: Path | None, sets: list[str] | None) -> Scenario:
     return load_scenario(scenario_file(path), sets or [])
 
 
-def compile_notice() -> None:
-    """One line on stderr, terminal or not, when the simulation kernels are not compiled yet
-    (the first run compiles them once, about 20 s, and caches them)."""
-    from formctl.loop.runner import kernels_cached
-    from formctl.results.table import compiled
+#: What `compile_notice` says, once, when numba starts compiling.
+COMPILE_NOTICE = "compiling the simulation kernels once, about 20 s (cached for later runs)"
 
-    if not (kernels_cached() and compiled()):
-        err.print(
-            "compiling the simulation kernels once, about 20 s (cached for later runs)",
-            markup=False,
-        )
+
+@contextlib.contextmanager
+def compile_notice(enabled: bool = True) -> Iterator[None]:
+    """For a ``with`` block: one line on stderr (`COMPILE_NOTICE`), terminal or not, at the
+    moment numba starts compiling a function during the block, at most once; nothing when
+    every kernel loads from numba's cache (or was compiled already in this process).
+
+    numba broadcasts its ``"numba:compile"`` event (`numba.core.event`, its event API) when a
+    dispatcher compiles a signature, after its cache had no entry for it; a load from the
+    cache broadcasts nothing. Kernels compiled in worker processes (a physics sweep, a Dask
+    cluster) compile there, unannounced."""
+    if not enabled:
+        yield
+        return
+    from numba.core import event
+
+    class Notice(event.Listener):
+        said = False
+
+        def on_start(self, ev: event.Event) -> None:
+            if not self.said:
+                self.said = True
+                _say(COMPILE_NOTICE)
+
+        def on_end(self, ev: event.Event) -> None:
+            pass
+
+    with event.install_listener("numba:compile", Notice()):
+        yield
 
 
 # --------------------------------------------------------------------------------------------

@@ -141,12 +141,11 @@ def run(
     backend = backend_of(s, backend)
     if backend == "sim" and s.physics.disturbed() and not quiet:
         err.print("note: the physics: section is ignored by the kinematic simulator", markup=False)
-    if not quiet:
-        compile_notice()
     bar, update = _progress_callback(not (as_json or quiet))
 
     holder = InterruptsHeld("the results folder")
     with (
+        compile_notice(not quiet),
         bar if bar is not None else contextlib.nullcontext(),
         Interrupts(first=say_stopping_simulation) as stop,
     ):

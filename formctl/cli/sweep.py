@@ -169,11 +169,11 @@ def sweep(
             edge=search,
         )
         spec.named = {} if label is None else label.fields()
-    compile_notice()
     # The first stop signal is held and read by the engine between blocks of ticks (`execute`),
     # which ends the sweep as interrupted and keeps what finished; a second one ends it at once.
     processes = spec.base.physics.enabled  # the physics loop is Python: processes, not threads
     with (
+        compile_notice(),
         open_executor(workers, scheduler, processes, scheduler_timeout) as executor,
         SweepProgress(spec.label) as reporter,
         Interrupts(first=say_stopping_simulation) as stop,

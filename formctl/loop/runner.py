@@ -128,30 +128,6 @@ def simulate(
     return run_fused(batch, sim, recorder(batch, keep, sim.block), ticks, progress)
 
 
-def cached(*functions: object) -> bool:
-    """Whether numba's cache holds a fresh entry of each compiled function (read from numba's
-    own cache index, which carries its stamp of the source file), so that the next process
-    loads them instead of compiling. True when the cache cannot be read this way (nothing to
-    announce then); False when there is no writable cache (every process compiles)."""
-    from formctl import kernels
-
-    if not kernels._CACHE:
-        return False
-    try:
-        return all(bool(f._cache._cache_file._load_index()) for f in functions)  # type: ignore[attr-defined]
-    except Exception:  # another numba's internals: no notice rather than a wrong one
-        return True
-
-
-def kernels_cached() -> bool:
-    """`cached` for the kernels a run needs (the three blocks and `block_metrics`; about 20 s
-    to compile)."""
-    from formctl import kernels
-
-    blocks = (kernels.sweep_block, kernels.record_block, kernels.sim_block)
-    return cached(*blocks, kernels.block_metrics)
-
-
 def warm_up() -> None:
     """Compile (or load from cache) every kernel by simulating a tiny scenario both ways."""
     from formctl.scenario import load_scenario

@@ -179,14 +179,6 @@ def csv_rows(arrays: list[np.ndarray], raw: list[Any]) -> bytes:
     return buf[:end].tobytes()
 
 
-def compiled() -> bool:
-    """Whether the compiled writer is in numba's cache (`formctl.loop.runner.cached`)."""
-    from formctl.loop.runner import cached
-    from formctl.results import cells
-
-    return cached(cells.float_digits, cells.write_rows)
-
-
 def compile_writer() -> None:
     """Compile (or load) the writer's kernels by writing a small table."""
     csv_bytes({"x": np.array([0.5, np.nan]), "i": np.array([1, 2]), "s": ["a", "b"]})

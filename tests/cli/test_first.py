@@ -215,16 +215,46 @@ def test_validate_json_gives_one_object_per_file(tmp_path):
 # the first compilation
 
 
-def test_the_first_compilation_is_announced_in_one_line_off_a_terminal(tmp_path, monkeypatch):
-    from formctl.loop import runner as loop_runner
+def _fresh_kernel():
+    """A function numba has never compiled (a new closure each call: no cache, no overload)."""
+    from numba import njit
 
-    monkeypatch.setattr(loop_runner, "kernels_cached", lambda: False)
-    res = cli("run", "column3", "--no-plots", "--out", tmp_path, "--set", "time.duration=0.5",
-              "--set", "time.settle=0.2", "--json")  # fmt: skip
-    assert res.exit_code == 0, res.output
-    lines = [x for x in res.stderr.splitlines() if "compiling" in x]
-    assert lines == ["compiling the simulation kernels once, about 20 s (cached for later runs)"]
-    monkeypatch.setattr(loop_runner, "kernels_cached", lambda: True)
-    res = cli("run", "column3", "--no-plots", "--out", tmp_path, "--set", "time.duration=0.5",
-              "--set", "time.settle=0.2", "--json")  # fmt: skip
-    assert "compiling" not in res.stderr
+    k = 1 + len(_FRESH)
+    _FRESH.append(k)
+    return njit(lambda x: x * k + 1)
+
+
+_FRESH: list[int] = []
+
+
+def test_the_notice_comes_once_when_numba_compiles_and_never_on_compiled_code(capsys):
+    from formctl.cli.common import COMPILE_NOTICE, compile_notice
+
+    f, g = _fresh_kernel(), _fresh_kernel()
+    with compile_notice():
+        assert f(2.0) == f.py_func(2.0) and g(3) == g.py_func(3)  # two compilations, one line
+    assert capsys.readouterr().err.splitlines() == [COMPILE_NOTICE]
+    with compile_notice():
+        f(2.0), g(3)  # compiled in this process already: nothing to announce
+    assert capsys.readouterr().err == ""
+    with compile_notice(False):  # `formctl run -q`
+        _fresh_kernel()(1.0)
+    assert capsys.readouterr().err == ""
+    _fresh_kernel()(1.0)  # after the block: no listener left behind
+    assert capsys.readouterr().err == ""
+
+
+def test_run_announces_a_compilation_exactly_when_numba_compiles(tmp_path):
+    from numba.core import event
+
+    from formctl.cli.common import COMPILE_NOTICE
+
+    args = ("run", "column3", "--no-plots", "--out", tmp_path, "--set", "time.duration=0.5",
+            "--set", "time.settle=0.2", "--json")  # fmt: skip
+    for _ in range(2):  # the first may compile (a cold cache), the second finds them loaded
+        with event.install_recorder("numba:compile") as compiled:
+            res = cli(*args)
+        assert res.exit_code == 0, res.output
+        said = [x for x in res.stderr.splitlines() if "compiling" in x]
+        assert said == ([COMPILE_NOTICE] if compiled.buffer else [])
+    assert not compiled.buffer and said == []

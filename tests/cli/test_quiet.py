@@ -13,8 +13,7 @@ SHORT = ["--set", "time.duration=1", "--set", "time.settle=0.5", "--no-plots"]
 runner = CliRunner()
 
 
-def test_quiet_prints_the_results_path_alone(tmp_path, monkeypatch):
-    monkeypatch.setattr("formctl.loop.runner.kernels_cached", lambda: False)  # notice or not
+def test_quiet_prints_the_results_path_alone(tmp_path):
     res = runner.invoke(app, ["run", "column3", "-q", "--out", str(tmp_path), *SHORT])
     assert res.exit_code == 0, res.output
     (folder,) = (tmp_path / "column3").iterdir()
