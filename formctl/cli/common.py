@@ -1,5 +1,6 @@
-"""What every formctl command shares: the app, the consoles, error and signal handling, the
-scenario options and the adaptive-vs-baseline comparison table.
+"""What every formctl command shares: the app (`formctl.cli.lazy.app`, imported here for the
+command modules), the consoles, error and signal handling, the scenario options and the
+adaptive-vs-baseline comparison table.
 
 Library errors (`formctl.errors.FormctlError`) become one line per problem on stderr and the
 error's fixed exit code.
@@ -19,7 +20,7 @@ import typer
 from rich.console import Console
 
 from formctl import builtin, posix
-from formctl.cli.lazy import LazyGroup, root
+from formctl.cli.lazy import app as app  # the app the commands register on
 from formctl.errors import FormctlError, InputError
 from formctl.printable import printable
 
@@ -27,18 +28,6 @@ if TYPE_CHECKING:  # imported where used: `formctl --help` needs neither
     from rich.table import Table
 
     from formctl.scenario import Scenario
-
-app = typer.Typer(
-    name="formctl",
-    help="Adaptive formation control experiments: simulate, sweep, report, drive e-pucks.",
-    epilog="Start with: formctl run column3   (built-in scenarios: formctl init DIR copies them)",
-    no_args_is_help=True,
-    add_completion=True,
-    pretty_exceptions_enable=False,
-    rich_markup_mode=None,
-    cls=LazyGroup,
-)
-app.callback()(root)
 
 
 class SafeConsole(Console):

@@ -3,8 +3,9 @@
 `formctl.cli.COMMANDS` lists every command as (name, module, one-line help). `LazyGroup` lists
 them all (``formctl --help``, shell completion of command names) from that table alone, and
 imports a command's module the first time click asks for the command itself: the module's
-``@app.command()`` registers it on `formctl.cli.common.app`, and the group converts that one
-registration into a click command. A command whose module was imported already (a test that
+``@app.command()`` registers it on `app` (defined here, the one instance of the group; command
+modules import it through `formctl.cli.common`), and the group converts that one registration
+into a click command. A command whose module was imported already (a test that
 imported it) is simply there.
 
 So ``formctl --help``, ``formctl validate`` and ``formctl schema`` run with typer, rich, pydantic
@@ -58,9 +59,7 @@ class LazyGroup(TyperGroup):
         module = next((m for name, m, _ in _table() if name == cmd_name), None)
         if module is None:
             return None
-        importlib.import_module(module)  # registers the command on common.app
-        from formctl.cli.common import app
-
+        importlib.import_module(module)  # registers the command on `app`
         for info in app.registered_commands:
             name = info.name or (info.callback.__name__ if info.callback else "")
             if name.replace("_", "-") == cmd_name:
@@ -171,3 +170,18 @@ def root(
     ] = False,
 ) -> None:
     """The options before the command (``formctl --version``)."""
+
+
+app = typer.Typer(
+    name="formctl",
+    help="Adaptive formation control experiments: simulate, sweep, report, drive e-pucks.",
+    epilog="Start with: formctl run column3   (built-in scenarios: formctl init DIR copies them)",
+    no_args_is_help=True,
+    add_completion=True,
+    pretty_exceptions_enable=False,
+    rich_markup_mode=None,
+    cls=LazyGroup,
+)
+"""The formctl app: `LazyGroup` with `root`'s options; every command module registers its
+command on it (``from formctl.cli.common import app``)."""
+app.callback()(root)

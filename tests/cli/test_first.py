@@ -258,3 +258,19 @@ def test_run_announces_a_compilation_exactly_when_numba_compiles(tmp_path):
         said = [x for x in res.stderr.splitlines() if "compiling" in x]
         assert said == ([COMPILE_NOTICE] if compiled.buffer else [])
     assert not compiled.buffer and said == []
+
+
+def test_the_lazy_group_holds_the_app_and_imports_no_command_helper():
+    """`formctl.cli.lazy` defines the app the commands register on; it imports nothing of
+    `formctl.cli.common` (which imports the app from it), not even inside a function."""
+    import ast
+
+    from formctl.cli import common, lazy
+
+    tree = ast.parse(Path(lazy.__file__).read_text(encoding="utf-8"))
+    imported = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)} | {
+        a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names
+    }
+    assert "formctl.cli.common" not in imported
+    assert common.app is lazy.app is typer_app
+    assert isinstance(lazy.app.info.cls, type) and issubclass(lazy.app.info.cls, lazy.LazyGroup)
