@@ -39,41 +39,14 @@ channel constants ``C_*`` below, references (7, B, N) by ``REF_*``.
 
 from __future__ import annotations
 
-import importlib.abc
 import math
 import os
-import sys
 from collections import namedtuple
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numba import njit
-
-
-class _ArrayMathsWithoutScipyLinalg(importlib.abc.MetaPathFinder):
-    """Keeps ``scipy.linalg`` out of reach while numba imports its array maths
-    (`numba.np.arraymath`), and only then.
-
-    numba imports its array maths when it compiles (its target's refresh registers every
-    implementation), and that module imports ``scipy.linalg`` only to learn whether
-    ``np.correlate`` and ``np.convolve`` may call BLAS (its one use of the answer; ``np.dot`` and
-    ``np.linalg`` check again when they are compiled). That import is 0.2 s, and formctl's kernels
-    neither correlate nor convolve (tests/test_kernels.py holds them to it). Loading cached
-    kernels (`light_cache_loads`) imports neither module, so a command that finds its kernels
-    compiled pays for neither (importing the array maths ahead cost 40–70 ms of each). Nothing
-    changes once ``scipy.linalg`` is loaded: an imported module is not looked for again."""
-
-    def find_spec(self, name: str, path: Any = None, target: Any = None) -> None:
-        if name == "scipy.linalg":
-            maths = sys.modules.get("numba.np.arraymath")
-            if maths is not None and getattr(maths.__spec__, "_initializing", False):
-                raise ImportError("scipy.linalg is not loaded for numba's BLAS check")
-        return None
-
-
-if "scipy.linalg" not in sys.modules and "numba.np.arraymath" not in sys.modules:
-    sys.meta_path.insert(0, _ArrayMathsWithoutScipyLinalg())
 
 
 def light_cache_loads(namespace: dict[str, Any]) -> None:
