@@ -1,8 +1,9 @@
 """The scenarios that ship with formctl, and how a scenario argument finds its file.
 
-The files are ``scenarios/*.yaml`` of the source tree; ``formctl/scenarios`` is a link to that
-folder, so the wheel carries them as package data (pyproject ``package-data``) and a checkout
-reads the same files. `resolve` turns what a user typed into a file:
+The files are ``formctl/scenarios/*.yaml``, package data (pyproject ``package-data``) that the
+wheel carries; ``scenarios`` at the top of a checkout is a link to that folder, for the project
+layout the examples use (``formctl run scenarios/column3.yaml``). `resolve` turns what a user
+typed into a file:
 
 1. an existing file wins (``formctl run ./my.yaml``, ``formctl run scenarios/column3.yaml``);
 2. a bare name (no folder, ``.yaml`` optional) is a built-in scenario (``formctl run column3``);

@@ -141,3 +141,15 @@ def test_drive_and_emulate_say_in_one_line_that_they_need_posix(tmp_path, comman
     (line,) = said.splitlines()
     assert line.startswith(f"error: formctl {command} needs a POSIX system (Linux or macOS)")
     assert "termios" in line and "fcntl" in line
+
+
+def test_the_built_in_scenarios_are_files_of_the_package_not_a_link():
+    """A Windows checkout turns a symbolic link into a text file: the package data must be the
+    files themselves."""
+    from formctl import builtin
+
+    folder = Path(builtin.__file__).parent / "scenarios"
+    assert not folder.is_symlink() and folder.is_dir()
+    files = sorted(folder.glob("*.yaml"))
+    assert {"column3", "polyline3", "epuck3"} <= {f.stem for f in files}
+    assert not any(f.is_symlink() for f in files)
