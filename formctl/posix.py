@@ -6,6 +6,8 @@ Linux, macOS and Windows alike (docs/platforms.md). What is POSIX-only:
 * the terminal's signals: SIGHUP (a closed terminal or ssh session), SIGQUIT (Ctrl-\\), SIGTSTP
   and SIGCONT (Ctrl-Z, ``fg``). `signals` gives those of a list this platform has, so a stop
   handler installs what exists (Windows has SIGINT and SIGTERM; Ctrl-Z does not pause there);
+* the path separator: a scenario written on Windows may name ``calib\\camera.json``;
+  `native_path` reads such a relative path with ``/`` where ``\\`` is no separator;
 * the robot link and its emulator: pyserial's POSIX port (``termios``, ``fcntl``), the
   emulator's pseudo-terminals (``pty``, ``tty``) and ``select`` on pipes. `require` names what
   is missing, so ``formctl drive`` and ``formctl emulate`` refuse in one line instead of failing
@@ -17,6 +19,7 @@ from __future__ import annotations
 import importlib
 import os
 import signal
+from pathlib import PureWindowsPath
 
 from formctl.errors import InputError
 
@@ -52,3 +55,18 @@ def require(command: str, modules: tuple[str, ...] = LINK_MODULES) -> None:
             f"formctl {command} needs a POSIX system (Linux or macOS): no {', '.join(gone)} "
             "here; simulation, sweeps, reports and exports run on this system"
         )
+
+
+def native_path(text: str) -> str:
+    """A path of a scenario field as this system writes it: a relative Windows path
+    (``calib\\camera.json``, ``..\\logs\\poses.jsonl``) with ``/`` on POSIX; anything else — a
+    POSIX path, an absolute Windows path (``C:\\…``, meaningless here), a URL, on Windows every
+    path — unchanged. ``file:PATH`` (a pose source) has its PATH so read."""
+    if text.startswith("file:"):
+        return "file:" + native_path(text[len("file:") :])
+    if os.sep == "\\" or "\\" not in text or "://" in text:
+        return text
+    windows = PureWindowsPath(text)
+    if windows.drive or windows.root:
+        return text
+    return windows.as_posix()

@@ -9,6 +9,7 @@ from typing import Literal
 
 from pydantic import Field, NonNegativeFloat, PositiveFloat, field_validator
 
+from formctl.posix import native_path
 from formctl.scenario_base import Model as _Model
 
 
@@ -73,3 +74,10 @@ class DriveConfig(_Model):
         if not all(abs(c) < 1e6 for c in v) or not (xmin < xmax and ymin < ymax):
             raise ValueError("expected [xmin, xmax, ymin, ymax] with xmin < xmax, ymin < ymax (m)")
         return v
+
+    @field_validator("poses", "truth")
+    @classmethod
+    def _native_path(cls, v: str | None) -> str | None:
+        """A relative path written on Windows (``calib\\camera.json``) with this system's
+        separator (`formctl.posix.native_path`)."""
+        return None if v is None else native_path(v)

@@ -8,6 +8,7 @@ from typing import Literal
 
 from pydantic import Field, NonNegativeFloat, PositiveFloat, field_validator
 
+from formctl.posix import native_path
 from formctl.scenario_base import Model as _Model
 
 ARUCO_DICTIONARIES = Literal[
@@ -106,3 +107,10 @@ class TrackingConfig(_Model):
         if len(set(ids)) != len(ids):
             raise ValueError(f"anchor ids must be distinct, got {ids}")
         return value
+
+    @field_validator("camera", "calibration")
+    @classmethod
+    def _native_path(cls, v: str | None) -> str | None:
+        """A relative path written on Windows (``calib\\camera.json``) with this system's
+        separator (`formctl.posix.native_path`)."""
+        return None if v is None else native_path(v)

@@ -153,3 +153,59 @@ def test_the_built_in_scenarios_are_files_of_the_package_not_a_link():
     files = sorted(folder.glob("*.yaml"))
     assert {"column3", "polyline3", "epuck3"} <= {f.stem for f in files}
     assert not any(f.is_symlink() for f in files)
+
+
+# --------------------------------------------------------------------------------------------
+# scenario files written on Windows
+
+EPUCK3 = ROOT / "formctl" / "scenarios" / "epuck3.yaml"
+
+
+def _windows_copy(path: Path, text: str, bom: bool = False) -> Path:
+    """``text`` saved as a Windows editor saves it: CR LF line ends (and a UTF-8 BOM)."""
+    data = text.replace("\n", "\r\n").encode()
+    path.write_bytes((b"\xef\xbb\xbf" if bom else b"") + data)
+    return path
+
+
+@pytest.mark.parametrize("bom", [False, True], ids=["crlf", "crlf+bom"])
+def test_a_scenario_with_windows_line_ends_reads_as_the_same_scenario(tmp_path, bom):
+    from formctl.scenario import load_scenario
+
+    text = EPUCK3.read_text(encoding="utf-8")
+    copy = _windows_copy(tmp_path / "epuck3.yaml", text, bom)
+    assert b"\r\n" in copy.read_bytes()
+    assert load_scenario(copy).model_dump() == load_scenario(EPUCK3).model_dump()
+
+
+def test_a_windows_file_names_the_right_line_of_a_bad_field(tmp_path):
+    from formctl.errors import InputError
+    from formctl.scenario import load_scenario
+
+    text = EPUCK3.read_text(encoding="utf-8")
+    lines = text.splitlines()
+    (n,) = [i for i, x in enumerate(lines, 1) if x.lstrip().startswith("stale_after:")]
+    bad = _windows_copy(tmp_path / "bad.yaml", text.replace("stale_after: 0.3", "stale_after: -1"))
+    with pytest.raises(InputError) as err:
+        load_scenario(bad)
+    (line,) = err.value.problems
+    assert line.startswith(f"{bad}:{n}: drive.stale_after: ")
+
+
+def test_relative_windows_paths_in_path_fields_name_the_same_files(tmp_path, monkeypatch):
+    from formctl.scenario import load_scenario
+
+    text = (
+        EPUCK3.read_text(encoding="utf-8")
+        .replace("poses: odom ", "poses: file:logs\\poses.jsonl ")
+        .replace("calibration: calibration.json", "calibration: calib\\camera.json")
+    )
+    s = load_scenario(_windows_copy(tmp_path / "epuck3.yaml", text))
+    assert s.drive.poses == "file:logs/poses.jsonl"
+    assert s.tracking.calibration == "calib/camera.json"
+    (tmp_path / "calib").mkdir()
+    (tmp_path / "calib" / "camera.json").write_text("{}")
+    monkeypatch.chdir(tmp_path)
+    assert Path(s.tracking.calibration).is_file()  # the file the Windows user meant
+    absolute = load_scenario(None, ["tracking.calibration=C:\\lab\\camera.json"])
+    assert absolute.tracking.calibration == "C:\\lab\\camera.json"  # not a path here: as written
