@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -55,12 +56,7 @@ SHORT = ["--set", "time.duration=18", "--set", "time.settle=10"]
 
 
 def _child(commands: list[list[str]], cwd: Path) -> tuple[list[int], subprocess.CompletedProcess]:
-    env = {"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin", "HOME": str(cwd)}
-    import os
-
-    for key in ("NUMBA_CACHE_DIR", "MPLBACKEND", "LANG", "TMPDIR"):
-        if key in os.environ:
-            env[key] = os.environ[key]
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
     done = subprocess.run(
         [sys.executable, "-c", CHILD, json.dumps(commands)],
         cwd=cwd,
@@ -209,3 +205,16 @@ def test_relative_windows_paths_in_path_fields_name_the_same_files(tmp_path, mon
     assert Path(s.tracking.calibration).is_file()  # the file the Windows user meant
     absolute = load_scenario(None, ["tracking.calibration=C:\\lab\\camera.json"])
     assert absolute.tracking.calibration == "C:\\lab\\camera.json"  # not a path here: as written
+
+
+def test_every_command_module_imports_without_posix(tmp_path):
+    from formctl.cli import COMMANDS
+
+    modules = sorted({m for _, m, _ in COMMANDS})
+    probe = (
+        WITHOUT_POSIX
+        + "import importlib\n"
+        + "".join(f"importlib.import_module({m!r})\n" for m in modules)
+    )
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr[-3000:]
