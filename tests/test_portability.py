@@ -218,3 +218,17 @@ def test_every_command_module_imports_without_posix(tmp_path):
     )
     done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr[-3000:]
+
+
+def test_the_memory_ceiling_is_the_ram_where_there_is_no_rlimit(monkeypatch):
+    import resource
+
+    from formctl.loop import budget
+
+    ram = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    soft, _ = resource.getrlimit(resource.RLIMIT_AS)
+    assert budget.ceiling() == (ram if soft == resource.RLIM_INFINITY else min(ram, soft))
+    monkeypatch.setitem(sys.modules, "resource", None)  # as on Windows
+    assert budget.ceiling() == ram
+    monkeypatch.delattr(os, "sysconf")  # and no sysconf either: only formctl's own limits
+    assert budget.ceiling() == budget.UNKNOWN_CEILING
