@@ -216,15 +216,22 @@ def run(
 @app.command(name="compile")
 def compile_kernels() -> None:
     """Compile the simulation kernels now (otherwise the first run does it, ~20 s, once), and
-    formctl's Python modules to bytecode."""
+    formctl's Python modules to bytecode; says how many functions numba compiled (none when
+    its cache held them all)."""
+    from numba.core import event
+
     from formctl.loop.runner import warm_up
     from formctl.results.table import compile_writer
 
-    err.print("compiling the simulation kernels (cached for later runs)…", markup=False)
-    warm_up()
-    compile_writer()
+    with compile_notice(), event.install_recorder("numba:compile") as compiled:
+        warm_up()
+        compile_writer()
     write_bytecode(Path(__file__).resolve().parents[1])
-    err.print("done", markup=False)
+    n = sum(1 for _, ev in compiled.buffer if ev.is_start)
+    err.print(
+        f"done: {n} functions compiled" if n else "done: every kernel was compiled already",
+        markup=False,
+    )
 
 
 def write_bytecode(package: Path) -> bool:

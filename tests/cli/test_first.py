@@ -274,3 +274,19 @@ def test_the_lazy_group_holds_the_app_and_imports_no_command_helper():
     assert "formctl.cli.common" not in imported
     assert common.app is lazy.app is typer_app
     assert isinstance(lazy.app.info.cls, type) and issubclass(lazy.app.info.cls, lazy.LazyGroup)
+
+
+def test_compile_says_how_many_functions_numba_compiled():
+    from numba.core import event
+
+    from formctl.cli.common import COMPILE_NOTICE
+
+    with event.install_recorder("numba:compile") as compiled:
+        res = cli("compile")
+    assert res.exit_code == 0, res.output
+    n = sum(1 for _, ev in compiled.buffer if ev.is_start)
+    said = res.stderr.splitlines()
+    assert said == ([COMPILE_NOTICE, f"done: {n} functions compiled"] if n else
+                    ["done: every kernel was compiled already"])  # fmt: skip
+    res = cli("compile")  # everything is loaded in this process now
+    assert res.stderr.splitlines() == ["done: every kernel was compiled already"]
