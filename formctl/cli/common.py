@@ -1,5 +1,6 @@
-"""What every formctl command shares: the app, the consoles, error and signal handling, the
-scenario options and the adaptive-vs-baseline comparison table.
+"""What every formctl command shares: the app (`formctl.cli.lazy.app`, imported here for the
+command modules), the consoles, error and signal handling, the scenario options and the
+adaptive-vs-baseline comparison table.
 
 Library errors (`formctl.errors.FormctlError`) become one line per problem on stderr and the
 error's fixed exit code.
@@ -10,7 +11,7 @@ from __future__ import annotations
 import contextlib
 import os
 import signal
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from functools import wraps
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any, TypeVar
@@ -18,8 +19,8 @@ from typing import TYPE_CHECKING, Annotated, Any, TypeVar
 import typer
 from rich.console import Console
 
-from formctl import builtin
-from formctl.cli.lazy import LazyGroup, root
+from formctl import builtin, posix
+from formctl.cli.lazy import app as app  # the app the commands register on
 from formctl.errors import FormctlError, InputError
 from formctl.printable import printable
 
@@ -27,18 +28,6 @@ if TYPE_CHECKING:  # imported where used: `formctl --help` needs neither
     from rich.table import Table
 
     from formctl.scenario import Scenario
-
-app = typer.Typer(
-    name="formctl",
-    help="Adaptive formation control experiments: simulate, sweep, report, drive e-pucks.",
-    epilog="Start with: formctl run column3   (built-in scenarios: formctl init DIR copies them)",
-    no_args_is_help=True,
-    add_completion=True,
-    pretty_exceptions_enable=False,
-    rich_markup_mode=None,
-    cls=LazyGroup,
-)
-app.callback()(root)
 
 
 class SafeConsole(Console):
@@ -70,15 +59,11 @@ def fail(exc: FormctlError) -> typer.Exit:
     return typer.Exit(exc.exit_code)
 
 
-STOP_SIGNALS: tuple[signal.Signals, ...] = (
-    signal.SIGINT,
-    signal.SIGTERM,
-    signal.SIGHUP,
-    signal.SIGQUIT,
-)
+STOP_SIGNALS: tuple[signal.Signals, ...] = posix.signals("SIGINT", "SIGTERM", "SIGHUP", "SIGQUIT")
 """The signals that end a command like Ctrl-C: Ctrl-C, ``kill``, a closed terminal or ssh
-session, Ctrl-\\. Each ends through the same clean-up paths (robots stopped, results kept) and
-exit code 130, whichever it was (its name is printed and recorded)."""
+session, Ctrl-\\ (those this platform has: Windows has the first two). Each ends through the
+same clean-up paths (robots stopped, results kept) and exit code 130, whichever it was (its
+name is printed and recorded)."""
 
 
 def handles_errors(fn: F) -> F:
@@ -127,7 +112,7 @@ class Interrupts:
     * ``Interrupts(first=say, pause=True)`` also takes Ctrl-Z (SIGTSTP): it only raises a flag
       (`pausing`); the loop that reads it brings the robots to a stop and then calls `suspend`,
       which suspends the process for real (SIGTSTP with its default action) and returns once it
-      is continued (``fg``, SIGCONT).
+      is continued (``fg``, SIGCONT). Where there is no SIGTSTP (Windows), nothing pauses.
 
     The previous handlers come back when the block ends. Outside the main thread, where signals
     cannot be handled, it does nothing.
@@ -139,7 +124,7 @@ class Interrupts:
         first: Callable[[int], None] | None = None,
         pause: bool = False,
     ) -> None:
-        self.signals = signals + ((signal.SIGTSTP,) if pause else ())
+        self.signals = signals + (posix.signals("SIGTSTP") if pause else ())
         self.first = first
         self.held: list[int] = []
         self.pauses = 0
@@ -170,7 +155,7 @@ class Interrupts:
             signal.signal(signal.SIGTSTP, previous)
 
     def _handle(self, signum: int, frame: object) -> None:
-        if signum == signal.SIGTSTP:
+        if signum == getattr(signal, "SIGTSTP", None):
             self._pause_asked = True
             return
         if self.first is None or self.held:
@@ -269,17 +254,38 @@ def load(path: Path | None, sets: list[str] | None) -> Scenario:
     return load_scenario(scenario_file(path), sets or [])
 
 
-def compile_notice() -> None:
-    """One line on stderr, terminal or not, when the simulation kernels are not compiled yet
-    (the first run compiles them once, about 20 s, and caches them)."""
-    from formctl.loop.runner import kernels_cached
-    from formctl.results.table import compiled
+#: What `compile_notice` says, once, when numba starts compiling.
+COMPILE_NOTICE = "compiling the simulation kernels once, about 20 s (cached for later runs)"
 
-    if not (kernels_cached() and compiled()):
-        err.print(
-            "compiling the simulation kernels once, about 20 s (cached for later runs)",
-            markup=False,
-        )
+
+@contextlib.contextmanager
+def compile_notice(enabled: bool = True) -> Iterator[None]:
+    """For a ``with`` block: one line on stderr (`COMPILE_NOTICE`), terminal or not, at the
+    moment numba starts compiling a function during the block, at most once; nothing when
+    every kernel loads from numba's cache (or was compiled already in this process).
+
+    numba broadcasts its ``"numba:compile"`` event (`numba.core.event`, its event API) when a
+    dispatcher compiles a signature, after its cache had no entry for it; a load from the
+    cache broadcasts nothing. Kernels compiled in worker processes (a physics sweep, a Dask
+    cluster) compile there, unannounced."""
+    if not enabled:
+        yield
+        return
+    from numba.core import event
+
+    class Notice(event.Listener):
+        said = False
+
+        def on_start(self, ev: event.Event) -> None:
+            if not self.said:
+                self.said = True
+                _say(COMPILE_NOTICE)
+
+        def on_end(self, ev: event.Event) -> None:
+            pass
+
+    with event.install_listener("numba:compile", Notice()):
+        yield
 
 
 # --------------------------------------------------------------------------------------------
