@@ -20,12 +20,6 @@ PACKAGE = ROOT / "formctl"
 MAX_LINES = 400
 #: Modules exempt from `MAX_LINES`, relative to the package.
 LONG_MODULES = {"kernels.py"}
-#: Import cycles known and accepted, each as the set of its modules. cli.common and cli.lazy
-#: import each other (lazy also reads the command table of the cli package, whose main imports
-#: common): another change removes that cycle, and this entry with it.
-KNOWN_CYCLES: set[frozenset[str]] = {
-    frozenset({"formctl.cli", "formctl.cli.common", "formctl.cli.lazy"}),
-}
 
 
 def modules(package: Path = PACKAGE) -> dict[str, Path]:
@@ -191,14 +185,14 @@ def test_relative_imports_resolve(tmp_path):
 
 
 def test_no_import_cycle_among_formctl_modules():
-    found = [c for c in cycles(graph(modules())) if frozenset(c) not in KNOWN_CYCLES]
+    found = [c for c in cycles(graph(modules()))]
     assert found == [], "modules that import each other: " + "; ".join(", ".join(c) for c in found)
 
 
 def test_a_cycle_through_three_modules_is_reported_by_its_modules():
     g = graph(modules())
     g["formctl.kinematics"] = {*g["formctl.kinematics"], "formctl.sweep.run"}
-    found = [c for c in cycles(g) if frozenset(c) not in KNOWN_CYCLES]
+    found = [c for c in cycles(g)]
     assert found and all("formctl.kinematics" in c for c in found)
     (cycle,) = found
     assert {"formctl.kinematics", "formctl.sweep.run"} <= set(cycle)

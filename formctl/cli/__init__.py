@@ -1,13 +1,14 @@
 """The formctl command line: the only place that prints, parses options and sets exit codes.
 
-Commands are listed in `COMMANDS`: (name, module, one-line help). ``formctl --help`` and shell
-completion of command names read only this table; the first time a command runs, its module is
-imported and its ``@app.command()`` registers it on `formctl.cli.common.app`
-(`formctl.cli.lazy.LazyGroup` does this). So a command's heavy stack (numpy, numba, pandas,
-matplotlib, the serial link, the report) loads only when that command runs, and ``--help``,
-``validate`` and ``schema`` start with typer, rich, pydantic and yaml alone.
+Commands are listed in `COMMANDS` (`formctl.cli.commands`): (name, module, one-line help).
+``formctl --help`` and shell completion of command names read only this table; the first time a
+command runs, its module is imported and its ``@app.command()`` registers it on
+`formctl.cli.common.app` (`formctl.cli.lazy.LazyGroup` does this). So a command's heavy stack
+(numpy, numba, pandas, matplotlib, the serial link, the report) loads only when that command
+runs, and ``--help``, ``validate`` and ``schema`` start with typer, rich, pydantic and yaml
+alone.
 
-**Adding a command** is one row here plus the module that defines it::
+**Adding a command** is one row in `formctl.cli.commands` plus the module that defines it::
 
     ("run", "formctl.cli.run", "Simulate a scenario with and without the adaptive contour."),
 
@@ -28,7 +29,6 @@ too; ``formctl.cli.app`` is the typer app.
 from __future__ import annotations
 
 import atexit
-import gc
 import os
 import signal
 import sys
@@ -36,38 +36,9 @@ import threading
 from typing import Any
 
 from formctl import posix
+from formctl.cli.commands import COMMANDS, hold_collector, resume_collector
 
-__all__ = ["COMMANDS", "app", "main"]
-
-#: Every command: (name, module that registers it, the line ``formctl --help`` shows).
-COMMANDS: tuple[tuple[str, str, str], ...] = (
-    ("run", "formctl.cli.run", "Simulate a scenario with and without the adaptive contour."),
-    ("validate", "formctl.cli.check", "Check scenario files without running them."),
-    ("sweep", "formctl.cli.sweep", "Sweep scenario fields over a grid; find the stable interval."),
-    ("report", "formctl.cli.report", "Build the HTML or Markdown report of runs and sweeps."),
-    ("drive", "formctl.cli.robots", "Drive real e-puck robots with the controller of `run`."),
-    ("emulate", "formctl.cli.emulate", "Serve emulated e-puck2 robots for `drive` to talk to."),
-    ("track", "formctl.cli.track", "Track robots with an overhead camera; send their poses."),
-    ("export", "formctl.cli.export", "Export a run to MCAP, rosbag2, Parquet or a wide CSV."),
-    (
-        "animate",
-        "formctl.cli.export",
-        "Animate a run: adaptive and baseline side by side (MP4/GIF).",
-    ),
-    (
-        "evaluate",
-        "formctl.cli.export",
-        "Judge an external recording (rosbag2, MCAP, CSV) by the metrics.",
-    ),
-    (
-        "identify",
-        "formctl.cli.identify",
-        "Identify a recording's plant: command delay, motor lag, efficiency.",
-    ),
-    ("init", "formctl.cli.project", "Start a project folder with the built-in scenarios."),
-    ("schema", "formctl.cli.check", "Print the JSON Schema of the scenario format (editors)."),
-    ("compile", "formctl.cli.run", "Compile the simulation kernels now (the first run would)."),
-)
+__all__ = ["COMMANDS", "app", "main", "resume_collector"]
 
 #: The stop signals `main` catches before a command takes over (those this platform has).
 _EARLY = posix.signals("SIGTERM", "SIGHUP", "SIGQUIT")
@@ -106,9 +77,7 @@ def main() -> None:
         os.environ["OPENBLAS_NUM_THREADS"] = BLAS_THREADS
     for sig in _EARLY:
         signal.signal(sig, _early_stop)
-    gc.disable()  # while the command's module loads: `resume_collector`
-    global _COLLECTOR_HELD
-    _COLLECTOR_HELD = True
+    hold_collector()  # while the command's module loads: `resume_collector`
     try:
         try:
             _app()(prog_name="formctl")
@@ -121,29 +90,6 @@ def main() -> None:
     except SystemExit as done:  # typer ends every command so
         _exit_now(done.code)
         raise
-
-
-#: Whether `main` holds Python's cyclic garbage collector off until `resume_collector`.
-_COLLECTOR_HELD = False
-
-
-def resume_collector() -> None:
-    """Start Python's cyclic garbage collector again, once the command's module is loaded, with
-    every object that exists now (the modules, classes and compiled kernels' types of numpy,
-    numba, pydantic, formctl) set aside where it never looks again (`gc.freeze`).
-
-    Loading a command creates about 150,000 long-lived objects and little garbage, yet the
-    collector searched them at each of its collections, all of them at each full one: 115 ms of
-    a 3.4 s 1000-point sweep (253 collections that freed 1,894 objects; 4 ms now) and 225 ms of
-    `formctl run column3` (47 ms now), measured with `gc.callbacks`. Later collections see only
-    what the command itself creates, so a long sweep or a robot run is collected as before, with
-    shorter pauses. Only `main`'s own hold is released: a command run in a test's process, where
-    the collector was never held, changes nothing (tests/cli/test_exit.py)."""
-    global _COLLECTOR_HELD
-    if _COLLECTOR_HELD:
-        _COLLECTOR_HELD = False
-        gc.freeze()
-        gc.enable()
 
 
 def _exit_now(code: object) -> None:

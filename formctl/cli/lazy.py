@@ -32,7 +32,7 @@ except ImportError:  # pragma: no cover  (older typer on click)
 
 
 def _table() -> tuple[tuple[str, str, str], ...]:
-    from formctl.cli import COMMANDS  # the package owns the table; it is imported already
+    from formctl.cli.commands import COMMANDS
 
     return COMMANDS
 
@@ -45,7 +45,7 @@ class LazyGroup(TyperGroup):
         return names + [n for n in super().list_commands(ctx) if n not in names]
 
     def get_command(self, ctx: Any, cmd_name: str) -> Any:
-        from formctl.cli import resume_collector
+        from formctl.cli.commands import resume_collector
 
         try:
             return self._command(ctx, cmd_name)
