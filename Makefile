@@ -6,7 +6,7 @@ STAMP  := $(VENV)/.installed
 # make install brings every optional stack, so the whole test suite runs
 EXTRAS := dev,dask,camera,physics,interop,video
 
-.PHONY: install run test lint bench clean
+.PHONY: install run test lint bench docs clean
 
 $(STAMP): pyproject.toml
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -30,6 +30,10 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python bench/bench.py
+
+# docs/reference/*.md from the code (scenario model, METRICS, CLI); tests/test_docs.py checks them
+docs: $(STAMP)
+	$(BIN)/python tools/reference.py
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache .mypy_cache .ruff_cache
