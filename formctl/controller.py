@@ -66,7 +66,8 @@ Choices formctl makes, where the paper leaves room:
   detector judge it alike. Anti-windup: a robot whose last command was saturated, or stopped
   by the backend, does not integrate over the tick (conditional integration: while the
   wheels saturate Θ_I holds). It uses no differentiator, so τ does not enter its loop;
-  `formctl.stability.integral_bound` gives its edge in k_i. ``docs/laws.md`` compares the
+  `formctl.stability.integral_bound` gives its edge in k_i. ``docs/explanation/laws.md`` compares
+  the
   three and derives Θ as a disturbance observer.
 
 All arrays are batched: (B, N) per robot quantity, (B, N, 2) for u and Θ, (B, 3, 3) for A.

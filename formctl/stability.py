@@ -49,7 +49,8 @@ z = −1, where c cancels; a motor lag alone moves it, 5 % at τ_a = 20 ms). Wit
 ``controller.predict`` (12) compares the rate with the command that made it: F leaves the
 error, and the delays leave the loop (c = 0, D = 0; the lag's small share of F is left out).
 `Loop` holds these polynomials, one per channel; tests/test_stability.py holds (22) against
-the recursion (14)–(19) itself, and docs/plant.md sets the edges against measured ones (noise
+the recursion (14)–(19) itself, and docs/explanation/stability.md sets the edges against measured
+ones (noise
 off: within 2 % on column3, 5 % on epuck3-real).
 
 Two edges follow:

@@ -28,7 +28,8 @@ HISTORY = re.compile(
 
 
 def _reference_module():
-    spec = importlib.util.spec_from_file_location("formctl_docs_reference", ROOT / "tools" / "reference.py")
+    path = ROOT / "tools" / "reference.py"
+    spec = importlib.util.spec_from_file_location("formctl_docs_reference", path)
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
     sys.modules[spec.name] = module
@@ -88,7 +89,7 @@ def test_the_reference_names_every_field_metric_and_command():
     from formctl.scenario import Scenario
 
     reference = _reference_module()
-    scenario, metrics, commands = (reference.PAGES[p]() for p in ("scenario.md", "metrics.md", "commands.md"))
+    scenario, metrics, commands = (reference.PAGES[p]() for p in reference.PAGES)
     for field in Scenario.model_fields:
         assert f"| `{field}` |" in scenario, field
     assert "| `controller.mu` | number | `0.05` |" in scenario

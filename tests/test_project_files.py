@@ -21,7 +21,7 @@ from formctl.cli import app
 
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
-DOCS = [README, *sorted((ROOT / "docs").glob("*.md"))]
+DOCS = [README, *sorted((ROOT / "docs").rglob("*.md"))]
 #: The top-level modules of the extras (not dev's): what `pip install '.[dev]'` leaves out.
 EXTRA_MODULES = [
     "cv2", "mujoco", "mcap", "mcap_protobuf", "foxglove", "rosbags", "pyarrow", "imageio_ffmpeg",
@@ -42,7 +42,7 @@ def _commands(path: Path, command: str) -> list[list[str]]:
     found = []
     for text in code:
         for m in re.finditer(rf"formctl {command}\b[^#]*", text):
-            found.append(shlex.split(m.group(0)))
+            found.append([t for t in shlex.split(m.group(0)) if t != "&"])  # `… &`: a job
     return found
 
 

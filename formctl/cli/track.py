@@ -38,7 +38,7 @@ from formctl.scenario import load_scenario
 
 track_app = typer.Typer(
     help="The overhead camera tracker: markers on the robots → poses over UDP (see "
-    "docs/tracking.md).",
+    "docs/how-to/tracking.md).",
     no_args_is_help=False,
     invoke_without_command=True,
     rich_markup_mode=None,

@@ -148,7 +148,7 @@ def check_mu(s: Scenario, notice: Notice) -> None:
     if not math.isfinite(bound):
         notice(
             "no controller.mu keeps |Theta| inside controller.theta_limit: the scenario's "
-            "disturbance peak |m| reaches it (see docs/plant.md)"
+            "disturbance peak |m| reaches it (see docs/explanation/stability.md)"
         )
         return
     if c.mu < 1.5 * bound:
@@ -229,7 +229,7 @@ def drive_experiment(
     if pose_key is None and any(p.kind == "udp" for p in specs):
         note(
             "UDP poses are not authenticated: any process on this host (or the network it "
-            "listens on) can steer the robots; see docs/real-robots.md, Threat model"
+            "listens on) can steer the robots; see docs/how-to/real-robots.md, Threat model"
         )
     s = drive_timing(scenario, rate, duration, note)
     port_list = robot_ports(s, ports)

@@ -3,7 +3,8 @@ world's +x to the right and +y up), each rotated by its yaw, counter-clockwise i
 "top edge toward +y". The markers are placed by `formctl.tracking.floor.Anchors.from_config`,
 the tracker's own reading of the scenario, so the figure shows what the tracker assumes.
 
-``python -m formctl.figures.anchor_yaw docs/img/anchor-yaw.png`` writes docs/tracking.md's figure.
+``python -m formctl.figures.anchor_yaw docs/img/anchor-yaw.png`` writes docs/how-to/tracking.md's
+figure.
 """
 
 from __future__ import annotations

@@ -10,7 +10,8 @@ The estimates are upper bounds measured on this code (``/usr/bin/time`` on `form
   (table and differences, 6 floats each, and the transient dense polyline);
 * a sweep holds `ROW_BYTES` per point × seed × variant: its plan, the summary's columns of the
   row, and the summary's share at the end (points.csv is streamed from the ledger; measured
-  0.75 kB per run at 10⁶ runs without the baseline, whole process, docs/sweep.md "Memory").
+  0.75 kB per run at 10⁶ runs without the baseline, whole process, docs/explanation/performance.md
+  "Memory").
 
 `check` refuses (exit 2, `InputError`) an estimate over the limit unless ``yes``, and one over
 the machine's memory (`ceiling`: physical RAM, or a lower RLIMIT_AS) even with ``yes``.
@@ -35,7 +36,7 @@ MAX_RUN_BYTES = 2_000_000_000
 MAX_SWEEP_BYTES = 2_000_000_000
 #: Robot-ticks (ticks × robots × variants, summed over units) a sweep may simulate without
 #: ``--yes``: about 5 h at the ~5 × 10^5 robot-ticks/s of `formctl sweep mu` on one core
-#: (41 points × 2 variants × 6000 ticks × 3 robots in 3 s, docs/sweep.md).
+#: (41 points × 2 variants × 6000 ticks × 3 robots in 3 s, docs/how-to/sweep.md).
 MAX_SWEEP_ROBOT_TICKS = 10_000_000_000
 
 

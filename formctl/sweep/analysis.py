@@ -1,7 +1,7 @@
 """What a sweep found: ``points.csv``, per-point aggregates, the stable interval, the best value,
 the predicted bound, the figures and ``summary.json``.
 
-Definitions (documented in docs/sweep.md):
+Definitions (documented in docs/how-to/sweep.md):
 
 * **per point** — the rows of one variant at one grid point, over seeds. A point is *diverged*
   when any seed diverged; its metric aggregates (mean, p5, p95, worst) use the seeds that did
@@ -16,7 +16,7 @@ Definitions (documented in docs/sweep.md):
 * **predicted bound** — for sweeps of ``controller.mu``: `formctl.plant.mu_bound` of the base
   scenario, the smallest μ at which the discrete fast contour is stable and its noise keeps
   |Θ| inside the limit (`formctl.stability`); for sweeps of ``controller.ki`` with the integral
-  law, `formctl.plant.ki_bound`, the largest stable k_i (docs/laws.md).
+  law, `formctl.plant.ki_bound`, the largest stable k_i (docs/explanation/laws.md).
 
 Everything here reads the primary variant (`primary_of`: the law's, adaptive or integral; every
 point's own law's when ``controller.law`` is swept; "baseline" only if nothing else ran) unless

@@ -1,6 +1,7 @@
 """The predicted bound of a sweep: `formctl.plant.mu_bound` of its base scenario, or a curve of it
-along a second axis (`formctl.stability`, docs/plant.md); for the integral law's k_i,
-`formctl.plant.ki_bound` (docs/laws.md)."""
+along a second axis (`formctl.stability`, docs/explanation/stability.md); for the integral law's
+k_i,
+`formctl.plant.ki_bound` (docs/explanation/laws.md)."""
 
 from __future__ import annotations
 

@@ -2,7 +2,8 @@
 in the world, projection of world points and back-projection of pixels onto a horizontal plane.
 
 The calibration file is JSON, its schema the pydantic model `CalibrationFile`
-(``CalibrationFile.model_json_schema()`` is its JSON Schema; docs/tracking.md, "The calibration
+(``CalibrationFile.model_json_schema()`` is its JSON Schema; docs/how-to/tracking.md, "The
+calibration
 file", documents each field)::
 
     {"format": "formctl-calibration/1", "image_size": [1280, 720],

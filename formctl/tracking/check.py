@@ -31,7 +31,7 @@ from formctl.tracking.selfcheck import ONE_RADIUS, SAME_RADIUS, radial_spread
 from formctl.tracking.tracker import MAX_REPROJ_PX, TrackerSetup
 
 SMALL_PX = 15.0
-"""Marker side in the image below which decoding starts to fail [px] (docs/tracking.md)."""
+"""Marker side in the image below which decoding starts to fail [px] (docs/how-to/tracking.md)."""
 
 
 @dataclass

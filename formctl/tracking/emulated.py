@@ -59,7 +59,7 @@ def check_camera_options(
     if len(s.tracking.anchors) < MIN_ANCHORS:
         raise InputError(
             f"--camera: the scenario's tracking.anchors has {len(s.tracking.anchors)} anchors, "
-            f"need at least {MIN_ANCHORS} around the arena (see docs/tracking.md)"
+            f"need at least {MIN_ANCHORS} around the arena (see docs/how-to/tracking.md)"
         )
     if calibration is None:
         raise InputError(

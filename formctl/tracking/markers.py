@@ -69,7 +69,8 @@ class MarkerDetector:
 
     Corners are refined to sub-pixel precision (``CORNER_REFINE_SUBPIX``, a 3-pixel window not
     shrunk for small markers), then by `refine_edges`. Each parameter set away from OpenCV's
-    default is documented in docs/tracking.md, "Detection", with what it buys on the synthetic
+    default is documented in docs/how-to/tracking.md, "Detection", with what it buys on the
+    synthetic
     camera (5 px of motion blur: 79 → 97 % of markers read; 640×480: 90 → 100 %; no wrong id).
     """
 

@@ -12,7 +12,7 @@ What it cannot see: whatever the fit absorbs. Four anchors at the corners of the
 at about the same distance from the image centre, so a missing or wrong radial lens distortion
 moves them alike and the camera pose absorbs it (0.47 px instead of 0.15 px with k1 = −0.12
 left out, while robots in the middle are ~10 mm off); anchors also at the middle of the long
-edges show it (2.1 px). See docs/tracking.md, "How well the floor frame fits".
+edges show it (2.1 px). See docs/how-to/tracking.md, "How well the floor frame fits".
 """
 
 from __future__ import annotations
@@ -60,7 +60,7 @@ class FloorWatch:
             if bad is not None:
                 raise InputError(
                     f"frame {frame}: {bad}: check the calibration, the anchors' positions and "
-                    "yaw (docs/tracking.md)"
+                    "yaw (docs/how-to/tracking.md)"
                 )
             self.started = True
             return [

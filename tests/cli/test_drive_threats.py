@@ -1,4 +1,5 @@
-"""`formctl drive` against the threats of docs/real-robots.md ("Threat model"): other processes'
+"""`formctl drive` against the threats of docs/how-to/real-robots.md ("Threat model"): other
+processes'
 datagrams on the pose port, a flood, an endless pose file, and the death of the guardian.
 
 Each drive runs against the emulated e-pucks of epuck3 on loopback, its tracker signing with the

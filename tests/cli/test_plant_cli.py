@@ -18,7 +18,7 @@ ROOT = Path(__file__).resolve().parents[2]
 def test_epuck3_real_passes_on_twenty_seeds(tmp_path, camera):
     """The bundled e-puck scenario's verdict holds on noise seeds 1–20, and with a camera 1.5×
     slower than the file says (0.15 s instead of 0.1: the stable edge moves from μ = 0.205 to
-    0.305, docs/plant.md); the baseline fails on every seed."""
+    0.305, docs/explanation/stability.md); the baseline fails on every seed."""
     args = ["run", str(ROOT / "scenarios" / "epuck3-real.yaml"), "--out", str(tmp_path)]
     sets = ["--set", "plant.pose_delay=0.15"] if camera != "as shipped" else []
     result = CliRunner().invoke(

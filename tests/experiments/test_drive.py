@@ -165,7 +165,8 @@ def test_bad_input_is_an_input_error_before_any_port_opens(tmp_path):
 def test_the_mu_warning_counts_the_outer_loop_through_the_camera_delay():
     """epuck3-real with 0.2 s of camera delay (5 ticks with the link's one): the contour alone
     is stable from μ = 0.204, with the heading loop through F only from 0.408 (measured 0.429:
-    docs/plant.md), so μ = 0.5 leaves too little margin and the warning says so; μ = 0.7 does
+    docs/explanation/stability.md), so μ = 0.5 leaves too little margin and the warning says so; μ
+    = 0.7 does
     not."""
     real = "scenarios/epuck3-real.yaml"
     notices: list[str] = []

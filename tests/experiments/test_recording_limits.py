@@ -2,7 +2,7 @@
 ROS 1 bags (zstd, lz4, bz2), chunks that lie about their size, a JSON line of 200,000 keys,
 huge and wide tables. Each ends in one line naming the file and the limit, exit 2, with a peak
 resident memory under 200 MB and under 5 s of CPU, in a child process under a 3 GB address
-space (`formctl.experiments.recording.limits`, docs/evaluate.md).
+space (`formctl.experiments.recording.limits`, docs/how-to/evaluate.md).
 
 200 MB: the interpreter with numpy, pydantic and the scenario is about 60 MB, pandas 100 MB
 more; one chunk at the limit is 32 MiB, decompressed once and parsed in place. A reader that

@@ -76,7 +76,8 @@ def test_with_delay_the_edge_is_the_bound_with_the_outer_loop(base, tmp_path, sp
     the delay enters the error, and the heading loop (c = (A_ψψ + A_yy)·dt: its gain and the
     feed-forward's feedback of the measured heading) raises the edge by 8 % at A_ψψ = 0.15
     and by 58 % at A_ψψ = 3 over the contour alone (23); the search finds the
-    edge of (22) within 10 % in these 6 s runs (within 2 % in 60 s ones: docs/plant.md), and
+    edge of (22) within 10 % in these 6 s runs (within 2 % in 60 s ones:
+    docs/explanation/stability.md), and
     at A_ψψ = 3 not that of (23)."""
     quiet = base.model_copy(
         update={"sensing": base.sensing.model_copy(update={"noise_xy": 0.0, "noise_psi": 0.0})}
@@ -181,5 +182,5 @@ def test_the_pass_criterion_has_two_edges(base, tmp_path, spec_of):
     (point,) = out.summary["edges"]
     low, high = point["edges"]
     assert low["meets_above"] and not high["meets_above"]
-    assert math.isclose(low["value"], 0.0077, rel_tol=0.5)  # docs/sweep.md: 0.0077 on 60 s
+    assert math.isclose(low["value"], 0.0077, rel_tol=0.5)  # docs/how-to/sweep.md: 0.0077 on 60 s
     assert low["value"] < 0.05 < high["value"]  # the paper's μ meets the criteria

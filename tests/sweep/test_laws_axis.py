@@ -49,7 +49,7 @@ def test_a_sweep_of_law_by_delay_has_a_point_per_pair_judged_by_its_own_law(
 
 def test_a_ki_sweep_of_the_integral_law_predicts_its_upper_edge(base, spec_of):
     """The predicted bound of a k_i sweep is (25)'s edge, an upper one: 9.89 s⁻² for column3's
-    forward channel at 5 ticks of command delay (docs/laws.md)."""
+    forward channel at 5 ticks of command delay (docs/explanation/laws.md)."""
     from formctl.scenario_update import scenario_with
     from formctl.sweep.bound import predicted_bound
 

@@ -113,13 +113,15 @@ def test_any_calibration_file_loads_or_is_refused_in_one_line(tmp_path_factory, 
 
 
 def test_the_documented_calibration_fields_are_the_schema_s():
-    """docs/tracking.md's table of the calibration file lists exactly the model's fields, and
+    """docs/how-to/tracking.md's table of the calibration file lists exactly the model's fields, and
     a file `formctl track calibrate` writes validates against it."""
     from pathlib import Path
 
     from formctl.tracking.camera import CalibrationFile, pinhole
 
-    doc = (Path(__file__).parents[2] / "docs" / "tracking.md").read_text(encoding="utf-8")
+    doc = (Path(__file__).parents[2] / "docs" / "how-to" / "tracking.md").read_text(
+        encoding="utf-8"
+    )
     table = doc.split("| field | required | meaning |")[1].split("\n\n")[0]
     documented = [row.split("`")[1] for row in table.splitlines()[2:]]
     assert documented == list(CalibrationFile.model_fields)

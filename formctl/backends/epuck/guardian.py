@@ -23,12 +23,12 @@ with its threads (SIGSTOP). So `formctl drive` starts one small guardian process
 
 Being in its own session also keeps the guardian out of a process-group kill of the driver
 (``kill -9 -PGID``); a kill of the whole control group (``systemctl stop``, ``docker stop``,
-``scancel``) reaches it too, which docs/real-robots.md explains how to avoid.
+``scancel``) reaches it too, which docs/how-to/real-robots.md explains how to avoid.
 
 What no process can catch: a power cut of the host, a pulled cable or a dead radio link (the
 robot keeps driving), and SIGSTOP of the driving process (the guardian cannot tell a stopped
 process from a slow one without heartbeats, and a port the stopped process holds exclusively
-cannot be opened). These are documented in docs/real-robots.md.
+cannot be opened). These are documented in docs/how-to/real-robots.md.
 
 Run as ``python -m formctl.backends.epuck.guardian``; it reads one JSON line
 ``{"links": [{"url": …, "model": "epuck2" | "epuck1"}, …], "log": path | null}`` from its

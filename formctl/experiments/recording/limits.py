@@ -3,7 +3,7 @@ size against these before it allocates, and an actual size while it decompresses
 file (a compression bomb, a record declaring 2^63 bytes, a JSON line of 200,000 keys) ends in one
 line (`InputError`, exit 2) within a bounded memory, never in a MemoryError or a swap storm.
 
-Each bound is far above what a pose recording needs; docs/evaluate.md lists them with these
+Each bound is far above what a pose recording needs; docs/how-to/evaluate.md lists them with these
 reasons.
 """
 

@@ -258,11 +258,12 @@ class Redirect:
 
 
 def test_the_motion_capture_bridge_of_the_docs_signs_as_drive_expects(tmp_path, monkeypatch):
-    """The few lines docs/real-robots.md gives a motion-capture bridge, run as written (key from
+    """The few lines docs/how-to/real-robots.md gives a motion-capture bridge, run as written (key
+    from
     ~/.config/formctl/pose.key), send datagrams the source accepts: three frames, six poses."""
     from pathlib import Path
 
-    doc = (Path(__file__).resolve().parents[3] / "docs" / "real-robots.md").read_text()
+    doc = (Path(__file__).resolve().parents[3] / "docs" / "how-to" / "real-robots.md").read_text()
     code = doc.split("Signed, as `drive` expects", 1)[1].split("```python\n", 1)[1]
     code = code.split("```", 1)[0]
     home = tmp_path / "home"

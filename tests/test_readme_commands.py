@@ -1,0 +1,147 @@
+"""Every README command runs as written.
+
+Each ```` ```sh ```` block of README.md that holds a ``formctl`` command is run as one bash script
+(``set -euo pipefail``), in the README's order, in one empty temporary folder, with ``formctl``
+on ``PATH`` a two-line script that execs this checkout (``python -m formctl``, this interpreter,
+the checkout first on ``PYTHONPATH``), so shell syntax (``dir=$(…)``, ``&&``, ``&``) works as in
+the reader's shell. A command that fails fails the test with the script's output.
+
+What is run for real: every line, except
+
+* a line marked ``# [hardware]`` (a robot's serial port, a camera): its command and every option it
+  names are checked against ``formctl <command> --help`` instead, so a renamed option fails here;
+* blocks of ``make`` or ``pip`` lines (setting up; ``make test`` and the wheel test run those).
+
+The emulator's fixed ports (7777, 7778, …) are moved to free consecutive ones, in every line of
+the block, so the suite can run beside other emulators; a background job (``… &``) is stopped when
+its block ends.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import shlex
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+README = ROOT / "README.md"
+HARDWARE = "# [hardware]"
+#: a formctl command at the start of a line or after ``$(``, ``&&``, ``;``, ``|``
+COMMAND = re.compile(r"(?:^|[;&|(]\s*)formctl\s")
+#: the emulator's ports as the README writes them
+EMULATOR_PORT = re.compile(r"127\.0\.0\.1:(77\d\d)\b")
+
+
+def _blocks() -> list[str]:
+    """The README's ``sh`` blocks that hold a formctl command and no set-up line."""
+    text = README.read_text(encoding="utf-8")
+    blocks = re.findall(r"^```sh\n(.*?)^```", text, flags=re.MULTILINE | re.DOTALL)
+    keep = []
+    for block in blocks:
+        lines = [line.split(" #")[0].strip() for line in block.splitlines()]
+        if any(re.match(r"(make|pip|python3?|/\S+/pip)\s", line) for line in lines):
+            continue
+        if any(COMMAND.search(line) for line in lines):
+            keep.append(block)
+    return keep
+
+
+def _free_base(n: int) -> int:
+    """A port p with p … p + n − 1 all free on 127.0.0.1."""
+    for _ in range(50):
+        with socket.socket() as probe:
+            probe.bind(("127.0.0.1", 0))
+            base = int(probe.getsockname()[1])
+        if base + n > 65535:
+            continue
+        socks = []
+        try:
+            for i in range(n):
+                s = socket.socket()
+                socks.append(s)
+                s.bind(("127.0.0.1", base + i))
+            return base
+        except OSError:
+            continue
+        finally:
+            for s in socks:
+                s.close()
+    raise RuntimeError("no free consecutive ports")
+
+
+def _options(help_text: str) -> set[str]:
+    return set(re.findall(r"(?<![\w-])(--?[A-Za-z][\w-]*)", help_text))
+
+
+def _check_hardware_line(line: str, env: dict[str, str], cwd: Path) -> None:
+    """The command of ``line`` exists and has every option the line names."""
+    tokens = shlex.split(line.split(HARDWARE)[0])
+    assert tokens[0] == "formctl", line
+    words = [t for t in tokens[1:3] if not t.startswith("-")][:1]
+    if words and words[0] == "track" and len(tokens) > 2 and not tokens[2].startswith("-"):
+        words = tokens[1:3] if tokens[2] in ("markers", "board", "calibrate", "check") else words
+    shown = subprocess.run(
+        [sys.executable, "-m", "formctl", *words, "--help"],
+        capture_output=True,
+        text=True,
+        env={**env, "COLUMNS": "200"},
+        cwd=cwd,
+        timeout=120,
+    )
+    assert shown.returncode == 0, shown.stderr
+    named = {t.split("=")[0] for t in tokens if t.startswith("-")}
+    missing = named - _options(shown.stdout)
+    assert not missing, f"{line}: formctl {' '.join(words)} has no {sorted(missing)}"
+
+
+def _script(block: str, base: int, env: dict[str, str], cwd: Path) -> str:
+    lines = []
+    for line in block.splitlines():
+        line = EMULATOR_PORT.sub(lambda m: f"127.0.0.1:{base + int(m[1]) - 7777}", line)
+        if HARDWARE in line:
+            _check_hardware_line(line, env, cwd)
+            continue
+        lines.append(line)
+    return "\n".join(lines)
+
+
+def test_the_readme_holds_runnable_and_hardware_commands():
+    blocks = _blocks()
+    text = "\n".join(blocks)
+    assert len(blocks) >= 5
+    for command in ("run", "sweep", "report", "emulate", "drive", "export", "init"):
+        assert re.search(rf"formctl {command}\b", text), command
+    assert HARDWARE in text
+
+
+def test_the_readme_blocks_run_as_written_in_order(tmp_path):
+    """The blocks in the README's order in one folder, as a reader types them: ``report`` finds
+    the runs of the blocks before it."""
+    bin_dir, work = tmp_path / "bin", tmp_path / "work"
+    bin_dir.mkdir()
+    work.mkdir()
+    launcher = bin_dir / "formctl"
+    launcher.write_text(f'#!/bin/sh\nexec {shlex.quote(sys.executable)} -m formctl "$@"\n')
+    launcher.chmod(0o755)
+    path = os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+    env = {
+        **os.environ,
+        "PATH": os.pathsep.join([str(bin_dir), os.environ.get("PATH", "")]),
+        "PYTHONPATH": path,
+        "MPLBACKEND": "Agg",
+    }
+    for block in _blocks():
+        body = _script(block, _free_base(8), env, work)
+        script = f"set -euo pipefail\ntrap 'kill $(jobs -p) 2>/dev/null || true' EXIT\n{body}\n"
+        done = subprocess.run(
+            ["bash", "-c", script], capture_output=True, text=True, env=env, cwd=work, timeout=300
+        )
+        assert done.returncode == 0, (
+            f"{body}\n--- exit {done.returncode}\n{done.stdout[-3000:]}\n{done.stderr[-3000:]}"
+        )
+    assert (work / "results" / "report" / "index.html").is_file()
+    assert (work / "my-lab" / "results" / "column3").is_dir()
