@@ -82,6 +82,14 @@ def test_the_reference_is_what_the_code_gives(page):
     assert checked_in == text, f"docs/reference/{page} differs from the code: run `make docs`"
 
 
+def test_the_reference_does_not_depend_on_the_terminal(monkeypatch):
+    """A narrow terminal wraps click's usage lines; the page is the same at any width."""
+    reference = _reference_module()
+    wide = reference.commands_page()
+    monkeypatch.setenv("COLUMNS", "40")
+    assert reference.commands_page() == wide
+
+
 def test_the_reference_names_every_field_metric_and_command():
     """The generator covers the code: each scenario section, metric key and command appears."""
     from formctl.cli import COMMANDS

@@ -27,6 +27,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
 HARDWARE = "# [hardware]"
@@ -116,6 +118,19 @@ def test_the_readme_holds_runnable_and_hardware_commands():
     for command in ("run", "sweep", "report", "emulate", "drive", "export", "init"):
         assert re.search(rf"formctl {command}\b", text), command
     assert HARDWARE in text
+
+
+def test_a_hardware_line_with_an_unknown_option_fails_its_check(tmp_path):
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    _check_hardware_line(
+        "formctl drive epuck3 -p /dev/ttyACM0 --dry-run  # [hardware]", env, tmp_path
+    )
+    with pytest.raises(AssertionError, match="--no-such-option"):
+        _check_hardware_line(
+            "formctl drive -p /dev/ttyACM0 --no-such-option  # [hardware]", env, tmp_path
+        )
+    with pytest.raises(AssertionError):
+        _check_hardware_line("formctl drivee -p /dev/ttyACM0  # [hardware]", env, tmp_path)
 
 
 def test_the_readme_blocks_run_as_written_in_order(tmp_path):

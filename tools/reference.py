@@ -226,7 +226,7 @@ def _command_section(command: Any, path: list[str], parent: Any) -> Iterator[str
     ctx = command.make_context(path[-1], [], parent=parent, resilient_parsing=True)
     title = " ".join(path)
     yield f"## `{title}`\n"
-    usage = command.get_usage(ctx).replace("Usage: ", "", 1)
+    usage = " ".join([title, *command.collect_usage_pieces(ctx)])  # never wrapped
     yield f"```\n{usage}\n```\n"
     help_text = _text(command.help)
     if help_text:
