@@ -5,6 +5,7 @@
   or option changed without ``make docs`` fails here.
 * Every relative link of README.md and docs/**/*.md reaches a file, and its ``#anchor`` a
   heading (GitHub's slug) or an ``id`` in that file.
+* Every ``formctl`` command the README and the docs show names a command and options the CLI has.
 * No line of the README or the docs narrates development (issue numbers, sessions, "previously").
 """
 
@@ -12,6 +13,7 @@ from __future__ import annotations
 
 import importlib.util
 import re
+import shlex
 import sys
 from pathlib import Path
 
@@ -155,3 +157,94 @@ def test_the_readme_fits_a_newcomer():
     assert len(lines) <= 250
     text = "\n".join(lines)
     assert "make run" in text and "make test" in text
+
+
+def _doc_commands(path: Path) -> list[tuple[int, list[str]]]:
+    """(line, tokens) of each ``formctl …`` in the code blocks and inline code of ``path``: a
+    block's lines joined at a trailing backslash, cut at ``#``, ``|``, ``&&``, ``;`` and ``&``."""
+    found = []
+    fenced = False
+    lines = path.read_text(encoding="utf-8").replace("\\\n", " ").splitlines()
+    for number, line in enumerate(lines, 1):
+        if line.lstrip().startswith("```"):
+            fenced = not fenced
+            continue
+        pieces = [line] if fenced else re.findall(r"`([^`]+)`", line)
+        for piece in pieces:
+            for m in re.finditer(r"(?:^|[\s(;&|$])formctl ([^#|;&`)]*)", piece):
+                try:
+                    tokens = shlex.split(m.group(1))
+                except ValueError:
+                    continue
+                if tokens:
+                    found.append((number, tokens))
+    return found
+
+
+def _options_of() -> dict[tuple[str, ...], set[str] | None]:
+    """Command path → its options (None: a group whose sub-commands are the next word)."""
+    reference = _reference_module()
+    group, ctx = reference._click_root()
+    table: dict[tuple[str, ...], set[str] | None] = {}
+
+    def walk(command, path, parent):
+        sub = command.make_context(path[-1], [], parent=parent, resilient_parsing=True)
+        opts = {o for p in command.params for o in (*p.opts, *p.secondary_opts)}
+        table[tuple(path)] = opts | {"--help"}
+        for name in getattr(command, "list_commands", lambda _: [])(sub):
+            walk(command.get_command(sub, name), [*path, name], sub)
+
+    from formctl.cli import COMMANDS
+
+    for name, _, _ in COMMANDS:
+        walk(group.get_command(ctx, name), [name], ctx)
+    table[()] = {o for p in group.params for o in (*p.opts, *p.secondary_opts)} | {"--help"}
+    return table
+
+
+def test_every_documented_command_and_option_exists():
+    """Each ``formctl`` command the README and the docs show names a command and options the CLI
+    has (the generated commands page is the CLI itself)."""
+    table = _options_of()
+    wrong = []
+    checked = 0
+    for doc in DOCS:
+        if doc.name == "commands.md":
+            continue
+        for number, tokens in _doc_commands(doc):
+            path: tuple[str, ...] = ()
+            for t in tokens:
+                if (*path, t) in table:
+                    path = (*path, t)
+                elif not t.startswith("-"):
+                    break
+            if not re.fullmatch(r"-.*|[a-z][a-z-]*", tokens[0]):  # `formctl …`, a placeholder
+                continue
+            if not path and not tokens[0].startswith("-"):
+                wrong.append(
+                    f"{doc.relative_to(ROOT)}:{number}: formctl {tokens[0]}: no such command"
+                )
+                continue
+            named = {t.split("=")[0] for t in tokens if re.match(r"--?[A-Za-z]", t)}
+            missing = sorted(named - (table[path] or set()))
+            if missing:
+                wrong.append(
+                    f"{doc.relative_to(ROOT)}:{number}: formctl {' '.join(path)}: {missing}"
+                )
+            checked += 1
+    assert checked > 100
+    assert not wrong, "\n".join(wrong)
+
+
+def test_the_command_check_reads_blocks_and_inline_code(tmp_path):
+    doc = tmp_path / "a.md"
+    doc.write_text(
+        "Run `formctl run column3 --nope`.\n\n"
+        "```sh\nformctl sweep mu \\\n  --workers 2  # two\n```\n"
+    )
+    assert _doc_commands(doc) == [
+        (1, ["run", "column3", "--nope"]),
+        (4, ["sweep", "mu", "--workers", "2"]),
+    ]
+    table = _options_of()
+    assert "--nope" not in table[("run",)] and "--workers" in table[("sweep",)]
