@@ -1,7 +1,9 @@
-"""Every README command runs as written.
+"""Every command of the README and the tutorial runs as written.
 
-Each ```` ```sh ```` block of README.md that holds a ``formctl`` command is run as one bash script
-(``set -euo pipefail``), in the README's order, in one empty temporary folder, with ``formctl``
+The ```` ```sh ```` blocks of README.md (and of docs/tutorial.md) that hold a ``formctl`` command
+are run, in the document's order, as one bash script (``set -euo pipefail``: a ``cd`` or a
+background job carries over to the next block, as in the reader's shell) in an empty temporary
+folder, with ``formctl``
 on ``PATH`` a two-line script that execs this checkout (``python -m formctl``, this interpreter,
 the checkout first on ``PYTHONPATH``), so shell syntax (``dir=$(…)``, ``&&``, ``&``) works as in
 the reader's shell. A command that fails fails the test with the script's output.
@@ -31,6 +33,13 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
+TUTORIAL = ROOT / "docs" / "tutorial.md"
+#: What each document's commands leave in its folder: the report over the runs before it, and
+#: the project that ``formctl init`` made with a run in it.
+LEAVES = {
+    README: ["results/report/index.html", "my-lab/results/column3"],
+    TUTORIAL: ["my-lab/results/report/index.html", "my-lab/results/sweeps/column3-mu"],
+}
 HARDWARE = "# [hardware]"
 #: a formctl command at the start of a line or after ``$(``, ``&&``, ``;``, ``|``
 COMMAND = re.compile(r"(?:^|[;&|(]\s*)formctl\s")
@@ -38,9 +47,9 @@ COMMAND = re.compile(r"(?:^|[;&|(]\s*)formctl\s")
 EMULATOR_PORT = re.compile(r"127\.0\.0\.1:(77\d\d)\b")
 
 
-def _blocks() -> list[str]:
-    """The README's ``sh`` blocks that hold a formctl command and no set-up line."""
-    text = README.read_text(encoding="utf-8")
+def _blocks(doc: Path = README) -> list[str]:
+    """The ``sh`` blocks of ``doc`` that hold a formctl command and no set-up line."""
+    text = doc.read_text(encoding="utf-8")
     blocks = re.findall(r"^```sh\n(.*?)^```", text, flags=re.MULTILINE | re.DOTALL)
     keep = []
     for block in blocks:
@@ -133,9 +142,8 @@ def test_a_hardware_line_with_an_unknown_option_fails_its_check(tmp_path):
         _check_hardware_line("formctl drivee -p /dev/ttyACM0  # [hardware]", env, tmp_path)
 
 
-def test_the_readme_blocks_run_as_written_in_order(tmp_path):
-    """The blocks in the README's order in one folder, as a reader types them: ``report`` finds
-    the runs of the blocks before it."""
+@pytest.mark.parametrize("doc", list(LEAVES), ids=lambda p: p.name)
+def test_the_commands_run_as_written_in_order(doc, tmp_path):
     bin_dir, work = tmp_path / "bin", tmp_path / "work"
     bin_dir.mkdir()
     work.mkdir()
@@ -149,14 +157,14 @@ def test_the_readme_blocks_run_as_written_in_order(tmp_path):
         "PYTHONPATH": path,
         "MPLBACKEND": "Agg",
     }
-    for block in _blocks():
-        body = _script(block, _free_base(8), env, work)
-        script = f"set -euo pipefail\ntrap 'kill $(jobs -p) 2>/dev/null || true' EXIT\n{body}\n"
-        done = subprocess.run(
-            ["bash", "-c", script], capture_output=True, text=True, env=env, cwd=work, timeout=300
-        )
-        assert done.returncode == 0, (
-            f"{body}\n--- exit {done.returncode}\n{done.stdout[-3000:]}\n{done.stderr[-3000:]}"
-        )
-    assert (work / "results" / "report" / "index.html").is_file()
-    assert (work / "my-lab" / "results" / "column3").is_dir()
+    base = _free_base(8)
+    body = "\n".join(_script(block, base, env, work) for block in _blocks(doc))
+    script = f"set -euo pipefail\ntrap 'kill $(jobs -p) 2>/dev/null || true' EXIT\n{body}\n"
+    done = subprocess.run(
+        ["bash", "-c", script], capture_output=True, text=True, env=env, cwd=work, timeout=600
+    )
+    assert done.returncode == 0, (
+        f"{body}\n--- exit {done.returncode}\n{done.stdout[-3000:]}\n{done.stderr[-3000:]}"
+    )
+    for left in LEAVES[doc]:
+        assert (work / left).exists(), left
