@@ -309,7 +309,7 @@ def test_json_output_is_standard_json(tmp_path):
 
 
 # ---------------------------------------------------------------------------------------------
-# Why 9: the README's own example, odd field names, where a malformed file went wrong
+# Why 9: the example of docs/reference/files.md, odd field names, where a malformed file went wrong
 
 
 def test_readme_example_creates_the_robots_list(tmp_path):

@@ -204,7 +204,7 @@ def test_validate_json_gives_one_object_per_file(tmp_path):
     assert res.exit_code == 2
     doc = json.loads(res.stdout)
     assert [d["ok"] for d in doc] == [True, False]
-    # eq. (2) bounds of column3's disturbance (the README's table): |m_v| ≤ 0.035 m/s
+    # eq. (2) bounds of column3's disturbance (docs/explanation/method.md): |m_v| ≤ 0.035 m/s
     assert doc[0]["scenario"]["robots"] == 3 and doc[0]["scenario"]["m_v_max"] == pytest.approx(
         0.035
     )
