@@ -60,7 +60,14 @@ def light_cache_loads(namespace: dict[str, Any]) -> None:
     only numba's runtime, which is started here instead. A function that must be compiled
     (no cache, or a new type signature) still goes through numba's compiler, which refreshes
     itself first. Functions whose cache lacks the internals this relies on load as before.
-    tests/test_kernels.py checks that a kernel loads this way and gives the same numbers."""
+    tests/test_kernels.py checks that a kernel loads this way and gives the same numbers.
+
+    A trick with numba's internals, kept because it pays: a warm ``formctl run column3`` spends
+    0.09 s of CPU in its first simulate with it and 0.41 s without (numba's refresh also imports
+    ``numba.np.arraymath`` and ``scipy.linalg``). It relies on the private
+    ``_CacheImpl``-level methods named in ``needed`` and on ``rtsys.initialize``; a numba release
+    that renames or reshapes them makes this a no-op (numba's own loading, refresh included),
+    never a wrong result, and the kernel tests then fail on the load path they check."""
     from numba.core.dispatcher import Dispatcher
     from numba.core.runtime import rtsys
 

@@ -1,6 +1,6 @@
 # epuck3-real — epuck3 (three e-puck2 robots in a column along a table-top sinusoid at 20 Hz) on
 # the robot as measured, not on model (1): a link delay, a camera delay and frame rate, whole
-# wheel steps, a small motor lag (the `plant:` section; docs/plant.md), and a mu chosen with
+# wheel steps, a small motor lag (the `plant:` section; docs/explanation/stability.md), and a mu chosen with
 # formctl's own sweep and edge search to pass on noise seeds 1-20 at up to twice the camera delay
 # (see controller.mu). `formctl run scenarios/epuck3-real.yaml` simulates it; `formctl emulate`
 # of this file applies the same plant to the emulated robots.
@@ -86,7 +86,7 @@ sensing:                     # pose noise of `formctl run` and of the emulated t
   rate: 30.0                 # camera frames/s (epuck.md, Camera: a USB webcam at 30 frames/s);
                              # at 20 Hz control every tick sees a new frame
 
-plant:                       # the robot beyond model (1) (docs/plant.md); each figure's source:
+plant:                       # the robot beyond model (1) (docs/explanation/stability.md); each figure's source:
   command_delay: 0.05        # [s] link: "the command reaches the wheels about one 20 Hz tick after
                              # the pose it was built from" (shared/docs/epuck.md, Link); a drive
                              # against the emulator measures ~LINK_MS ms round trips in link.csv

@@ -4,7 +4,7 @@
 # in one terminal, then in another
 # `formctl drive scenarios/epuck3.yaml --poses udp://127.0.0.1:5005 -p socket://127.0.0.1:7777
 #  -p socket://127.0.0.1:7778 -p socket://127.0.0.1:7779`.
-# With the synthetic overhead camera instead (docs/real-robots.md, "Ground truth"):
+# With the synthetic overhead camera instead (docs/how-to/real-robots.md, "Ground truth"):
 # `formctl emulate scenarios/epuck3.yaml --camera tcp://127.0.0.1:5600 --camera-calibration
 #  calibration.json --tracker udp://127.0.0.1:5006 --set sensing.noise_xy=0 --set sensing.noise_psi=0`,
 # `formctl track -S scenarios/epuck3.yaml --stream tcp://127.0.0.1:5600 --send udp://127.0.0.1:5005`,
@@ -96,7 +96,7 @@ drive:                       # the real-robot loop (`formctl drive`); command-li
   accel_v: 0.5               # |dv/dt| limit [m/s^2]
   accel_omega: 10.0          # |domega/dt| limit [rad/s^2]
 
-tracking:                    # the overhead camera (`formctl track`, docs/tracking.md)
+tracking:                    # the overhead camera (`formctl track`, docs/how-to/tracking.md)
   calibration: calibration.json  # from `formctl track calibrate` (or `formctl emulate --camera-calibration`)
   dictionary: DICT_4X4_50    # marker dictionary of the robots' and anchors' markers
   marker_size: 0.05          # side of a robot marker's black square [m]

@@ -2,7 +2,7 @@
 # in column along a zigzag whose rounded corners are steps in the heading rate (±1.6 rad/s for
 # a second, then 2.5 s straight), the followers' spacing corrections steps in v. Everything stays
 # within the e-puck's reach: 0.08 m/s ± 1.6 rad/s · 26.5 mm = 0.122 m/s per wheel of 0.129.
-# Drive it, identify the plant from the folder, sweep mu on that plant (docs/real-robots.md).
+# Drive it, identify the plant from the folder, sweep mu on that plant (docs/how-to/identify.md).
 # Units: metres, seconds, radians, hertz. `formctl schema` prints every field with its default.
 name: excite3
 description: A minute of steps in heading rate and speed to identify the robots' plant from.
@@ -45,7 +45,7 @@ disturbance:                 # none: identify reads the plant, and m(t) would hi
 
 controller:
   A: [0.5, 0.5, 1.5]         # diagonal of A in F = A(x_r - x) [1/s] (eq. 13)
-  mu: 0.5                    # [s]: stable with epuck3-real's plant (docs/plant.md)
+  mu: 0.5                    # [s]: stable with epuck3-real's plant (docs/explanation/stability.md)
   law: adaptive              # adaptive (Theta, eq. 12) | integral | none
   feedforward: true          # add the reference velocity to F and steer toward the lane
   differentiator:
