@@ -170,3 +170,6 @@ def warm_up() -> None:
     from formctl.kinematics import arc_step
 
     arc_step(0.0, 0.0, 0.0, 0.1, 0.1, 0.01)
+    from formctl.backends import physics_tick  # the physics backend's, without MuJoCo
+
+    physics_tick.warm_up()
