@@ -150,7 +150,12 @@ class PhysicsBackend:
         self._std = np.ascontiguousarray(self.noise_std[:, 0, :])  # (B, 3)
         # MuJoCo's arrays of each variant, looked up once (views of its MjData).
         self._qpos_of = [d.qpos for d in self.data]
-        self._ctrl_of = [d.ctrl for d in self.data]
+        self._stepped = [  # model, data, its actuators' targets, each substep's targets
+            (m, d, d.ctrl, [self._ctrl[s, b] for s in range(self.substeps)])
+            for b, (m, d) in enumerate(zip(self.models, self.data, strict=True))
+        ]
+        self._fresh = np.ones((self.batch, self.robots), bool)  # every pose is fresh
+        self._fresh.flags.writeable = False
         self._badqacc = [d.warning[self.mj.mjtWarning.mjWARN_BADQACC] for d in self.data]
         # Ticks per block of disturbance and noise: a block of a large batch within ~100 MB.
         self.block = int(np.clip(400_000 // n, 16, 256))
@@ -179,29 +184,28 @@ class PhysicsBackend:
         mj.mj_forward(m, d)
         mj.mj_step(m, d, SETTLE_STEPS)
 
-    def _true(self, first: bool = False) -> Array:
-        """(B, N, 3) true poses [m, m, rad] with headings continued from the last ones (from
-        none when ``first``), NaN for a broken variant."""
+    def _poses(self, sense: bool, draws: Array, first: bool = False) -> None:
+        """True poses (B, N, 3) [m, m, rad] with headings continued from the last ones (from
+        none when ``first``), NaN for a broken variant; measured ones too when ``sense``, from
+        the draws (seeds, N, 3)."""
         for b, q in enumerate(self._qpos_of):
             self._qpos[b, : len(q)] = q
-        physics_tick.true_poses(
-            self._qpos, self._qadr, first, self._last_psi, self.broken, self.true
-        )
-        return self.true
+        physics_tick.poses(
+            self._qpos, self._qadr, first, self._last_psi, self.broken, self.true, sense, draws,
+            self.seed_index, self._std, self.meas,
+        )  # fmt: skip
 
     def reset(self) -> Observation:
         """Robots placed and settled, noise streams restarted: the observation at t = 0."""
         self.k = 0
         self._rngs = [np.random.default_rng(int(s)) for s in self._seeds]
         self.broken = np.zeros(self.batch, bool)
+        self._any_broken = False
         self._warnings = np.zeros(self.batch, np.int64)
         for b in range(self.batch):
             self._place(b)
         self._last[:] = 0.0
-        self._true(first=True)
-        physics_tick.measure(
-            self.true, self._draw(1)[0], self.seed_index, self._std, self.broken, self.meas
-        )
+        self._poses(True, self._draw(1)[0], first=True)
         self._fill()
         self.running = True
         return self._observe(None, None)
@@ -237,20 +241,16 @@ class PhysicsBackend:
             target = np.where(self.broken[:, None, None], 0.0, u - self._m[j])  # (S, B, N, 2)
             robots = np.flatnonzero(~np.isfinite(target).all(axis=(0, 3))).tolist()
             raise RunError(f"non-finite command (v, ω) for robot(s) {robots}")
-        for b, (model, d) in enumerate(zip(self.models, self.data, strict=True)):
+        step, n = self.mj.mj_step, self.per_substep
+        for b, (model, d, ctrl, rows) in enumerate(self._stepped):
             if self.broken[b]:
                 continue
-            ctrl = self._ctrl_of[b]
-            for s in range(self.substeps):
-                ctrl[:] = self._ctrl[s, b]
-                self.mj.mj_step(model, d, self.per_substep)
+            for row in rows:
+                np.copyto(ctrl, row)
+                step(model, d, n)
         self._check()
         self.k += 1
-        self._true()
-        if self.k % self.sense_every == 0:
-            physics_tick.measure(
-                self.true, self._noise[j], self.seed_index, self._std, self.broken, self.meas
-            )
+        self._poses(self.k % self.sense_every == 0, self._noise[j])
         if self.k - self._block_start >= self.block:
             self._fill()
         return self._observe(self._m_mean.copy(), self._applied)
@@ -262,16 +262,20 @@ class PhysicsBackend:
             if n > self._warnings[b]:
                 self.broken[b] = True
                 self._warnings[b] = n
+                self._any_broken = True
 
     def _observe(self, m: Array | None, applied: Array | None) -> Observation:
-        ok = ~self.broken
+        if applied is not None:
+            applied = applied.copy()
+            if self._any_broken:
+                applied[self.broken] = 0.0  # a broken variant's wheels stand still
         return Observation(
             t=self.k * self.dt,
             poses=self.meas.copy(),
-            fresh=np.ones((self.batch, self.robots), bool),  # broken: NaN poses, as in the sim
+            fresh=self._fresh,  # broken: NaN poses, as in the sim
             m=m,
             true_poses=self.true.copy(),
-            applied=None if applied is None else np.where(ok[:, None, None], applied, 0.0),
+            applied=applied,
         )
 
     def cargo_pose(self) -> Array | None:

@@ -8,9 +8,9 @@ targets of every substep before MuJoCo steps, the poses from the free bodies aft
   numpy commander of the robot backend (`formctl.backends.epuck.wheels.WheelCommander`,
   `formctl.kinematics`), so the same bytes: tests/backends/test_physics_tick.py holds them equal
   on seeded random commands, saturated and rate-limited ones included.
-* `true_poses`: (x, y, ψ) of each robot's free body from the quaternion [w, x, y, z], the
-  heading continued from the last one (no jump of 2π), NaN for a broken variant.
-* `measure`: measured poses, the true ones plus the seed's noise draw scaled per variant.
+* `poses`: (x, y, ψ) of each robot's free body from the quaternion [w, x, y, z], the heading
+  continued from the last one (no jump of 2π), NaN for a broken variant; at a measurement the
+  measured poses too, the true ones plus the seed's noise draw scaled per variant.
 
 One pass over registers per robot, no allocation, no call into another module's compiled code
 (numba's cache watches each file on its own; see `formctl.kernels`); compiled once like the
@@ -103,13 +103,17 @@ def wheel_targets(u, m, broken, r, axle, spr, limit, max_dv, max_dw, last, ctrl,
 
 
 @njit(cache=_CACHE, fastmath=_FAST)
-def true_poses(qpos, qadr, first, last_psi, broken, true):
-    """Poses of the free bodies: qpos (B, nq) the variants' positions, robot n's free joint at
-    qadr[n] ([x, y, z, w, qx, qy, qz]); first: no heading yet to continue from; last_psi (B, N)
-    [rad] the last headings, updated (also for a broken variant); broken (B,) bool.
-    Out: true (B, N, 3) [m, m, rad], NaN for a broken variant."""
+def poses(qpos, qadr, first, last_psi, broken, true, sense, draws, seed_index, std, meas):
+    """Poses of the free bodies, and a measurement of them when ``sense``.
+
+    qpos (B, nq) the variants' positions, robot n's free joint at qadr[n] ([x, y, z, w, qx, qy,
+    qz]); first: no heading yet to continue from; last_psi (B, N) [rad] the last headings,
+    updated (also for a broken variant); broken (B,) bool. Out: true (B, N, 3) [m, m, rad], NaN
+    for a broken variant; when ``sense``, meas (B, N, 3) = true + draws[seed_index[b]] · std[b]
+    (NaN for a broken variant), with draws (seeds, N, 3) standard normal, std (B, 3)."""
     B, N = true.shape[0], true.shape[1]
     for b in range(B):
+        g = seed_index[b]
         for n in range(N):
             a = qadr[n]
             w, x, y, z = qpos[b, a + 3], qpos[b, a + 4], qpos[b, a + 5], qpos[b, a + 6]
@@ -127,22 +131,15 @@ def true_poses(qpos, qadr, first, last_psi, broken, true):
                 true[b, n, 0] = qpos[b, a]
                 true[b, n, 1] = qpos[b, a + 1]
                 true[b, n, 2] = psi
-
-
-@njit(cache=_CACHE, fastmath=_FAST)
-def measure(true, draws, seed_index, std, broken, meas):
-    """meas (B, N, 3) = true + draws[seed_index[b]] · std[b], NaN for a broken variant; draws
-    (seeds, N, 3) standard normal, std (B, 3) [m, m, rad]."""
-    B, N = true.shape[0], true.shape[1]
-    for b in range(B):
-        g = seed_index[b]
-        for n in range(N):
-            for c in range(3):
-                meas[b, n, c] = np.nan if broken[b] else true[b, n, c] + draws[g, n, c] * std[b, c]
+            if sense:
+                for c in range(3):
+                    meas[b, n, c] = (
+                        np.nan if broken[b] else true[b, n, c] + draws[g, n, c] * std[b, c]
+                    )
 
 
 def warm_up() -> None:
-    """Compile (or load from cache) the three kernels with the argument types the backend
+    """Compile (or load from cache) the two kernels with the argument types the backend
     passes, on one robot (no MuJoCo needed)."""
     one = np.ones(1)
     wheel_targets(
@@ -151,10 +148,9 @@ def warm_up() -> None:
     )  # fmt: skip
     qpos = np.zeros((1, 7))
     qpos[0, 3] = 1.0
-    true = np.zeros((1, 1, 3))
-    broken = np.zeros(1, bool)
-    true_poses(qpos, np.zeros(1, np.intp), True, np.zeros((1, 1)), broken, true)
-    measure(true, np.zeros((1, 1, 3)), np.zeros(1, np.intp), np.zeros((1, 3)), broken, true.copy())
+    z = np.zeros((1, 1, 3))
+    poses(qpos, np.zeros(1, np.intp), True, np.zeros((1, 1)), np.zeros(1, bool), z, True, z,
+          np.zeros(1, np.intp), np.zeros((1, 3)), z.copy())  # fmt: skip
 
 
 kernels.light_cache_loads(globals())

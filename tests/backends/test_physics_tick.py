@@ -115,9 +115,10 @@ def test_a_non_finite_target_names_its_robot():
 
 
 def test_headings_are_numpys_and_continue_past_a_half_turn():
-    """Random unit quaternions of planar rotations (and tilted ones): the kernel's heading is
-    numpy's arctan2 of the same expression, bit for bit; a body turning by 0.3 rad per call
-    past ±π keeps a continuous heading (no 2π jump)."""
+    """Random unit quaternions (tilted bodies too): the kernel's heading is numpy's arctan2 of
+    the same expression, bit for bit, the measurement the true pose plus the seed's draw times
+    the variant's std, NaN for a broken variant and held when not sensing; a body turning by
+    0.3 rad per call past ±π keeps a continuous heading (no 2π jump)."""
     rng = np.random.default_rng(5)
     B, N = 4, 3
     qadr = np.array([0, 9, 18], np.intp)
@@ -129,19 +130,27 @@ def test_headings_are_numpys_and_continue_past_a_half_turn():
         qpos[:, a + 3 : a + 7] = quat[:, n]
     true, last = np.zeros((B, N, 3)), np.zeros((B, N))
     broken = np.array([False, False, True, False])
-    physics_tick.true_poses(qpos, qadr, True, last, broken, true)
+    draws, std, meas = rng.normal(size=(2, N, 3)), rng.uniform(0, 0.01, (B, 3)), np.zeros((B, N, 3))
+    seed_index = np.array([1, 0, 1, 1], np.intp)
+    physics_tick.poses(qpos, qadr, True, last, broken, true, True, draws, seed_index, std, meas)
     want = _yaw(quat)
     assert np.array_equal(last, want)
     assert np.array_equal(true[~broken, :, 2], want[~broken])
     assert np.array_equal(true[~broken, :, 0], qpos[~broken][:, qadr])
-    assert np.isnan(true[2]).all()
+    assert np.isnan(true[2]).all() and np.isnan(meas[2]).all()
+    want_meas = true + draws[seed_index] * std[:, None, :]
+    assert np.array_equal(meas[~broken], want_meas[~broken])
+    physics_tick.poses(qpos, qadr, False, last, broken, true, False, draws, seed_index, std, meas)
+    assert np.array_equal(meas[~broken], want_meas[~broken])  # held between measurements
     psi = []
     one = np.zeros((1, 7))
     for k in range(30):  # ψ = 2.5 + 0.3 k: past π at k = 3
         a = 2.5 + 0.3 * k
         one[0, 3:7] = np.cos(a / 2), 0.0, 0.0, np.sin(a / 2)
         out, lst = np.zeros((1, 1, 3)), np.array([[psi[-1] if psi else 0.0]])
-        physics_tick.true_poses(one, qadr[:1], not psi, lst, broken[:1], out)
+        physics_tick.poses(
+            one, qadr[:1], not psi, lst, broken[:1], out, False, draws, seed_index, std, meas
+        )
         psi.append(out[0, 0, 2])
     assert np.allclose(psi, 2.5 + 0.3 * np.arange(30), atol=1e-12)
 
@@ -159,6 +168,7 @@ class NumpyPeriod(PhysicsBackend):
         self.k = 0
         self._rngs = [np.random.default_rng(int(s)) for s in self._seeds]
         self.broken = np.zeros(self.batch, bool)
+        self._any_broken = False
         self._warnings = np.zeros(self.batch, np.int64)
         for b in range(self.batch):
             self._place(b)
