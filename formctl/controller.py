@@ -256,6 +256,7 @@ class Controller:
         command that was not); rate limits and rounding, small against the command, do not
         stop it."""
         np.subtract(u, self.theta, out=self.expected)
-        stopped = np.all(u == 0.0, axis=-1) & np.any(self.u != 0.0, axis=-1)
+        v, w = u[..., 0], u[..., 1]
+        stopped = (v == 0.0) & (w == 0.0) & ((self.u[..., 0] != 0.0) | (self.u[..., 1] != 0.0))
         self.held[stopped] = 1.0
         self.hist[(self.tick[0] - 1) % len(self.hist)] = u

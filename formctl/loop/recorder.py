@@ -121,18 +121,18 @@ class Recorder:
         disturbance m (B, N, 2) over the coming period (None when unknown)."""
         j, b = self.n, self._buffer()
         self.t[j] = t
-        b[kernels.C_X : kernels.C_PSI + 1, j] = np.moveaxis(poses, -1, 0)
+        b[kernels.C_X : kernels.C_PSI + 1, j] = poses.transpose(2, 0, 1)
         b[kernels.C_XREF, j] = ref.x
         b[kernels.C_YREF, j] = ref.y
         b[kernels.C_SREF, j] = ref.s
         b[kernels.C_PSIREF, j] = out.psi_ref
-        b[kernels.C_V : kernels.C_OMEGA + 1, j] = np.moveaxis(out.u, -1, 0)
-        b[kernels.C_THV : kernels.C_THW + 1, j] = np.moveaxis(out.theta, -1, 0)
+        b[kernels.C_V : kernels.C_OMEGA + 1, j] = out.u.transpose(2, 0, 1)
+        b[kernels.C_THV : kernels.C_THW + 1, j] = out.theta.transpose(2, 0, 1)
         if m is None:
             b[kernels.C_MV : kernels.C_MW + 1, j] = np.nan
             self.metrics.m_known = False
         else:
-            b[kernels.C_MV : kernels.C_MW + 1, j] = np.moveaxis(m, -1, 0)
+            b[kernels.C_MV : kernels.C_MW + 1, j] = m.transpose(2, 0, 1)
         b[kernels.C_FPSI, j] = out.F_psi
         b[kernels.C_PSIRATE, j] = out.psi_rate
         self.alive[j] = ~out.diverged
