@@ -165,6 +165,7 @@ class Controller:
             np.where(p.adaptive, kernels.LAW_ADAPTIVE, kernels.LAW_NONE) if p.law is None else p.law
         )
         self.law = np.ascontiguousarray(law, np.intp)
+        self.integral = bool(np.any(self.law == kernels.LAW_INTEGRAL))
         # μ⁻¹ for Θ (12), 0 for the baseline and the integral law
         self.gain = np.where(self.law == kernels.LAW_ADAPTIVE, 1.0 / p.mu, 0.0)
         self.ki = np.zeros(b) if p.ki is None else np.ascontiguousarray(p.ki, float)
@@ -256,7 +257,8 @@ class Controller:
         command that was not); rate limits and rounding, small against the command, do not
         stop it."""
         np.subtract(u, self.theta, out=self.expected)
-        v, w = u[..., 0], u[..., 1]
-        stopped = (v == 0.0) & (w == 0.0) & ((self.u[..., 0] != 0.0) | (self.u[..., 1] != 0.0))
-        self.held[stopped] = 1.0
+        if self.integral:  # ``held`` is read by the integral law only
+            v, w, c = u[..., 0], u[..., 1], self.u
+            stopped = (v == 0.0) & (w == 0.0) & ((c[..., 0] != 0.0) | (c[..., 1] != 0.0))
+            self.held[stopped] = 1.0
         self.hist[(self.tick[0] - 1) % len(self.hist)] = u
