@@ -251,3 +251,34 @@ def test_a_closed_loop_run_is_the_numpy_periods_bit_for_bit(sets):
     slow = _timeseries(NumpyPeriod, sets)
     assert fast.shape == slow.shape and fast.shape[0] > 0
     assert np.array_equal(fast, slow, equal_nan=True)
+
+
+def test_a_variant_that_blows_up_is_broken_the_same_way(tmp_path, monkeypatch):
+    """A force of 10²⁰ N on variant 1's first robot: MuJoCo flags the bad acceleration (and
+    resets that variant's data). From that tick on its true and measured poses are NaN, its
+    applied command zero and its bodies no longer stepped, while variant 0 drives on; every
+    observation is the numpy period's, bit for bit. (MuJoCo logs the warning to
+    MUJOCO_LOG.TXT in the working folder: a temporary one here.)"""
+    monkeypatch.chdir(tmp_path)
+    s = load_scenario(ROOT / "scenarios" / "column3.yaml", ["time.duration=1", "time.settle=0.5"])
+    pair = [s, s.model_copy(update={"seed": s.seed + 1})]
+    runs = []
+    for cls in (PhysicsBackend, NumpyPeriod):
+        batch = build_batch(pair)
+        be = cls(batch.scenarios, batch.initial, batch.disturbance, batch_seeds(batch))
+        be.reset()
+        u = np.broadcast_to([0.05, 0.1], (2, 3, 2))
+        seen = [be.step(u)]
+        be.data[1].qfrc_applied[0] = 1e20
+        seen += [be.step(u) for _ in range(5)]
+        time_1 = be.data[1].time
+        seen += [be.step(u) for _ in range(5)]
+        assert be.data[1].time == time_1  # not stepped once broken
+        runs.append(seen)
+    for fast, slow in zip(*runs, strict=True):
+        for key in ("poses", "true_poses", "m", "applied"):
+            assert np.array_equal(getattr(fast, key), getattr(slow, key), equal_nan=True), key
+    last = runs[0][-1]
+    assert np.isnan(last.true_poses[1]).all() and np.isnan(last.poses[1]).all()
+    assert np.all(last.applied[1] == 0.0) and np.isfinite(last.true_poses[0]).all()
+    assert np.isfinite(runs[0][0].true_poses).all()
