@@ -41,6 +41,7 @@ poses from then on, which the controller marks diverged.
 
 from __future__ import annotations
 
+import os
 from typing import Any
 
 import numpy as np
@@ -61,7 +62,12 @@ SETTLE_STEPS = 50  # physics steps with the wheels held, after placing the robot
 
 
 def require_mujoco() -> Any:
-    """The ``mujoco`` module, or an `InputError` (exit 2) that says how to install it."""
+    """The ``mujoco`` module, or an `InputError` (exit 2) that says how to install it.
+
+    The backend never renders, so unless ``MUJOCO_GL`` says otherwise MuJoCo is imported with
+    its OpenGL set-up off (``MUJOCO_GL=disable``): its import then skips loading an OpenGL
+    library, a third of its time (0.3 of 1.0 s measured on a loaded 2-core machine)."""
+    os.environ.setdefault("MUJOCO_GL", "disable")
     try:
         import mujoco
     except ImportError:

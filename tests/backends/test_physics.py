@@ -209,3 +209,20 @@ def test_nothing_else_imports_mujoco():
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
     assert done.stdout.strip() == "False", done.stderr
+
+
+@pytest.mark.parametrize(("preset", "expected"), [(None, "disable"), ("osmesa", "osmesa")])
+def test_mujoco_is_imported_without_opengl_unless_asked(preset, expected):
+    """The backend never renders: MuJoCo comes without its OpenGL context (no ``GLContext``),
+    unless ``MUJOCO_GL`` names a backend, which is kept."""
+    code = (
+        "import os\nfrom formctl.backends.physics import require_mujoco\n"
+        "mj = require_mujoco()\nprint(os.environ['MUJOCO_GL'], hasattr(mj, 'GLContext'))\n"
+    )
+    env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"} | {"PYTHONPATH": str(ROOT)}
+    if preset is not None:
+        env["MUJOCO_GL"] = preset
+    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    gl, has_context = done.stdout.split()
+    assert gl == expected
+    assert has_context == ("False" if preset is None else "True")
