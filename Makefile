@@ -30,6 +30,7 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python bench/bench.py
+	$(BIN)/python bench/physics.py
 
 # docs/reference/*.md from the code (scenario model, METRICS, CLI); tests/test_docs.py checks them
 docs: $(STAMP)
