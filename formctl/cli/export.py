@@ -7,7 +7,6 @@ import importlib
 import json
 import re
 import sys
-from collections.abc import Sequence
 from pathlib import Path
 from typing import Annotated
 
@@ -188,26 +187,3 @@ def evaluate(
     main = next(iter(summary["variants"].values()))
     if check and verdict_text(main, summary.get("poses"), why) != "PASS":
         raise typer.Exit(1)
-
-
-def serve_live(
-    run_dir: Path,
-    port: int,
-    speed: float = 1.0,
-    wait: float = 30.0,
-    origins: Sequence[str] = (),
-) -> None:
-    """`--live` of run: serve the run folder to Foxglove at real time, printing where to look."""
-    needs("live")
-    from formctl.live import LiveView, replay
-
-    def ready(view: LiveView) -> None:
-        err.print(
-            f"live view on {view.url} — open it in Foxglove (Open connection → Foxglove "
-            f"WebSocket); playing at {speed:g}× real time once a client subscribes "
-            f"(starts anyway after {wait:g} s)",
-            markup=False,
-        )
-
-    n = replay(run_dir, port, speed, wait, on_ready=ready, origins=origins)
-    err.print(f"live view: {n} updates published", markup=False)

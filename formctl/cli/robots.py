@@ -31,6 +31,7 @@ from formctl.cli.common import (
     out,
     verdict_text,
 )
+from formctl.cli.live import LiveOriginOption, LivePortOption, live_view
 from formctl.errors import InputError
 from formctl.experiments.drive import MAX_SERIAL_RATE, SERIAL_RATE, drive_experiment
 from formctl.results.schema import unverified
@@ -66,6 +67,25 @@ def with_robots(s: Scenario, n: int) -> Scenario:
 def say_stopping(signum: int) -> None:
     with contextlib.suppress(OSError):  # a closed terminal (SIGHUP) must not stop the stopping
         err.print(f"{signal.Signals(signum).name}: stopping the robots…", markup=False)
+
+
+def _live_view(s: Scenario, port: int, origins: list[str] | None) -> Any:
+    """The live view of a drive's robots (`formctl.cli.live.live_view`)."""
+    from formctl.experiments.run import variants_of
+    from formctl.trajectory import dense_points
+
+    names, _ = variants_of(s, baseline=False)
+    path = dense_points(s.trajectory)[::10]
+    what = "the robots are shown as they move"
+    return live_view(names, s.formation.robots, path, port, origins or [], what)
+
+
+def _watch(view: Any) -> Any:
+    """The drive's ``watch``: every tick shown on ``view`` (`formctl.live.feed`, not paced:
+    the robots' loop runs in real time, and the view returns at once)."""
+    from formctl.live import feed
+
+    return lambda batch, epoch: feed(view, batch, epoch)
 
 
 def _list_ports(as_json: bool) -> None:
@@ -205,6 +225,14 @@ def drive(
         bool,
         typer.Option("--json", help="print the summary (or the --list-ports list) as JSON"),
     ] = False,
+    live: Annotated[
+        bool,
+        typer.Option(
+            "--live", help="show the robots in Foxglove as they move (ws://127.0.0.1:--live-port)"
+        ),
+    ] = False,
+    live_port: LivePortOption = 8765,
+    live_origin: LiveOriginOption = None,
 ) -> None:
     if list_ports_:
         _list_ports(as_json)
@@ -263,20 +291,25 @@ def drive(
             last[0] = now
             err.print(f"tick {k}/{total}, missed deadlines {missed}", markup=False)
 
-    outcome = drive_experiment(
-        s,
-        cfg,
-        port,
-        out_dir,
-        rate=rate,
-        duration=duration,
-        plots=plots,
-        notice=_note,
-        announce=announce,
-        progress=progress,
-        stopping=lambda: Interrupts(first=say_stopping, pause=True),
-        pose_key=key,
-    )
+    with contextlib.ExitStack() as stack:
+        watch = None
+        if live:
+            watch = _watch(stack.enter_context(_live_view(s, live_port, live_origin)))
+        outcome = drive_experiment(
+            s,
+            cfg,
+            port,
+            out_dir,
+            rate=rate,
+            duration=duration,
+            plots=plots,
+            notice=_note,
+            announce=announce,
+            progress=progress,
+            stopping=lambda: Interrupts(first=say_stopping, pause=True),
+            pose_key=key,
+            watch=watch,
+        )
     if outcome.summary is None or outcome.folder is None:
         err.print("interrupted before the first tick: robots stopped", markup=False)
         raise typer.Exit(130)

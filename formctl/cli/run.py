@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import sys
 from pathlib import Path
 from typing import Annotated, Any
@@ -30,8 +31,18 @@ from formctl.cli.common import (
     say_stopping_simulation,
     scenario_file,
 )
+from formctl.cli.live import (
+    WAIT_S,
+    LiveOriginOption,
+    LivePortOption,
+    LiveWaitOption,
+    live_speed,
+    live_view,
+    wait_for_client,
+)
 from formctl.errors import InputError
 from formctl.experiments.run import backend_of, parse_laws, run_experiment
+from formctl.results import provenance
 from formctl.results.label import RunLabel
 
 
@@ -85,18 +96,23 @@ def run(
         bool, typer.Option("--yes", help="allow a run estimated at over 2 GB of memory")
     ] = False,
     live: Annotated[
-        bool, typer.Option("--live", help="then play it to Foxglove (ws://127.0.0.1:--live-port)")
-    ] = False,
-    live_port: Annotated[int, typer.Option("--live-port", help="port of --live")] = 8765,
-    live_origin: Annotated[
-        list[str] | None,
+        bool,
         typer.Option(
-            "--live-origin",
-            metavar="ORIGIN",
-            help="a web origin besides the Foxglove app and localhost that may read --live, "
-            "e.g. https://foxglove.example.org; repeatable",
+            "--live", help="show it in Foxglove while it runs (ws://127.0.0.1:--live-port)"
         ),
-    ] = None,
+    ] = False,
+    live_port: LivePortOption = 8765,
+    live_origin: LiveOriginOption = None,
+    live_speed_: Annotated[
+        str,
+        typer.Option(
+            "--live-speed",
+            metavar="FACTOR|max",
+            help="--live: simulate at this many times real time; max (or 0): as fast as it "
+            "runs, still shown",
+        ),
+    ] = "1",
+    live_wait: LiveWaitOption = WAIT_S,
     figures: Annotated[
         str, typer.Option("--figures", help="figure formats, comma-separated: png,pdf,svg")
     ] = "png",
@@ -138,6 +154,9 @@ def run(
     label = RunLabel.of(name, tag, note)
     law_list = parse_laws(laws) if laws is not None else None
     formats = figure_formats(figures)
+    speed = live_speed(live_speed_) if live else None
+    if not (math.isfinite(live_wait) and 0 <= live_wait <= 3600):
+        raise InputError(f"--live-wait {live_wait:g}: expected 0 to 3600 s")
     backend = backend_of(s, backend)
     if backend == "sim" and s.physics.disturbed() and not quiet:
         err.print("note: the physics: section is ignored by the kinematic simulator", markup=False)
@@ -146,10 +165,20 @@ def run(
     bar, update = _progress_callback(not (as_json or quiet))
 
     holder = InterruptsHeld("the results folder")
-    with (
-        bar if bar is not None else contextlib.nullcontext(),
-        Interrupts(first=say_stopping_simulation) as stop,
-    ):
+    started = provenance.now()
+    with contextlib.ExitStack() as stack:
+        watch = None
+        view = None
+        if speed is not None:
+            view = stack.enter_context(_live_view(s, baseline, law_list, live_port, live_origin,
+                                                  speed, live_wait, quiet))  # fmt: skip
+        stack.enter_context(bar if bar is not None else contextlib.nullcontext())
+        stop = stack.enter_context(Interrupts(first=say_stopping_simulation))
+        if view is not None and speed is not None:
+            if not wait_for_client(view, live_wait, stop) and stop():
+                err.print("interrupted before the run started: nothing written", markup=False)
+                raise typer.Exit(130)
+            watch = _watch(view, speed, stop)
 
         def progress(done: int, total: int) -> None:
             """After each block of ticks: the held stop signal ends the simulation here, where
@@ -173,6 +202,8 @@ def run(
             laws=law_list,
             label=label,
             source=scenario_file(scenario),
+            watch=watch,
+            started=started,
         )
     if holder.held:
         err.print(f"interrupted after the results were written: {outcome.folder}", markup=False)
@@ -200,10 +231,6 @@ def run(
     else:
         out.print(comparison_table(summary))
         out.print(f"results: {outcome.folder}", markup=False)
-    if live:
-        from formctl.cli.export import serve_live
-
-        serve_live(outcome.folder, live_port, origins=live_origin or [])
     first = next(iter(summary["variants"]))  # the scenario's own law, or the first of --laws
     failed = any(not v["pass"] for n, v in summary["variants"].items() if n == first != "baseline")
     spread = (summary.get("seeds") or {}).get("variants", {}).get(first)
@@ -212,6 +239,48 @@ def run(
     diverged = any(v["diverged"] for v in summary["variants"].values())
     if check and (failed or diverged):
         raise typer.Exit(1)
+
+
+def _live_view(
+    s: Any,
+    baseline: bool,
+    laws: list[str] | None,
+    port: int,
+    origins: list[str] | None,
+    speed: float,
+    wait: float,
+    quiet: bool,
+) -> contextlib.AbstractContextManager[Any]:
+    """The live view of the run's variants (`formctl.cli.live.live_view`)."""
+    from formctl.experiments.run import variants_of
+    from formctl.trajectory import dense_points
+
+    names, _ = variants_of(s, baseline, laws)
+    pace = "as fast as it runs" if speed == float("inf") else f"at {speed:g}× real time"
+    what = f"simulating {pace} once a client subscribes (starts anyway after {WAIT_S:g} s)"
+    path = dense_points(s.trajectory)[::10]
+    return live_view(names, s.formation.robots, path, port, origins or [], what, quiet)
+
+
+def _watch(view: Any, speed: float, stop: Any) -> Any:
+    """The run's `formctl.experiments.run.run_experiment` ``watch``: each tick paced to
+    ``speed`` × real time and shown on ``view``; a held stop signal ends the simulation at the
+    next tick (interrupted, as a run is)."""
+    from formctl.live import Pace, feed
+
+    pace = Pace(speed)
+
+    def watch(batch: Any, epoch: float) -> Any:
+        show = feed(view, batch, epoch, pace)
+
+        def observe(*tick: Any) -> None:
+            if stop():
+                raise KeyboardInterrupt
+            show(*tick)
+
+        return observe
+
+    return watch
 
 
 @app.command(name="compile")

@@ -36,7 +36,7 @@ from formctl.backends.epuck.trackers import parse_pose_spec
 from formctl.backends.epuck.truth import check_truth
 from formctl.errors import InputError, RunError
 from formctl.experiments.run import variants_of, write_run
-from formctl.loop.runner import build_batch, recorder, run_loop, warm_up
+from formctl.loop.runner import Batch, TickObserver, build_batch, recorder, run_loop, warm_up
 from formctl.plant import ki_bound, mu_bound
 from formctl.results import provenance
 from formctl.results.store import ResultFolder
@@ -209,6 +209,7 @@ def drive_experiment(
     progress: DriveProgress | None = None,
     stopping: Callable[[], AbstractContextManager[StopFlag | None]] | None = None,
     pose_key: bytes | None = None,
+    watch: Callable[[Batch, float], TickObserver] | None = None,
 ) -> DriveOutcome:
     """Drive the robots of ``scenario`` with ``config`` and write the results under ``root``.
 
@@ -218,7 +219,9 @@ def drive_experiment(
     loop, gives the stop flag read at each tick (the CLI's holds Ctrl-C, SIGTERM, SIGHUP and
     SIGQUIT meanwhile, and, being `Pausable`, Ctrl-Z); pose_key: only UDP datagrams signed
     with it are taken (`formctl.backends.epuck.auth`; None: a notice says UDP poses are not
-    authenticated). The results root is checked writable,
+    authenticated); watch: given the batch and the Unix time [s] of the drive's t = 0 (known
+    once the robots start), makes an observer of every tick (a live view, `formctl.live.feed`;
+    it must return at once: the loop is real time). The results root is checked writable,
     with room for the run, before any port opens. Raises `InputError` (before any port opens)
     and `RunError` (nothing recorded, or nowhere to record it).
     """
@@ -267,8 +270,19 @@ def drive_experiment(
                 backend.pause(flag.suspend)  # Ctrl-Z: robots stopped first, then suspended
             return flag is not None and flag() is not None
 
+        observer: list[TickObserver] = []
+
+        def on_tick(*tick: Any) -> None:
+            if not observer:  # the robots' clock started at the first tick (backend.reset)
+                assert watch is not None
+                observer.append(watch(batch, backend.epoch0))
+            observer[0](*tick)
+
         try:
-            result = run_loop(batch, backend, rec, s.time.ticks, ticked, stop, keep_errors=True)
+            result = run_loop(
+                batch, backend, rec, s.time.ticks, ticked, stop, keep_errors=True,
+                on_tick=None if watch is None else on_tick,
+            )  # fmt: skip
         finally:
             backend.close()
     signal = flag() if flag is not None else None

@@ -31,7 +31,7 @@ from formctl.errors import InputError
 from formctl.experiments.seeds import other_seeds, seed_list, spread
 from formctl.loop import budget
 from formctl.loop.recorder import COLUMNS
-from formctl.loop.runner import LoopResult, Progress, build_batch, simulate
+from formctl.loop.runner import Batch, LoopResult, Progress, TickObserver, build_batch, simulate
 from formctl.results import provenance
 from formctl.results.label import RunLabel
 from formctl.results.schema import METRICS, OUTCOME, RunParameters, RunSummary, unverified
@@ -266,6 +266,8 @@ def run_experiment(
     laws: Sequence[str] | None = None,
     label: RunLabel | None = None,
     source: str | Path | None = None,
+    watch: Callable[[Batch, float], TickObserver] | None = None,
+    started: str | None = None,
 ) -> RunOutcome:
     """Validate-time checks done, simulate and write one run; returns its folder and summary.
 
@@ -282,6 +284,10 @@ def run_experiment(
     (`variants_of`), all on the same seed, disturbances, noise and plant.
     ``label``: the run's name (also in its folder's name), tags and note; ``source``: the
     scenario's file (`write_run`).
+    ``watch``: given the batch and the Unix time [s] of the run's t = 0 (``started``, as
+    summary.json records it), makes an observer of every tick of the run (`formctl.live`; the
+    run is then simulated tick by tick, with the same numbers). ``started``: when the run
+    began (`formctl.results.provenance.now`; default: now).
     """
     backend = backend_of(scenario, backend)
     if backend == "physics":  # without MuJoCo: the install hint, before anything is written
@@ -298,11 +304,18 @@ def run_experiment(
         "shorten time.duration, raise time.dt, or pass --yes",
     )
     seed_run = seed_list(scenario.seed, seeds)
-    started = provenance.now()
+    started = started or provenance.now()
     build_batch(scenarios)  # fail on bad geometry before a folder exists
     ResultFolder.preflight(root, results_bytes(scenario, len(names)), "the run's results")
     share = 1.0 / len(seed_run)  # of the progress: the run, then the other seeds
-    result = simulate(scenarios, keep=True, progress=_part(progress, 0.0, share), backend=backend)
+    epoch = provenance.epoch(started)
+    result = simulate(
+        scenarios,
+        keep=True,
+        progress=_part(progress, 0.0, share),
+        backend=backend,
+        watch=None if watch is None else (lambda batch: watch(batch, epoch)),
+    )
     extra: dict[str, Any] | None = None
     spread_table = None
     spread_interrupted = False

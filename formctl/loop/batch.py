@@ -20,12 +20,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from formctl.backends.sim import SimBackend
-from formctl.controller import LAWS, Controller, ControllerParams
+from formctl.controller import LAWS, Controller, ControllerParams, ControlOutput
 from formctl.differentiator import ORDER
 from formctl.disturbance import Disturbance
 from formctl.errors import InputError, RunError
-from formctl.loop.recorder import Recorder
-from formctl.planning import Planner, formation_offsets
+from formctl.loop.recorder import Recorder, TickRows
+from formctl.planning import Planner, References, formation_offsets
 from formctl.plant import Plant
 from formctl.scenario import Scenario, TrajectoryConfig
 from formctl.trajectory import PathTable
@@ -33,6 +33,11 @@ from formctl.trajectory import PathTable
 Array = NDArray[Any]  # float arrays; shapes are in the docstrings
 
 Progress = Callable[[int, int], None]  # (ticks done, ticks in total)
+#: Called after each tick with what the recorder got: t [s], poses (B, N, 3) (true where
+#: known), the references, the controller's output and m (B, N, 2) (None when unknown).
+TickObserver = Callable[[float, Array, References, ControlOutput, Array | None], None]
+#: Makes the per-tick observer of a batch (`formctl.loop.runner.simulate`).
+Watch = Callable[["Batch"], TickObserver]
 
 
 def _assumed_delays(s: Scenario) -> tuple[int, int]:
@@ -214,6 +219,11 @@ def recorder(batch: Batch, keep: bool = True, block: int = 256) -> Recorder:
         keep=keep,
         block=block,
     )
+
+
+def tick_rows(batch: Batch) -> TickRows:
+    """The rows of timeseries.csv of the batch's latest tick, as the loop runs (`TickRows`)."""
+    return TickRows(recorder(batch, keep=False, block=1))
 
 
 @dataclass

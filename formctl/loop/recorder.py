@@ -240,3 +240,28 @@ class Recorder:
         import pandas as pd
 
         return pd.DataFrame(self.columns(variants))
+
+
+class TickRows:
+    """A tick of every variant as rows of timeseries.csv: (B, N, C) in `COLUMNS` order,
+    formation error and path deviation included, for a live view of a running loop.
+
+    Called with what the loop hands its recorder (`Recorder.record`) at the ticks to be shown,
+    not necessarily every tick: ``rec`` is a `Recorder` of one-tick blocks that keeps no time
+    series, beside the run's, which it never touches. Its metric leader progress takes one
+    Newton step per call and up to three more when the leader moved over
+    `formctl.kernels.CATCH_UP` since the last (`formctl.kernels.place_robots`; on an arc of
+    radius R an error e of the projection becomes about e³/6R² a step), so the errors of a
+    tick shown after many unshown ones match the recorded ones closely, not to the bit."""
+
+    def __init__(self, rec: Recorder):
+        if rec.block != 1 or rec.keep:
+            raise ValueError("TickRows needs a recorder of one-tick blocks without a time series")
+        self.rec = rec
+
+    def __call__(
+        self, t: float, poses: Array, ref: References, out: ControlOutput, m: Array | None
+    ) -> Array:
+        """Tick t [s] (arguments as `Recorder.record`) as rows (B, N, C)."""
+        self.rec.record(t, poses, ref, out, m)
+        return np.moveaxis(self.rec.buf[_CSV, 0], 0, -1)

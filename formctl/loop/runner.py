@@ -21,6 +21,8 @@ from formctl.loop.batch import (
     Batch,
     LoopResult,
     Progress,
+    TickObserver,
+    Watch,
     build_batch,
     recorder,
     shape_key,
@@ -34,6 +36,8 @@ __all__ = [
     "Batch",
     "LoopResult",
     "Progress",
+    "TickObserver",
+    "Watch",
     "build_batch",
     "recorder",
     "run_fused",
@@ -53,9 +57,11 @@ def run_loop(
     progress: Progress | None = None,
     should_stop: Callable[[], bool] | None = None,
     keep_errors: bool = False,
+    on_tick: TickObserver | None = None,
 ) -> LoopResult:
     """Run the closed loop for ``ticks`` control periods on any backend, one tick at a time;
-    ``backend.close()`` always runs. Order per tick: plan → control → step → record.
+    ``backend.close()`` always runs. Order per tick: plan → control → step → record, then
+    ``on_tick`` with what was recorded (a live view; its time is the loop's).
 
     With ``keep_errors`` a `RunError` from the backend (a robot link failed, poses were lost)
     ends the loop like an interrupt and is returned in `LoopResult.error` with everything
@@ -91,6 +97,8 @@ def run_loop(
             t_prev = t
             obs = nxt
             k += 1
+            if on_tick is not None:  # after the tick counts: it may interrupt the loop
+                on_tick(t, poses, ref, out, obs.m)
             if progress is not None and k % every == 0:
                 progress(k, ticks)
             if controller.diverged.all():
@@ -112,20 +120,30 @@ def simulate(
     keep: bool = True,
     progress: Progress | None = None,
     backend: str = "sim",
+    watch: Watch | None = None,
 ) -> LoopResult:
     """Simulate scenarios that share `shape_key` as one batch: on the kinematic simulator
     (``sim``, the fused loop) or on rigid bodies (``physics``, `formctl.backends.physics`,
-    through `run_loop`; MuJoCo is imported only then)."""
+    through `run_loop`; MuJoCo is imported only then).
+
+    ``watch`` makes an observer of every tick from the batch (a live view): the simulator then
+    runs through `run_loop`, tick by tick, which gives the fused loop's numbers (the same
+    compiled equations in the same order) with a call between ticks."""
     batch = build_batch(scenarios)
     ticks = scenarios[0].time.ticks
+    on_tick = None if watch is None else watch(batch)
     if backend == "physics":
         from formctl.backends.physics import physics_backend
 
-        return run_loop(batch, physics_backend(batch), recorder(batch, keep), ticks, progress)
+        rec = recorder(batch, keep)
+        return run_loop(batch, physics_backend(batch), rec, ticks, progress, on_tick=on_tick)
     if backend != "sim":
         raise InputError(f"unknown backend {backend!r}: sim or physics")
     sim = simulator(batch)
-    return run_fused(batch, sim, recorder(batch, keep, sim.block), ticks, progress)
+    rec = recorder(batch, keep, sim.block)
+    if on_tick is not None:
+        return run_loop(batch, sim, rec, ticks, progress, on_tick=on_tick)
+    return run_fused(batch, sim, rec, ticks, progress)
 
 
 def cached(*functions: object) -> bool:

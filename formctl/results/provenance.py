@@ -44,6 +44,12 @@ def now() -> str:
     return datetime.now().astimezone().isoformat(timespec="seconds")
 
 
+def epoch(stamp: str) -> float:
+    """The Unix time [s] of a `now` stamp (``started``, ``created``): the wall-clock time of a
+    run's t = 0 as its folder records it. ValueError when it is not ISO 8601."""
+    return datetime.fromisoformat(stamp).timestamp()
+
+
 def library_versions() -> dict[str, str | None]:
     """Installed version of each of `LIBRARIES` (None: not installed)."""
     out: dict[str, str | None] = {}

@@ -1,4 +1,4 @@
-"""formctl export / animate / evaluate / run --live, as a user runs them, read back with each
+"""formctl export / animate / evaluate, as a user runs them, read back with each
 format's own library and compared with timeseries.csv.
 
 One short run (3 s at dt = 10 ms: 300 ticks per variant, adaptive and baseline) with noise-free
@@ -10,6 +10,9 @@ issue's 1 %).
 from __future__ import annotations
 
 import json
+import shutil
+import time
+from datetime import datetime
 from pathlib import Path
 
 import numpy as np
@@ -92,15 +95,81 @@ def test_mcap_has_foxglove_topics_schemas_and_one_message_per_tick(run_dir, ts):
             assert topics[f"/{v}/robot{i}/signals"] == "formctl.Signals"
             for kind in ("pose", "reference", "signals"):
                 assert counts[f"/{v}/robot{i}/{kind}"] == TICKS
-    assert len(topics) == 1 + 2 * (1 + 3 * ROBOTS)
+    assert topics["/tf"] == "foxglove.FrameTransforms" and counts["/tf"] == 2 * TICKS
+    assert len(topics) == 2 + 2 * (1 + 3 * ROBOTS)
     t = series(ts, "adaptive", 1, "t")
-    assert [ns for ns, _ in signals] == [round(x * 1e9) for x in t]
+    start = started_ns(run_dir)
+    assert [ns for ns, _ in signals] == [start + round(x * 1e9) for x in t]
     np.testing.assert_allclose(
         [s["formation_error"] for _, s in signals],
         series(ts, "adaptive", 1, "formation_error"),
         rtol=1e-12,
     )
     assert path.read_bytes() == export(run_dir, "mcap", run_dir / "again.mcap").read_bytes()
+
+
+def started_ns(run_dir: Path) -> int:
+    """The run's start as its summary.json records it (ISO 8601, to the second), Unix ns; a
+    run of this session, so within the last hour."""
+    started = json.loads((run_dir / "summary.json").read_text())["provenance"]["started"]
+    epoch = datetime.fromisoformat(started).timestamp()
+    assert abs(epoch - time.time()) < 3600
+    return round(epoch) * 10**9
+
+
+def tf_messages(path: Path) -> list[tuple[int, object]]:
+    """(log time [ns], decoded foxglove.FrameTransforms) of every /tf message of an MCAP."""
+    from mcap.reader import make_reader
+    from mcap_protobuf.decoder import DecoderFactory
+
+    with open(path, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        return [(m.log_time, d) for _, _, m, d in reader.iter_decoded_messages(topics=["/tf"])]
+
+
+def test_mcap_tf_puts_each_robots_frame_in_world_at_its_pose(run_dir, ts):
+    tf = tf_messages(export(run_dir, "mcap"))
+    start = started_ns(run_dir)
+    frames = {(x.parent_frame_id, x.child_frame_id) for _, m in tf for x in m.transforms}
+    assert frames == {("world", f"{v}/robot{i}") for v in ("adaptive", "baseline")
+                      for i in range(ROBOTS)}  # fmt: skip
+    x, y, psi = (series(ts, "baseline", 2, c) for c in ("x", "y", "psi"))
+    mine = [(ns, f) for ns, m in tf for f in m.transforms if f.child_frame_id == "baseline/robot2"]
+    t = series(ts, "baseline", 2, "t")
+    assert [ns for ns, _ in mine] == [start + round(v * 1e9) for v in t]
+    assert all(f.timestamp.seconds * 10**9 + f.timestamp.nanos == ns for ns, f in mine)
+    np.testing.assert_allclose([f.translation.x for _, f in mine], x, rtol=1e-12)
+    np.testing.assert_allclose([f.translation.y for _, f in mine], y, rtol=1e-12)
+    turn = [2 * np.arctan2(f.rotation.z, f.rotation.w) for _, f in mine]
+    np.testing.assert_allclose(np.angle(np.exp(1j * (np.array(turn) - psi))), 0, atol=1e-9)
+
+
+def test_mcap_stamps_a_drive_from_its_epoch_column(run_dir, tmp_path):
+    """A drive records each tick's Unix time (µs) after t: the MCAP starts there, not at the
+    second summary.json records."""
+    copy = tmp_path / "drive"
+    shutil.copytree(run_dir, copy, ignore=shutil.ignore_patterns("*.mcap"))
+    ts = pd.read_csv(copy / "timeseries.csv", dtype=str, keep_default_na=False)
+    epoch0 = 1_766_000_000.123456
+    ts.insert(1, "epoch", [f"{epoch0 + float(t):.6f}" for t in ts["t"]])
+    ts.to_csv(copy / "timeseries.csv", index=False)
+    tf = tf_messages(export(copy, "mcap"))
+    ns = sorted({n for n, _ in tf})  # one message per variant per tick
+    assert ns[0] == 1_766_000_000_123_456_000
+    assert ns[1] - ns[0] == 10_000_000 and len(ns) == TICKS  # dt = 10 ms
+
+
+def test_a_start_that_is_no_time_is_refused_in_one_line(run_dir, tmp_path):
+    copy = tmp_path / "edited"
+    shutil.copytree(run_dir, copy, ignore=shutil.ignore_patterns("*.mcap"))
+    summary = json.loads((copy / "summary.json").read_text())
+    summary["provenance"]["started"] = "yesterday"
+    (copy / "summary.json").write_text(json.dumps(summary))
+    code, _, stderr = cli("export", str(copy), "--format", "mcap")
+    assert code == 2
+    assert stderr.strip().splitlines() == [
+        f"error: {copy / 'summary.json'}: provenance.started 'yesterday' is not an ISO 8601 time"
+    ]
 
 
 def test_rosbag2_reads_back_with_rosbags(run_dir, ts):

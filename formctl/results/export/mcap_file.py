@@ -1,12 +1,15 @@
 """MCAP for Foxglove: the run as a 3D scene, poses and plot topics, with Foxglove's own schemas.
 
 Topics (``<v>`` is a variant, ``adaptive`` or ``baseline``; i a robot index; one message per
-tick of that variant on every per-tick topic, log time = the scenario clock t [ns]):
+tick of that variant on every per-tick topic, log time = the run's start + its clock t, Unix
+time [ns], `formctl.results.export.scene`):
 
 ==============================  ========================  ==========================================
 topic                           schema (encoding)         content
 ==============================  ========================  ==========================================
 ``/path``                       foxglove.SceneUpdate      the prescribed path, once at t = 0
+``/tf``                         foxglove.FrameTransforms  frame ``<v>/robot<i>`` of each robot in
+                                                          ``world``, one message per variant
 ``/<v>/scene``                  foxglove.SceneUpdate      bodies, headings, references, links
 ``/<v>/robot<i>/pose``          foxglove.PoseInFrame      true pose (x, y, ψ) in ``world``
 ``/<v>/robot<i>/reference``     foxglove.PoseInFrame      reference (x_ref, y_ref, ψ_ref)
@@ -14,7 +17,8 @@ topic                           schema (encoding)         content
 ==============================  ========================  ==========================================
 
 The schemas of the foxglove types are the protobuf descriptors foxglove-sdk ships, so Foxglove
-opens the file with no set-up. The bytes depend only on the folder (no wall-clock time).
+opens the file with no set-up. The bytes depend only on the folder: its start time is the one
+the folder records (`formctl.results.export.run_data.RunData.epoch0`), never the clock's.
 """
 
 from __future__ import annotations
@@ -35,7 +39,7 @@ LIBRARY = "formctl"
 
 def topics(data: RunData) -> dict[str, str]:
     """Every topic of the export → its schema name (what a reader should find)."""
-    out = {"/path": "foxglove.SceneUpdate"}
+    out = {"/path": "foxglove.SceneUpdate", "/tf": "foxglove.FrameTransforms"}
     for v in data.variants:
         out[f"/{v.name}/scene"] = "foxglove.SceneUpdate"
         for i in range(v.robots):
@@ -52,7 +56,7 @@ def write_mcap(data: RunData, f: IO[bytes]) -> dict[str, int]:
     w = Writer(f, compression=CompressionType.ZSTD)
     w.start(profile=PROFILE, library=LIBRARY)
     schema_ids: dict[str, int] = {}
-    for cls in (fm.SceneUpdate, fm.PoseInFrame):
+    for cls in (fm.SceneUpdate, fm.FrameTransforms, fm.PoseInFrame):
         s = cls.get_schema()
         schema_ids[s.name] = w.register_schema(s.name, s.encoding, s.data)
     sig = json.dumps(scene.signals_schema()).encode()
@@ -63,25 +67,33 @@ def write_mcap(data: RunData, f: IO[bytes]) -> dict[str, int]:
         channels[topic] = w.register_channel(topic, encoding, schema_ids[name])
     counts = dict.fromkeys(channels, 0)
 
-    def put(topic: str, t: float, payload: bytes) -> None:
-        ns = scene.nanoseconds(t)
+    start = scene.start_ns(data.epoch0 or 0.0)
+
+    def put(topic: str, ns: int, payload: bytes) -> None:
         w.add_message(channels[topic], log_time=ns, data=payload, publish_time=ns, sequence=0)
         counts[topic] += 1
 
-    put("/path", 0.0, scene.path_scene(dense_points(data.scenario.trajectory)[::10]).encode())
+    path = dense_points(data.scenario.trajectory)[::10]
+    put("/path", start, scene.path_scene(path, start).encode())
     ix, iy, ip = (COLUMNS.index(c) for c in ("x", "y", "psi"))
     rx, ry, rp = (COLUMNS.index(c) for c in ("x_ref", "y_ref", "psi_ref"))
     for v in data.variants:
         for k, t in enumerate(v.t):
             row = v.values[k]  # (N, C)
-            put(f"/{v.name}/scene", t, scene.tick_scene(v.name, t, row[:, [ix, iy, ip]],
-                                                        row[:, [rx, ry]]).encode())  # fmt: skip
+            ns = start + scene.nanoseconds(t)
+            poses = row[:, [ix, iy, ip]]
+            put("/tf", ns, scene.frame_transforms(v.name, ns, poses).encode())
+            put(
+                f"/{v.name}/scene",
+                ns,
+                scene.tick_scene(v.name, ns, poses, row[:, [rx, ry]]).encode(),
+            )
             for i in range(v.robots):
                 r = row[i]
                 base = f"/{v.name}/robot{i}"
-                put(f"{base}/pose", t, scene.pose_in_frame(t, r[ix], r[iy], r[ip]).encode())
-                put(f"{base}/reference", t, scene.pose_in_frame(t, r[rx], r[ry], r[rp]).encode())
+                put(f"{base}/pose", ns, scene.pose_in_frame(ns, r[ix], r[iy], r[ip]).encode())
+                put(f"{base}/reference", ns, scene.pose_in_frame(ns, r[rx], r[ry], r[rp]).encode())
                 msg: dict[str, Any] = scene.signals(t, r, COLUMNS)
-                put(f"{base}/signals", t, json.dumps(msg, allow_nan=False).encode())
+                put(f"{base}/signals", ns, json.dumps(msg, allow_nan=False).encode())
     w.finish()
     return counts

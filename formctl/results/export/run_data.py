@@ -12,6 +12,11 @@ increasing; its variants are those ``summary.json`` lists, in that order, each w
 scenario's robots and the ticks the summary claims (fewer only for a diverged variant), within
 the scenario's duration; ``summary.json`` is at most `MAX_SUMMARY_BYTES`. Any difference is one
 line naming the file (`InputError`, exit 2).
+
+The wall-clock time of t = 0 (`RunData.epoch0`) is read from the folder, never from the clock,
+so an export of one folder is the same bytes every time: a drive's ``epoch`` column (the Unix
+time of each tick), else the start ``summary.json`` records (``provenance.started``, else
+``created``).
 """
 
 from __future__ import annotations
@@ -28,6 +33,7 @@ from pydantic import ValidationError
 
 from formctl.errors import InputError
 from formctl.loop.recorder import COLUMNS
+from formctl.results import provenance
 from formctl.results.schema import RunSummary
 from formctl.results.store import INCOMPLETE, SUMMARY
 from formctl.scenario import Scenario, load_scenario
@@ -55,12 +61,14 @@ class VariantSeries:
 
 @dataclass(frozen=True)
 class RunData:
-    """A run folder read back: where it is, its summary, scenario and variants in file order."""
+    """A run folder read back: where it is, its summary, scenario and variants in file order;
+    epoch0: the Unix time [s] of t = 0 (None: the folder records no start)."""
 
     folder: Path
     summary: RunSummary
     scenario: Scenario
     variants: tuple[VariantSeries, ...]
+    epoch0: float | None = None
 
     @property
     def robots(self) -> int:
@@ -73,6 +81,32 @@ MAX_SUMMARY_BYTES = 16 * 2**20
 #: Largest |t| of a run's tick [s]: far beyond a scenario's longest duration (6 h), far short
 #: of what overflows a writer's nanoseconds (9.2e9 s in int64).
 MAX_T_S = 1e7
+#: Latest Unix time of a run's start [s] (year 2255): its ticks' nanoseconds stay within int64.
+MAX_EPOCH_S = 9e9
+
+
+def _epoch0(ts: pd.DataFrame, summary: RunSummary, folder: Path) -> float | None:
+    """The Unix time [s] of t = 0 of the run in ``folder``: the first tick's ``epoch`` − t (a
+    drive), else the start in ``summary.json``; an `InputError` when it is not a time in
+    1970…`MAX_EPOCH_S`."""
+    where = folder / SUMMARY
+    if "epoch" in ts.columns:
+        value = pd.to_numeric(ts["epoch"].iloc[:1], errors="coerce").iloc[0] - ts["t"].iloc[0]
+        what = f"{folder / TIMESERIES}: line 2: epoch"
+    else:
+        started = summary.provenance.started if summary.provenance is not None else None
+        stamp, field = (started, "provenance.started") if started else (summary.created, "created")
+        if not stamp:
+            return None
+        what = f"{where}: {field} {stamp!r}"
+        try:
+            value = provenance.epoch(stamp)
+        except ValueError:
+            raise InputError(f"{what} is not an ISO 8601 time") from None
+    value = float(value)
+    if not (np.isfinite(value) and 0 <= value <= MAX_EPOCH_S):
+        raise InputError(f"{what}: the start {value:g} s is not a Unix time of a run")
+    return value
 
 
 def _variants(ts: pd.DataFrame, where: Path) -> tuple[VariantSeries, ...]:
@@ -179,6 +213,7 @@ def read_run(folder: str | Path) -> RunData:
     except (ValueError, OSError) as exc:
         reason = " ".join(str(exc).split())[:300]
         raise InputError(f"{where}: unreadable: {reason}") from None
-    data = RunData(path, summary, scenario, _variants(ts, where))
+    variants = _variants(ts, where)  # t checked first: the epoch column's start uses it
+    data = RunData(path, summary, scenario, variants, _epoch0(ts, summary, path))
     _agrees(data, where)
     return data

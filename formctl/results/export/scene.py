@@ -1,10 +1,16 @@
 """Foxglove messages of one tick: the robots, their references and the formation links as a 3D
-scene, each pose as a ``foxglove.PoseInFrame``, the error channels as plottable JSON.
+scene, each robot's frame as a ``foxglove.FrameTransforms`` (``/tf``), each pose as a
+``foxglove.PoseInFrame``, the error channels as plottable JSON.
 
 Shared by the MCAP export and the live view (`formctl.live`), so a recording and a live session
-show the same thing. Geometry: the plane z = 0 of frame ``world`` [m]; a robot is an e-puck-sized
-disc (`BODY_DIAMETER`) with an arrow along its heading ψ; its reference a small sphere; links
-join neighbours i−1 → i. Times are nanoseconds from t = 0 of the run.
+show the same thing. Geometry: the plane z = 0 of frame ``world`` [m], in which the scene and
+the poses are drawn; a robot is an e-puck-sized disc (`BODY_DIAMETER`) with an arrow along its
+heading ψ; its reference a small sphere; links join neighbours i−1 → i. Robot i of variant v
+has the frame ``v/robot<i>`` (`robot_frame`), child of ``world``: origin at the robot, x along
+its heading, so Foxglove's 3D panel can follow a robot with no set-up.
+
+Stamps are absolute: Unix time in nanoseconds, the run's start (`start_ns`, from its folder's
+summary) plus the run's clock t (`nanoseconds`), so Foxglove shows the date of the run.
 """
 
 from __future__ import annotations
@@ -42,9 +48,41 @@ def nanoseconds(t: float) -> int:
     return int(round(t * 1e9))
 
 
-def stamp(t: float) -> fm.Timestamp:
-    ns = nanoseconds(t)
+def start_ns(epoch: float) -> int:
+    """The Unix time [s] of a run's t = 0 as integer nanoseconds, to the microsecond (the
+    resolution of a drive's ``epoch`` column); add `nanoseconds` of t for a tick's stamp."""
+    return int(round(epoch * 1e6)) * 1000
+
+
+def stamp(ns: int) -> fm.Timestamp:
+    """A Unix time [ns] as a foxglove Timestamp."""
     return fm.Timestamp(sec=ns // 1_000_000_000, nsec=ns % 1_000_000_000)
+
+
+def robot_frame(variant: str, i: int) -> str:
+    """The frame id of robot i of a variant: ``adaptive/robot0``."""
+    return f"{variant}/robot{i}"
+
+
+def frame_transforms(variant: str, ns: int, poses: Array) -> fm.FrameTransforms:
+    """The frames of a variant's robots at Unix time ns [ns] from their poses (N, 3) [m, m, rad]:
+    `robot_frame` i at (x_i, y_i) in ``world``, turned by ψ_i about z; a robot whose pose is
+    not known this tick (NaN) is left out, its frame stays where it was."""
+    transforms = []
+    for i in range(poses.shape[0]):
+        x, y, psi = (float(v) for v in poses[i])
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(psi)):
+            continue
+        transforms.append(
+            fm.FrameTransform(
+                timestamp=stamp(ns),
+                parent_frame_id=FRAME,
+                child_frame_id=robot_frame(variant, i),
+                translation=fm.Vector3(x=x, y=y, z=0.0),
+                rotation=heading(psi),
+            )
+        )
+    return fm.FrameTransforms(transforms=transforms)
 
 
 def color(i: int, alpha: float = 1.0) -> fm.Color:
@@ -53,20 +91,23 @@ def color(i: int, alpha: float = 1.0) -> fm.Color:
     return fm.Color(r=r, g=g, b=b, a=alpha)
 
 
+def heading(psi: float) -> fm.Quaternion:
+    """The rotation by ψ [rad] about z."""
+    return fm.Quaternion(x=0.0, y=0.0, z=math.sin(psi / 2), w=math.cos(psi / 2))
+
+
 def pose(x: float, y: float, psi: float, z: float = 0.0) -> fm.Pose:
     """A planar pose: position (x, y, z) [m], heading ψ [rad] about z."""
-    return fm.Pose(
-        position=fm.Vector3(x=float(x), y=float(y), z=z),
-        orientation=fm.Quaternion(x=0.0, y=0.0, z=math.sin(psi / 2), w=math.cos(psi / 2)),
-    )
+    return fm.Pose(position=fm.Vector3(x=float(x), y=float(y), z=z), orientation=heading(psi))
 
 
-def pose_in_frame(t: float, x: float, y: float, psi: float) -> fm.PoseInFrame:
-    return fm.PoseInFrame(timestamp=stamp(t), frame_id=FRAME, pose=pose(x, y, psi))
+def pose_in_frame(ns: int, x: float, y: float, psi: float) -> fm.PoseInFrame:
+    """A planar pose in ``world`` at Unix time ns [ns]."""
+    return fm.PoseInFrame(timestamp=stamp(ns), frame_id=FRAME, pose=pose(x, y, psi))
 
 
-def path_scene(path_xy: Array) -> fm.SceneUpdate:
-    """The prescribed path (P, 2) [m] as one grey line strip, at t = 0."""
+def path_scene(path_xy: Array, ns: int) -> fm.SceneUpdate:
+    """The prescribed path (P, 2) [m] as one grey line strip, at Unix time ns [ns]."""
     line = fm.LinePrimitive(
         type=fm.LinePrimitiveLineType.LineStrip,
         pose=pose(0.0, 0.0, 0.0),
@@ -74,12 +115,12 @@ def path_scene(path_xy: Array) -> fm.SceneUpdate:
         points=[fm.Point3(x=float(x), y=float(y), z=0.0) for x, y in path_xy],
         color=fm.Color(r=0.6, g=0.6, b=0.6, a=1.0),
     )
-    entity = fm.SceneEntity(timestamp=stamp(0.0), frame_id=FRAME, id="path", lines=[line])
+    entity = fm.SceneEntity(timestamp=stamp(ns), frame_id=FRAME, id="path", lines=[line])
     return fm.SceneUpdate(entities=[entity])
 
 
-def tick_scene(variant: str, t: float, poses: Array, refs: Array) -> fm.SceneUpdate:
-    """The group at time t [s]: poses (N, 3) [m, m, rad], references refs (N, 2) [m]."""
+def tick_scene(variant: str, ns: int, poses: Array, refs: Array) -> fm.SceneUpdate:
+    """The group at Unix time ns [ns]: poses (N, 3) [m, m, rad], references refs (N, 2) [m]."""
     n = poses.shape[0]
     bodies, arrows, spheres = [], [], []
     for i in range(n):
@@ -122,7 +163,7 @@ def tick_scene(variant: str, t: float, poses: Array, refs: Array) -> fm.SceneUpd
         color=fm.Color(r=0.2, g=0.2, b=0.2, a=0.8),
     )
     entity = fm.SceneEntity(
-        timestamp=stamp(t),
+        timestamp=stamp(ns),
         frame_id=FRAME,
         id=f"{variant}/group",
         cylinders=bodies,
