@@ -233,6 +233,15 @@ def test_live_speed_and_wait_are_checked_before_anything_runs(tmp_path):
     assert not any(tmp_path.iterdir())
 
 
+@pytest.mark.parametrize("command", [["run"], ["drive", "-n", "1", "-p", "socket://127.0.0.1:9"]])
+def test_without_the_sdk_live_is_refused_before_anything_runs(tmp_path, monkeypatch, command):
+    monkeypatch.setitem(sys.modules, "foxglove", None)  # import foxglove: ImportError
+    r = CliRunner().invoke(app, [*command, "--out", str(tmp_path), "--live"])
+    assert r.exit_code == 2
+    assert r.stderr == "error: live needs foxglove: pip install 'formctl[interop]'\n"
+    assert not any(tmp_path.iterdir())
+
+
 def test_a_client_that_stops_reading_cannot_hold_up_the_loop():
     """A client subscribes to every channel and then reads nothing: the view is called 1000
     times with a publication each (rate unbounded), far more bytes than the sockets between
