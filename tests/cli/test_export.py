@@ -197,6 +197,9 @@ def test_rosbag2_reads_back_with_rosbags(run_dir, ts):
                 assert counts[f"/{v}/robot{i}/{c}"] == TICKS
             assert counts[f"/{v}/robot{i}/pose"] == TICKS
     poses = got["/baseline/robot2/pose"]
+    start = started_ns(run_dir)
+    stamps = [p.header.stamp.sec * 10**9 + p.header.stamp.nanosec for p in poses]
+    assert stamps == [start + round(t * 1e9) for t in series(ts, "baseline", 2, "t")]
     np.testing.assert_allclose([p.pose.position.x for p in poses], series(ts, "baseline", 2, "x"))
     psi = [2 * np.arctan2(p.pose.orientation.z, p.pose.orientation.w) for p in poses]
     np.testing.assert_allclose(

@@ -1,7 +1,8 @@
 """rosbag2 with standard ROS 2 messages, written by `rosbags` (no ROS install needed).
 
 Topics (``<v>`` a variant, i a robot; one message per tick of that variant on every per-tick
-topic; bag time = the scenario clock t [ns], header stamps the same; frame ``world``):
+topic; bag time = the run's start + its clock t, Unix time [ns] (as the MCAP export,
+`formctl.results.export.scene`), header stamps the same; frame ``world``):
 
 * ``/path`` — ``nav_msgs/msg/Path``: the prescribed path, once at t = 0;
 * ``/<v>/robot<i>/pose`` — ``geometry_msgs/msg/PoseStamped``: true pose (x, y, ψ about z);
@@ -21,7 +22,7 @@ from typing import Any
 
 from formctl.loop.recorder import COLUMNS
 from formctl.results.export.run_data import RunData
-from formctl.results.export.scene import FRAME, nanoseconds
+from formctl.results.export.scene import FRAME, nanoseconds, start_ns
 from formctl.trajectory import dense_points
 
 FLOATS = ("formation_error", "path_deviation", "theta_v", "theta_omega")
@@ -59,14 +60,14 @@ class _Messages:
         self.Point, self.Quat = T["geometry_msgs/msg/Point"], T["geometry_msgs/msg/Quaternion"]
         self.Path, self.Float64 = T[PATH], T[FLOAT]
 
-    def header(self, t: float) -> Any:
-        ns = nanoseconds(t)
+    def header(self, ns: int) -> Any:
+        """A header in ``world`` at Unix time ns [ns]."""
         return self.Header(stamp=self.Time(sec=ns // 10**9, nanosec=ns % 10**9), frame_id=FRAME)
 
-    def pose(self, t: float, x: float, y: float, psi: float) -> Any:
+    def pose(self, ns: int, x: float, y: float, psi: float) -> Any:
         q = self.Quat(x=0.0, y=0.0, z=math.sin(psi / 2), w=math.cos(psi / 2))
         p = self.Pose(position=self.Point(x=float(x), y=float(y), z=0.0), orientation=q)
-        return self.PoseStamped(header=self.header(t), pose=p)
+        return self.PoseStamped(header=self.header(ns), pose=p)
 
     def cdr(self, msg: Any, kind: str) -> bytes:
         return bytes(self.store.serialize_cdr(msg, kind))
@@ -84,23 +85,25 @@ def write_rosbag2(data: RunData, target: Path) -> dict[str, int]:
             conns[topic] = w.add_connection(topic, kind, typestore=m.store)
             counts[topic] = 0
 
-        def put(topic: str, t: float, msg: Any) -> None:
-            w.write(conns[topic], nanoseconds(t), m.cdr(msg, topics_kind[topic]))
+        def put(topic: str, ns: int, msg: Any) -> None:
+            w.write(conns[topic], ns, m.cdr(msg, topics_kind[topic]))
             counts[topic] += 1
 
         topics_kind = topics(data)
-        path = [m.pose(0.0, x, y, 0.0) for x, y in dense_points(data.scenario.trajectory)[::10]]
-        put("/path", 0.0, m.Path(header=m.header(0.0), poses=path))
+        start = start_ns(data.epoch0 or 0.0)
+        path = [m.pose(start, x, y, 0.0) for x, y in dense_points(data.scenario.trajectory)[::10]]
+        put("/path", start, m.Path(header=m.header(start), poses=path))
         cols = {c: COLUMNS.index(c) for c in ("x", "y", "psi", "x_ref", "y_ref", "psi_ref")}
         floats = [(c, COLUMNS.index(c)) for c in FLOATS]
         for v in data.variants:
             for k, t in enumerate(v.t):
+                ns = start + nanoseconds(t)
                 for i in range(v.robots):
                     r = v.values[k, i]
                     base = f"/{v.name}/robot{i}"
-                    put(f"{base}/pose", t, m.pose(t, r[cols["x"]], r[cols["y"]], r[cols["psi"]]))
-                    ref = m.pose(t, r[cols["x_ref"]], r[cols["y_ref"]], r[cols["psi_ref"]])
-                    put(f"{base}/reference", t, ref)
+                    put(f"{base}/pose", ns, m.pose(ns, r[cols["x"]], r[cols["y"]], r[cols["psi"]]))
+                    ref = m.pose(ns, r[cols["x_ref"]], r[cols["y_ref"]], r[cols["psi_ref"]])
+                    put(f"{base}/reference", ns, ref)
                     for c, j in floats:
-                        put(f"{base}/{c}", t, m.Float64(data=float(r[j])))
+                        put(f"{base}/{c}", ns, m.Float64(data=float(r[j])))
     return counts
