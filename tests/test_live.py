@@ -202,6 +202,24 @@ def test_ctrl_c_ends_a_live_run_like_any_run(tmp_path):
     assert len(ts) == 1 + s["ticks"] * 2 * 3  # every tick counted was written, no more
 
 
+def test_ctrl_c_while_waiting_for_a_client_writes_nothing(tmp_path):
+    cmd = [sys.executable, "-c", "from formctl.cli import main; main()", "run", "--no-plots",
+           "--out", str(tmp_path), "--live", "--live-port", str(_free_port())]  # fmt: skip
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert proc.stderr is not None
+        while "live view on ws://" not in (line := proc.stderr.readline()):
+            assert line, "the command ended before its live view opened"
+        proc.send_signal(signal.SIGINT)
+        _, rest = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, rest
+    assert "interrupted before the run started: nothing written" in rest
+    assert not any(tmp_path.iterdir())
+
+
 RUN = ["run", "--set", "time.duration=6", "--set", "time.settle=2", "--no-plots", "--json"]
 #: summary.json fields that say when and where a run was made, not what it found
 WHEN = ("created", "run_dir", "provenance")

@@ -165,20 +165,20 @@ def run(
     bar, update = _progress_callback(not (as_json or quiet))
 
     holder = InterruptsHeld("the results folder")
-    started = provenance.now()
     with contextlib.ExitStack() as stack:
         watch = None
         view = None
+        stop = stack.enter_context(Interrupts(first=say_stopping_simulation))
         if speed is not None:
             view = stack.enter_context(_live_view(s, baseline, law_list, live_port, live_origin,
                                                   speed, live_wait, quiet))  # fmt: skip
         stack.enter_context(bar if bar is not None else contextlib.nullcontext())
-        stop = stack.enter_context(Interrupts(first=say_stopping_simulation))
         if view is not None and speed is not None:
             if not wait_for_client(view, live_wait, stop) and stop():
                 err.print("interrupted before the run started: nothing written", markup=False)
                 raise typer.Exit(130)
             watch = _watch(view, speed, stop)
+        started = provenance.now()  # t = 0 of the run, of its live view and of its exports
 
         def progress(done: int, total: int) -> None:
             """After each block of ticks: the held stop signal ends the simulation here, where
