@@ -30,8 +30,16 @@ from formctl.cli.common import (
     say_stopping_simulation,
     scenario_file,
 )
+from formctl.cli.figure_options import (
+    FiguresOption,
+    StyleName,
+    StyleOption,
+    WidthOption,
+    figure_style,
+)
 from formctl.errors import InputError
 from formctl.experiments.run import backend_of, parse_laws, run_experiment
+from formctl.figures.style import using
 from formctl.results.label import RunLabel
 
 
@@ -54,17 +62,6 @@ def _progress_callback(enabled: bool) -> tuple[Any, Any]:
     return bar, update
 
 
-def figure_formats(text: str) -> tuple[str, ...]:
-    """``--figures png,pdf,svg`` → the formats, each known (`FIGURE_FORMATS`), or an InputError."""
-    from formctl.results.store import FIGURE_FORMATS
-
-    formats = tuple(dict.fromkeys(f.strip().lower() for f in text.split(",") if f.strip()))
-    bad = [f for f in formats if f not in FIGURE_FORMATS]
-    if bad or not formats:
-        raise InputError(f"--figures {text!r}: formats are {', '.join(FIGURE_FORMATS)}")
-    return formats
-
-
 @app.command()
 @handles_errors
 def run(
@@ -75,7 +72,7 @@ def run(
     baseline: Annotated[
         bool, typer.Option("--baseline/--no-baseline", help="also run the baseline without Θ")
     ] = True,
-    plots: Annotated[bool, typer.Option("--plots/--no-plots", help="write the PNG figures")] = True,
+    plots: Annotated[bool, typer.Option("--plots/--no-plots", help="write the figures")] = True,
     out_dir: Annotated[Path, typer.Option("--out", help="results root")] = Path("results"),
     as_json: Annotated[bool, typer.Option("--json", help="print the summary as JSON")] = False,
     check: Annotated[
@@ -97,9 +94,9 @@ def run(
             "e.g. https://foxglove.example.org; repeatable",
         ),
     ] = None,
-    figures: Annotated[
-        str, typer.Option("--figures", help="figure formats, comma-separated: png,pdf,svg")
-    ] = "png",
+    figures: FiguresOption = None,
+    style: StyleOption = StyleName.default,
+    width: WidthOption = None,
     backend: Annotated[
         str | None,
         typer.Option(
@@ -137,7 +134,7 @@ def run(
     s = load(scenario, set_)
     label = RunLabel.of(name, tag, note)
     law_list = parse_laws(laws) if laws is not None else None
-    formats = figure_formats(figures)
+    drawn = figure_style(style, width, figures)
     backend = backend_of(s, backend)
     if backend == "sim" and s.physics.disturbed() and not quiet:
         err.print("note: the physics: section is ignored by the kinematic simulator", markup=False)
@@ -149,6 +146,7 @@ def run(
     with (
         bar if bar is not None else contextlib.nullcontext(),
         Interrupts(first=say_stopping_simulation) as stop,
+        using(drawn),
     ):
 
         def progress(done: int, total: int) -> None:
@@ -167,7 +165,7 @@ def run(
             progress=progress,
             writing=lambda: holder,
             yes=yes,
-            formats=formats,
+            formats=drawn.saved_as,
             backend=backend,
             seeds=seeds,
             laws=law_list,

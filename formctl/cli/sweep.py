@@ -24,9 +24,17 @@ from formctl.cli.common import (
     say_stopping_simulation,
     scenario_file,
 )
+from formctl.cli.figure_options import (
+    FiguresOption,
+    StyleName,
+    StyleOption,
+    WidthOption,
+    figure_style,
+)
 from formctl.cli.sweep_output import SweepProgress, finish_output, print_json
 from formctl.errors import InputError
 from formctl.experiments.run import BACKENDS
+from formctl.figures.style import using
 from formctl.results.label import RunLabel
 from formctl.results.schema import DEFAULT_METRIC
 from formctl.sweep import analysis as sweep_analysis
@@ -102,7 +110,10 @@ def sweep(
         ),
     ] = None,
     out_dir: Annotated[Path, typer.Option("--out", help="results root")] = Path("results"),
-    plots: Annotated[bool, typer.Option("--plots/--no-plots", help="write the PNG figures")] = True,
+    plots: Annotated[bool, typer.Option("--plots/--no-plots", help="write the figures")] = True,
+    figures: FiguresOption = None,
+    style: StyleOption = StyleName.default,
+    width: WidthOption = None,
     as_json: Annotated[bool, typer.Option("--json", help="print the summary as JSON")] = False,
     yes: Annotated[bool, typer.Option("--yes", help="allow more than 1,000,000 runs")] = False,
     backend: Annotated[
@@ -129,6 +140,7 @@ def sweep(
     predicted bound of μ, and write points.csv, figures and summary.json. With --edge
     (or 'mu=edge') find the stability edge by batched bisection instead of a grid."""
     sweep_analysis.check_metric(metric)
+    drawn = figure_style(style, width, figures)
     label = RunLabel.of(name, tag, note)
     if label is not None and resume is not None:
         raise InputError("--name, --tag and --note name a new sweep; a resume keeps the folder's")
@@ -177,6 +189,7 @@ def sweep(
         open_executor(workers, scheduler, processes, scheduler_timeout) as executor,
         SweepProgress(spec.label) as reporter,
         Interrupts(first=say_stopping_simulation) as stop,
+        using(drawn),
     ):
         run = run_edge_sweep if spec.edge is not None else run_sweep
         outcome = run(spec, out_dir, executor, reporter, resumed, plots, metric, stop)

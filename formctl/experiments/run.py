@@ -181,7 +181,8 @@ def write_run(
     source: str | Path | None = None,
 ) -> dict[str, Any]:
     """Write every file of a run folder (summary.json last) and mark it complete; the figures in
-    each of ``formats`` (`formctl.results.store.FIGURE_FORMATS`).
+    each of ``formats`` (`formctl.results.store.FIGURE_FORMATS`), in the figure style in force
+    (`formctl.figures.style.using`).
 
     ``extra`` adds to (or overrides) summary.json's fields, e.g. ``poses`` (default
     ``sim-true``); a run whose ``poses`` is `formctl.results.schema.UNVERIFIED`, or whose
@@ -202,13 +203,14 @@ def write_run(
     folder.write_csv("metrics.csv", metrics_table(result, names))
     if plots:
         from formctl.figures.run import run_figures  # matplotlib only when figures are wanted
+        from formctl.figures.style import current
 
         crit = scenario.criteria.formation_error_pct / 100 * scenario.formation.spacing
         path_xy = dense_points(scenario.trajectory)[::20]
         figures = run_figures(columns, path_xy, crit, scenario.time.settle, scenario.name)
         for name, fig in figures.items():
             for fmt in formats:
-                folder.write_figure(str(Path(name).with_suffix(f".{fmt}")), fig)
+                folder.write_figure(str(Path(name).with_suffix(f".{fmt}")), fig, current().dpi)
     result_variants = dict(zip(names, result.summary(), strict=True))
     summary: dict[str, Any] = {
         "formctl": formctl.__version__,

@@ -20,15 +20,11 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
-from formctl.figures import palette
+from formctl.figures import palette, strip
 from formctl.figures.encode import write_png
+from formctl.figures.palette import VARIANT_TITLES as _VARIANT_TITLES
 from formctl.results import schema
 
-_VARIANT_TITLES = {
-    "adaptive": "with Θ (adaptive)",
-    "integral": "integral action (integral)",
-    "baseline": "without Θ (baseline)",
-}
 _ROBOT_STYLES = ["-", "--", ":", "-."]
 
 
@@ -61,9 +57,9 @@ def _order(v: object) -> tuple[bool, float, str]:
 
 
 def _variants(df: pd.DataFrame) -> list[str]:
+    """The variants of ``df`` in `formctl.figures.palette.VARIANT_ORDER`."""
     present = [str(v) for v in pd.unique(df["variant"])] if "variant" in df else ["adaptive"]
-    order = [v for v in ("adaptive", "integral", "baseline") if v in present]
-    return order + sorted(v for v in present if v not in order)
+    return palette.in_order(present)
 
 
 def sweep_curve(
@@ -76,8 +72,9 @@ def sweep_curve(
     """The metric (a `formctl.results.schema.METRICS` key) against the swept parameter(s),
     its axis labelled as the schema says.
 
-    One parameter: the median over seeds per value and variant, a min–max band, diverged values
-    marked ✕ along the top. Two or more: a heat map of the adaptive variant's median over the
+    One parameter: the median over seeds per value and variant (in the variant's colour), a
+    min–max band, diverged values marked ✕ in the strip along the top (`formctl.figures.strip`).
+    Two or more: a heat map of the adaptive variant's median over the
     first two parameters (the others and the seeds pooled), diverged cells marked ✕.
     ``criterion`` (same unit as the metric) is drawn as a dashed line / outlined cells.
     """
@@ -98,12 +95,13 @@ def sweep_curve(
     else:
         pos = {v: float(i) for i, v in enumerate(values)}
         df["_x"] = df[p].map(pos)
-    for k, variant in enumerate(_variants(df)):
+    diverged = False
+    for variant in _variants(df):
         d = df[df["variant"] == variant] if "variant" in df else df
         ok = d[~d["_div"] & np.isfinite(d[metric])]
         g = ok.groupby("_x")[metric]
         stats = pd.DataFrame({"med": g.median(), "lo": g.min(), "hi": g.max()}).sort_index()
-        color = palette.series(k)
+        color = palette.variant(variant)
         if len(stats):
             ax.plot(
                 stats.index,
@@ -120,16 +118,9 @@ def sweep_curve(
                 )
         div = d[d["_div"]].groupby("_x").size()
         if len(div):
-            ax.plot(
-                div.index,
-                np.full(len(div), 0.04),
-                "x",
-                color=color,
-                ms=8,
-                mew=2,
-                transform=ax.get_xaxis_transform(),
-                label=f"{variant}: diverged",
-            )
+            strip.mark(ax, div.index.to_numpy(float), "x", color, f"{variant}: diverged", ms=8,
+                       mew=2)  # fmt: skip
+            diverged = True
     if criterion is not None:
         ax.axhline(criterion, color="k", ls="--", lw=0.9, label=f"criterion {criterion:g}")
     finite = df[metric][np.isfinite(df[metric]) & ~df["_div"]]
@@ -137,6 +128,8 @@ def sweep_curve(
         ax.set_xscale("log")
     if len(finite) and finite.min() > 0 and finite.max() / finite.min() > 30:
         ax.set_yscale("log")
+    if diverged:
+        strip.reserve(ax, "diverged")
     if not numeric:
         ax.set_xticks(list(pos.values()), [str(v) for v in pos])
     ax.set_xlabel(p)

@@ -1,14 +1,16 @@
 """Figures of a sweep: per-point aggregates (`formctl.sweep.analysis.per_point`) → Figure.
 
-* `sweep_line` — 1-D: each shown metric against the swept value, adaptive and baseline, criteria
-  lines, the stable region and the criteria-met region shaded, diverged points marked ×, and the
-  predicted bound of μ;
+* `sweep_line` — 1-D: each shown metric against the swept value, baseline and adaptive, criteria
+  lines, the stable region and the criteria-met region shaded, diverged points (×) and limit
+  cycles (○) marked in a strip along the top (`formctl.figures.strip`), never among the values,
+  and the predicted bound of μ;
 * `heatmap` — 2-D: the metric over the grid, diverged cells marked ×, cells meeting the criteria
   dotted, the predicted μ bound drawn across the other axis where it is known;
 * `seed_bands` — seeds > 1: mean over seeds with the p5–p95 band and the worst seed.
 
 Metric axes are labelled by `formctl.results.schema` (`Metric.axis`). Like `formctl.figures.run`,
-figures are `matplotlib.figure.Figure` objects (no pyplot, never shown).
+figures are `matplotlib.figure.Figure` objects (no pyplot, never shown), sized and lettered by the
+style in force (`formctl.figures.style`), variants in `palette.VARIANT_ORDER` and colours.
 """
 
 from __future__ import annotations
@@ -22,7 +24,9 @@ from matplotlib.colors import LogNorm, Normalize
 from matplotlib.figure import Figure
 from matplotlib.ticker import FuncFormatter, LogFormatterMathtext, LogLocator
 
-from formctl.figures import palette
+from formctl.figures import palette, strip
+from formctl.figures.style import current, fit_label, legend
+from formctl.figures.style import title as set_title
 from formctl.results.schema import metric as metric_row
 
 PARAM_LABELS = {
@@ -34,9 +38,6 @@ PARAM_LABELS = {
     "disturbance.scale": "disturbance scale",
     "controller.differentiator.tau": r"$\tau$ [s]",
 }
-#: Legends outside the axes, to the right: never over the curves.
-OUTSIDE: dict[str, Any] = {"loc": "upper left", "bbox_to_anchor": (1.01, 1.0), "borderaxespad": 0.0}
-
 
 _MATH = {"Θ_v": r"$\Theta_v$", "Θ_ω": r"$\Theta_\omega$", "m_v": "$m_v$", "m_ω": r"$m_\omega$"}
 
@@ -94,14 +95,19 @@ def sweep_line(
     title: str = "",
 ) -> Figure:
     """1-D sweep: one panel per metric; curves by variant ({name: per-point aggregates})."""
-    fig = Figure(figsize=(8.0, 2.7 * len(metrics) + 0.8), layout="constrained")
+    style = current()
+    width = style.figure_width(8.0)
+    panel, extra = (max(1.2, 0.4 * width), 1.4) if style.paper else (2.7, 0.8)
+    fig = Figure(figsize=(width, panel * len(metrics) + extra), layout="constrained")
     axes = fig.subplots(len(metrics), 1, sharex=True, squeeze=False)[:, 0]
     first = next(iter(curves.values()))
     order = np.argsort(_positions(list(first[param]))[0], kind="stable")
     x_all, ticks = _positions(list(first[param]))
     for ax, m in zip(axes, metrics, strict=True):
         ys = []
-        for name, agg in curves.items():
+        unusable: list[str] = []
+        for name in palette.in_order(curves):
+            agg = curves[name]
             x, _ = _positions(list(agg[param]))
             o = np.argsort(x, kind="stable")
             y = agg[f"{m}_mean"].to_numpy(float)[o]
@@ -112,27 +118,18 @@ def sweep_line(
                 "o-" if name != "baseline" else "s--",
                 ms=3,
                 lw=1.2,
-                color=palette.VARIANTS.get(name, "k"),
+                color=palette.variant(name),
                 label=name,
             )
             dv = agg["diverged"].to_numpy(bool)[o]
             cy = agg["limit_cycle"].to_numpy(bool)[o] if "limit_cycle" in agg else dv & False
             if cy.any():
-                ax.plot(x[o][cy], np.full(cy.sum(), 0.04), "o", mfc="none",
-                        color=palette.LIMIT_CYCLE, ms=5, mew=1.2,
-                        transform=ax.get_xaxis_transform(),
-                        label=f"{name} limit cycle" if name != "baseline" else None)  # fmt: skip
+                strip.mark(ax, x[o][cy], "o", palette.LIMIT_CYCLE, f"{name} limit cycle",
+                           mfc="none", ms=5, mew=1.2)  # fmt: skip
+                unusable.append("limit cycle")
             if dv.any():
-                ax.plot(
-                    x[o][dv],
-                    np.full(dv.sum(), 0.04),
-                    "x",
-                    color=palette.DIVERGED,
-                    ms=6,
-                    mew=1.5,
-                    transform=ax.get_xaxis_transform(),
-                    label=f"{name} diverged" if name != "baseline" else None,
-                )
+                strip.mark(ax, x[o][dv], "x", palette.DIVERGED, f"{name} diverged", ms=6, mew=1.5)
+                unusable.append("diverged")
         if m in criteria:
             ax.axhline(criteria[m], color="k", ls="--", lw=0.9, label=f"criterion {criteria[m]:g}")
         if stable is not None:
@@ -163,7 +160,9 @@ def sweep_line(
             )
         if _positive_span(ys):
             _log_y(ax)
-        ax.set_ylabel(axis_label(m))
+        if unusable:
+            strip.reserve(ax, " · ".join(dict.fromkeys(unusable)))
+        ax.set_ylabel(fit_label(axis_label(m), panel))
         ax.grid(alpha=0.3, which="both" if log_x else "major")
     if log_x:
         axes[-1].set_xscale("log")
@@ -171,9 +170,9 @@ def sweep_line(
     if ticks is not None:
         axes[-1].set_xticks(x_all[order], [ticks[i] for i in order])
     axes[-1].set_xlabel(_label(param))
-    axes[0].legend(fontsize=7, **OUTSIDE)
+    legend(list(axes), 7)
     if title:
-        fig.suptitle(title)
+        set_title(fig, title)
     return fig
 
 
@@ -223,7 +222,9 @@ def heatmap(
         ok[i, j] = bool(r["pass"])
     X = _edges(xpos[xo], log_x and xt is None)
     Y = _edges(ypos[yo], log_y and yt is None)
-    fig = Figure(figsize=(8.0, 5.2), layout="constrained")
+    style = current()
+    width = style.figure_width(8.0)
+    fig = Figure(figsize=(width, width * 0.85 + 0.8 if style.paper else 5.2), layout="constrained")
     ax = fig.subplots()
     finite = Z[np.isfinite(Z)]
     norm: Normalize = (
@@ -270,9 +271,9 @@ def heatmap(
     ax.set_xlabel(_label(px))
     ax.set_ylabel(_label(py))
     if div.any() or cyc.any() or ok.any() or curve:
-        ax.legend(fontsize=7, **OUTSIDE)
+        legend([ax], 7)
     if title:
-        ax.set_title(title)
+        set_title(fig, title)
     return fig
 
 
@@ -288,11 +289,13 @@ def seed_bands(
 ) -> Figure:
     """Mean over seeds with the p5–p95 band and the worst seed, by variant — or, for 2-D grids,
     one curve per value of ``group`` (adaptive variant)."""
-    fig = Figure(figsize=(8.0, 4.4), layout="constrained")
+    style = current()
+    width = style.figure_width(8.0)
+    fig = Figure(figsize=(width, width * 0.7 + 1.2 if style.paper else 4.4), layout="constrained")
     ax = fig.subplots()
     series: list[tuple[str, str, pd.DataFrame]] = []
     if group is None:
-        series = [(n, palette.VARIANTS.get(n, "k"), a) for n, a in curves.items()]
+        series = [(n, palette.variant(n), curves[n]) for n in palette.in_order(curves)]
     else:
         agg = next(iter(curves.values()))
         for k, (value, g) in enumerate(agg.groupby(group, sort=True)):
@@ -341,6 +344,6 @@ def seed_bands(
     ax.set_xlabel(_label(param))
     ax.set_ylabel(axis_label(metric))
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, **OUTSIDE)
-    ax.set_title((title + "\n" if title else "") + f"{seeds} seeds per point", fontsize=10)
+    legend([ax], 7)
+    set_title(fig, (title + ", " if title else "") + f"spread over {seeds} seeds per point")
     return fig

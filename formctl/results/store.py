@@ -171,9 +171,9 @@ class ResultFolder:
             return self._atomic(name, write, binary=True)
         return self._atomic(name, lambda f: table.to_csv(f, index=False, float_format="%.9g"))
 
-    def write_figure(self, name: str, fig: Any) -> Path:
+    def write_figure(self, name: str, fig: Any, dpi: int = PNG_DPI) -> Path:
         """Save a matplotlib Figure in the format its name ends with (`FIGURE_FORMATS`: PNG at
-        `PNG_DPI`, or vector PDF / SVG), with no date or version metadata and a fixed SVG id
+        ``dpi``, or vector PDF / SVG), with no date or version metadata and a fixed SVG id
         salt: same input, same bytes."""
         fmt = Path(name).suffix.lstrip(".")
         if fmt not in FIGURE_FORMATS:
@@ -185,10 +185,10 @@ class ResultFolder:
             if fmt == "png":  # savefig's bytes in one draw instead of two
                 from formctl.figures.encode import write_png
 
-                write_png(fig, f, PNG_DPI, _FIGURE_METADATA[fmt])
+                write_png(fig, f, dpi, _FIGURE_METADATA[fmt])
                 return
             with matplotlib.rc_context({"svg.hashsalt": "formctl"}):
-                fig.savefig(f, format=fmt, dpi=PNG_DPI, metadata=_FIGURE_METADATA[fmt])
+                fig.savefig(f, format=fmt, dpi=dpi, metadata=_FIGURE_METADATA[fmt])
 
         return self._atomic(name, save, binary=True)
 

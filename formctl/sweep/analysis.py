@@ -35,6 +35,7 @@ from formctl.errors import InputError
 from formctl.regime import REGIMES
 from formctl.results import provenance
 from formctl.results.schema import DEFAULT_METRIC, JUDGED, METRICS, SweepSummary, jsonable
+from formctl.results.schema import metric as metric_row
 from formctl.results.store import SUMMARY, ResultFolder
 from formctl.sweep import aggregate
 from formctl.sweep.bound import predicted_bound, predicted_curve
@@ -339,17 +340,32 @@ def _figures(
     bound: dict[str, float | None] | None,
     variant: str = "adaptive",
 ) -> list[str]:
+    from formctl.figures import palette
     from formctl.figures import sweep as sweep_plots  # matplotlib only when figures are wanted
+    from formctl.figures.style import current
 
     crit = spec.base.criteria.model_dump()
     criteria = {m: float(crit[c]) for m, c in JUDGED.items()}
-    title = f"{spec.base.name}: sweep of {' × '.join(spec.params)}"
     curves = {variant: agg}
     variants = rows.variants()
     if spec.baseline and "baseline" in variants and variant != "baseline":
         needed = [*AGGREGATED, *shown_metrics(metric)]
         curves["baseline"] = per_point(rows.frame("baseline", needed), spec, "baseline", metric)
-    written = []
+    shown = shown_metrics(metric) if len(spec.params) == 1 else [metric]
+    title = (
+        f"{spec.base.name}: {', '.join(metric_row(m).label for m in shown)} against "
+        f"{' × '.join(spec.params)}, {' and '.join(palette.in_order(curves))}"
+    )
+    style = current()
+    written: list[str] = []
+
+    def save(name: str, fig: Any) -> None:
+        """The figure ``name`` (``sweep.png``) in each format of the style in force."""
+        for fmt in style.saved_as:
+            file = name.removesuffix(".png") + f".{fmt}"
+            folder.write_figure(file, fig, style.dpi)
+            written.append(file)
+
     if len(spec.params) == 1:
         p = spec.params[0]
         fig = sweep_plots.sweep_line(
@@ -363,8 +379,7 @@ def _figures(
             log_axis(p, spec.grid[p]),
             title,
         )
-        folder.write_figure("sweep.png", fig)
-        written.append("sweep.png")
+        save("sweep.png", fig)
     elif len(spec.params) == 2:
         px, py = spec.params
         fig = sweep_plots.heatmap(
@@ -379,8 +394,7 @@ def _figures(
             predicted_curve(spec),
             title,
         )
-        folder.write_figure("sweep.png", fig)
-        written.append("sweep.png")
+        save("sweep.png", fig)
     if len(spec.seeds) > 1:
         p = spec.params[0]
         group = spec.params[1] if len(spec.params) == 2 else None
@@ -394,6 +408,5 @@ def _figures(
             len(spec.seeds),
             title,
         )
-        folder.write_figure("seeds.png", fig)
-        written.append("seeds.png")
+        save("seeds.png", fig)
     return written
