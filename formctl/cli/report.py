@@ -1,6 +1,7 @@
-"""`formctl report`: one self-contained page (and Markdown) of every run and sweep in results/.
+"""`formctl report`: one page (and Markdown) of every run and sweep in results/.
 
 formctl report                           # results/ → results/report/index.html + report.md
+formctl report --self-contained          # one index.html that opens anywhere, alone
 formctl report results/column3 results/sweeps/column3-mu    # a chosen subset
 formctl report --compare RUN_A RUN_B     # → results/report/compare.html + compare.md
 formctl report --format md               # Markdown only
@@ -40,6 +41,7 @@ class Format(StrEnum):
 
 STYLE = {
     "PASS": "green",
+    "PARTIAL": "yellow",
     "FAIL": "red",
     "DIVERGED": "yellow",
     "INCOMPLETE": "magenta",
@@ -47,6 +49,11 @@ STYLE = {
     "UNREADABLE": "dim",
     "UNKNOWN": "dim",
 }
+
+
+def _n(k: int, word: str) -> str:
+    """``1 run``, ``2 runs``."""
+    return f"{k} {word}{'' if k == 1 else 's'}"
 
 
 def _verdict(e: Entry) -> str:
@@ -60,7 +67,7 @@ def _summary_table(entries: list[Entry]) -> Table:
     runs = sum(isinstance(e, RunEntry) and e.state != "unreadable" for e in entries)
     sweeps = sum(isinstance(e, SweepEntry) and e.state != "unreadable" for e in entries)
     bad = sum(e.state == "unreadable" for e in entries)
-    t = Table(title=f"{runs} runs, {sweeps} sweeps, {bad} unreadable (newest first)")
+    t = Table(title=f"{_n(runs, 'run')}, {_n(sweeps, 'sweep')}, {bad} unreadable (newest first)")
     t.add_column("date", no_wrap=True)
     t.add_column("folder", no_wrap=True)
     t.add_column("verdict", no_wrap=True)
@@ -87,8 +94,17 @@ def report(
         bool, typer.Option("--compare", help="compare the given runs side by side")
     ] = False,
     format_: Annotated[
-        Format, typer.Option("--format", help="html (self-contained), md (+ PNGs) or both")
+        Format, typer.Option("--format", help="html, md (+ PNGs) or both")
     ] = Format.both,
+    linked: Annotated[
+        bool,
+        typer.Option(
+            "--linked/--self-contained",
+            help="linked: thumbnails and large files linked to the results folders (a page "
+            "of hundreds of runs opens at once, on this machine); self-contained: one HTML file "
+            "holding every figure, that opens anywhere alone",
+        ),
+    ] = True,
     as_json: Annotated[
         bool, typer.Option("--json", help="print the index (or comparison) as JSON; write nothing")
     ] = False,
@@ -156,6 +172,7 @@ def report(
             "compare.md",
             "compare-figures",
             formats,
+            not linked,
         )
         t = Table(title=f"{len(c.differences)} scenario fields differ")
         t.add_column("field")
@@ -177,8 +194,10 @@ def report(
             f"warning: no run or sweep folders under {', '.join(map(str, roots))}", markup=False
         )
     selection = describe(when, last, scenario or [])
-    blocks = report_blocks(entries, roots, target, title, regenerate, selection)
-    written = write_outputs(blocks, target, title, "index.html", "report.md", "figures", formats)
+    blocks = report_blocks(entries, roots, target, title, regenerate, selection, linked)
+    written = write_outputs(
+        blocks, target, title, "index.html", "report.md", "figures", formats, not linked
+    )
     out.print(_summary_table(entries))
     for p in written:
         out.print(f"written: {p}", markup=False)

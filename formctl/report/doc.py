@@ -1,14 +1,16 @@
-"""A tiny document model for `formctl report`, rendered twice: self-contained HTML and Markdown.
+"""A tiny document model for `formctl report`, rendered twice: HTML and Markdown.
 
 The report's content is built once as a list of blocks (`Heading`, `Para`, `Table`, `Figure`,
 `Code`, `Section`); `to_html` and `to_markdown` turn the same blocks into the two outputs, so the
 two never drift apart.
 
-* HTML: one file, inline CSS, every figure embedded as a ``data:image/png;base64`` URI (a
-  `Figure` with a ``thumb`` embeds that small copy, PNG or WebP, linked to the full-size
-  file at ``href``), small data files embedded too (a `Link` with ``data``), no script — it
-  opens offline, from an e-mail attachment or a USB stick, and reads the same with JavaScript
-  disabled. Collapsible parts use ``<details>``. A page of hundreds of runs opens at once:
+* HTML: one file, inline CSS, every figure embedded as a ``data:`` URI (a `Figure` with a
+  ``thumb`` embeds that copy, PNG or WebP, linked to the full-size file at ``href``), small
+  data files embedded too (a `Link` with ``data``), no script. Self-contained
+  (``to_html(..., self_contained=True)``) it refers to no other file — a link to one is
+  written as its text, a linked thumbnail as the image alone — and opens offline, from an
+  e-mail attachment or a USB stick; it reads the same with JavaScript disabled. Collapsible
+  parts use ``<details>``. A page of hundreds of runs opens at once:
   thumbnails carry their size and load lazily (``loading="lazy"``, ``decoding="async"``), and
   each section is laid out only when it nears the screen (``content-visibility: auto``, its
   last size remembered; printing lays out all).
@@ -48,7 +50,8 @@ class Link:
 
 @dataclass(frozen=True)
 class Badge:
-    """A verdict or state; ``kind`` picks its colour: pass, fail, diverged, incomplete, bad."""
+    """A verdict or state; ``kind`` picks its colour: pass, partial, fail, diverged,
+    incomplete, bad, info."""
 
     text: str
     kind: str
@@ -88,7 +91,8 @@ class Table:
 @dataclass
 class Figure:
     """A PNG figure: ``name`` is its file name beside the Markdown; ``png`` its bytes. With
-    ``thumb`` (a small PNG) the HTML shows that, linked to ``href`` (the full-size figure)."""
+    ``thumb`` (a smaller PNG or WebP) the HTML shows that instead: linked to ``href`` (the
+    full-size figure) when given, else at the page's width."""
 
     name: str
     png: bytes
@@ -179,12 +183,13 @@ table.facts td:first-child { color: var(--muted); white-space: nowrap; }
 .b-diverged { color: #8a4600; background: #fff1e5; border-color: #fb8f44; }
 .b-incomplete { color: #4d2d00; background: #fff8c5; border-color: #d4a72c; }
 .b-bad { color: #ffffff; background: #57606a; border-color: #424a53; }
+.b-partial { color: #7d4e00; background: #fff8c5; border-color: #d4a72c; }
 .b-info { color: #0550ae; background: #ddf4ff; border-color: #54aeff; }
 p.note { background: #fff8c5; border-left: 4px solid #d4a72c; padding: 6px 10px; }
 p.muted { color: var(--muted); }
 figure { margin: 12px 0 18px; }
 figure img { max-width: 100%; height: auto; border: 1px solid var(--line); }
-figure img.thumb { max-width: min(100%, 420px); }
+figure img.thumb { max-width: min(100%, 640px); }
 figcaption { color: var(--muted); font-size: 13px; }
 code, pre { font: 12.5px/1.4 ui-monospace, SFMono-Regular, Menlo, Consolas, monospace; }
 pre { background: var(--head); border: 1px solid var(--line); padding: 10px; overflow-x: auto; }
@@ -194,7 +199,9 @@ section { content-visibility: auto; contain-intrinsic-size: auto 1400px; }
 """
 
 
-def _inline_html(c: Content) -> str:
+def _inline_html(c: Content, alone: bool) -> str:
+    """``alone``: for a self-contained page, where a link to anything but a place in the page
+    or embedded data is written as its text."""
     if isinstance(c, str):
         return html.escape(c)
     if isinstance(c, Link):
@@ -202,12 +209,14 @@ def _inline_html(c: Content) -> str:
             uri = f"data:{c.mime};base64,{base64.b64encode(c.data).decode('ascii')}"
             name = html.escape(c.text, quote=True)
             return f'<a href="{uri}" download="{name}">{html.escape(c.text)}</a>'
+        if alone and not c.href.startswith("#"):
+            return html.escape(c.text)
         return f'<a href="{html.escape(c.href, quote=True)}">{html.escape(c.text)}</a>'
     if isinstance(c, Badge):
         return f'<span class="badge b-{html.escape(c.kind)}">{html.escape(c.text)}</span>'
     if isinstance(c, Mono):
         return f"<code>{html.escape(c.text)}</code>"
-    return "".join(_inline_html(x) for x in c)
+    return "".join(_inline_html(x, alone) for x in c)
 
 
 def _id(anchor: str | None) -> str:
@@ -232,19 +241,19 @@ def _size(image: bytes) -> str:
     return f' width="{w}" height="{h}"'
 
 
-def _block_html(b: Block) -> str:
+def _block_html(b: Block, alone: bool) -> str:
     if isinstance(b, Heading):
         return f"<h{b.level}{_id(b.anchor)}>{html.escape(b.text)}</h{b.level}>"
     if isinstance(b, Para):
         cls = f' class="{b.kind}"' if b.kind else ""
-        return f"<p{cls}>{_inline_html(b.content)}</p>"
+        return f"<p{cls}>{_inline_html(b.content, alone)}</p>"
     if isinstance(b, Table):
         head = "".join(f"<th>{html.escape(h)}</th>" for h in b.header)
         num = ' class="num"'
         rows = []
         for row in b.rows:
             cells = "".join(
-                f"<td{num if i in b.numeric else ''}>{_inline_html(c)}</td>"
+                f"<td{num if i in b.numeric else ''}>{_inline_html(c, alone)}</td>"
                 for i, c in enumerate(row)
             )
             rows.append(f"<tr>{cells}</tr>")
@@ -256,7 +265,7 @@ def _block_html(b: Block) -> str:
         )
     if isinstance(b, Figure):
         alt = html.escape(b.caption, quote=True)
-        if b.thumb is not None and b.href:
+        if b.thumb is not None and b.href and not alone:
             data = base64.b64encode(b.thumb).decode("ascii")
             return (
                 f'<figure><a href="{html.escape(b.href, quote=True)}">'
@@ -264,9 +273,11 @@ def _block_html(b: Block) -> str:
                 f'{_size(b.thumb)} loading="lazy" decoding="async"></a>'
                 f"<figcaption>{html.escape(b.caption)} (click for full size)</figcaption></figure>"
             )
-        data = base64.b64encode(b.png).decode("ascii")
+        image = b.thumb if b.thumb is not None else b.png
+        data = base64.b64encode(image).decode("ascii")
         return (
-            f'<figure><img src="data:image/png;base64,{data}" alt="{alt}">'
+            f'<figure><img src="data:{_mime(image)};base64,{data}" alt="{alt}"{_size(image)} '
+            f'loading="lazy" decoding="async">'
             f"<figcaption>{html.escape(b.caption)}</figcaption></figure>"
         )
     if isinstance(b, Code):
@@ -274,18 +285,22 @@ def _block_html(b: Block) -> str:
         if b.summary:
             return f"<details><summary>{html.escape(b.summary)}</summary>{pre}</details>"
         return pre
-    inner = "\n".join(_block_html(x) for x in b.blocks)
+    inner = "\n".join(_block_html(x, alone) for x in b.blocks)
     if isinstance(b, Details):
         return f"<details><summary>{html.escape(b.summary)}</summary>\n{inner}\n</details>"
     if isinstance(b, Columns):
-        cols = "".join("<div>" + "\n".join(_block_html(x) for x in g) + "</div>" for g in b.groups)
+        cols = "".join(
+            "<div>" + "\n".join(_block_html(x, alone) for x in g) + "</div>" for g in b.groups
+        )
         return f'<div class="cols">{cols}</div>'
     return f"<section{_id(b.anchor)}>\n{inner}\n</section>"
 
 
-def to_html(title: str, blocks: Sequence[Block]) -> str:
-    """One self-contained HTML page (UTF-8, inline CSS, embedded PNGs, no script)."""
-    body = "\n".join(_block_html(b) for b in blocks)
+def to_html(title: str, blocks: Sequence[Block], self_contained: bool = False) -> str:
+    """One HTML page (UTF-8, inline CSS, embedded images, no script); ``self_contained``: one
+    that refers to no other file (a link to one is written as its text, a linked thumbnail
+    as the image alone)."""
+    body = "\n".join(_block_html(b, self_contained) for b in blocks)
     return printable(
         '<!DOCTYPE html>\n<html lang="en">\n<head>\n<meta charset="utf-8">\n'
         '<meta name="viewport" content="width=device-width, initial-scale=1">\n'

@@ -153,7 +153,7 @@ def test_every_image_loads_and_the_verdict_table_is_there(
     )
     assert check["images"] == embedded >= 3 + 3 + 2  # run figures ×2, sweep.png, regenerated
     thumbs = page.count('<img class="thumb"')
-    assert thumbs >= 3 + 1 and check["lazy"] == thumbs  # thumbnails wait to be scrolled to
+    assert thumbs >= 3 + 1 and check["lazy"] == check["images"]  # each waits to be scrolled to
     assert check["broken"] == []  # and every image, thumbnail or figure, shows once it is
     assert all(w > 100 for w in check["widths"])
     assert check["verdictRows"] == 2

@@ -101,8 +101,8 @@ def test_diverged_interrupted_incomplete_and_unreadable(tree: Tree, index: dict[
 
 
 def test_sweeps_complete_bare_running_and_diverged(tree: Tree, index: dict[str, Any]) -> None:
-    full = entry(index, tree.sweep_full)
-    assert full["state"] == "complete" and full["verdict"] == "PASS"
+    full = entry(index, tree.sweep_full)  # 2 of its 6 points pass: PARTIAL, never PASS
+    assert full["state"] == "complete" and full["verdict"] == "PARTIAL"
     assert full["points"] == 6 and full["diverged"] == 2 and full["points_passing"] == 2
     assert full["stable_interval"] == {"low": 0.01, "high": 0.5} and full["computed"] == []
     assert full["plots"] == ["sweep.png"]

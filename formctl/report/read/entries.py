@@ -169,10 +169,13 @@ class SweepEntry(Entry):
 
     @property
     def overall(self) -> str:
-        """PASS when some swept point meets the criteria with adaptation in every seed, FAIL
-        when none does; the state when not complete; UNKNOWN without points."""
+        """PASS when every swept point meets the criteria with adaptation in every seed,
+        PARTIAL when some but not all do, FAIL when none does; the state when not complete;
+        UNKNOWN without points."""
         if self.state != "complete":
             return self.state.upper()
         if self.n_pass is None:
             return "UNKNOWN"
-        return "PASS" if self.n_pass > 0 else "FAIL"
+        if self.n_pass == 0:
+            return "FAIL"
+        return "PASS" if self.n_points is not None and self.n_pass >= self.n_points else "PARTIAL"

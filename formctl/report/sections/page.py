@@ -13,8 +13,16 @@ from formctl.report.read.entries import Entry, RunEntry, SweepEntry
 from formctl.report.read.index import key_params
 from formctl.report.sections.run import run_section
 from formctl.report.sections.sweep import best_text, grid_text, interval_text, sweep_section
-from formctl.report.sections.text import badge, criteria_text, diag, factor, fmt, variant_badge
-from formctl.report.sections.thumbs import LINK_NOTE
+from formctl.report.sections.text import (
+    badge,
+    criteria_text,
+    diag,
+    factor,
+    fmt,
+    sweep_badge,
+    variant_badge,
+)
+from formctl.report.sections.thumbs import LINK_NOTE, SELF_CONTAINED_NOTE
 from formctl.results.schema import default_criteria
 
 RUN_COLUMNS = [
@@ -82,12 +90,7 @@ def _run_row(e: RunEntry) -> list[Content]:
 
 
 def _sweep_row(sw: SweepEntry) -> list[Content]:
-    if sw.state == "complete":
-        counted = sw.n_pass is not None
-        text = f"{sw.overall} ({sw.n_pass}/{sw.n_points} points)" if counted else None
-        verdict: Content = badge(sw.overall, text)
-    else:
-        verdict = [badge(sw.state.upper()), f" {sw.reason}" if sw.reason else ""]
+    verdict = sweep_badge(sw)
     return [
         Link(sw.name, f"#{sw.anchor}"),
         sw.created.strftime("%Y-%m-%d %H:%M") if sw.created else "—",
@@ -161,9 +164,12 @@ def report_blocks(
     title: str,
     regenerate: bool = True,
     selection: str = "",
+    linked: bool = True,
 ) -> list[Block]:
     """The whole report: header, index, a section per run and per sweep. ``selection``: the
-    filters that chose the folders (``--since``, ``--last``, ``--scenario``), said on top."""
+    filters that chose the folders (``--since``, ``--last``, ``--scenario``), said on top;
+    ``linked``: a page linked to the results folders, else one that needs no other file
+    (`formctl.report.sections.thumbs`)."""
     runs = [e for e in entries if isinstance(e, RunEntry) and e.state != "unreadable"]
     sweeps = [e for e in entries if isinstance(e, SweepEntry) and e.state != "unreadable"]
     passing = sum(1 for e in runs if e.overall == "PASS")
@@ -187,15 +193,15 @@ def report_blocks(
             "spacing and a path deviation ≤ 0.01 m, against ~0.05 m without Θ. Improvement = "
             "baseline / adaptive of the max path deviation and max formation error."
         ),
-        Para(LINK_NOTE, "muted"),
+        Para(LINK_NOTE if linked else SELF_CONTAINED_NOTE, "muted"),
     ]
     if selection:
         blocks.insert(2, Para(f"Selected: {selection}.", "muted"))
     blocks += index_blocks(entries)
     if runs:
         blocks.append(Heading(2, "Run details", "run-details"))
-        blocks += [run_section(e, out_dir, regenerate) for e in runs]
+        blocks += [run_section(e, out_dir, regenerate, linked) for e in runs]
     if sweeps:
         blocks.append(Heading(2, "Sweep details", "sweep-details"))
-        blocks += [sweep_section(s, out_dir) for s in sweeps]
+        blocks += [sweep_section(s, out_dir, linked) for s in sweeps]
     return blocks

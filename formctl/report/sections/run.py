@@ -9,7 +9,7 @@ from pathlib import Path
 import pandas as pd
 
 from formctl.errors import FormctlError
-from formctl.report.doc import Block, Code, Columns, Content, Figure, Heading, Para, Section, Table
+from formctl.report.doc import Block, Code, Columns, Content, Heading, Para, Section, Table
 from formctl.report.read.entries import RunEntry, ratio
 from formctl.report.sections.text import (
     badge,
@@ -21,7 +21,7 @@ from formctl.report.sections.text import (
     provenance_block,
     variant_badge,
 )
-from formctl.report.sections.thumbs import file_url, thumbnail
+from formctl.report.sections.thumbs import figure
 from formctl.results.schema import RUN_FIGURES, TABLE, default_criteria
 
 
@@ -143,6 +143,39 @@ def _param_table(e: RunEntry) -> list[Block]:
     return blocks
 
 
+#: What each figure shows, whatever the variants (`caption` adds their panels).
+_SHOWN = {
+    "fig2_trajectories.png": "Fig. 2 — trajectories of the robots over the prescribed path",
+    "fig3a_deviations.png": "Fig. 3a — deviation of each robot from its prescribed position",
+}
+#: How a caption names a variant's panel.
+_PANEL = {"baseline": "without Θ", "integral": "with integral action", "adaptive": "with Θ"}
+
+
+def caption(name: str, e: RunEntry) -> str:
+    """The caption of the run figure ``name`` for the variants ``e`` holds: the paper's
+    "without (a) and with (b) the tuned Θ" for a run with its baseline, the panels in the
+    figure's order (`formctl.figures.palette.VARIANT_ORDER`) for others, and the one variant
+    for a run of one."""
+    from formctl.figures.palette import in_order  # colours and order only: no matplotlib
+
+    if name not in _SHOWN:
+        fixed = dict(RUN_FIGURES).get(name, name)
+        if name == "fig3b_heading_theta.png" and "adaptive" not in e.variants:
+            return "Fig. 3b — heading rate F_ψ vs ψ̇ (no adaptive variant: no Θ to show)"
+        return fixed
+    variants = in_order(e.variants)
+    if variants == ["baseline", "adaptive"]:
+        return f"{_SHOWN[name]}, without (a) and with (b) the tuned Θ"
+    if len(variants) == 1:
+        return f"{_SHOWN[name]}, {_PANEL.get(variants[0], variants[0])} ({variants[0]})"
+    panels = ", ".join(
+        f"({'abcdefgh'[i] if i < 8 else i}) {_PANEL.get(v, v)} ({v})"
+        for i, v in enumerate(variants)
+    )
+    return f"{_SHOWN[name]}: {panels}"
+
+
 def _regenerate_run_figures(e: RunEntry, missing: list[str]) -> dict[str, bytes]:
     """Figures of a run drawn again from its timeseries.csv (for runs made with --no-plots)."""
     from formctl.figures.compare import png_bytes
@@ -168,7 +201,7 @@ def _regenerate_run_figures(e: RunEntry, missing: list[str]) -> dict[str, bytes]
     return {name: png_bytes(fig) for name, fig in figures.items()}
 
 
-def _run_figures(e: RunEntry, regenerate: bool) -> list[Block]:
+def _run_figures(e: RunEntry, regenerate: bool, linked: bool) -> list[Block]:
     blocks: list[Block] = []
     have = {name: p.read_bytes() for name, p in e.figures.items()}
     missing = [name for name, _ in RUN_FIGURES if name not in have]
@@ -194,21 +227,23 @@ def _run_figures(e: RunEntry, regenerate: bool) -> list[Block]:
                 "muted",
             )
         )
-    for name, caption in RUN_FIGURES:
+    for name, _ in RUN_FIGURES:
         png = have.get(name) or made.get(name)
-        if png and name in have:  # a file in the run folder: a thumbnail linked to it
-            href = file_url(e.figures[name])
-            blocks.append(Figure(f"{e.anchor}-{name}", png, caption, thumbnail(png), href))
-        elif png:
-            blocks.append(Figure(f"{e.anchor}-{name}", png, caption))
+        if png:  # a file in the run folder (a thumbnail linked to it), or drawn here
+            file = e.figures[name] if name in have else None
+            blocks.append(figure(f"{e.anchor}-{name}", png, caption(name, e), file, linked))
     gone = [n for n in missing if n not in made]
     if gone:
         blocks.append(Para(f"Figures missing ({', '.join(gone)}): {why}.", "note"))
     return blocks
 
 
-def run_section(e: RunEntry, out_dir: Path, regenerate: bool = True) -> Section:
-    """One run: verdicts, comparison table, parameters, figures, resolved scenario, data."""
+def run_section(
+    e: RunEntry, out_dir: Path, regenerate: bool = True, linked: bool = True
+) -> Section:
+    """One run: verdicts, comparison table, parameters, figures, resolved scenario, data
+    (``linked``: thumbnails and large files linked to the run folder, else all embedded or
+    named: `formctl.report.sections.thumbs`)."""
     s = e.summary
     facts: list[Content] = [badge(e.overall), "  "]
     when = e.created.strftime("%Y-%m-%d %H:%M:%S") if e.created else "date unknown"
@@ -256,12 +291,12 @@ def run_section(e: RunEntry, out_dir: Path, regenerate: bool = True) -> Section:
                     f"{n} diverged at {at}: its metrics cover only the ticks before that.", "muted"
                 )
             )
-    blocks += _run_figures(e, regenerate)
+    blocks += _run_figures(e, regenerate, linked)
     if e.scenario_text:
         blocks.append(Code(e.scenario_text, "Resolved scenario (scenario.yaml)"))
     made_by = provenance_block(s.provenance if s is not None else None)
     if made_by is not None:
         blocks.append(made_by)
     if e.files:
-        blocks.append(links(e.path, e.files, out_dir))
+        blocks.append(links(e.path, e.files, out_dir, linked))
     return Section(e.anchor, blocks)

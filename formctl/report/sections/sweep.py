@@ -8,18 +8,18 @@ from typing import Any
 
 import pandas as pd
 
-from formctl.report.doc import Block, Content, Details, Figure, Heading, Mono, Para, Section, Table
+from formctl.report.doc import Block, Content, Details, Heading, Mono, Para, Section, Table
 from formctl.report.read.entries import HEADLINE, SweepEntry, variant_verdict
 from formctl.report.read.files import variant_row
 from formctl.report.sections.text import (
-    badge,
     criteria_text,
     fmt,
     label_paras,
     links,
     provenance_block,
+    sweep_badge,
 )
-from formctl.report.sections.thumbs import file_url, thumbnail
+from formctl.report.sections.thumbs import figure
 from formctl.results.schema import JUDGED, metric
 
 #: At most this many points are listed in a sweep's points table.
@@ -98,16 +98,17 @@ def _points_table(s: SweepEntry) -> list[Block]:
     return [Details(f"Points ({len(rows)}; seeds passing and diverged per variant)", blocks)]
 
 
-def _sweep_figures(s: SweepEntry) -> list[Block]:
+def _sweep_figures(s: SweepEntry, linked: bool) -> list[Block]:
     blocks: list[Block] = []
     captions = {
         "sweep.png": f"{s.metric} against {', '.join(s.params) or 'the swept parameter'}",
         "seeds.png": "spread over seeds",
     }
     for name, p in s.plots.items():
+        if not name.endswith(".png"):  # the PDF or SVG copies of --style paper / --figures
+            continue
         png = p.read_bytes()
-        caption = captions.get(name, name)
-        blocks.append(Figure(f"{s.anchor}-{name}", png, caption, thumbnail(png), file_url(p)))
+        blocks.append(figure(f"{s.anchor}-{name}", png, captions.get(name, name), p, linked))
     if "sweep.png" in s.plots:
         return blocks
     if s.points is None or not s.params or not all(p in s.points for p in s.params):
@@ -118,23 +119,27 @@ def _sweep_figures(s: SweepEntry) -> list[Block]:
     from formctl.figures.compare import png_bytes, sweep_curve
 
     crit = s.criteria.get(JUDGED[s.metric]) if s.metric in JUDGED else None
-    fig = sweep_curve(s.points, s.params, s.metric, crit, f"{s.label}: {s.metric}")
+    title = f"{s.label}: {metric(s.metric).label} against {' × '.join(s.params)}"
+    fig = sweep_curve(s.points, s.params, s.metric, crit, title)
     blocks.insert(
         0,
-        Figure(
+        figure(
             f"{s.anchor}-sweep-regenerated.png",
             png_bytes(fig),
             f"{s.metric} against {', '.join(s.params)} — drawn by the report "
             "from points.csv (the sweep wrote no sweep.png)",
+            None,
+            linked,
         ),
     )
     return blocks
 
 
-def sweep_section(s: SweepEntry, out_dir: Path) -> Section:
-    """One sweep: grid, stable interval, predicted bound, best value, plots, points."""
+def sweep_section(s: SweepEntry, out_dir: Path, linked: bool = True) -> Section:
+    """One sweep: grid, stable interval, predicted bound, best value, plots, points
+    (``linked``: as `formctl.report.sections.run.run_section`)."""
     when = s.created.strftime("%Y-%m-%d %H:%M:%S") if s.created else "date unknown"
-    head: list[Content] = [badge(s.overall), f"  {when} · scenario {s.scenario}"]
+    head: list[Content] = [sweep_badge(s), f"  {when} · scenario {s.scenario}"]
     blocks: list[Block] = [Heading(3, f"Sweep {s.name}"), Para(head)]
     if s.summary is not None:
         blocks += label_paras(s.summary.name, s.summary.tags, s.summary.note)
@@ -160,11 +165,11 @@ def sweep_section(s: SweepEntry, out_dir: Path) -> Section:
     if s.spec.get("fingerprint"):
         facts.append(["fingerprint", Mono(str(s.spec["fingerprint"]))])
     blocks.append(Table([], facts, css="facts"))
-    blocks += _sweep_figures(s)
+    blocks += _sweep_figures(s, linked)
     blocks += _points_table(s)
     made_by = provenance_block(s.summary.provenance if s.summary is not None else None)
     if made_by is not None:
         blocks.append(made_by)
     if s.files:
-        blocks.append(links(s.path, s.files, out_dir))
+        blocks.append(links(s.path, s.files, out_dir, linked))
     return Section(s.anchor, blocks)

@@ -17,6 +17,7 @@ from formctl.results.schema import JUDGED, GitState, Provenance, metric
 #: The badge style of each verdict or state.
 BADGE_KIND = {
     "PASS": "pass",
+    "PARTIAL": "partial",
     "FAIL": "fail",
     "DIVERGED": "diverged",
     "INCOMPLETE": "incomplete",
@@ -77,6 +78,16 @@ def badge(verdict: str, text: str | None = None) -> Badge:
     return Badge(text or verdict, BADGE_KIND.get(verdict, "info"))
 
 
+def sweep_badge(s: SweepEntry) -> Content:
+    """A sweep's verdict with what it counts: ``14/41 points pass`` (PASS only when all do,
+    PARTIAL when some do, FAIL when none does), or the state of an unfinished sweep."""
+    if s.state != "complete":
+        return [badge(s.state.upper()), f" {s.reason}" if s.reason else ""]
+    if s.n_pass is None or s.n_points is None:
+        return badge(s.overall)
+    return badge(s.overall, f"{s.overall} · {s.n_pass}/{s.n_points} points pass")
+
+
 def variant_badge(e: RunEntry, variant: str) -> Content:
     """One variant's verdict: DIVERGED with the time, or the state of an unfinished run."""
     if variant not in e.variants:
@@ -110,18 +121,34 @@ def rel(target: Path, out_dir: Path) -> str:
     return Path(os.path.relpath(target.resolve(), out_dir.resolve())).as_posix()
 
 
-def links(path: Path, files: Sequence[str], out_dir: Path) -> Para:
+def links(path: Path, files: Sequence[str], out_dir: Path, linked: bool = True) -> Para:
     """``Data: a.csv, b.json — folder <path>``: small files embedded, larger ones by absolute
-    ``file://`` URL (`formctl.report.sections.thumbs`); ``out_dir`` is kept for callers."""
+    ``file://`` URL (``linked``) or named with their size (`formctl.report.sections.thumbs`);
+    ``out_dir`` is kept for callers."""
     from formctl.report.sections.thumbs import embeddable, file_url
 
     parts: list[Content] = ["Data: "]
     for i, f in enumerate(files):
         small = embeddable(path / f)
-        link = Link(f, file_url(path / f), *small) if small else Link(f, file_url(path / f))
+        link: Content
+        if small:
+            link = Link(f, file_url(path / f), *small)
+        elif linked:
+            link = Link(f, file_url(path / f))
+        else:
+            link = f"{f} ({_size(path / f)}, in the folder)"
         parts += [", " if i else "", link]
     parts += [" — folder ", Mono(str(path))]
     return Para(parts)
+
+
+def _size(path: Path) -> str:
+    """A file's size: ``2.4 MB``, ``310 kB``; ``?`` when it cannot be read."""
+    try:
+        n = path.stat().st_size
+    except OSError:
+        return "?"
+    return f"{n / 1e6:.1f} MB" if n >= 1e6 else f"{n / 1e3:.0f} kB"
 
 
 def provenance_block(p: Provenance | None) -> Details | None:

@@ -1,13 +1,19 @@
-"""Small copies of figures and files for a report that stays small and works when copied.
+"""Copies of figures and files sized for the report, in its two modes.
 
-A report of 200 runs that embedded every figure at full size grew by about 0.6 MB a run. The
-HTML embeds instead a thumbnail of each figure (`thumbnail`: `THUMB_WIDTH` pixels wide, about
-a tenth of the bytes) linked to the full-size PNG in its run folder, and embeds data files up
-to `EMBED_BYTES` (summary.json, scenario.yaml, metrics.csv: a few kB), so those open from a
-copy of the page anywhere. Larger files (timeseries.csv, the full figures) are linked by their
-absolute ``file://`` URL (`file_url`): a relative link broke as soon as the page moved, an
-absolute one keeps working from a copy of the page on the same machine or wherever the results
-folder is mounted at the same path. The page says so (`LINK_NOTE`).
+* linked (``formctl report --linked``, the default): each figure as a thumbnail
+  (`thumbnail`: `THUMB_WIDTH` pixels wide, its text legible, about a fifth of the figure's
+  bytes) linked to the full-size PNG in its run folder; data files up to `EMBED_BYTES`
+  (summary.json, scenario.yaml, metrics.csv: a few kB) embedded, so those open from a copy of
+  the page anywhere; larger files (timeseries.csv, the full figures) linked by their absolute
+  ``file://`` URL (`file_url`): a relative link broke as soon as the page moved, an absolute one
+  keeps working from a copy of the page on the same machine or wherever the results folder is
+  mounted at the same path. A report of 200 runs stays a page that opens at once (about
+  60 kB a run). The page says so (`LINK_NOTE`).
+* self-contained (``--self-contained``): one file that needs no other, to mail or attach: each
+  figure embedded once, `FULL_WIDTH` pixels wide and shown at the page's width (no link to
+  click); small data files embedded as in the linked mode; larger ones named, with their size
+  and folder, not linked (`SELF_CONTAINED_NOTE`). A full-size PNG a figure (about 0.6 MB a
+  run) would make a page of 16 runs 12 MB; at `FULL_WIDTH` it is about 0.15 MB a run.
 
 Thumbnails are drawn with Pillow (a dependency of matplotlib), deterministically: the same
 figure gives the same bytes. They are lossy WebP (`THUMB_QUALITY`), which every current browser
@@ -22,19 +28,30 @@ import functools
 import io
 from pathlib import Path
 
-#: Width of an embedded thumbnail [px] (a run figure is about 990 px wide).
-THUMB_WIDTH = 200
+from formctl.report.doc import Figure
+
+#: Width of an embedded thumbnail [px], shown at that width: a run figure is 1350 px wide (9 in
+#: at 150 dpi), so its 10 pt tick labels are set at 9.9 px, its 8 pt legends at 7.9 px.
+THUMB_WIDTH = 640
+#: Width of a figure embedded in a self-contained page [px]: the width of the page's column.
+FULL_WIDTH = 960
 #: WebP quality of a thumbnail (0-100; 75: lines and colours as drawn, text blurred as at any
 #: thumbnail size).
 THUMB_QUALITY = 75
 #: Files up to this size are embedded in the HTML [bytes].
 EMBED_BYTES = 256 * 1024
-#: How the page explains its links.
+#: How the page explains its links, in each mode.
 LINK_NOTE = (
-    f"Figures show as thumbnails: click one for the full-size figure in its folder. Data files "
-    f"up to {EMBED_BYTES // 1024} kB are embedded in this page (they download from any copy of "
-    "it); larger ones link to their results folder by absolute file:// path, so they open "
-    "wherever that folder is reachable at the same path."
+    "Linked page (formctl report --linked): figures show as thumbnails, click one for the "
+    f"full-size figure in its folder. Data files up to {EMBED_BYTES // 1024} kB are embedded in "
+    "this page (they download from any copy of it); larger ones link to their results folder "
+    "by absolute file:// path, so they open wherever that folder is reachable at the same "
+    "path. For one file that opens anywhere: formctl report --self-contained."
+)
+SELF_CONTAINED_NOTE = (
+    "Self-contained page (formctl report --self-contained): every figure and every data file "
+    f"up to {EMBED_BYTES // 1024} kB is embedded, so this one file opens anywhere, alone; larger "
+    "files are named with their folder, not linked."
 )
 
 _MIME = {".json": "application/json", ".yaml": "text/yaml", ".csv": "text/csv"}
@@ -69,3 +86,14 @@ def embeddable(path: Path) -> tuple[bytes, str] | None:
         return path.read_bytes(), _MIME.get(path.suffix, "text/plain")
     except OSError:
         return None
+
+
+def figure(name: str, png: bytes, caption: str, file: Path | None, linked: bool) -> Figure:
+    """A figure of the report: in a linked page a `thumbnail` linked to ``file`` (the PNG in
+    its folder; None: a figure the report drew, embedded whole); in a self-contained page
+    embedded `FULL_WIDTH` pixels wide, with no link."""
+    if not linked:
+        return Figure(name, png, caption, thumbnail(png, FULL_WIDTH))
+    if file is None:
+        return Figure(name, png, caption)
+    return Figure(name, png, caption, thumbnail(png), file_url(file))

@@ -20,8 +20,10 @@ def write_outputs(
     md_name: str,
     figdir: str,
     formats: Sequence[str],
+    self_contained: bool = False,
 ) -> list[Path]:
-    """Write ``html_name`` (self-contained) and/or ``md_name`` with its PNGs in ``figdir/``,
+    """Write ``html_name`` (``self_contained``: a page that refers to no other file,
+    `formctl.report.doc.to_html`) and/or ``md_name`` with its PNGs in ``figdir/``,
     each atomically; figures of an earlier report no longer referenced are removed — only in a
     folder that already held formctl's `REPORT_MARKER`, never in one it did not write. The HTML
     is written last. Returns the written paths (documents first)."""
@@ -38,7 +40,8 @@ def write_outputs(
                 folder.remove_except(figdir, {f.name for f in figs})
             written.append(folder.write_text(md_name, to_markdown(blocks, figdir)))
         if "html" in formats:
-            written.insert(0, folder.write_text(html_name, to_html(title, blocks)))
+            page = to_html(title, blocks, self_contained)
+            written.insert(0, folder.write_text(html_name, page))
         return written
     except OSError as exc:
         raise RunError(f"{out_dir}: cannot write the report: {exc.strerror or exc}") from None
