@@ -21,7 +21,9 @@ from rich.markup import escape
 from rich.table import Table
 
 from formctl.cli.common import ForceOption, app, err, handles_errors, out
+from formctl.cli.figure_options import StyleName, StyleOption, WidthOption, figure_style
 from formctl.errors import InputError
+from formctl.figures.style import using
 from formctl.report.read.compare import compare, compare_json
 from formctl.report.read.entries import Entry, RunEntry, SweepEntry
 from formctl.report.read.index import index_json
@@ -135,9 +137,14 @@ def report(
         list[str] | None,
         typer.Option("--scenario", metavar="NAME", help="only this scenario's folders; repeatable"),
     ] = None,
+    style: StyleOption = StyleName.default,
+    width: WidthOption = None,
     force: ForceOption = False,
 ) -> None:
-    """Build the report of runs and sweeps: index with verdicts, per-run and per-sweep sections."""
+    """Build the report of runs and sweeps: index with verdicts, per-run and per-sweep sections.
+    --style and --width draw the run figures the report draws itself (of a run written with
+    --no-plots); figures in the folders are shown as they were written."""
+    drawn = figure_style(style, width, None)
     roots = list(paths) if paths else [results]
     if not paths and not results.exists():
         raise InputError(f"{results}: no such folder — run `formctl run` first, or give folders")
@@ -194,7 +201,8 @@ def report(
             f"warning: no run or sweep folders under {', '.join(map(str, roots))}", markup=False
         )
     selection = describe(when, last, scenario or [])
-    blocks = report_blocks(entries, roots, target, title, regenerate, selection, linked)
+    with using(drawn):
+        blocks = report_blocks(entries, roots, target, title, regenerate, selection, linked)
     written = write_outputs(
         blocks, target, title, "index.html", "report.md", "figures", formats, not linked
     )

@@ -1,4 +1,4 @@
-"""Animation of a run: the robots moving, adaptive and baseline side by side, as video frames.
+"""Animation of a run: the robots moving, baseline and adaptive side by side, as video frames.
 
 Each panel (one per variant) follows the group: the prescribed path, each robot as an oriented
 e-puck-sized disc (`BODY_RADIUS`) with a trail of the last `TRAIL` seconds, its prescribed
@@ -30,11 +30,7 @@ from formctl.trajectory import dense_points
 Array = NDArray[Any]
 BODY_RADIUS = 0.037  # e-puck2 [m]
 TRAIL = 3.0  # [s]
-_TITLES = {
-    "adaptive": "with Θ (adaptive)",
-    "integral": "integral action (integral)",
-    "baseline": "without Θ (baseline)",
-}
+_TITLES = palette.VARIANT_TITLES
 
 
 def frame_ticks(data: RunData, fps: float, speed: float) -> Array:
@@ -116,9 +112,8 @@ def frames(
     width = max(16, int(width) // 16 * 16)
     height = max(16, int(round(width * 9 / 16)) // 16 * 16)
     dpi = 100.0
-    order = ("adaptive", "integral", "baseline")
+    order = palette.in_order(v.name for v in data.variants)  # as the figures: baseline first
     variants = [v for n in order for v in data.variants if v.name == n]
-    variants += [v for v in data.variants if v not in variants]
     fig = Figure(figsize=(width / dpi, height / dpi), dpi=dpi, layout="constrained")
     canvas = FigureCanvasAgg(fig)
     axes = fig.subplots(1, len(variants), squeeze=False)[0]

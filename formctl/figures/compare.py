@@ -23,14 +23,18 @@ from matplotlib.figure import Figure
 from formctl.figures import palette, strip
 from formctl.figures.encode import write_png
 from formctl.figures.palette import VARIANT_TITLES as _VARIANT_TITLES
+from formctl.figures.style import PAPER_DPI, current
 from formctl.results import schema
 
 _ROBOT_STYLES = ["-", "--", ":", "-."]
 
 
-def png_bytes(fig: Figure, dpi: int = 110) -> bytes:
-    """The figure as PNG bytes (no timestamp metadata: same input, same bytes)."""
+def png_bytes(fig: Figure, dpi: int | None = None) -> bytes:
+    """The figure as PNG bytes (no timestamp metadata: same input, same bytes), at ``dpi``
+    (default 110, or `formctl.figures.style.PAPER_DPI` in the paper style)."""
     buf = io.BytesIO()
+    if dpi is None:
+        dpi = PAPER_DPI if current().paper else 110
     write_png(fig, buf, dpi, {"Software": None})
     return buf.getvalue()
 

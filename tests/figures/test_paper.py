@@ -26,7 +26,15 @@ from formctl.experiments.run import variants_of
 from formctl.figures import palette, strip
 from formctl.figures.compare import sweep_curve
 from formctl.figures.run import run_figures
-from formctl.figures.style import DOUBLE, MIN_PRINTED_PT, SINGLE, Style, parse_width, using
+from formctl.figures.style import (
+    DOUBLE,
+    MIN_PRINTED_PT,
+    PAPER_DPI,
+    SINGLE,
+    Style,
+    parse_width,
+    using,
+)
 from formctl.figures.sweep import heatmap, seed_bands, sweep_line
 from formctl.loop.runner import simulate
 from formctl.scenario import load_scenario
@@ -295,3 +303,15 @@ def test_a_default_run_still_writes_its_png_figures(tmp_path: Path):
         "--set", "time.settle=3", "-q")  # fmt: skip
     (folder,) = tmp_path.glob("*/*")
     assert sorted(p.suffix for p in folder.glob("fig*")) == [".png"] * 3
+
+
+def test_the_report_draws_the_figures_it_regenerates_in_the_paper_style(tmp_path: Path):
+    cli("run", str(SCENARIO), "--out", str(tmp_path), "--set", "time.duration=8",
+        "--set", "time.settle=3", "--no-plots", "-q")  # fmt: skip
+    out = tmp_path / "report"
+    cli("report", str(tmp_path), "--out", str(out), "--format", "html", "--style", "paper")
+    page = (out / "index.html").read_text(encoding="utf-8")
+    widths = re.findall(
+        r'<img src="data:image/png;base64,[^"]*" alt="Fig\. [^"]*" width="(\d+)"', page
+    )
+    assert len(widths) == 3 and {int(w) for w in widths} == {round(SINGLE * PAPER_DPI)}

@@ -11,6 +11,8 @@ from urllib.parse import unquote, urlparse
 
 import pytest
 
+from formctl.report.sections.thumbs import THUMB_WIDTH
+
 from .folders import cli, fresh_run
 
 RUNS = 200
@@ -50,7 +52,8 @@ def test_two_hundred_runs_stay_under_20_mb_with_thumbnails_and_working_links(man
     # each run's section laid out when it nears the screen.
     tags = re.findall(r'<img class="thumb"[^>]*>', page)
     assert all(
-        re.search(r' width="200" height="\d+" loading="lazy" decoding="async"', t) for t in tags
+        re.search(rf' width="{THUMB_WIDTH}" height="\d+" loading="lazy" decoding="async"', t)
+        for t in tags
     )
     assert "section { content-visibility: auto;" in page
     for url in set(thumbs):
