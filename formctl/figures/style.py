@@ -109,6 +109,15 @@ def using(style: Style) -> Iterator[Style]:
         _CURRENT.reset(token)
 
 
+def save(folder: Any, name: str, fig: Any) -> list[str]:
+    """Write ``fig`` to ``folder`` (a `formctl.results.store.ResultFolder`) as ``name``'s stem
+    (``sweep.png`` → ``sweep``) in each format of the style in force (`Style.saved_as`, PNG at
+    `Style.dpi`); the names written."""
+    style = current()
+    stem = name.removesuffix(".png")
+    return [folder.write_figure(f"{stem}.{f}", fig, style.dpi).name for f in style.saved_as]
+
+
 def parse_width(text: str) -> float:
     """``single`` (3.5 in), ``double`` (7.16 in) or a width in inches → inches; ValueError for
     anything else or a width outside [`MIN_WIDTH`, `MAX_WIDTH`]."""

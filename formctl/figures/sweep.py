@@ -50,6 +50,17 @@ def axis_label(key: str) -> str:
     return text
 
 
+def title_of(
+    scenario: str, metrics: Sequence[str], params: Sequence[str], variants: Sequence[str]
+) -> str:
+    """A sweep figure's title: ``column3: path deviation, max; formation error, max against
+    controller.mu, baseline and adaptive`` (the scenario, the metrics' labels, the swept
+    parameters, the variants drawn, in `palette.VARIANT_ORDER`)."""
+    labels = "; ".join(metric_row(m).label for m in metrics)
+    drawn = " and ".join(palette.in_order(variants))
+    return f"{scenario}: {labels} against {' × '.join(params)}, {drawn}"
+
+
 def _label(param: str) -> str:
     return PARAM_LABELS.get(param, param)
 

@@ -35,7 +35,6 @@ from formctl.errors import InputError
 from formctl.regime import REGIMES
 from formctl.results import provenance
 from formctl.results.schema import DEFAULT_METRIC, JUDGED, METRICS, SweepSummary, jsonable
-from formctl.results.schema import metric as metric_row
 from formctl.results.store import SUMMARY, ResultFolder
 from formctl.sweep import aggregate
 from formctl.sweep.bound import predicted_bound, predicted_curve
@@ -340,9 +339,8 @@ def _figures(
     bound: dict[str, float | None] | None,
     variant: str = "adaptive",
 ) -> list[str]:
-    from formctl.figures import palette
     from formctl.figures import sweep as sweep_plots  # matplotlib only when figures are wanted
-    from formctl.figures.style import current
+    from formctl.figures.style import save
 
     crit = spec.base.criteria.model_dump()
     criteria = {m: float(crit[c]) for m, c in JUDGED.items()}
@@ -351,21 +349,10 @@ def _figures(
     if spec.baseline and "baseline" in variants and variant != "baseline":
         needed = [*AGGREGATED, *shown_metrics(metric)]
         curves["baseline"] = per_point(rows.frame("baseline", needed), spec, "baseline", metric)
-    shown = shown_metrics(metric) if len(spec.params) == 1 else [metric]
-    title = (
-        f"{spec.base.name}: {', '.join(metric_row(m).label for m in shown)} against "
-        f"{' × '.join(spec.params)}, {' and '.join(palette.in_order(curves))}"
-    )
-    style = current()
+    one = len(spec.params) == 1  # a curve per variant; a heat map shows ``variant`` alone
+    shown, drawn = (shown_metrics(metric), list(curves)) if one else ([metric], [variant])
+    title = sweep_plots.title_of(spec.base.name, shown, spec.params, drawn)
     written: list[str] = []
-
-    def save(name: str, fig: Any) -> None:
-        """The figure ``name`` (``sweep.png``) in each format of the style in force."""
-        for fmt in style.saved_as:
-            file = name.removesuffix(".png") + f".{fmt}"
-            folder.write_figure(file, fig, style.dpi)
-            written.append(file)
-
     if len(spec.params) == 1:
         p = spec.params[0]
         fig = sweep_plots.sweep_line(
@@ -379,7 +366,7 @@ def _figures(
             log_axis(p, spec.grid[p]),
             title,
         )
-        save("sweep.png", fig)
+        written += save(folder, "sweep.png", fig)
     elif len(spec.params) == 2:
         px, py = spec.params
         fig = sweep_plots.heatmap(
@@ -394,7 +381,7 @@ def _figures(
             predicted_curve(spec),
             title,
         )
-        save("sweep.png", fig)
+        written += save(folder, "sweep.png", fig)
     if len(spec.seeds) > 1:
         p = spec.params[0]
         group = spec.params[1] if len(spec.params) == 2 else None
@@ -408,5 +395,5 @@ def _figures(
             len(spec.seeds),
             title,
         )
-        save("seeds.png", fig)
+        written += save(folder, "seeds.png", fig)
     return written

@@ -35,7 +35,7 @@ from formctl.figures.style import (
     parse_width,
     using,
 )
-from formctl.figures.sweep import heatmap, seed_bands, sweep_line
+from formctl.figures.sweep import heatmap, seed_bands, sweep_line, title_of
 from formctl.loop.runner import simulate
 from formctl.scenario import load_scenario
 from formctl.trajectory import dense_points
@@ -218,6 +218,9 @@ def test_every_title_names_the_scenario_the_quantity_and_the_variant(column3):
         title = fig.get_suptitle()
         assert title.startswith(f"{name}: ") and quantity[file] in title, (file, title)
     assert "adaptive" in figs["fig3b_heading_theta.png"].get_suptitle()
+    # A sweep's: its metrics, what was swept, the variants drawn in the figures' order.
+    title = title_of(name, ["path_deviation_max_m"], ["controller.mu"], ["adaptive", "baseline"])
+    assert title == f"{name}: path deviation, max against controller.mu, baseline and adaptive"
 
 
 def _marks(ax) -> tuple[np.ndarray, np.ndarray]:
@@ -288,13 +291,19 @@ def test_run_in_the_paper_style_writes_vector_pdf_a_column_wide(tmp_path):
     cli("run", str(SCENARIO), "--out", str(tmp_path), "--set", "time.duration=8",
         "--set", "time.settle=3", "--style", "paper", "-q")  # fmt: skip
     (folder,) = tmp_path.glob("*/*")
+    again = tmp_path / "again"
+    cli("run", str(SCENARIO), "--out", str(again), "--set", "time.duration=8",
+        "--set", "time.settle=3", "--style", "paper", "-q")  # fmt: skip
+    (twin,) = again.glob("*/*")
+    for pdf in folder.glob("*.pdf"):  # same scenario and seed, same bytes
+        assert (twin / pdf.name).read_bytes() == pdf.read_bytes(), pdf.name
     names = sorted(p.name for p in folder.glob("fig*"))
     assert names == ["fig2_trajectories.pdf", "fig3a_deviations.pdf", "fig3b_heading_theta.pdf"]
     pdf = (folder / "fig3a_deviations.pdf").read_bytes()
     box = re.search(rb"/MediaBox \[ ?0 0 ([\d.]+) ([\d.]+) ?\]", pdf)
     assert box is not None and float(box.group(1)) == pytest.approx(SINGLE * 72)
     assert b"/Type3" not in pdf  # TrueType fonts (pdf.fonttype 42), as journals ask
-    bad = cli("run", str(SCENARIO), "--out", str(tmp_path), "--width", "wide", ok=False)
+    bad = cli("run", str(SCENARIO), "--out", str(tmp_path / "x"), "--width", "wide", ok=False)
     assert bad.exit_code == 2 and "--width 'wide'" in bad.output
 
 
