@@ -40,8 +40,16 @@ from formctl.cli.live import (
     live_view,
     wait_for_client,
 )
+from formctl.cli.figure_options import (
+    FiguresOption,
+    StyleName,
+    StyleOption,
+    WidthOption,
+    figure_style,
+)
 from formctl.errors import InputError
 from formctl.experiments.run import backend_of, parse_laws, run_experiment
+from formctl.figures.style import using
 from formctl.results import provenance
 from formctl.results.label import RunLabel
 
@@ -65,17 +73,6 @@ def _progress_callback(enabled: bool) -> tuple[Any, Any]:
     return bar, update
 
 
-def figure_formats(text: str) -> tuple[str, ...]:
-    """``--figures png,pdf,svg`` → the formats, each known (`FIGURE_FORMATS`), or an InputError."""
-    from formctl.results.store import FIGURE_FORMATS
-
-    formats = tuple(dict.fromkeys(f.strip().lower() for f in text.split(",") if f.strip()))
-    bad = [f for f in formats if f not in FIGURE_FORMATS]
-    if bad or not formats:
-        raise InputError(f"--figures {text!r}: formats are {', '.join(FIGURE_FORMATS)}")
-    return formats
-
-
 @app.command()
 @handles_errors
 def run(
@@ -86,7 +83,7 @@ def run(
     baseline: Annotated[
         bool, typer.Option("--baseline/--no-baseline", help="also run the baseline without Θ")
     ] = True,
-    plots: Annotated[bool, typer.Option("--plots/--no-plots", help="write the PNG figures")] = True,
+    plots: Annotated[bool, typer.Option("--plots/--no-plots", help="write the figures")] = True,
     out_dir: Annotated[Path, typer.Option("--out", help="results root")] = Path("results"),
     as_json: Annotated[bool, typer.Option("--json", help="print the summary as JSON")] = False,
     check: Annotated[
@@ -113,9 +110,9 @@ def run(
         ),
     ] = "1",
     live_wait: LiveWaitOption = WAIT_S,
-    figures: Annotated[
-        str, typer.Option("--figures", help="figure formats, comma-separated: png,pdf,svg")
-    ] = "png",
+    figures: FiguresOption = None,
+    style: StyleOption = StyleName.default,
+    width: WidthOption = None,
     backend: Annotated[
         str | None,
         typer.Option(
@@ -153,10 +150,10 @@ def run(
     s = load(scenario, set_)
     label = RunLabel.of(name, tag, note)
     law_list = parse_laws(laws) if laws is not None else None
-    formats = figure_formats(figures)
     speed = live_speed(live_speed_) if live else None
     if not (math.isfinite(live_wait) and 0 <= live_wait <= 3600):
         raise InputError(f"--live-wait {live_wait:g}: expected 0 to 3600 s")
+    drawn = figure_style(style, width, figures)
     backend = backend_of(s, backend)
     if backend == "sim" and s.physics.disturbed() and not quiet:
         err.print("note: the physics: section is ignored by the kinematic simulator", markup=False)
@@ -172,6 +169,7 @@ def run(
             view = stack.enter_context(_live_view(s, baseline, law_list, live_port, live_origin,
                                                   speed, live_wait, quiet))  # fmt: skip
         stack.enter_context(bar if bar is not None else contextlib.nullcontext())
+        stack.enter_context(using(drawn))
         if view is not None and speed is not None:
             if not wait_for_client(view, live_wait, stop) and stop():
                 err.print("interrupted before the run started: nothing written", markup=False)
@@ -195,7 +193,7 @@ def run(
             progress=progress,
             writing=lambda: holder,
             yes=yes,
-            formats=formats,
+            formats=drawn.saved_as,
             backend=backend,
             seeds=seeds,
             laws=law_list,

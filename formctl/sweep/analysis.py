@@ -340,16 +340,19 @@ def _figures(
     variant: str = "adaptive",
 ) -> list[str]:
     from formctl.figures import sweep as sweep_plots  # matplotlib only when figures are wanted
+    from formctl.figures.style import save
 
     crit = spec.base.criteria.model_dump()
     criteria = {m: float(crit[c]) for m, c in JUDGED.items()}
-    title = f"{spec.base.name}: sweep of {' × '.join(spec.params)}"
     curves = {variant: agg}
     variants = rows.variants()
     if spec.baseline and "baseline" in variants and variant != "baseline":
         needed = [*AGGREGATED, *shown_metrics(metric)]
         curves["baseline"] = per_point(rows.frame("baseline", needed), spec, "baseline", metric)
-    written = []
+    one = len(spec.params) == 1  # a curve per variant; a heat map shows ``variant`` alone
+    shown, drawn = (shown_metrics(metric), list(curves)) if one else ([metric], [variant])
+    title = sweep_plots.title_of(spec.base.name, shown, spec.params, drawn)
+    written: list[str] = []
     if len(spec.params) == 1:
         p = spec.params[0]
         fig = sweep_plots.sweep_line(
@@ -363,8 +366,7 @@ def _figures(
             log_axis(p, spec.grid[p]),
             title,
         )
-        folder.write_figure("sweep.png", fig)
-        written.append("sweep.png")
+        written += save(folder, "sweep.png", fig)
     elif len(spec.params) == 2:
         px, py = spec.params
         fig = sweep_plots.heatmap(
@@ -379,8 +381,7 @@ def _figures(
             predicted_curve(spec),
             title,
         )
-        folder.write_figure("sweep.png", fig)
-        written.append("sweep.png")
+        written += save(folder, "sweep.png", fig)
     if len(spec.seeds) > 1:
         p = spec.params[0]
         group = spec.params[1] if len(spec.params) == 2 else None
@@ -394,6 +395,5 @@ def _figures(
             len(spec.seeds),
             title,
         )
-        folder.write_figure("seeds.png", fig)
-        written.append("seeds.png")
+        written += save(folder, "seeds.png", fig)
     return written
