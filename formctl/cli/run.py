@@ -31,6 +31,13 @@ from formctl.cli.common import (
     say_stopping_simulation,
     scenario_file,
 )
+from formctl.cli.figure_options import (
+    FiguresOption,
+    StyleName,
+    StyleOption,
+    WidthOption,
+    figure_style,
+)
 from formctl.cli.live import (
     WAIT_S,
     LiveOriginOption,
@@ -39,13 +46,6 @@ from formctl.cli.live import (
     live_speed,
     live_view,
     wait_for_client,
-)
-from formctl.cli.figure_options import (
-    FiguresOption,
-    StyleName,
-    StyleOption,
-    WidthOption,
-    figure_style,
 )
 from formctl.errors import InputError
 from formctl.experiments.run import backend_of, parse_laws, run_experiment
