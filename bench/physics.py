@@ -41,7 +41,7 @@ from formctl.loop.runner import build_batch, recorder, run_loop
 from formctl.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
-COLUMN3 = ROOT / "scenarios" / "column3.yaml"
+COLUMN3 = ROOT / "formctl" / "scenarios" / "column3.yaml"
 BIN = Path(sys.executable).parent
 
 

@@ -40,7 +40,7 @@ from formctl.loop.runner import simulate
 from formctl.scenario import load_scenario
 from formctl.trajectory import dense_points
 
-SCENARIO = Path(__file__).resolve().parents[2] / "scenarios" / "column3.yaml"
+SCENARIO = Path(__file__).resolve().parents[2] / "formctl" / "scenarios" / "column3.yaml"
 
 
 def cli(*args: str, ok: bool = True) -> Any:

@@ -16,7 +16,7 @@ from formctl.loop.runner import build_batch, recorder, run_loop, simulator
 from formctl.scenario import load_scenario
 
 
-@pytest.mark.parametrize("scenario", [None, "scenarios/polyline3.yaml"])
+@pytest.mark.parametrize("scenario", [None, "formctl/scenarios/polyline3.yaml"])
 @pytest.mark.parametrize("every", [1, 50, 500])
 def test_rows_of_the_ticks_shown_are_the_recorded_rows(scenario, every):
     s = load_scenario(scenario, ["time.duration=12", "time.settle=4"])
