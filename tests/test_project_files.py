@@ -9,7 +9,6 @@ from __future__ import annotations
 import json
 import re
 import shlex
-import socket
 import subprocess
 import sys
 import tomllib
@@ -18,6 +17,7 @@ from pathlib import Path
 from typer.testing import CliRunner
 
 from formctl.cli import app
+from tests.ports import free_tcp_ports
 
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
@@ -46,31 +46,11 @@ def _commands(path: Path, command: str) -> list[list[str]]:
     return found
 
 
-def _free_base(n: int) -> int:
-    for _ in range(50):
-        with socket.socket() as probe:
-            probe.bind(("127.0.0.1", 0))
-            base = probe.getsockname()[1]
-        socks = []
-        try:
-            for i in range(n):
-                s = socket.socket()
-                socks.append(s)
-                s.bind(("127.0.0.1", base + i))
-            return int(base)
-        except OSError:
-            continue
-        finally:
-            for s in socks:
-                s.close()
-    raise RuntimeError("no free consecutive ports")
-
-
 def test_the_readme_emulate_and_drive_pair_drives_the_three_robots(tmp_path):
     """As written, with the ports moved to free ones and 2 s instead of 20 s."""
     (emulate,) = [c for c in _commands(README, "emulate") if "--listen" in c]
     (drive,) = [c for c in _commands(README, "drive") if "--duration" in c]
-    base = _free_base(3)
+    base = free_tcp_ports(3)
 
     def moved(tokens: list[str]) -> list[str]:
         return [re.sub(r":(777\d)$", lambda m: f":{base + int(m[1]) - 7777}", t) for t in tokens]

@@ -24,12 +24,13 @@ from __future__ import annotations
 import os
 import re
 import shlex
-import socket
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+
+from tests.ports import free_tcp_ports
 
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
@@ -59,29 +60,6 @@ def _blocks(doc: Path = README) -> list[str]:
         if any(COMMAND.search(line) for line in lines):
             keep.append(block)
     return keep
-
-
-def _free_base(n: int) -> int:
-    """A port p with p … p + n − 1 all free on 127.0.0.1."""
-    for _ in range(50):
-        with socket.socket() as probe:
-            probe.bind(("127.0.0.1", 0))
-            base = int(probe.getsockname()[1])
-        if base + n > 65535:
-            continue
-        socks = []
-        try:
-            for i in range(n):
-                s = socket.socket()
-                socks.append(s)
-                s.bind(("127.0.0.1", base + i))
-            return base
-        except OSError:
-            continue
-        finally:
-            for s in socks:
-                s.close()
-    raise RuntimeError("no free consecutive ports")
 
 
 def _options(help_text: str) -> set[str]:
@@ -157,7 +135,7 @@ def test_the_commands_run_as_written_in_order(doc, tmp_path):
         "PYTHONPATH": path,
         "MPLBACKEND": "Agg",
     }
-    base = _free_base(8)
+    base = free_tcp_ports(8)
     body = "\n".join(_script(block, base, env, work) for block in _blocks(doc))
     script = f"set -euo pipefail\ntrap 'kill $(jobs -p) 2>/dev/null || true' EXIT\n{body}\n"
     done = subprocess.run(

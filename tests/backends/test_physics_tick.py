@@ -260,7 +260,9 @@ def test_a_variant_that_blows_up_is_broken_the_same_way(tmp_path, monkeypatch):
     observation is the numpy period's, bit for bit. (MuJoCo logs the warning to
     MUJOCO_LOG.TXT in the working folder: a temporary one here.)"""
     monkeypatch.chdir(tmp_path)
-    s = load_scenario(ROOT / "formctl" / "scenarios" / "column3.yaml", ["time.duration=1", "time.settle=0.5"])
+    s = load_scenario(
+        ROOT / "formctl" / "scenarios" / "column3.yaml", ["time.duration=1", "time.settle=0.5"]
+    )
     pair = [s, s.model_copy(update={"seed": s.seed + 1})]
     runs = []
     for cls in (PhysicsBackend, NumpyPeriod):

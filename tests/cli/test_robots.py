@@ -10,7 +10,6 @@ from __future__ import annotations
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 from pathlib import Path
@@ -26,42 +25,11 @@ from formctl.disturbance import Disturbance
 from formctl.loop.runner import build_batch
 from formctl.scenario import load_scenario
 from tests.conftest import session_pose_key
+from tests.ports import free_tcp_ports, free_udp_port
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIO = str(ROOT / "formctl" / "scenarios" / "epuck3.yaml")
 FORMCTL = str(Path(sys.executable).parent / "formctl")
-
-
-def free_udp_port() -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
-
-
-def free_tcp_ports(n: int) -> int:
-    """A base port with n free consecutive TCP ports after it (probed; loopback only)."""
-    for _ in range(50):
-        probe = socket.socket()
-        probe.bind(("127.0.0.1", 0))
-        base = probe.getsockname()[1]
-        probe.close()
-        if base + n >= 65535:
-            continue
-        socks = []
-        try:
-            for i in range(n):
-                s = socket.socket()
-                socks.append(s)
-                s.bind(("127.0.0.1", base + i))
-            return base
-        except OSError:
-            continue
-        finally:
-            for s in socks:
-                s.close()
-    raise RuntimeError("no free consecutive ports")
 
 
 def emulator_for(sets: list[str], tracker_port: int | None = None, faults=()) -> Emulator:
