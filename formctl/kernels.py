@@ -211,20 +211,155 @@ MetricArrays = namedtuple(
 # ==============================================================================================
 
 
-@njit(cache=_CACHE, fastmath=_FAST)
+@njit(cache=_CACHE, fastmath=_FAST, inline="always")
 def wrap(a: float) -> float:
     """Angle wrapped to [−π, π] [rad] (times 1/2π rather than divided by 2π: a division is on the
     tick's critical path twice a robot)."""
     return a - _TWO_PI * np.rint(a * _INV_TWO_PI)
 
 
-@njit(cache=_CACHE, fastmath=_FAST)
+@njit(cache=_CACHE, fastmath=_FAST, inline="always")
 def half_turn(z):
     """(cos z, sin z) for the small angles of one tick; series exact to 1e-12 for |z| ≤ 0.05."""
     if abs(z) > 0.05:
-        return math.cos(z), math.sin(z)
+        s, c = sincos(z)
+        return c, s
     z2 = z * z
     return 1.0 - z2 * (0.5 - z2 / 24.0), z * (1.0 - z2 * (1.0 / 6.0 - z2 / 120.0))
+
+
+# ==============================================================================================
+# Trigonometry: sin, cos and atan2 as polynomials
+#
+# The compiled loops take their sines, cosines and directions from these functions rather than
+# from the C library: straight-line arithmetic with no call and no branch, which the compiler
+# vectorises across variants (a libm call per lane stops it: this CPU's compiler has no vector
+# maths library), and whose results are the same bits on every platform and libm version. IEEE
+# semantics throughout (no fast-math): NaN and ±inf propagate, which divergence detection needs.
+#
+# sin, cos: the argument is reduced to r = x − k·π/2, |r| ≤ π/4, by Cody–Waite subtraction with
+# π/2 split in three parts (`_PIO2_1` and `_PIO2_2` carry 33 bits each, so k·_PIO2_1 and
+# k·_PIO2_2 are exact for |k| < 2²⁰: |x| ≲ 1.6e6 rad), then fdlibm's minimax polynomials on
+# [−π/4, π/4] (sin degree 13, cos degree 14, polynomial error below 2⁻⁵⁸), and the quadrant
+# k mod 4 picks and signs the result. atan2: the ratio min/max of |y|, |x| (≤ 1), above tan π/8
+# turned into (min − max)/(min + max) with π/4 added back (one division either way), fdlibm's
+# atan polynomial (degree 23, error below 2⁻⁵⁶ on |t| ≤ 7/16), then the octant. The measured
+# error against libm (tests/test_trig.py, dense grids and the edge cases): sin, cos and atan2
+# within 2 units in the last place of the result (1.1e-16 absolute for sin and cos, 4.4e-16 for
+# atan2 in [−π, π]: `TRIG_ULP`). Beyond |x| = `TRIG_RANGE` (1e6 rad, where k·π/2 is still
+# subtracted exactly) sin and cos are NaN rather than a wrong value: the loop's angles are
+# headings of at most a few thousand radians, and a run whose heading grows beyond that has
+# diverged. ±inf and NaN give NaN as libm does; atan2's edge cases (signed zeros, ±inf) are
+# C99's.
+# ==============================================================================================
+
+#: [rad] the largest |x| of `sincos`: within it k·π/2 is subtracted exactly; beyond it, NaN
+TRIG_RANGE = 1.0e6
+#: the measured bounds of `sincos` and `arctan2` against libm, in units of the last place of the
+#: result (tests/test_trig.py holds them on dense grids up to `TRIG_RANGE`)
+TRIG_ULP = 2.0
+_TWO_OVER_PI = 2.0 / math.pi
+_PIO2_1 = 1.57079632673412561417e00  # first 33 bits of π/2
+_PIO2_2 = 6.07710050630396597660e-11  # next 33 bits
+_PIO2_3 = 2.02226624879595063154e-21  # the rest: π/2 − _PIO2_1 − _PIO2_2
+_S1 = -1.66666666666666324348e-01
+_S2 = 8.33333333332248946124e-03
+_S3 = -1.98412698298579493134e-04
+_S4 = 2.75573137070700676789e-06
+_S5 = -2.50507602534068634195e-08
+_S6 = 1.58969099521155010221e-10
+_C1 = 4.16666666666666019037e-02
+_C2 = -1.38888888888741095749e-03
+_C3 = 2.48015872894767294178e-05
+_C4 = -2.75573143513906633035e-07
+_C5 = 2.08757232129817482790e-09
+_C6 = -1.13596475577881948265e-11
+_AT = (
+    3.33333333333329318027e-01,
+    -1.99999999998764832476e-01,
+    1.42857142725034663711e-01,
+    -1.11111104054623557880e-01,
+    9.09088713343650656196e-02,
+    -7.69187620504482999495e-02,
+    6.66107313738753120669e-02,
+    -5.83357013379057348645e-02,
+    4.97687799461593236017e-02,
+    -3.65315727442169155270e-02,
+    1.62858201153657823623e-02,
+)
+_TAN_PI_8 = 0.41421356237309503  # tan(π/8)
+_PIO4_HI = 7.85398163397448278999e-01  # π/4 = _PIO4_HI + _PIO4_LO
+_PIO4_LO = 3.06161699786838301793e-17
+_PIO2_HI = 1.57079632679489655800e00
+_PIO2_LO = 6.12323399573676603587e-17
+_PI_HI = 3.14159265358979311600e00
+_PI_LO = 1.22464679914735317720e-16
+
+
+@njit(cache=_CACHE, fastmath=_FAST, inline="always")
+def sincos(x):
+    """(sin x, cos x) [x in rad] by one shared range reduction and two polynomials (the
+    section's header gives the method and error). Branch-free: vectorises."""
+    k = np.rint(x * _TWO_OVER_PI) + 0.0  # + 0.0: k = +0 for x = −0, so that r = −0 there
+    r = ((x - k * _PIO2_1) - k * _PIO2_2) - k * _PIO2_3
+    if not abs(x) <= TRIG_RANGE:  # beyond the exact reduction (and ±inf): NaN, not a wrong value
+        r = math.nan
+    z = r * r
+    s = r + (z * r) * (_S1 + z * (_S2 + z * (_S3 + z * (_S4 + z * (_S5 + z * _S6)))))
+    if r == 0.0:  # sin(−0) = −0 (the sum above gives +0)
+        s = r
+    hz = 0.5 * z
+    w = 1.0 - hz
+    c = w + (
+        ((1.0 - w) - hz) + z * z * (_C1 + z * (_C2 + z * (_C3 + z * (_C4 + z * (_C5 + z * _C6)))))
+    )
+    q = k - 4.0 * np.floor(0.25 * k)  # the quadrant k mod 4, in floats (NaN for NaN)
+    odd = q == 1.0 or q == 3.0
+    sv = c if odd else s
+    cv = s if odd else c
+    if q >= 2.0:
+        sv = -sv
+    if q == 1.0 or q == 2.0:
+        cv = -cv
+    return sv, cv
+
+
+@njit(cache=_CACHE, fastmath=_FAST, inline="always")
+def arctan2(y, x):
+    """The direction of (x, y) in [−π, π] [rad], as C's atan2 (the section's header gives the
+    method, the error and the edge cases). Branch-free: vectorises."""
+    ax = abs(x)
+    ay = abs(y)
+    swap = ay > ax
+    mx = ay if swap else ax
+    mn = ax if swap else ay
+    same = mn == mx  # |y| = |x|: π/4 exactly (also both infinite), or both zero
+    big = mn > _TAN_PI_8 * mx or same
+    num = mn - mx if big else mn
+    den = mn + mx if big else mx
+    if mx == 0.0:
+        den = 1.0
+    t = num / den
+    if same or mx == math.inf:  # exact cases (t = 0; finite over infinite is 0)
+        t = 0.0
+    z = t * t
+    w = z * z
+    s1 = z * (_AT[0] + w * (_AT[2] + w * (_AT[4] + w * (_AT[6] + w * (_AT[8] + w * _AT[10])))))
+    s2 = w * (_AT[1] + w * (_AT[3] + w * (_AT[5] + w * (_AT[7] + w * _AT[9]))))
+    hi = _PIO4_HI if big and mx != 0.0 else 0.0
+    lo = _PIO4_LO if big and mx != 0.0 else 0.0
+    if mx == math.inf and not same:  # finite over infinite: 0 (or π/2 once swapped)
+        hi = 0.0
+        lo = 0.0
+    a = hi - ((t * (s1 + s2) - lo) - t)  # atan(mn / mx) in [0, π/4]
+    if swap:
+        a = (_PIO2_HI - a) + _PIO2_LO
+    if math.copysign(1.0, x) < 0.0:
+        a = (_PI_HI - a) + _PI_LO
+    a = math.copysign(a, y)
+    if x != x or y != y:
+        a = x + y
+    return a
 
 
 # ==============================================================================================
@@ -242,13 +377,13 @@ def lookup(table, delta, before, inv_ds, m, row, s):
     and sin between samples 1 mm apart errs by (κ·1 mm)²/8 at most: below 2e-5 even on a 0.1 m
     fillet."""
     u = (s + before) * inv_ds
-    if u < 0.0:
+    if not u >= 0.0:  # NaN too: any sample is as good, and the index stays in the table
         u = 0.0
     elif u > m - 2.0:
         u = m - 2.0
-    i = int(u)
+    i = np.uint64(u)  # unsigned: no test for negative indices, so the loads vectorise
     w = u - i
-    j = row + i
+    j = np.uint64(row) + i
     return (
         table[j, 0] + w * delta[j, 0],
         table[j, 1] + w * delta[j, 1],
@@ -397,7 +532,7 @@ def events(st, sa, rs, rd, ra, t0, dt, offsets, mv, mw):
 # ==============================================================================================
 
 
-@njit(cache=_CACHE, fastmath=_FAST)
+@njit(cache=_CACHE, fastmath=_FAST, inline="always")
 def body_rate(px, py, ppsi, x, y, psi, c, s, dt):
     """Backward difference of two poses in the robot's frame: (forward speed [m/s], heading
     rate [rad/s]) = fᵀ(ψ_mid)·Δx/dt, ψ_mid the mean heading of the step (an arc's chord).
@@ -422,9 +557,8 @@ def filtered_body_rates(poses, dt, order, alpha, out):
             out[0, b, n, 1] = 0.0
             for t in range(1, T):
                 p, q = poses[t - 1, b, n], poses[t, b, n]
-                rv, rw = body_rate(
-                    p[0], p[1], p[2], q[0], q[1], q[2], math.cos(q[2]), math.sin(q[2]), dt
-                )
+                sq, cq = sincos(q[2])
+                rv, rw = body_rate(p[0], p[1], p[2], q[0], q[1], q[2], cq, sq, dt)
                 for i in range(order):
                     stages[0, i] += alpha * (rv - stages[0, i])
                     stages[1, i] += alpha * (rw - stages[1, i])
@@ -501,8 +635,7 @@ def control_variant(poses, ref, dt, t, gains, state, b, k_now):
         x = poses[b, n, 0]
         y = poses[b, n, 1]
         psi = poses[b, n, 2]
-        cp = math.cos(psi)
-        sp = math.sin(psi)
+        sp, cp = sincos(psi)
         if prev_ok[b, n] and fresh[b, n]:
             # Measured body velocity over the last tick: fᵀ(ψ_mid)·Δx/dt.
             wv, ww = body_rate(prev[b, n, 0], prev[b, n, 1], prev[b, n, 2], x, y, psi, cp, sp, dt)
@@ -559,7 +692,7 @@ def control_variant(poses, ref, dt, t, gains, state, b, k_now):
         F2 = Fx * Fx + Fy * Fy
         steer = ff[b] > 0.0 and F2 > 1e-6  # ψ_r = atan2(F_y, F_x): the direction of F
         if steer:
-            psi_ref = math.atan2(Fy, Fx)
+            psi_ref = arctan2(Fy, Fx)
         elif tau > 0.0:
             psi_ref = ref[REF_HEADING, b, n] + tau * kappa_rate
         else:
@@ -624,7 +757,7 @@ def control_variant(poses, ref, dt, t, gains, state, b, k_now):
 # ==============================================================================================
 
 
-@njit(cache=_CACHE, fastmath=_FAST)
+@njit(cache=_CACHE, fastmath=_FAST, inline="always")
 def saturation(v, om, half_axle, lim):
     """Curvature-preserving saturation: the factor k in (0, 1] by which (v [m/s], ω [rad/s])
     are scaled so that the faster wheel, at body speed |v| + |ω|·half_axle [m/s], runs at most
@@ -635,7 +768,7 @@ def saturation(v, om, half_axle, lim):
     return 1.0
 
 
-@njit(cache=_CACHE, fastmath=_FAST)
+@njit(cache=_CACHE, fastmath=_FAST, inline="always")
 def arc(x, y, psi, c, s, v, w, h):
     """Model (1) over h [s] with the effective velocities v [m/s], ω = w [rad/s] held: the exact
     arc, its chord v·h·sin(ωh/2)/(ωh/2) in the direction ψ + ωh/2. The heading's (cos, sin) =
@@ -661,7 +794,8 @@ def arc_steps(x, y, psi, v, w, h, out):
     """`arc` over flat arrays x, y, psi, v, w (n,); new poses into out (3, n)."""
     for i in range(x.shape[0]):
         p = psi[i]
-        nx, ny, np_, _, _ = arc(x[i], y[i], p, math.cos(p), math.sin(p), v[i], w[i], h)
+        sp, cp = sincos(p)
+        nx, ny, np_, _, _ = arc(x[i], y[i], p, cp, sp, v[i], w[i], h)
         out[0, i] = nx
         out[1, i] = ny
         out[2, i] = np_
@@ -685,8 +819,7 @@ def integrate_variant(true, u, mv, mw, d, h, b):
         x = true[b, n, 0]
         y = true[b, n, 1]
         psi = true[b, n, 2]
-        c = math.cos(psi)
-        s = math.sin(psi)
+        s, c = sincos(psi)
         for i in range(S):
             x, y, psi, c, s = arc(
                 x, y, psi, c, s, u[b, n, 0] - mv[i, d, n], u[b, n, 1] - mw[i, d, n], h
@@ -764,8 +897,7 @@ def plant_tick(k, u, true, meas, mv, mw, didx, h, sense, noise, seed_index, nois
             x = true[b, n, 0]
             y = true[b, n, 1]
             psi = true[b, n, 2]
-            c = math.cos(psi)
-            s = math.sin(psi)
+            s, c = sincos(psi)
             for i in range(S):
                 ml = cl + (wl - cl) * be
                 mr = cr + (wr - cr) * be
@@ -1116,6 +1248,602 @@ def sweep_block(
                 break
         else:
             done = ticks
+    state.tick[0] = tick0 + done
+    return done
+
+
+# ==============================================================================================
+# The sweep block as structure of arrays (`formctl.loop.fused`)
+#
+# `sweep_block`'s maths lane by lane across variants: every quantity is a contiguous row of B
+# variants ((N, B) per robot quantity, (B,) per variant), each step of the tick is a pass of its
+# own over those rows with the variants innermost (`_soa_plan`, `_soa_control`, `_soa_metrics`,
+# `_soa_integrate`, `_soa_measure`), and the passes call no C library function (the trigonometry
+# is `sincos` and `arctan2`), index with unsigned integers and test no divisor (numpy's error
+# model: every divisor here is nonzero, guarded or a period), so the compiler vectorises each
+# pass over four variants at a time. Each variant's operations are those of `sweep_block`, in
+# the same order, so the two give the same bits (tests/loop/test_soa.py). A variant that has
+# diverged is computed along and its state kept as it was (every write is a select on
+# ``active``), where `sweep_block` skips it; a block stops once every variant has diverged.
+# `soa_supported` says which batches it takes: those without latency compensation
+# (``predict``) and without sharp polylines; `formctl.loop.fused` runs the others on
+# `sweep_block`.
+# ==============================================================================================
+
+#: The lanes of a batch (`soa_lanes` allocates them): the controller's and the metrics' state,
+#: transposed from the (B, N, …) arrays of `ControlState` and `MetricArrays` at a block's start
+#: and back at its end. Rows of (C, N, B) and (N, B) arrays, (B,) per variant.
+Lanes = namedtuple(
+    "Lanes",
+    "true meas ref place theta prev prev_ok stages expd psi_rate u fpsi psiref fresh held hist "
+    "A gain ff alpha theta_lim err2 half_axle lim_ms law ki rows prows fwd left mfwd mleft didx "
+    "seeds noise_std peak sumsq form pathd mv mw sub dist work active bad lx ly st rate s0 wf wp "
+    "px py live s_lead speed length s_place pspeed plength div div_at count lastv spacing crit",
+)
+
+
+def soa_lanes(B: int, N: int, order: int, R: int, S: int) -> Any:
+    """`Lanes` for B variants of N robots, ``order`` filter stages, R rows of command
+    history and S substeps of m a tick (zeros; `sweep_soa_block` fills them from the batch's
+    state)."""
+
+    def z(*shape: int, dtype: Any = np.float64) -> np.ndarray:
+        return np.zeros(shape, dtype)
+
+    u64, flag, i64 = np.uint64, np.bool_, np.int64
+    return Lanes(
+        true=z(3, N, B), meas=z(3, N, B), ref=z(7, N, B), place=z(7, N, B), theta=z(2, N, B),
+        prev=z(3, N, B), prev_ok=z(N, B, dtype=flag), stages=z(3, max(order, 1), N, B),
+        expd=z(2, N, B), psi_rate=z(N, B), u=z(2, N, B), fpsi=z(N, B), psiref=z(N, B),
+        fresh=z(N, B, dtype=flag), held=z(N, B), hist=z(R, 2, N, B), A=z(9, B), gain=z(B),
+        ff=z(B), alpha=z(B), theta_lim=z(2, B), err2=z(B), half_axle=z(N, B), lim_ms=z(N, B),
+        law=z(B, dtype=i64), ki=z(B), rows=z(B, dtype=u64), prows=z(B, dtype=u64),
+        fwd=z(N, B), left=z(N, B), mfwd=z(N, B), mleft=z(N, B), didx=z(B, dtype=u64),
+        seeds=z(B, dtype=u64), noise_std=z(3, B), peak=z(6, N, B), sumsq=z(6, N, B),
+        form=z(N, B), pathd=z(N, B), mv=z(N, B), mw=z(N, B), sub=z(2, S, N, B), dist=z(N, B),
+        work=tuple(z(B) for _ in range(6)), active=z(B, dtype=flag), bad=z(B, dtype=flag),
+        lx=z(B), ly=z(B), st=z(B), rate=z(B), s0=z(B), wf=z(B), wp=z(B), px=z(B), py=z(B),
+        live=z(B, dtype=flag), s_lead=z(B), speed=z(B), length=z(B), s_place=z(B),
+        pspeed=z(B), plength=z(B), div=z(B, dtype=flag), div_at=z(B), count=z(B, dtype=i64),
+        lastv=z(B, dtype=i64), spacing=z(B), crit=z(B, 2),
+    )  # fmt: skip
+
+
+def soa_supported(gains: Any, path: Any) -> bool:
+    """Whether `sweep_soa_block` computes this batch: no latency compensation in any variant
+    and no sharp polyline among the paths (`knot_distance`)."""
+    return not bool(np.any(gains.predict > 0.0)) and int(path.knot_ptr[-1]) == 0
+
+
+#: unsigned loop counters for the passes: numba tests a signed index for being negative (to count
+#: from the end), which makes the addresses opaque to the vectoriser
+_U = np.uint64
+
+_SOA = {"cache": _CACHE, "fastmath": _FAST, "error_model": "numpy", "nogil": True, "_nrt": False}
+
+
+@njit(**_SOA)
+def _soa_plan(table, delta, before, inv_ds, m, rows, speed, length, forward, left, s_leader,
+              t, lx, ly, active, st_, rate_, ref):  # fmt: skip
+    """`plan_variant` for every variant: the leader's progress s_leader (B,) from its
+    position (lx, ly) (B,) (kept where not ``active``), then the references ref (7, N, B);
+    st_, rate_ (B,) scratch. forward, left: (N, B)."""
+    B = s_leader.shape[0]
+    N = forward.shape[0]
+    for b in range(_U(B)):
+        x, y, _, _, c, sn = lookup(table, delta, before, inv_ds, m, rows[b], s_leader[b])
+        s = s_leader[b] + ((lx[b] - x) * c + (ly[b] - y) * sn)
+        s_leader[b] = s if active[b] else s_leader[b]
+        st = speed[b] * t
+        rate = speed[b]
+        if st >= length[b]:
+            st = length[b]
+            rate = 0.0
+        st_[b] = st
+        rate_[b] = rate
+    for n in range(_U(N)):
+        for b in range(_U(B)):
+            s = (st_[b] if n == 0 else s_leader[b]) + forward[n, b]
+            x, y, h, k, c, sn = lookup(table, delta, before, inv_ds, m, rows[b], s)
+            lf = left[n, b]
+            lane = rate_[b] * (1.0 - k * lf)
+            ref[REF_X, n, b] = x - lf * sn
+            ref[REF_Y, n, b] = y + lf * c
+            ref[REF_VX, n, b] = lane * c
+            ref[REF_VY, n, b] = lane * sn
+            ref[REF_HEADING, n, b] = h
+            ref[REF_RATE, n, b] = k * rate_[b]
+            ref[REF_S, n, b] = s
+
+
+@njit(**_SOA)
+def _soa_control(meas, ref, dt, t, A, gain, ff, alpha, order, theta_lim, err2, half_axle,
+                 lim_ms, law, ki, theta, prev, prev_ok, stages, expd, psi_rate, u, fpsi, psiref,
+                 fresh, held, hist, diverged, diverged_at, active, bad, work):  # fmt: skip
+    """`control_variant` for every variant (without latency compensation): the law (6) with
+    the tuning law (12) or integral action. Lanes of `Lanes`; the written ones of several
+    rows are passed row by row (theta, prev, stages, expd, u: tuples of their rows; hist:
+    this tick's two rows), so that the compiler sees rows that cannot overlap; bad (B,) and
+    work (six (B,) arrays) scratch. Robot by robot, each step a loop over the variants (the
+    filter's stages too)."""
+    N, B = meas.shape[1], meas.shape[2]
+    sp_, cp_, dv_, dw_, rw_ = work[0], work[1], work[2], work[3], work[4]
+    for b in range(_U(B)):
+        bad[b] = False
+    for n in range(_U(N)):
+        for b in range(_U(B)):
+            psi = meas[2, n, b]
+            sp, cp = sincos(psi)
+            wv, ww = body_rate(prev[0][n, b], prev[1][n, b], prev[2][n, b], meas[0, n, b],
+                               meas[1, n, b], psi, cp, sp, dt)  # fmt: skip
+            sp_[b] = sp
+            cp_[b] = cp
+            dv_[b] = expd[0][n, b] - wv  # fᵀ(F − ẋ̂) = m − Θ, before filtering
+            dw_[b] = expd[1][n, b] - ww
+            rw_[b] = ww
+        for i in range(_U(order)):
+            for b in range(_U(B)):
+                upd = prev_ok[n, b] & fresh[n, b] & active[b]
+                a = alpha[b]
+                s0 = stages[0][i, n, b]
+                s1 = stages[1][i, n, b]
+                s2 = stages[2][i, n, b]
+                dv = s0 + a * (dv_[b] - s0)
+                dw = s1 + a * (dw_[b] - s1)
+                rw = s2 + a * (rw_[b] - s2)
+                stages[0][i, n, b] = dv if upd else s0
+                stages[1][i, n, b] = dw if upd else s1
+                stages[2][i, n, b] = rw if upd else s2
+                dv_[b] = dv
+                dw_[b] = dw
+                rw_[b] = rw
+        for b in range(_U(B)):
+            act = active[b]
+            x = meas[0, n, b]
+            y = meas[1, n, b]
+            psi = meas[2, n, b]
+            sp = sp_[b]
+            cp = cp_[b]
+            upd = prev_ok[n, b] & fresh[n, b] & act
+            g = gain[b] * dt
+            th0 = theta[0][n, b]
+            th1 = theta[1][n, b]
+            psi_rate[n, b] = rw_[b] if upd else psi_rate[n, b]
+            if upd:
+                th0 = th0 + g * dv_[b]
+                th1 = th1 + g * dw_[b]
+            prev[0][n, b] = x if act else prev[0][n, b]
+            prev[1][n, b] = y if act else prev[1][n, b]
+            prev[2][n, b] = psi if act else prev[2][n, b]
+            prev_ok[n, b] = fresh[n, b] if act else prev_ok[n, b]
+            ex = ref[REF_X, n, b] - x
+            ey = ref[REF_Y, n, b] - y
+            vx = ref[REF_VX, n, b]
+            vy = ref[REF_VY, n, b]
+            kappa_rate = ref[REF_RATE, n, b]
+            f = ff[b]
+            Fx = vx * f + A[0, b] * ex + A[1, b] * ey
+            Fy = vy * f + A[3, b] * ex + A[4, b] * ey
+            F2 = Fx * Fx + Fy * Fy
+            steer = (f > 0.0) & (F2 > 1e-6)
+            direction = arctan2(Fy, Fx)
+            psi_ref = direction if steer else ref[REF_HEADING, n, b]
+            epsi = wrap(psi_ref - psi)
+            Gx = Fx + A[2, b] * epsi
+            Gy = Fy + A[5, b] * epsi
+            fg = cp * Gx + sp * Gy
+            evx = vx - fg * cp
+            evy = vy - fg * sp
+            dFx = -kappa_rate * vy + A[0, b] * evx + A[1, b] * evy
+            dFy = kappa_rate * vx + A[3, b] * evx + A[4, b] * evy
+            turning = (Fx * dFy - Fy * dFx) / F2
+            rate_ff = turning if steer else kappa_rate * f
+            Fpsi = rate_ff + A[6, b] * ex + A[7, b] * ey + A[8, b] * epsi
+            if (law[b] == LAW_INTEGRAL) & fresh[n, b] & (held[n, b] == 0.0):
+                gi = ki[b] * dt
+                th0 = th0 + gi * (cp * ex + sp * ey)  # the along-track error [m]
+                th1 = th1 + gi * epsi
+            v = cp * Gx + sp * Gy + th0
+            om = Fpsi + th1
+            k = saturation(v, om, half_axle[n, b], lim_ms[n, b])
+            theta[0][n, b] = th0 if act else theta[0][n, b]
+            theta[1][n, b] = th1 if act else theta[1][n, b]
+            h = 1.0 if k < 1.0 else 0.0
+            held[n, b] = h if act else held[n, b]
+            u[0][n, b] = v * k if act else u[0][n, b]
+            u[1][n, b] = om * k if act else u[1][n, b]
+            fpsi[n, b] = Fpsi if act else fpsi[n, b]
+            psiref[n, b] = psi_ref if act else psiref[n, b]
+            ok = (
+                (abs(th0) <= theta_lim[0, b])
+                & (abs(th1) <= theta_lim[1, b])
+                & (ex * ex + ey * ey <= err2[b])
+                & math.isfinite(v)
+                & math.isfinite(om)
+            )
+            bad[b] = bad[b] | (not ok)
+    for b in range(_U(B)):
+        if bad[b] and not diverged[b] and active[b]:
+            diverged[b] = True
+            diverged_at[b] = t
+    for n in range(_U(N)):
+        for b in range(_U(B)):
+            act = active[b]
+            stop = act & diverged[b]
+            u0 = 0.0 if stop else u[0][n, b]
+            u1 = 0.0 if stop else u[1][n, b]
+            u[0][n, b] = u0
+            u[1][n, b] = u1
+            expd[0][n, b] = u0 - theta[0][n, b] if act else expd[0][n, b]
+            expd[1][n, b] = u1 - theta[1][n, b] if act else expd[1][n, b]
+            hist[0][n, b] = u0 if act else hist[0][n, b]
+            hist[1][n, b] = u1 if act else hist[1][n, b]
+
+
+@njit(**_SOA)
+def _soa_period(mv, mw, j, didx, live, diverged, active, pmv, pmw, sub):
+    """Tick j's m (mv, mw (T, S, U, N), variant b seeing row didx[b]) into sub (2, S, N, B)
+    substep by substep, and over the period (`period_m`) into pmv, pmw (N, B) where
+    ``active``; live (B,) = not diverged."""
+    S, N = mv.shape[1], mv.shape[3]
+    B = didx.shape[0]
+    for b in range(_U(B)):
+        if active[b]:
+            live[b] = not diverged[b]
+    for n in range(_U(N)):
+        for b in range(_U(B)):
+            d = didx[b]
+            sv = 0.0
+            sw = 0.0
+            for i in range(_U(S)):
+                a = mv[j, i, d, n]
+                c = mw[j, i, d, n]
+                sub[0, i, n, b] = a
+                sub[1, i, n, b] = c
+                sv += a
+                sw += c
+            if active[b]:
+                pmv[n, b] = sv / S
+                pmw[n, b] = sw / S
+
+
+@njit(**_SOA)
+def _soa_place(k, table, delta, before, inv_ds, m, rows, s_leader, true, live, active, lx, ly):
+    """The first half of `place_robots` for every variant: the metric's leader progress
+    s_leader (B,) started at tick 0, and the leader position (lx, ly) (B,) its Newton step
+    takes (the foot of the progress where the variant is not live)."""
+    B = s_leader.shape[0]
+    if k == 0:
+        for b in range(_U(B)):
+            if active[b]:
+                s_leader[b] = 0.0
+                x0 = true[0, 0, b]
+                y0 = true[1, 0, b]
+                if math.isfinite(x0) and math.isfinite(y0):
+                    for _ in range(4):
+                        x, y, _, _, c, sn = lookup(
+                            table, delta, before, inv_ds, m, rows[b], s_leader[b]
+                        )
+                        s_leader[b] += (x0 - x) * c + (y0 - y) * sn
+    for b in range(_U(B)):
+        px = true[0, 0, b]
+        py = true[1, 0, b]
+        x, y, _, _, _, _ = lookup(table, delta, before, inv_ds, m, rows[b], s_leader[b])
+        keep = live[b] & math.isfinite(px) & math.isfinite(py)
+        lx[b] = px if keep else x
+        ly[b] = py if keep else y
+
+
+@njit(**_SOA)
+def _soa_catch_up(s_leader, before, active, catch):
+    """Which variants' metric progress moved by more than `CATCH_UP` (`place_robots`) into
+    catch (B,), their ``before`` set to it; whether any did."""
+    any_ = False
+    for b in range(s_leader.shape[0]):
+        c = active[b] & (abs(s_leader[b] - before[b]) > CATCH_UP)
+        catch[b] = c
+        if c:
+            before[b] = s_leader[b]
+            any_ = True
+    return any_
+
+
+@njit(cache=_CACHE, fastmath=_FAST, inline="always")
+def _soa_add(peak, sumsq, q, n, b, v, counted):
+    """Value v of metric q into its peak and sum of squares (tuples of (N, B) rows) where
+    ``counted``."""
+    p = peak[q][n, b]
+    peak[q][n, b] = v if counted and v > p else p
+    s = sumsq[q][n, b]
+    sumsq[q][n, b] = s + v * v if counted else s
+
+
+@njit(**_SOA)
+def _soa_metrics(k, counted_tick, true, ref, theta, pmv, pmw, live, active, spacing, crit, table,
+                 delta, before, inv_ds, m, rows, s_leader, forward, left, place, peak, sumsq,
+                 count, last_violation, form, pathd, s0, px, py, wf, wp, dist):  # fmt: skip
+    """`metrics_variant` for every variant, after `_soa_place` and the placing `_soa_plan`:
+    rows of `Lanes`; s0, px, py, wf, wp (B,), dist (N, B) scratch. The lane distances (path
+    lookups, which do not vectorise) first, then the rest robot by robot across variants."""
+    N, B = true.shape[1], true.shape[2]
+    for b in range(_U(B)):
+        s = s_leader[b] + forward[0, b]
+        lx, ly, _, _, c0, sn0 = lookup(table, delta, before, inv_ds, m, rows[b], s)
+        s0[b] = s
+        px[b] = lx - left[0, b] * sn0
+        py[b] = ly + left[0, b] * c0
+        wf[b] = 0.0
+        wp[b] = 0.0
+        if live[b] and counted_tick:
+            count[b] += 1
+    for n in range(_U(N)):
+        for b in range(_U(B)):
+            s = s0[b] if n == 0 else place[REF_S, n, b]
+            dist[n, b] = lane_distance(table, delta, before, inv_ds, m, rows[b], true[0, n, b],
+                                       true[1, n, b], s, left[n, b])  # fmt: skip
+    for n in range(_U(N)):
+        for b in range(_U(B)):
+            counted = live[b] and counted_tick
+            x = true[0, n, b]
+            y = true[1, n, b]
+            sx = place[REF_X, n, b]
+            sy = place[REF_Y, n, b]
+            e = norm(x - sx, y - sy)
+            d = dist[n, b]
+            form[n, b] = e if active[b] else form[n, b]
+            pathd[n, b] = d if active[b] else pathd[n, b]
+            if n > 0 or N == 1:
+                wf[b] = max(wf[b], e)
+            wp[b] = max(wp[b], d)
+            r_v = abs(theta[0, n, b] - pmv[n, b])
+            r_w = abs(theta[1, n, b] - pmw[n, b])
+            if not math.isfinite(r_v):  # m unknown (real robots)
+                r_v = 0.0
+                r_w = 0.0
+            ctl = norm(x - ref[REF_X, n, b], y - ref[REF_Y, n, b])
+            if not math.isfinite(ctl):
+                ctl = 0.0
+            _soa_add(peak, sumsq, 0, n, b, e, counted)
+            _soa_add(peak, sumsq, 1, n, b, d, counted)
+            _soa_add(peak, sumsq, 2, n, b, r_v, counted)
+            _soa_add(peak, sumsq, 3, n, b, r_w, counted)
+            if n > 0:
+                actual = norm(x - true[0, n - _U(1), b], y - true[1, n - _U(1), b])
+                want = norm(sx - px[b], sy - py[b])
+                _soa_add(peak, sumsq, 4, n, b, abs(actual - want), counted)
+                px[b] = sx
+                py[b] = sy
+            else:
+                _soa_add(peak, sumsq, 4, n, b, 0.0, counted)
+            _soa_add(peak, sumsq, 5, n, b, ctl, counted)
+    for b in range(_U(B)):
+        if live[b] and (100.0 * wf[b] / spacing[b] > crit[b, 0] or wp[b] > crit[b, 1]):
+            last_violation[b] = k
+
+
+@njit(**_SOA)
+def _soa_integrate(true, rows, u, sub, h, active, work):
+    """`integrate_variant` for every variant: model (1) over one period with m held on each
+    substep (sub (2, S, N, B), `_soa_period`), true (3, N, B) (written through its rows, the
+    tuple ``rows``) kept where not ``active``;
+    work six (B,) arrays scratch."""
+    S, N, B = sub.shape[1], true.shape[1], true.shape[2]
+    tx, ty, tpsi = rows
+    x_, y_, psi_, c_, s_ = work[0], work[1], work[2], work[3], work[4]
+    for n in range(_U(N)):
+        for b in range(_U(B)):
+            psi = true[2, n, b]
+            s, c = sincos(psi)
+            x_[b] = true[0, n, b]
+            y_[b] = true[1, n, b]
+            psi_[b] = psi
+            c_[b] = c
+            s_[b] = s
+        for i in range(_U(S)):
+            for b in range(_U(B)):
+                x, y, psi, c, s = arc(
+                    x_[b], y_[b], psi_[b], c_[b], s_[b], u[0, n, b] - sub[0, i, n, b],
+                    u[1, n, b] - sub[1, i, n, b], h,
+                )  # fmt: skip
+                x_[b] = x
+                y_[b] = y
+                psi_[b] = psi
+                c_[b] = c
+                s_[b] = s
+        for b in range(_U(B)):
+            act = active[b]
+            tx[n, b] = x_[b] if act else tx[n, b]
+            ty[n, b] = y_[b] if act else ty[n, b]
+            tpsi[n, b] = psi_[b] if act else tpsi[n, b]
+
+
+@njit(**_SOA)
+def _soa_measure(true, meas, noise, j, seeds, noise_std, active):
+    """The measurement after the step: meas = true + noise_std·noise[j] (3, N, B), where
+    ``active``."""
+    N, B = true.shape[1], true.shape[2]
+    for c in range(3):
+        for n in range(_U(N)):
+            for b in range(_U(B)):
+                v = true[c, n, b] + noise_std[c, b] * noise[j, seeds[b], n, c]
+                meas[c, n, b] = v if active[b] else meas[c, n, b]
+
+
+@njit(cache=_CACHE, fastmath=_FAST, inline="always")
+def _rows6(a):
+    """The six rows of a (6, N, B) array, as a tuple."""
+    return (a[0], a[1], a[2], a[3], a[4], a[5])
+
+
+@njit(cache=_CACHE, fastmath=_FAST, nogil=True, **_NO_REFCOUNTS)
+def sweep_soa_block(
+    k0, ticks, dt, h, sense_every, mv, mw, didx, noise, seed_index, noise_std, true, meas, path,
+    plan, ref, gains, state, acc, L, lanes,
+):  # fmt: skip
+    """`sweep_block` computed as structure of arrays (the section's header): the same
+    arguments and results, L the `Lanes` (`soa_lanes`) of the variants ``lanes`` (A,) — those
+    not diverged at the block's start, lane a holding variant lanes[a]: their state is copied
+    into the lanes at the start and back at the end, and a variant that diverged in an earlier
+    block costs nothing. ``ref`` is not written (the references live in L.ref). Returns the
+    ticks done, as `sweep_block`."""
+    B, N = lanes.shape[0], true.shape[1]  # B: the lanes
+    th, diverged = state.theta, state.diverged
+    R = state.hist.shape[0]
+    order = gains.order
+    for a in range(B):
+        b = lanes[a]
+        L.rows[a] = plan.rows[b]
+        L.prows[a] = acc.places.rows[b]
+        L.didx[a] = didx[b]
+        L.seeds[a] = seed_index[b]
+        L.active[a] = not diverged[b]
+        L.live[a] = acc.live[b]
+        L.div[a] = diverged[b]
+        L.div_at[a] = state.diverged_at[b]
+        L.s_lead[a] = plan.s_leader[b]
+        L.speed[a] = plan.speed[b]
+        L.length[a] = plan.length[b]
+        L.s_place[a] = acc.places.s_leader[b]
+        L.pspeed[a] = acc.places.speed[b]
+        L.plength[a] = acc.places.length[b]
+        L.count[a] = acc.count[b]
+        L.lastv[a] = acc.last_violation[b]
+        L.spacing[a] = acc.spacing[b]
+        L.crit[a, 0] = acc.crit[b, 0]
+        L.crit[a, 1] = acc.crit[b, 1]
+        for c in range(3):
+            L.noise_std[c, a] = noise_std[b, c]
+            for r in range(3):
+                L.A[3 * c + r, a] = gains.A[b, c, r]
+        L.gain[a] = gains.gain[b]
+        L.ff[a] = gains.ff[b]
+        L.alpha[a] = gains.alpha[b]
+        L.err2[a] = gains.err2[b]
+        L.law[a] = gains.law[b]
+        L.ki[a] = gains.ki[b]
+        L.theta_lim[0, a] = gains.theta_lim[b, 0]
+        L.theta_lim[1, a] = gains.theta_lim[b, 1]
+        for n in range(N):
+            L.fwd[n, a] = plan.forward[b, n]
+            L.left[n, a] = plan.left[b, n]
+            L.mfwd[n, a] = acc.places.forward[b, n]
+            L.mleft[n, a] = acc.places.left[b, n]
+            L.half_axle[n, a] = gains.half_axle[b, n]
+            L.lim_ms[n, a] = gains.lim_ms[b, n]
+            for c in range(3):
+                L.true[c, n, a] = true[b, n, c]
+                L.meas[c, n, a] = meas[b, n, c]
+                L.prev[c, n, a] = state.prev[b, n, c]
+            for c in range(2):
+                L.theta[c, n, a] = th[b, n, c]
+                L.expd[c, n, a] = state.expd[b, n, c]
+                L.u[c, n, a] = state.u[b, n, c]
+                for r in range(R):
+                    L.hist[r, c, n, a] = state.hist[r, b, n, c]
+            for q in range(3):
+                for i in range(order):
+                    L.stages[q, i, n, a] = state.stages[q, i, b, n]
+            for q in range(6):
+                L.peak[q, n, a] = acc.peak[q, b, n]
+                L.sumsq[q, n, a] = acc.sumsq[q, b, n]
+            L.prev_ok[n, a] = state.prev_ok[b, n]
+            L.fresh[n, a] = state.fresh[b, n]
+            L.held[n, a] = state.held[b, n]
+            L.psi_rate[n, a] = state.psi_rate[b, n]
+            L.fpsi[n, a] = state.fpsi[b, n]
+            L.psiref[n, a] = state.psiref[b, n]
+            L.form[n, a] = acc.form[b, n]
+            L.pathd[n, a] = acc.path[b, n]
+            L.mv[n, a] = acc.mv[b, n]
+            L.mw[n, a] = acc.mw[b, n]
+    T, D, bf, ids, m = path.table, path.delta, path.before, path.inv_ds, path.m
+    tick0 = state.tick[0]
+    done = 0
+    alive = False
+    for b in range(B):
+        alive = alive or L.active[b]
+    for j in range(ticks if alive else 0):
+        k = k0 + j
+        t = k * dt
+        for b in range(B):
+            L.lx[b] = L.meas[0, 0, b]
+            L.ly[b] = L.meas[1, 0, b]
+        _soa_plan(T, D, bf, ids, m, L.rows, L.speed, L.length, L.fwd, L.left, L.s_lead,
+                  t, L.lx, L.ly, L.active, L.st, L.rate, L.ref)  # fmt: skip
+        r = (tick0 + j) % R
+        _soa_control(
+            L.meas, L.ref, dt, t, L.A, L.gain, L.ff, L.alpha, order, L.theta_lim, L.err2,
+            L.half_axle, L.lim_ms, L.law, L.ki, (L.theta[0], L.theta[1]),
+            (L.prev[0], L.prev[1], L.prev[2]), L.prev_ok, (L.stages[0], L.stages[1], L.stages[2]),
+            (L.expd[0], L.expd[1]), L.psi_rate, (L.u[0], L.u[1]), L.fpsi, L.psiref, L.fresh,
+            L.held, (L.hist[r, 0], L.hist[r, 1]), L.div, L.div_at, L.active, L.bad,
+            L.work,
+        )  # fmt: skip
+        _soa_period(mv, mw, j, L.didx, L.live, L.div, L.active, L.mv, L.mw, L.sub)
+        _soa_place(k, T, D, bf, ids, m, L.prows, L.s_place, L.true, L.live, L.active,
+                   L.lx, L.ly)  # fmt: skip
+        for b in range(B):
+            L.s0[b] = L.s_place[b]
+        _soa_plan(T, D, bf, ids, m, L.prows, L.pspeed, L.plength, L.mfwd, L.mleft,
+                  L.s_place, t, L.lx, L.ly, L.active, L.st, L.rate, L.place)  # fmt: skip
+        for _ in range(3):
+            if not _soa_catch_up(L.s_place, L.s0, L.active, L.bad):
+                break
+            _soa_plan(T, D, bf, ids, m, L.prows, L.pspeed, L.plength, L.mfwd,
+                      L.mleft, L.s_place, t, L.lx, L.ly, L.bad, L.st, L.rate,
+                      L.place)  # fmt: skip
+        _soa_metrics(
+            k, t >= acc.settle - 1e-9, L.true, L.ref, L.theta, L.mv, L.mw, L.live, L.active,
+            L.spacing, L.crit, T, D, bf, ids, m, L.prows, L.s_place, L.mfwd, L.mleft,
+            L.place, _rows6(L.peak), _rows6(L.sumsq), L.count, L.lastv, L.form, L.pathd, L.s0,
+            L.px, L.py, L.wf, L.wp, L.dist,
+        )  # fmt: skip
+        _soa_integrate(L.true, (L.true[0], L.true[1], L.true[2]), L.u, L.sub, h, L.active,
+                       L.work)  # fmt: skip
+        if (k + 1) % sense_every == 0:
+            _soa_measure(L.true, L.meas, noise, j, L.seeds, L.noise_std, L.active)
+        alive = False
+        for b in range(B):
+            L.active[b] = not L.div[b]
+            alive = alive or L.active[b]
+        done = j + 1
+        if not alive:
+            break
+    for a in range(B):
+        b = lanes[a]
+        acc.live[b] = L.live[a]
+        diverged[b] = L.div[a]
+        state.diverged_at[b] = L.div_at[a]
+        plan.s_leader[b] = L.s_lead[a]
+        acc.places.s_leader[b] = L.s_place[a]
+        acc.count[b] = L.count[a]
+        acc.last_violation[b] = L.lastv[a]
+        for n in range(N):
+            for c in range(3):
+                true[b, n, c] = L.true[c, n, a]
+                meas[b, n, c] = L.meas[c, n, a]
+                state.prev[b, n, c] = L.prev[c, n, a]
+            for c in range(2):
+                th[b, n, c] = L.theta[c, n, a]
+                state.expd[b, n, c] = L.expd[c, n, a]
+                state.u[b, n, c] = L.u[c, n, a]
+                for r in range(R):
+                    state.hist[r, b, n, c] = L.hist[r, c, n, a]
+            for q in range(3):
+                for i in range(order):
+                    state.stages[q, i, b, n] = L.stages[q, i, n, a]
+            for q in range(6):
+                acc.peak[q, b, n] = L.peak[q, n, a]
+                acc.sumsq[q, b, n] = L.sumsq[q, n, a]
+            state.prev_ok[b, n] = L.prev_ok[n, a]
+            state.held[b, n] = L.held[n, a]
+            state.psi_rate[b, n] = L.psi_rate[n, a]
+            state.fpsi[b, n] = L.fpsi[n, a]
+            state.psiref[b, n] = L.psiref[n, a]
+            acc.form[b, n] = L.form[n, a]
+            acc.path[b, n] = L.pathd[n, a]
+            acc.mv[b, n] = L.mv[n, a]
+            acc.mw[b, n] = L.mw[n, a]
     state.tick[0] = tick0 + done
     return done
 

@@ -22,11 +22,19 @@ from formctl.loop.recorder import Recorder
 
 
 def run_fused(
-    batch: Batch, sim: SimBackend, rec: Recorder, ticks: int, progress: Progress | None = None
+    batch: Batch,
+    sim: SimBackend,
+    rec: Recorder,
+    ticks: int,
+    progress: Progress | None = None,
+    lanes: bool = True,
 ) -> LoopResult:
     """Simulate ``ticks`` ticks of ``batch`` on ``sim``, recording into ``rec``; stops early
     when every variant diverged or on KeyboardInterrupt (``interrupted``, what was recorded
-    is kept). ``progress(ticks_done, ticks)`` after each block."""
+    is kept). ``progress(ticks_done, ticks)`` after each block. A sweep's batch (ideal
+    plant, no time series) runs as structure of arrays (`kernels.sweep_soa_block`) where
+    `kernels.soa_supported` allows it and ``lanes`` is true, else on `kernels.sweep_block`:
+    the same bits either way."""
     planner = batch.planner
     c = Controller(batch.params, batch.initial.shape[1])
     dt = sim.dt
@@ -41,13 +49,26 @@ def run_fused(
         keep = rec.keep
         acc = rec.accumulators()
         none = (np.zeros((kernels.CHANNELS, 0, *ref.shape[1:])), np.zeros(0), np.ones((0, 1), bool))
+        view = sim.block_view()
+        soa = lanes and not keep and not view.plant.active and kernels.soa_supported(gains, path)
+        shape = (ref.shape[2], gains.order, state.hist.shape[0], view.mv.shape[1])
+        lanes_of: dict[int, tuple] = {}  # the lanes of A variants (`kernels.soa_lanes`), by A
         while k < ticks:
             w = sim.block_view()
             n = min(ticks - k, w.ticks, rec.room) if keep else min(ticks - k, w.ticks)
             buf, rec_t, alive = rec.slots() if keep else none
             # One kernel per kind of block, each its own cached library: a command loads only
             # the one it runs (`kernels.sim_block`).
-            if not w.plant.active and not keep:
+            if soa:
+                live = np.flatnonzero(~state.diverged)  # a diverged variant gets no lane
+                if len(live) not in lanes_of:
+                    lanes_of[len(live)] = kernels.soa_lanes(len(live), *shape)
+                done = kernels.sweep_soa_block(
+                    k, n, dt, sim.h, sim.sense_every, w.mv, w.mw, w.didx, w.noise, w.seed_index,
+                    w.noise_std, w.true, w.meas, path, plan, ref, gains, state, acc,
+                    lanes_of[len(live)], live,
+                )  # fmt: skip
+            elif not w.plant.active and not keep:
                 done = kernels.sweep_block(
                     k, n, dt, sim.h, sim.sense_every, w.mv, w.mw, w.didx, w.noise, w.seed_index,
                     w.noise_std, w.true, w.meas, path, plan, ref, gains, state, acc,
