@@ -360,6 +360,71 @@ def report_of_200(work: Path) -> None:
     print(line + f"; opens in {t:.2f} s in headless Chromium beyond a blank page (target < 2 s)")
 
 
+def kernel_ns(points: int, repeat: int, lanes: bool) -> float:
+    """ns per nominal robot-step (scenarios × robots × ticks, diverged ones counted in full) of
+    the sweep's compiled block on the column3 μ sweep of ``points`` values in batches of 128
+    (the command's in-process batch), ``lanes``: `kernels.sweep_soa_block`, else
+    `kernels.sweep_block`. Only the blocks are timed, not building the batches."""
+    from formctl.loop.fused import run_fused
+    from formctl.loop.runner import build_batch, recorder, simulator
+
+    base = load_scenario(COLUMN3)
+    mus = np.logspace(-4, 0, points)
+    scen = [
+        base.model_copy(update={"controller": base.controller.model_copy(update={"mu": float(m)})})
+        for m in mus
+    ]
+    ticks = base.time.ticks
+
+    def once() -> float:
+        seconds = 0.0
+        for i in range(0, points, 128):
+            batch = build_batch(scen[i : i + 128])
+            sim = simulator(batch)
+            rec = recorder(batch, False, sim.block)
+            start = time.perf_counter()
+            run_fused(batch, sim, rec, ticks, lanes=lanes)
+            seconds += time.perf_counter() - start
+        return seconds
+
+    once()  # warm-up: the compiled kernels
+    return best_of(repeat, once) / (points * base.formation.robots * ticks) * 1e9
+
+
+def compute_limit(repeat: int, sizes: list[int]) -> None:
+    """The sweep against its compute limit, measured in this run: the compiled sweep tick's ns
+    per nominal robot-step (structure of arrays; variant by variant beside it), then the whole
+    command `formctl sweep 'mu=logspace(-4,0,N)' --no-baseline --no-plots` at each N, in this
+    process and with ``--workers 2``, as seconds and as multiples of the limit (the kernel's
+    ns × N × robots × ticks: what the simulation alone costs on one core)."""
+    base = load_scenario(COLUMN3)
+    robots, ticks = base.formation.robots, base.time.ticks
+    soa = kernel_ns(1000, repeat, lanes=True)
+    by_variant = kernel_ns(1000, repeat, lanes=False)
+    print(f"load average before: {os.getloadavg()[0]:.2f} (2 cores)")
+    print("Sweep kernel, column3 μ = logspace(-4, 0, 1000) (a third diverge), batches of 128:")
+    print(f"  structure of arrays (sweep_soa_block)  {soa:6.1f} ns per nominal robot-step")
+    print(
+        f"  variant by variant (sweep_block)       {by_variant:6.1f} ns per nominal robot-step "
+        f"({by_variant / soa:.2f}× the lanes)"
+    )
+    print(f"{'whole command':34} {'seconds':>8} {'× limit':>8} {'--workers 2':>12} {'gain':>6}")
+    with tempfile.TemporaryDirectory() as tmp_name:
+        tmp = Path(tmp_name)
+        for n in sizes:
+            limit = soa * 1e-9 * n * robots * ticks
+            grid = [f"mu=logspace(-4,0,{n})", "--no-baseline"]
+            if n > 10_000:
+                grid.append("--yes")
+            one, _ = command(tmp / f"a{n}", *grid)
+            two, _ = command(tmp / f"b{n}", *grid, "--workers", "2")
+            print(
+                f"  {n:>7,} points (limit {limit:6.2f} s) {one:>7.2f}s {one / limit:>7.2f}× "
+                f"{two:>11.2f}s {one / two:>5.2f}×"
+            )
+    print(f"load average after: {os.getloadavg()[0]:.2f}\n")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--points", type=int, default=1000, help="μ values of the sweep")
@@ -368,7 +433,14 @@ def main() -> None:
     ap.add_argument("--tracker-only", action="store_true", help="only the tracker figures")
     ap.add_argument("--tracker-frames", type=int, default=300, help="frames of the tracker bench")
     ap.add_argument("--startup-only", action="store_true", help="only the start-up figures")
+    ap.add_argument("--limit-only", action="store_true", help="only the compute-limit figures")
+    ap.add_argument(
+        "--points100k", action="store_true", help="also the 10⁵-point sweep against the limit"
+    )
     args = ap.parse_args()
+    if args.limit_only:
+        compute_limit(args.repeat, [1000, 10_000] + ([100_000] if args.points100k else []))
+        return
     if not args.tracker_only:
         startup(args.repeat)
     if args.startup_only:
@@ -377,6 +449,7 @@ def main() -> None:
         tracker_bench(args.tracker_frames)
         return
 
+    compute_limit(args.repeat, [1000, 10_000] + ([100_000] if args.points100k else []))
     base = load_scenario(COLUMN3)
     ticks, dt, robots = base.time.ticks, base.time.dt, base.formation.robots
     print(

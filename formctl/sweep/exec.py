@@ -7,7 +7,7 @@ process pool (``--workers`` on the physics backend) or a Dask cluster's
 ``Client(address).get_executor()`` (``--scheduler``), all made by `open_executor`; the executor
 interface is the only seam. Dask is imported only when a scheduler is asked for.
 
-Why threads. The compiled simulation (`formctl.kernels.sweep_block`) releases the GIL, so N
+Why threads. The compiled simulation (`formctl.kernels.sweep_soa_block`) releases the GIL, so N
 threads of this process simulate N batches at once, and none of them re-imports formctl and
 re-loads the compiled kernels as a spawned process does (about a second each). Only the
 Python around a batch (building its scenarios and pieces, its rows) is serialised. A process
