@@ -1319,7 +1319,16 @@ def soa_supported(gains: Any, path: Any) -> bool:
 #: from the end), which makes the addresses opaque to the vectoriser
 _U = np.uint64
 
-_SOA = {"cache": _CACHE, "fastmath": _FAST, "error_model": "numpy", "nogil": True, "_nrt": False}
+#: the passes' options: numpy's error model (no test of each divisor, a branch that stops the
+#: vectoriser; every divisor of the passes is nonzero or its quotient unused), no reference
+#: counting (they allocate nothing), the GIL released
+_SOA: dict[str, Any] = {
+    "cache": _CACHE,
+    "fastmath": _FAST,
+    "error_model": "numpy",
+    "nogil": True,
+    "_nrt": False,
+}
 
 
 @njit(**_SOA)
