@@ -1558,22 +1558,27 @@ def _soa_catch_up(s_leader, before, active, catch):
 
 
 @njit(cache=_CACHE, fastmath=_FAST, inline="always")
-def _soa_add(peak, sumsq, q, n, b, v, counted):
-    """Value v of metric q into its peak and sum of squares (tuples of (N, B) rows) where
-    ``counted``."""
-    p = peak[q][n, b]
-    peak[q][n, b] = v if counted and v > p else p
-    s = sumsq[q][n, b]
-    sumsq[q][n, b] = s + v * v if counted else s
+def _soa_add(peak, sumsq, v, n, live, counted_tick):
+    """One metric's values v (B,) of robot n into its peak and sum of squares (N, B) where the
+    tick counts (``live`` and ``counted_tick``)."""
+    for b in range(_U(v.shape[0])):
+        counted = live[b] and counted_tick
+        x = v[b]
+        p = peak[n, b]
+        peak[n, b] = x if counted and x > p else p
+        s = sumsq[n, b]
+        sumsq[n, b] = s + x * x if counted else s
 
 
 @njit(**_SOA)
 def _soa_metrics(k, counted_tick, true, ref, theta, pmv, pmw, live, active, spacing, crit, table,
                  delta, before, inv_ds, m, rows, s_leader, forward, left, place, peak, sumsq,
-                 count, last_violation, form, pathd, s0, px, py, wf, wp, dist):  # fmt: skip
+                 count, last_violation, form, pathd, s0, px, py, wf, wp, dist, vals):  # fmt: skip
     """`metrics_variant` for every variant, after `_soa_place` and the placing `_soa_plan`:
-    rows of `Lanes`; s0, px, py, wf, wp (B,), dist (N, B) scratch. The lane distances (path
-    lookups, which do not vectorise) first, then the rest robot by robot across variants."""
+    rows of `Lanes` (peak, sumsq: tuples of their six rows); s0, px, py, wf, wp (B,), dist
+    (N, B), vals (six (B,) arrays) scratch. The lane distances (path lookups, which do not
+    vectorise) first, then robot by robot each quantity in a loop over the variants of its
+    own (few arrays a loop: the compiler checks each pair it writes and reads for overlap)."""
     N, B = true.shape[1], true.shape[2]
     for b in range(_U(B)):
         s = s_leader[b] + forward[0, b]
@@ -1590,41 +1595,51 @@ def _soa_metrics(k, counted_tick, true, ref, theta, pmv, pmw, live, active, spac
             s = s0[b] if n == 0 else place[REF_S, n, b]
             dist[n, b] = lane_distance(table, delta, before, inv_ds, m, rows[b], true[0, n, b],
                                        true[1, n, b], s, left[n, b])  # fmt: skip
+    v0, v1, v2, v3, v4, v5 = vals
     for n in range(_U(N)):
         for b in range(_U(B)):
-            counted = live[b] and counted_tick
-            x = true[0, n, b]
-            y = true[1, n, b]
-            sx = place[REF_X, n, b]
-            sy = place[REF_Y, n, b]
-            e = norm(x - sx, y - sy)
+            e = norm(true[0, n, b] - place[REF_X, n, b], true[1, n, b] - place[REF_Y, n, b])
             d = dist[n, b]
+            v0[b] = e
+            v1[b] = d
             form[n, b] = e if active[b] else form[n, b]
             pathd[n, b] = d if active[b] else pathd[n, b]
+        for b in range(_U(B)):
             if n > 0 or N == 1:
-                wf[b] = max(wf[b], e)
-            wp[b] = max(wp[b], d)
+                wf[b] = max(wf[b], v0[b])
+            wp[b] = max(wp[b], v1[b])
+        for b in range(_U(B)):
             r_v = abs(theta[0, n, b] - pmv[n, b])
             r_w = abs(theta[1, n, b] - pmw[n, b])
             if not math.isfinite(r_v):  # m unknown (real robots)
                 r_v = 0.0
                 r_w = 0.0
-            ctl = norm(x - ref[REF_X, n, b], y - ref[REF_Y, n, b])
+            ctl = norm(true[0, n, b] - ref[REF_X, n, b], true[1, n, b] - ref[REF_Y, n, b])
             if not math.isfinite(ctl):
                 ctl = 0.0
-            _soa_add(peak, sumsq, 0, n, b, e, counted)
-            _soa_add(peak, sumsq, 1, n, b, d, counted)
-            _soa_add(peak, sumsq, 2, n, b, r_v, counted)
-            _soa_add(peak, sumsq, 3, n, b, r_w, counted)
-            if n > 0:
+            v2[b] = r_v
+            v3[b] = r_w
+            v5[b] = ctl
+        if n > 0:
+            for b in range(_U(B)):
+                x = true[0, n, b]
+                y = true[1, n, b]
+                sx = place[REF_X, n, b]
+                sy = place[REF_Y, n, b]
                 actual = norm(x - true[0, n - _U(1), b], y - true[1, n - _U(1), b])
                 want = norm(sx - px[b], sy - py[b])
-                _soa_add(peak, sumsq, 4, n, b, abs(actual - want), counted)
+                v4[b] = abs(actual - want)
                 px[b] = sx
                 py[b] = sy
-            else:
-                _soa_add(peak, sumsq, 4, n, b, 0.0, counted)
-            _soa_add(peak, sumsq, 5, n, b, ctl, counted)
+        else:
+            for b in range(_U(B)):
+                v4[b] = 0.0
+        _soa_add(peak[0], sumsq[0], v0, n, live, counted_tick)
+        _soa_add(peak[1], sumsq[1], v1, n, live, counted_tick)
+        _soa_add(peak[2], sumsq[2], v2, n, live, counted_tick)
+        _soa_add(peak[3], sumsq[3], v3, n, live, counted_tick)
+        _soa_add(peak[4], sumsq[4], v4, n, live, counted_tick)
+        _soa_add(peak[5], sumsq[5], v5, n, live, counted_tick)
     for b in range(_U(B)):
         if live[b] and (100.0 * wf[b] / spacing[b] > crit[b, 0] or wp[b] > crit[b, 1]):
             last_violation[b] = k
@@ -1805,7 +1820,7 @@ def sweep_soa_block(
             k, t >= acc.settle - 1e-9, L.true, L.ref, L.theta, L.mv, L.mw, L.live, L.active,
             L.spacing, L.crit, T, D, bf, ids, m, L.prows, L.s_place, L.mfwd, L.mleft,
             L.place, _rows6(L.peak), _rows6(L.sumsq), L.count, L.lastv, L.form, L.pathd, L.s0,
-            L.px, L.py, L.wf, L.wp, L.dist,
+            L.px, L.py, L.wf, L.wp, L.dist, L.work,
         )  # fmt: skip
         _soa_integrate(L.true, (L.true[0], L.true[1], L.true[2]), L.u, L.sub, h, L.active,
                        L.work)  # fmt: skip
