@@ -1,6 +1,7 @@
-"""Compiled per-robot equations, one section per node of the paper's loop: path lookup,
-planning, disturbance m(t), differentiator, controller (6)+(12), kinematics (1) and
-saturation, metrics, and the fused simulator block.
+"""Compiled per-robot equations, one section per node of the paper's loop: angles and
+trigonometry, path lookup, planning, disturbance m(t), differentiator, controller (6)+(12),
+kinematics (1) and saturation, metrics, the fused simulator block, and the sweep block as
+structure of arrays.
 
 **Why one file.** Every function here is compiled by numba with ``cache=True`` (where a cache
 can be written: `_cache_writable`). Numba's cache decides whether a cached machine-code entry
