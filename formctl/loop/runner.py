@@ -144,11 +144,11 @@ def cached(*functions: object) -> bool:
 
 
 def kernels_cached() -> bool:
-    """`cached` for the kernels a run needs (the three blocks and `block_metrics`; about 20 s
+    """`cached` for the kernels a run needs (the four blocks and `block_metrics`; about 20 s
     to compile)."""
     from formctl import kernels
 
-    blocks = (kernels.sweep_block, kernels.record_block, kernels.sim_block)
+    blocks = (kernels.sweep_soa_block, kernels.sweep_block, kernels.record_block, kernels.sim_block)
     return cached(*blocks, kernels.block_metrics)
 
 
@@ -164,6 +164,8 @@ def warm_up() -> None:
         simulate([scenario], keep=True)
     batch = build_batch([s])
     run_loop(batch, simulator(batch), recorder(batch, False), 3)
+    sim = simulator(batch)  # the variant-by-variant sweep block (batches the lanes do not take)
+    run_fused(batch, sim, recorder(batch, False, sim.block), 3, lanes=False)
     from formctl.differentiator import differentiate
 
     differentiate(np.zeros((3, 1, 1, 3)), 0.01, "lowpass", 0.03)

@@ -101,3 +101,13 @@ def test_batches_the_lanes_do_not_cover_run_variant_by_variant():
     smooth = build_batch([c]).paths.kernel_args()
     assert kernels.soa_supported(gains, smooth)
     assert not kernels.soa_supported(gains._replace(predict=np.ones_like(gains.predict)), smooth)
+
+
+def test_warm_up_compiles_both_sweep_blocks():
+    """`formctl compile` (`warm_up`) leaves both sweep kernels compiled or loaded: a sweep whose
+    batch the lanes do not take must not compile on its first run."""
+    from formctl.loop.runner import warm_up
+
+    warm_up()
+    assert kernels.sweep_soa_block.signatures
+    assert kernels.sweep_block.signatures
