@@ -158,6 +158,8 @@ def warm_up() -> None:
         simulate([scenario], keep=True)
     batch = build_batch([s])
     run_loop(batch, simulator(batch), recorder(batch, False), 3)
+    sim = simulator(batch)  # the variant-by-variant sweep block (batches the lanes do not take)
+    run_fused(batch, sim, recorder(batch, False, sim.block), 3, lanes=False)
     from formctl.differentiator import differentiate
 
     differentiate(np.zeros((3, 1, 1, 3)), 0.01, "lowpass", 0.03)
