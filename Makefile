@@ -20,8 +20,10 @@ install: $(STAMP)
 run: $(STAMP)
 	$(BIN)/formctl run scenarios/column3.yaml
 
+# the suite on every core (pytest-xdist), realtime tests included; TEST_WORKERS=0 runs it serially
+TEST_WORKERS ?= auto
 test: $(STAMP)
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadgroup
 
 lint: $(STAMP)
 	$(BIN)/ruff check formctl tests bench

@@ -72,6 +72,17 @@ def session_pose_key() -> bytes:
     return key
 
 
+def pytest_configure(config: pytest.Config) -> None:
+    """Under pytest-xdist the controller compiles (or loads) the kernels before it starts the
+    workers, so every worker loads them from numba's cache instead of each compiling them at
+    once (two compiles of about 20 s of CPU each on a 2-core machine)."""
+    workers = getattr(config.option, "numprocesses", None)
+    if workers and not hasattr(config, "workerinput") and not config.option.collectonly:
+        from formctl.loop.runner import warm_up
+
+        warm_up()
+
+
 @pytest.fixture(scope="session", autouse=True)
 def _compiled_kernels() -> None:
     """Compile (or load) the simulation kernels once before any test, as a first `formctl run`

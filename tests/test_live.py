@@ -63,6 +63,7 @@ async def _client(port: int) -> tuple[dict[str, str], dict[str, list[bytes]]]:
     return schemas, got
 
 
+@pytest.mark.realtime
 def test_live_view_sends_scene_and_plot_messages(tmp_path):
     port = _free_port()
     cmd = [

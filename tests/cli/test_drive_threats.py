@@ -32,6 +32,8 @@ from tests.cli.test_robots import (
     run_folder,
 )
 
+pytestmark = pytest.mark.realtime
+
 ROOT = Path(__file__).resolve().parents[2]
 
 

@@ -10,6 +10,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 from typer.testing import CliRunner
 
 from formctl.cli import app
@@ -143,6 +144,7 @@ SimBackend.advance = advance
 """
 
 
+@pytest.mark.realtime
 def test_a_stop_signal_ends_a_simulation_between_blocks_as_an_interrupt(tmp_path):
     """`formctl run` and `formctl sweep` hold the first stop signal and end at the next block's
     end: exit 130, one line saying so, no traceback, the folder written as interrupted. (Raised

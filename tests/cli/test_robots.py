@@ -129,6 +129,7 @@ def adaptive_and_baseline(tmp_path_factory, stopped):
     return runs
 
 
+@pytest.mark.realtime
 def test_a_normal_drive_writes_the_run_folder_and_stops_the_robots(adaptive_and_baseline):
     result, folder, speeds, last = adaptive_and_baseline["adaptive"]
     assert result.exit_code == 0, result.output
@@ -149,6 +150,7 @@ def test_a_normal_drive_writes_the_run_folder_and_stops_the_robots(adaptive_and_
     assert "results:" in result.output and "missed deadlines" in result.output
 
 
+@pytest.mark.realtime
 def test_the_formation_follows_the_path_within_the_papers_criteria(adaptive_and_baseline):
     # the paper: formation within 5 % of the 0.2 m spacing, path within 0.01 m (steady regime)
     _, folder, _, _ = adaptive_and_baseline["adaptive"]
@@ -158,6 +160,7 @@ def test_the_formation_follows_the_path_within_the_papers_criteria(adaptive_and_
     assert v["pass"]
 
 
+@pytest.mark.realtime
 def test_the_adaptive_contour_beats_the_baseline_under_disturbance(adaptive_and_baseline):
     (_, fa, _, _), (rb, fb, speeds, _) = (
         adaptive_and_baseline["adaptive"],
@@ -177,6 +180,7 @@ def test_the_adaptive_contour_beats_the_baseline_under_disturbance(adaptive_and_
 # Faults: every one ends with zero speeds at the robots and one clear error line
 
 
+@pytest.mark.realtime
 @pytest.mark.parametrize(
     ("fault", "message"),
     [
@@ -202,6 +206,7 @@ def test_a_link_fault_stops_every_robot_with_a_clear_error(tmp_path, fault, mess
     assert (run_folder(tmp_path) / "INCOMPLETE").exists()
 
 
+@pytest.mark.realtime
 def test_stale_poses_stop_every_robot(tmp_path, stopped):
     port = free_udp_port()
     with emulator_for([], tracker_port=port, faults=[Fault("tracker-off", after=60)]) as emu:
@@ -224,6 +229,7 @@ def test_stale_poses_stop_every_robot(tmp_path, stopped):
     assert summary["robots"]["stale_pose_stops"] == 1
 
 
+@pytest.mark.realtime
 def test_no_robot_answers(tmp_path):
     with Emulator(1, faults=[Fault("silence")]) as emu:
         result = drive(
@@ -247,6 +253,7 @@ def test_no_robot_answers(tmp_path):
 # Signals, in a real subprocess
 
 
+@pytest.mark.realtime
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_a_signal_mid_drive_stops_the_robots_and_keeps_the_results(
     tmp_path, sig, wait_for, stopped
@@ -296,6 +303,7 @@ def test_a_signal_mid_drive_stops_the_robots_and_keeps_the_results(
     assert (folder / "INCOMPLETE").exists()  # marked as not finished, by results.py's rule
 
 
+@pytest.mark.realtime
 def test_drive_against_formctl_emulate(tmp_path):
     """The two commands as a user runs them: `formctl emulate` in its own process, `formctl
     drive --port socket://…` without a scenario (column3's leader path, odometry, 20 Hz)."""
@@ -458,6 +466,7 @@ sys.meta_path.insert(0, _Slow())
 """
 
 
+@pytest.mark.realtime
 @pytest.mark.parametrize("command", [["validate", SCENARIO], ["emulate", "--duration", "5"]])
 def test_sigterm_while_the_command_starts_is_a_clean_interrupt(command, tmp_path, wait_for):
     """SIGTERM in the first ~0.3 s (while the command modules are imported) is an
@@ -511,6 +520,7 @@ def test_list_ports_json_is_a_list_of_ports():
     assert all({"device", "vid_pid", "role", "description"} <= set(p) for p in ports)
 
 
+@pytest.mark.realtime
 def test_drive_json_prints_the_brief_summary_and_the_links(tmp_path):
     with emulator_for([]) as emu:
         result = drive(emu, tmp_path, "--duration", "1", "--json")

@@ -61,6 +61,7 @@ def drive(s: Scenario, emu: Emulator, root: Path, **kw) -> DriveOutcome:
     return drive_experiment(s, s.drive, emu.urls, root, plots=False, **kw)
 
 
+@pytest.mark.realtime
 def test_a_drive_writes_the_run_folder_and_stops_the_robots(tmp_path, stopped):
     s = epuck3()
     notes: list[str] = []
@@ -90,6 +91,7 @@ def test_a_drive_writes_the_run_folder_and_stops_the_robots(tmp_path, stopped):
     assert not (outcome.folder / "INCOMPLETE").exists()
 
 
+@pytest.mark.realtime
 def test_the_stop_flag_ends_the_drive_after_exactly_the_ticks_it_allowed(tmp_path, stopped):
     s = epuck3()
     progress: list[tuple[int, int]] = []
@@ -124,6 +126,7 @@ def test_a_stop_before_the_first_tick_records_nothing(tmp_path, stopped):
     assert not (tmp_path / "epuck3").exists()
 
 
+@pytest.mark.realtime
 def test_a_link_failure_is_written_then_returned(tmp_path, stopped):
     s = epuck3()
     with emulator_for(s, faults=[Fault("silence", robot=1, after=20)]) as emu:

@@ -15,6 +15,7 @@ import socket
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from formctl.backends.epuck.emulator import Emulator, TrackerConfig
 from formctl.disturbance import Disturbance
@@ -22,6 +23,8 @@ from formctl.experiments.drive import drive_experiment
 from formctl.loop.runner import build_batch, simulate
 from formctl.plant import RobotPlant
 from formctl.scenario import load_scenario
+
+pytestmark = pytest.mark.realtime
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -13,6 +13,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pandas as pd
+import pytest
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from typer.testing import CliRunner
 
@@ -46,6 +47,7 @@ def _arena(tmp_path: Path, frames: int = 12):
     return video, np.array(truth), scenario_yaml(tmp_path / "arena.yaml", calib)
 
 
+@pytest.mark.realtime
 def test_a_video_becomes_poses_over_udp_and_a_log(tmp_path):
     video, truth, scen = _arena(tmp_path)
     rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)

@@ -33,6 +33,7 @@ def truth(t: float) -> np.ndarray:
     return np.column_stack([1.0 + 0.3 * np.cos(a), 0.75 + 0.3 * np.sin(a), a + np.pi / 2])
 
 
+@pytest.mark.realtime
 def test_a_live_synthetic_camera_tracked_into_drive_s_pose_source(tmp_path):
     scen = scenario_yaml(tmp_path / "arena.yaml", tmp_path / "calibration.json")
     s = load_scenario(scen)

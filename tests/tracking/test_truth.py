@@ -27,6 +27,8 @@ import pytest
 
 from tests.cli.test_robots import free_tcp_ports, free_udp_port
 
+pytestmark = pytest.mark.realtime
+
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIO = str(ROOT / "scenarios" / "epuck3.yaml")
 FORMCTL = str(Path(sys.executable).parent / "formctl")

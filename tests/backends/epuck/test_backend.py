@@ -33,6 +33,7 @@ def backend(emu, **cfg):
     )
 
 
+@pytest.mark.realtime
 def test_zero_speeds_on_open_drive_and_close():
     with Emulator(2, transport="pty") as emu:
         for r in emu.robots:
@@ -57,6 +58,7 @@ def test_zero_speeds_on_open_drive_and_close():
         assert s["backend"] == "robots" and s["ticks"] == 10
 
 
+@pytest.mark.realtime
 def test_an_exception_in_a_step_stops_the_robots():
     with Emulator(1, transport="pty") as emu:
         be = backend(emu)
@@ -69,6 +71,7 @@ def test_an_exception_in_a_step_stops_the_robots():
         be.close()
 
 
+@pytest.mark.realtime
 def test_commands_expire_when_the_controller_stalls(wait_for):
     with Emulator(1, transport="pty") as emu:
         be = backend(emu, cmd_timeout=0.2)
@@ -82,6 +85,7 @@ def test_commands_expire_when_the_controller_stalls(wait_for):
         be.close()
 
 
+@pytest.mark.realtime
 def test_a_late_tick_is_counted_as_a_missed_deadline():
     with Emulator(1, transport="pty") as emu:
         be = backend(emu)
@@ -93,6 +97,7 @@ def test_a_late_tick_is_counted_as_a_missed_deadline():
         be.close()
 
 
+@pytest.mark.realtime
 def test_dry_run_sends_no_motor_command_but_zeros():
     with Emulator(1, transport="pty") as emu:
         be = backend(emu, dry_run=True)
@@ -105,6 +110,7 @@ def test_dry_run_sends_no_motor_command_but_zeros():
         assert be.link_table()["left"][-1] > 0  # what would have been sent is logged
 
 
+@pytest.mark.realtime
 def test_a_failed_link_stops_every_robot(stopped):
     with Emulator(3, faults=[Fault("drop", robot=1, after=6)]) as emu:
         be = backend(emu)
@@ -117,6 +123,7 @@ def test_a_failed_link_stops_every_robot(stopped):
         assert stopped(emu)
 
 
+@pytest.mark.realtime
 def test_stale_poses_stop_the_robots_then_the_run(stopped):
     rx = UdpSource(None, 0, ids=[0])
     port = rx.address[1]
@@ -135,6 +142,7 @@ def test_stale_poses_stop_the_robots_then_the_run(stopped):
         be.close()
 
 
+@pytest.mark.realtime
 def test_first_poses_must_arrive():
     with Emulator(1, transport="pty") as emu:
         be = backend(emu, poses="udp://127.0.0.1:0", first_pose_timeout=0.1)
@@ -144,6 +152,7 @@ def test_first_poses_must_arrive():
         be.close()
 
 
+@pytest.mark.realtime
 def test_a_process_that_forgets_close_still_stops_its_robots(stopped):
     script = (
         "import sys, numpy as np\n"
@@ -182,6 +191,7 @@ def test_cmd_timeout_must_exceed_the_period():
 # The guardian and Ctrl-Z
 
 
+@pytest.mark.realtime
 def test_the_guardian_is_armed_before_the_first_command_and_disarmed_on_close(wait_for):
     with Emulator(2, transport="pty") as emu:
         emu.robots[0].pose()  # the emulator's integrator compiled before the first reply is due
@@ -200,6 +210,7 @@ def test_the_guardian_is_armed_before_the_first_command_and_disarmed_on_close(wa
         dry.close()
 
 
+@pytest.mark.realtime
 def test_pause_brakes_before_suspending_and_resumes_from_standstill():
     port = _free_udp_port()
     tracker = TrackerConfig(port=port, rate=50)
@@ -232,6 +243,7 @@ def test_pause_brakes_before_suspending_and_resumes_from_standstill():
         be.close()
 
 
+@pytest.mark.realtime
 def test_pause_refuses_to_suspend_when_a_stop_is_not_acknowledged():
     # reset takes 4 requests, each tick 2 (command, counters): the pause's stop is number 10
     with Emulator(1, transport="pty", faults=[Fault("silence", after=10)]) as emu:

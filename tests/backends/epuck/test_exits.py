@@ -31,6 +31,8 @@ from formctl.backends.epuck.emulator import Emulator, Fault
 from formctl.loop.runner import build_batch
 from formctl.scenario import load_scenario
 
+pytestmark = pytest.mark.realtime
+
 ROOT = Path(__file__).resolve().parents[3]
 SCENARIO = str(ROOT / "scenarios" / "epuck3.yaml")
 

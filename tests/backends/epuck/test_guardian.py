@@ -69,6 +69,7 @@ def _alive(pid: int) -> bool:
     return True
 
 
+@pytest.mark.realtime
 @pytest.mark.parametrize("transport", ["socket", "pty"])
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGSEGV, signal.SIGTERM])
 def test_robots_stop_within_a_second_when_the_driver_dies(transport, sig, wait_for):
@@ -91,6 +92,7 @@ def test_robots_stop_within_a_second_when_the_driver_dies(transport, sig, wait_f
         assert wait_for(lambda: not _alive(guardian_pid), 5), "the guardian lingers"
 
 
+@pytest.mark.realtime
 def test_a_clean_end_disarms_the_guardian_without_touching_the_links(wait_for):
     with Emulator(1) as emu:
         proc, guardian_pid = _start_driver(emu.urls, clean=True)
@@ -100,6 +102,7 @@ def test_a_clean_end_disarms_the_guardian_without_touching_the_links(wait_for):
         assert emu.robots[0].connections == 1  # the driver's own, never the guardian's
 
 
+@pytest.mark.realtime
 def test_the_guardian_is_out_of_the_terminals_reach(wait_for):
     """Ctrl-C, Ctrl-Z and a closed terminal go to the foreground process group: the guardian
     has a session of its own."""

@@ -70,6 +70,7 @@ def _faulty(kind, **kw):
     return Emulator(1, transport="pty", faults=[Fault(kind, robot=0, after=2, **kw)])
 
 
+@pytest.mark.realtime
 @pytest.mark.parametrize(
     ("kind", "timeouts", "corrupt"), [("silence", 3, 0), ("short", 0, 3), ("garbage", 0, 3)]
 )
@@ -94,6 +95,7 @@ def test_timeouts_and_corrupt_replies_are_told_apart(kind, timeouts, corrupt, st
         assert stopped(emu)
 
 
+@pytest.mark.realtime
 def test_a_single_lost_reply_is_retried():
     with Emulator(1, transport="pty", faults=[Fault("silence", after=2, count=1)]) as emu:
         link = EpuckLink(emu.urls[0], timeout=0.1, retries=2)
@@ -105,6 +107,7 @@ def test_a_single_lost_reply_is_retried():
         link.close()
 
 
+@pytest.mark.realtime
 def test_a_delayed_reply_is_a_timeout_and_the_late_bytes_are_discarded(stopped):
     with Emulator(
         1, transport="pty", faults=[Fault("delay", after=2, count=1, seconds=0.15)]
@@ -122,6 +125,7 @@ def test_a_delayed_reply_is_a_timeout_and_the_late_bytes_are_discarded(stopped):
         assert stopped(emu)
 
 
+@pytest.mark.realtime
 def test_counters_read_after_a_late_reply_are_not_taken_for_a_jump(stopped):
     """The host took a reply 0.1 s after the robot read its counters (a stall: a loaded machine,
     a slow USB hub). The next counters moved 100 steps at full speed although the two replies

@@ -174,6 +174,7 @@ def test_pose_spec_errors_are_input_errors():
 # File and stdin
 
 
+@pytest.mark.realtime
 def test_file_replays_at_the_pace_of_t(tmp_path):
     path = tmp_path / "poses.jsonl"
     lines = [
@@ -312,6 +313,7 @@ def test_a_file_line_of_deeply_nested_json_is_one_malformed_line(tmp_path):
     src.close()
 
 
+@pytest.mark.realtime
 def test_poses_that_arrived_while_suspended_are_forgotten():
     src, send, tx = _sane_udp()
     try:
