@@ -218,9 +218,16 @@ def test_a_scheduler_that_never_answers_gives_up_after_the_timeout(silent, tmp_p
 
 @pytest.mark.parametrize("given", ["0", "-1", "nan", "inf"])
 def test_scheduler_timeout_must_be_a_positive_number_of_seconds(given, tmp_path):
-    proc = run_sweep(
-        tmp_path / "r", "--scheduler", "tcp://127.0.0.1:9", "--scheduler-timeout", given
-    )
-    _, stderr = proc.communicate(timeout=WAIT)
-    assert proc.returncode == 2, stderr
-    assert stderr.strip().splitlines()[-1].startswith(f"error: --scheduler-timeout {given}")
+    """Bad input, refused before any connection: the command in this process (CliRunner)."""
+    from typer.testing import CliRunner
+
+    from formctl.cli import app
+
+    out = tmp_path / "r"
+    args = ["sweep", *GRID, "--scenario", str(COLUMN3), *SHORT, "--out", str(out)]
+    args += ["--scheduler", "tcp://127.0.0.1:9", "--scheduler-timeout", given]
+    r = CliRunner().invoke(app, args)
+    assert r.exit_code == 2, r.output
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"error: --scheduler-timeout {given}"), lines
+    assert not out.exists()

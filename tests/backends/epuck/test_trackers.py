@@ -174,7 +174,6 @@ def test_pose_spec_errors_are_input_errors():
 # File and stdin
 
 
-@pytest.mark.realtime
 def test_file_replays_at_the_pace_of_t(tmp_path):
     path = tmp_path / "poses.jsonl"
     lines = [
