@@ -83,6 +83,16 @@ def pytest_configure(config: pytest.Config) -> None:
         warm_up()
 
 
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Realtime tests run one after the other on one xdist worker (``--dist loadgroup``): an
+    emulator answers each request within the link's 0.1 s reply timeout only if it is not
+    competing with another drive, emulator and guardian for the same two cores."""
+    group = pytest.mark.xdist_group("realtime")
+    for item in items:
+        if item.get_closest_marker("realtime") is not None:
+            item.add_marker(group)
+
+
 @pytest.fixture(scope="session", autouse=True)
 def _compiled_kernels() -> None:
     """Compile (or load) the simulation kernels once before any test, as a first `formctl run`

@@ -87,7 +87,10 @@ def attachment(size: int) -> bytes:
     return b.end()
 
 
+@functools.cache
 def _store() -> Any:
+    """The ROS 2 type store, built once (about 30 ms each: one per message would be most of
+    a recording's writing time)."""
     from formctl.experiments.recording.samples import ros2_types
 
     return ros2_types()
