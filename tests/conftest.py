@@ -83,14 +83,31 @@ def pytest_configure(config: pytest.Config) -> None:
         warm_up()
 
 
+def _shared_fixture(item: pytest.Item) -> str | None:
+    """Where the first module- or session-scoped fixture of the test suite that ``item`` uses
+    (not an autouse one) lives: its module, or its conftest's folder; None without one."""
+    info = getattr(item, "_fixtureinfo", None)
+    if info is None:
+        return None
+    for name in info.names_closure:
+        for fixture in info.name2fixturedefs.get(name, ()):
+            if fixture.scope in ("module", "session") and fixture.baseid.startswith("tests"):
+                if name.startswith("_") or name in ("wait_for", "stopped"):
+                    continue
+                return item.module.__name__ if fixture.scope == "module" else fixture.baseid
+    return None
+
+
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """Realtime tests run one after the other on one xdist worker (``--dist loadgroup``): an
-    emulator answers each request within the link's 0.1 s reply timeout only if it is not
-    competing with another drive, emulator and guardian for the same two cores."""
-    group = pytest.mark.xdist_group("realtime")
+    """xdist groups (``--dist loadgroup``). Realtime tests run one after the other on one
+    worker: an emulator answers each request within the link's 0.1 s reply timeout only if it
+    is not competing with another drive, emulator and guardian for the same two cores. Tests
+    that read one module- or session-scoped fixture (a results tree, a run and its exports)
+    run on one worker, which computes it once."""
     for item in items:
-        if item.get_closest_marker("realtime") is not None:
-            item.add_marker(group)
+        group = "realtime" if item.get_closest_marker("realtime") else _shared_fixture(item)
+        if group is not None:
+            item.add_marker(pytest.mark.xdist_group(group))
 
 
 @pytest.fixture(scope="session", autouse=True)
