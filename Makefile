@@ -26,8 +26,8 @@ test: $(STAMP)
 	$(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadgroup
 
 lint: $(STAMP)
-	$(BIN)/ruff check formctl tests bench
-	$(BIN)/ruff format --check formctl tests bench
+	$(BIN)/ruff check formctl tests bench tools
+	$(BIN)/ruff format --check formctl tests bench tools
 	$(BIN)/mypy
 
 bench: $(STAMP)
