@@ -248,10 +248,8 @@ def test_control_tick_filter_stages_match_filtered_body_rates(seed, kind):
 
 def test_loading_the_kernels_leaves_scipy_linalg_out_and_linear_algebra_intact():
     """A cached kernel runs with neither numba's array maths nor scipy.linalg imported (40–70 ms
-    and 0.2 s of every command's start); a compile imports the array maths, still without
-    scipy.linalg (`kernels._ArrayMathsWithoutScipyLinalg`); afterwards scipy.linalg imports as
-    usual, and compiled np.dot / np.correlate still give numpy's numbers (the one thing numba
-    decided without it is whether np.correlate may call BLAS: it loops instead)."""
+    and 0.2 s of every command's start); a compile then imports numba's array maths, formctl
+    adds no import hook of its own, and compiled np.dot / np.correlate give numpy's numbers."""
     import subprocess
     import sys
 
@@ -262,10 +260,11 @@ from numba import njit
 from formctl import kernels
 assert kernels.wrap(7.0) == 7.0 - 2 * np.pi
 assert "numba.np.arraymath" not in sys.modules, "a cached load imported the array maths"
+assert "scipy.linalg" not in sys.modules, "a cached load imported scipy.linalg"
+hooks = list(sys.meta_path)
 assert njit(lambda x: x + 1.5)(1.0) == 2.5  # compiled here: the refresh imports them
 assert "numba.np.arraymath" in sys.modules
-assert "scipy.linalg" not in sys.modules, "scipy.linalg was imported"
-import scipy.linalg
+assert sys.meta_path == hooks, "an import hook was installed"
 a, b = np.arange(5.0), np.array([0.5, -1.0, 2.0])
 assert njit(lambda x, y: np.correlate(x, y))(a, b).tolist() == np.correlate(a, b).tolist()
 m = np.arange(9.0).reshape(3, 3)
@@ -327,8 +326,8 @@ print(json.dumps(summary))
 
 
 def test_the_kernels_neither_correlate_nor_convolve():
-    """Without scipy.linalg at load time numba compiles np.correlate and np.convolve without
-    BLAS (above); no kernel may rely on them being BLAS-fast."""
+    """Whether numba's np.correlate and np.convolve call BLAS depends on whether scipy.linalg
+    was importable when numba compiled them; no kernel may rely on either."""
     from pathlib import Path
 
     from formctl.results import cells
