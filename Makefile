@@ -20,12 +20,14 @@ install: $(STAMP)
 run: $(STAMP)
 	$(BIN)/formctl run column3
 
+# the suite on every core (pytest-xdist), realtime tests included; TEST_WORKERS=0 runs it serially
+TEST_WORKERS ?= auto
 test: $(STAMP)
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadgroup
 
 lint: $(STAMP)
-	$(BIN)/ruff check formctl tests bench
-	$(BIN)/ruff format --check formctl tests bench
+	$(BIN)/ruff check formctl tests bench tools
+	$(BIN)/ruff format --check formctl tests bench tools
 	$(BIN)/mypy
 
 bench: $(STAMP)

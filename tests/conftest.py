@@ -72,6 +72,44 @@ def session_pose_key() -> bytes:
     return key
 
 
+def pytest_configure(config: pytest.Config) -> None:
+    """Under pytest-xdist the controller compiles (or loads) the kernels before it starts the
+    workers, so every worker loads them from numba's cache instead of each compiling them at
+    once (two compiles of about 20 s of CPU each on a 2-core machine)."""
+    workers = getattr(config.option, "numprocesses", None)
+    if workers and not hasattr(config, "workerinput") and not config.option.collectonly:
+        from formctl.loop.runner import warm_up
+
+        warm_up()
+
+
+def _shared_fixture(item: pytest.Item) -> str | None:
+    """Where the first module- or session-scoped fixture of the test suite that ``item`` uses
+    (not an autouse one) lives: its module, or its conftest's folder; None without one."""
+    info = getattr(item, "_fixtureinfo", None)
+    if info is None:
+        return None
+    for name in info.names_closure:
+        for fixture in info.name2fixturedefs.get(name, ()):
+            if fixture.scope in ("module", "session") and fixture.baseid.startswith("tests"):
+                if name.startswith("_") or name in ("wait_for", "stopped"):
+                    continue
+                return item.module.__name__ if fixture.scope == "module" else fixture.baseid
+    return None
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """xdist groups (``--dist loadgroup``). Realtime tests run one after the other on one
+    worker: an emulator answers each request within the link's 0.1 s reply timeout only if it
+    is not competing with another drive, emulator and guardian for the same two cores. Tests
+    that read one module- or session-scoped fixture (a results tree, a run and its exports)
+    run on one worker, which computes it once."""
+    for item in items:
+        group = "realtime" if item.get_closest_marker("realtime") else _shared_fixture(item)
+        if group is not None:
+            item.add_marker(pytest.mark.xdist_group(group))
+
+
 @pytest.fixture(scope="session", autouse=True)
 def _compiled_kernels() -> None:
     """Compile (or load) the simulation kernels once before any test, as a first `formctl run`

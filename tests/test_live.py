@@ -120,6 +120,7 @@ def _started_ns(root: Path) -> int:
 DURATION = 2.0  # [s] of simulation, played at real time: 2 s of the test
 
 
+@pytest.mark.realtime
 def test_run_live_streams_while_it_simulates(tmp_path):
     port = _free_port()
     cmd = [
@@ -168,6 +169,7 @@ def test_run_live_streams_while_it_simulates(tmp_path):
     assert ids == {("world", f"{v}/robot{i}") for v in ("adaptive", "baseline") for i in range(3)}
 
 
+@pytest.mark.realtime
 def test_ctrl_c_ends_a_live_run_like_any_run(tmp_path):
     """SIGINT while the run is shown: exit 130, the ticks simulated so far written, marked
     INCOMPLETE, as without --live."""
@@ -303,6 +305,7 @@ def test_a_client_that_stops_reading_cannot_hold_up_the_loop():
     assert max(took) < 0.5, max(took)
 
 
+@pytest.mark.realtime
 def test_drive_live_shows_the_robots_as_they_move(tmp_path):
     port = _free_port()
     got: list[Received] = []

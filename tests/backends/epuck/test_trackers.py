@@ -312,6 +312,7 @@ def test_a_file_line_of_deeply_nested_json_is_one_malformed_line(tmp_path):
     src.close()
 
 
+@pytest.mark.realtime
 def test_poses_that_arrived_while_suspended_are_forgotten():
     src, send, tx = _sane_udp()
     try:
