@@ -48,9 +48,18 @@ def identify(
             "repeats or skips frames); 0: per tick",
         ),
     ] = 0.0,
+    wheels: Annotated[
+        bool,
+        typer.Option(
+            "--wheels",
+            help="efficiency per wheel (left, right) instead of per body channel (v, ω): "
+            "unequal wheels",
+        ),
+    ] = False,
     as_json: Annotated[bool, typer.Option("--json", help="print the estimates as JSON")] = False,
 ) -> None:
-    """Identify the plant of a recording: command delay, motor lag and efficiency per channel."""
+    """Identify the plant of a recording: command delay, motor lag and efficiency per channel
+    or per wheel."""
     from rich.table import Table
 
     from formctl import identify as ident
@@ -67,7 +76,9 @@ def identify(
         raise InputError(f"--smooth {smooth:g}: must be within 0 … 5 s")
     target = claim(out_path, run_dir / ident.FRAGMENT, force=force)
     rec = ident.read_run(run_dir, variant)
-    fit = ident.identify(rec, max_delay=max_delay, resamples=resamples, smooth=smooth)
+    fit = ident.identify(
+        rec, max_delay=max_delay, resamples=resamples, smooth=smooth, wheels=wheels
+    )
     result = fit.as_dict()
     checked = ident.check(rec, fit) if check else None
     if checked is not None:
@@ -89,7 +100,7 @@ def identify(
         "",
     )
     for name, c in fit.channels.items():
-        unit = "m/s" if name == "v" else "rad/s"
+        unit = "rad/s" if name == "omega" else "m/s"
         table.add_row(
             f"actuator τ, {name}", f"{c.tau.value:.4g} s",
             f"{c.tau.low:.4g} … {c.tau.high:.4g} s", f"{c.r2:.5f}", f"{c.rms:.3g} {unit}",

@@ -36,11 +36,19 @@ from formctl.identify.estimates import ChannelFit, Estimate, Identified
 from formctl.identify.fit import EXCITATION, MIN_COMMAND, NotExcitedError, identify
 from formctl.identify.fragment import FRAGMENT, fragment, set_args, write_fragment
 from formctl.identify.prediction import delayed, lagged, smoothed
-from formctl.identify.recording import CHANNELS, Recording, read_run
+from formctl.identify.recording import (
+    CHANNELS,
+    WHEELS,
+    Recording,
+    read_run,
+    to_body,
+    to_wheels,
+)
 from formctl.identify.replay import CheckResult, check, pose_error, replay
 
 __all__ = [
     "CHANNELS",
+    "WHEELS",
     "EXCITATION",
     "FRAGMENT",
     "MIN_COMMAND",
@@ -61,5 +69,7 @@ __all__ = [
     "replay",
     "set_args",
     "smoothed",
+    "to_body",
+    "to_wheels",
     "write_fragment",
 ]

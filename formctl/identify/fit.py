@@ -11,7 +11,7 @@ from formctl.errors import InputError
 from formctl.identify.channel import Channel, Window, refine
 from formctl.identify.estimates import ChannelFit, Estimate, Identified
 from formctl.identify.prediction import delayed, lagged
-from formctl.identify.recording import CHANNELS, Array, Recording
+from formctl.identify.recording import CHANNELS, WHEELS, Array, Recording, to_wheels
 
 #: Smallest RMS change of the predicted velocity, relative to its RMS, that one tick more
 #: delay or a 50 % longer lag must make for the recording to say anything of them: a floor
@@ -20,7 +20,7 @@ EXCITATION = 0.01
 
 
 #: Smallest RMS of a channel's command changes for its efficiency to be identified
-#: [m/s, rad/s]: a tenth of a wheel step per tick.
+#: [m/s, rad/s]: a tenth of a wheel step per tick; the wheel channels' [m/s] like v's.
 MIN_COMMAND = (1e-3, 1e-2)
 
 
@@ -35,28 +35,39 @@ def identify(
     resamples: int = 200,
     seed: int = 0,
     smooth: float = 0.0,
+    wheels: bool = False,
 ) -> Identified:
     """The plant of recording ``rec``: command delay up to ``max_delay`` [s], each channel's lag
     and efficiency (and bias where m is unknown), each with its 95 % interval from
     ``resamples`` block-bootstrap draws (seeded: the same recording gives the same numbers).
     ``smooth`` [s]: fit the velocities and predictions averaged over that long (`smoothed`),
-    for a pose stream that repeats or skips frames against the control ticks.
+    for a pose stream that repeats or skips frames against the control ticks. ``wheels``: the
+    efficiency per wheel (channels left, right: each wheel's ground speed, `to_wheels`) rather
+    than per body channel (v, ω) — unequal wheels (radii, motors) couple v and ω, which one
+    efficiency per body channel cannot represent, and a per-wheel one exactly does.
     NotExcitedError where the recording does not excite a parameter."""
     dt = rec.dt
     box = max(int(round(smooth / dt)), 1)
     meas = rec.velocities()  # (N, T−1, 2)
     ticks = meas.shape[1]
     m = None if rec.m is None else 0.5 * (rec.m[:, :-1] + rec.m[:, 1:])
+    cmd = rec.u[:, :-1]
+    names = CHANNELS
+    if wheels:
+        L2 = rec.axles()
+        meas, cmd, names = to_wheels(meas, L2), to_wheels(cmd, L2), WHEELS
+        m = None if m is None else to_wheels(m, L2)
     bias = m is None
     chans: dict[str, Channel] = {}
-    for j, name in enumerate(CHANNELS):
-        u = rec.u[:, :-1, j]
+    for j, name in enumerate(names):
+        u = cmd[..., j]
         spread = float(np.sqrt(np.mean((u - u.mean()) ** 2)))
         level = float(np.sqrt(np.mean(u**2)))
-        if (spread if bias else level) < MIN_COMMAND[j]:
+        floor = MIN_COMMAND[0] if wheels else MIN_COMMAND[j]
+        if (spread if bias else level) < floor:
             raise NotExcitedError(
                 f"the recording does not excite the {name} channel: its command varies by "
-                f"{spread:.2g} RMS (needs ≥ {MIN_COMMAND[j]:g}); its efficiency is unknown"
+                f"{spread:.2g} RMS (needs ≥ {floor:g}); its efficiency is unknown"
             )
         y = meas[..., j] + (0.0 if m is None else m[..., j])
         chans[name] = Channel(y, u, dt, bias, box)

@@ -17,19 +17,33 @@ Array = NDArray[Any]  # float arrays; shapes are in the docstrings
 
 CHANNELS = ("v", "omega")
 
+#: The wheel channels: each wheel's ground speed [m/s], left = v − ω·L/2, right = v + ω·L/2.
+WHEELS = ("left", "right")
+
 
 @dataclass(frozen=True)
 class Recording:
     """N robots' recording at a fixed control period.
 
     dt [s]; pose (N, T, 3) [m, m, rad]; u (N, T, 2) commands [m/s, rad/s]; m (N, T, 2) the
-    disturbance [m/s, rad/s], or None where it is unknown; substeps: of the simulator."""
+    disturbance [m/s, rad/s], or None where it is unknown; substeps: of the simulator;
+    half_axle (N,) [m]: half of each robot's wheel base L/2 (the wheel channels' conversion)."""
 
     dt: float
     pose: Array
     u: Array
     m: Array | None
     substeps: int = 1
+    half_axle: Array | None = None
+
+    def axles(self) -> Array:
+        """L/2 (N, 1) [m] of each robot (the e-puck2's where the recording names none)."""
+        if self.half_axle is not None:
+            return np.asarray(self.half_axle, float).reshape(-1, 1)
+        from formctl.scenario.sections import RobotConfig
+
+        half = RobotConfig.model_fields["axle"].default / 2.0
+        return np.full((self.pose.shape[0], 1), half)
 
     def velocities(self) -> Array:
         """The body velocities (N, T − 1, 2) [m/s, rad/s] over each tick, from the poses."""
@@ -38,6 +52,20 @@ class Recording:
         mid = psi[:, :-1] + dpsi / 2.0
         chord = np.diff(x, axis=1) * np.cos(mid) + np.diff(y, axis=1) * np.sin(mid)
         return np.stack([chord / np.sinc(dpsi / (2.0 * np.pi)), dpsi], axis=-1) / self.dt
+
+
+def to_wheels(a: Array, half_axle: Array) -> Array:
+    """Body velocities a (N, T, 2) [m/s, rad/s] as wheel ground speeds (N, T, 2) [m/s],
+    (v − ω·L/2, v + ω·L/2); half_axle (N, 1) [m]."""
+    v, w = a[..., 0], a[..., 1]
+    return np.stack([v - w * half_axle, v + w * half_axle], axis=-1)
+
+
+def to_body(a: Array, half_axle: Array) -> Array:
+    """Wheel ground speeds a (N, T, 2) [m/s] as body velocities (N, T, 2): the inverse of
+    `to_wheels`, ((l + r)/2, (r − l)/L)."""
+    left, right = a[..., 0], a[..., 1]
+    return np.stack([(left + right) / 2.0, (right - left) / (2.0 * half_axle)], axis=-1)
 
 
 def read_run(folder: Path, variant: str = "adaptive") -> Recording:
@@ -74,15 +102,18 @@ def read_run(folder: Path, variant: str = "adaptive") -> Recording:
     if len(t) < 50 or any(len(f) != len(t) for f in frames):
         raise InputError(f"{csv}: needs ≥ 50 ticks per robot, every robot on the same ticks")
     substeps = 1
+    half_axle = None
     dt = float(np.median(np.diff(t)))
     spec = folder / "scenario.yaml"
     if spec.is_file():
         try:
-            time = (yaml.safe_load(spec.read_text()) or {}).get("time", {})
+            doc = yaml.safe_load(spec.read_text()) or {}
+            time = doc.get("time", {})
             scenario_dt = float(time.get("dt", dt))
             substeps = int(time.get("substeps", 1))
+            half_axle = _half_axles(doc.get("robots") or [], len(robots))
         except (yaml.YAMLError, AttributeError, TypeError, ValueError):
-            raise InputError(f"{spec}: unreadable time section") from None
+            raise InputError(f"{spec}: unreadable time or robots section") from None
         if not abs(dt - scenario_dt) <= 0.1 * scenario_dt:
             raise InputError(
                 f"{csv}: its ticks are {dt:g} s apart, the scenario's dt is {scenario_dt:g} s"
@@ -106,7 +137,19 @@ def read_run(folder: Path, variant: str = "adaptive") -> Recording:
             f"{csv}: poses and commands must be finite on every tick (a drive's stale truth "
             "poses are empty)"
         )
-    return Recording(dt=dt, pose=pose, u=u, m=m, substeps=max(substeps, 1))
+    return Recording(dt=dt, pose=pose, u=u, m=m, substeps=max(substeps, 1), half_axle=half_axle)
+
+
+def _half_axles(entries: list[Any], n: int) -> Array:
+    """L/2 (N,) [m] of a scenario file's ``robots`` list (the e-puck2's where it names none)."""
+    from formctl.scenario.sections import RobotConfig
+
+    axle = RobotConfig.model_fields["axle"].default
+    out = [float((entries[i] or {}).get("axle", axle)) if i < len(entries) else axle
+           for i in range(n)]  # fmt: skip
+    if not all(a > 0 for a in out):
+        raise ValueError("axle must be positive")
+    return np.array(out) / 2.0
 
 
 def _robots(folder: Path) -> bool:

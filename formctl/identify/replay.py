@@ -11,7 +11,7 @@ from scipy.signal import lfilter
 
 from formctl.identify.estimates import Identified
 from formctl.identify.prediction import delayed
-from formctl.identify.recording import CHANNELS, Array, Recording
+from formctl.identify.recording import CHANNELS, WHEELS, Array, Recording, to_body, to_wheels
 from formctl.kinematics import arc_step
 
 
@@ -26,14 +26,19 @@ class CheckResult:
 
 def replay(rec: Recording, fit: Identified | None) -> Array:
     """The poses (N, T, 3) the recording's commands produce from its first pose through the
-    identified plant (None: model (1) exactly), with its known m (or the fitted bias),
+    identified plant (None: model (1) exactly; its channels the body's or the wheels'), with
+    its known m (or the fitted bias),
     integrated on the simulator's substeps with exact arcs."""
     dt, S = rec.dt, rec.substeps
     h = dt / S
     N, T, _ = rec.pose.shape
+    wheels = fit is not None and set(fit.channels) == set(WHEELS)
+    L2 = rec.axles()
+    u_all = to_wheels(rec.u[:, :-1], L2) if wheels else rec.u[:, :-1]
+    names = WHEELS if wheels else CHANNELS
     vel = np.zeros((N, T - 1, 2, S))
-    for j, name in enumerate(CHANNELS):
-        u = rec.u[:, :-1, j]
+    for j, name in enumerate(names):
+        u = u_all[..., j]
         if fit is None:
             cmd = np.repeat(u[..., None], S, axis=-1)
         else:
@@ -53,10 +58,12 @@ def replay(rec: Recording, fit: Identified | None) -> Array:
             cmd = c.efficiency.value * cmd
             if c.bias is not None:
                 cmd = cmd - c.bias.value
-        if rec.m is not None:
-            mm = 0.5 * (rec.m[:, :-1, j] + rec.m[:, 1:, j])
-            cmd = cmd - mm[..., None]
         vel[..., j, :] = cmd
+    if wheels:
+        vel = np.moveaxis(to_body(np.moveaxis(vel, 2, -1), L2[..., None]), -1, 2)
+    if rec.m is not None:
+        mm = 0.5 * (rec.m[:, :-1] + rec.m[:, 1:])
+        vel = vel - mm[..., None]
     out = np.empty_like(rec.pose)
     x, y, psi = (rec.pose[:, 0, i].copy() for i in range(3))
     out[:, 0] = rec.pose[:, 0]
