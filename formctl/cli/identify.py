@@ -80,6 +80,7 @@ def identify(
         rec, max_delay=max_delay, resamples=resamples, smooth=smooth, wheels=wheels
     )
     result = fit.as_dict()
+    result["commands"] = rec.commands
     checked = ident.check(rec, fit) if check else None
     if checked is not None:
         result["check"] = {"identified": checked.identified, "ideal": checked.ideal}
@@ -88,7 +89,10 @@ def identify(
     if as_json:
         out.print_json(json.dumps(result))
         return
-    table = Table(title=f"identified plant ({fit.robots} robots, {fit.ticks} ticks)")
+    table = Table(
+        title=f"identified plant ({fit.robots} robots, {fit.ticks} ticks, commands from "
+        f"{rec.commands})"
+    )
     for col in ("parameter", "estimate", "95 % interval", "R²", "residual RMS"):
         table.add_column(col, justify="right" if col != "parameter" else "left")
     d = fit.delay_ticks

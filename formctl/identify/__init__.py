@@ -28,7 +28,8 @@ reason (`NotExcitedError`).
 
 Modules: `recording` (the data), `prediction` (delay, lag, smoothing), `channel` (one channel's
 least squares and its bootstrap sums), `fit` (`identify`), `estimates` (what it finds),
-`replay` (`check`), `fragment` (the ``plant:`` YAML and ``--set`` arguments).
+`replay` (`check`), `fragment` (the ``plant:`` YAML and ``--set`` arguments), `wheels` (the
+wheel channels of ``--wheels``), `sent` (a drive's sent wheels, ``link.csv``).
 """
 
 from formctl.identify.channel import TAU_GRID
@@ -36,15 +37,9 @@ from formctl.identify.estimates import ChannelFit, Estimate, Identified
 from formctl.identify.fit import EXCITATION, MIN_COMMAND, NotExcitedError, identify
 from formctl.identify.fragment import FRAGMENT, fragment, set_args, write_fragment
 from formctl.identify.prediction import delayed, lagged, smoothed
-from formctl.identify.recording import (
-    CHANNELS,
-    WHEELS,
-    Recording,
-    read_run,
-    to_body,
-    to_wheels,
-)
+from formctl.identify.recording import CHANNELS, Recording, read_run
 from formctl.identify.replay import CheckResult, check, pose_error, replay
+from formctl.identify.wheels import WHEELS, to_body, to_wheels
 
 __all__ = [
     "CHANNELS",

@@ -11,7 +11,8 @@ from formctl.errors import InputError
 from formctl.identify.channel import Channel, Window, refine
 from formctl.identify.estimates import ChannelFit, Estimate, Identified
 from formctl.identify.prediction import delayed, lagged
-from formctl.identify.recording import CHANNELS, WHEELS, Array, Recording, to_wheels
+from formctl.identify.recording import CHANNELS, Array, Recording
+from formctl.identify.wheels import WHEELS, to_wheels
 
 #: Smallest RMS change of the predicted velocity, relative to its RMS, that one tick more
 #: delay or a 50 % longer lag must make for the recording to say anything of them: a floor

@@ -17,9 +17,6 @@ Array = NDArray[Any]  # float arrays; shapes are in the docstrings
 
 CHANNELS = ("v", "omega")
 
-#: The wheel channels: each wheel's ground speed [m/s], left = v − ω·L/2, right = v + ω·L/2.
-WHEELS = ("left", "right")
-
 
 @dataclass(frozen=True)
 class Recording:
@@ -27,7 +24,8 @@ class Recording:
 
     dt [s]; pose (N, T, 3) [m, m, rad]; u (N, T, 2) commands [m/s, rad/s]; m (N, T, 2) the
     disturbance [m/s, rad/s], or None where it is unknown; substeps: of the simulator;
-    half_axle (N,) [m]: half of each robot's wheel base L/2 (the wheel channels' conversion)."""
+    half_axle (N,) [m]: half of each robot's wheel base L/2 (the wheel channels' conversion);
+    commands: the file the commands were read from (``link.csv``: the wheels a drive sent)."""
 
     dt: float
     pose: Array
@@ -35,6 +33,7 @@ class Recording:
     m: Array | None
     substeps: int = 1
     half_axle: Array | None = None
+    commands: str = "timeseries.csv"
 
     def axles(self) -> Array:
         """L/2 (N, 1) [m] of each robot (the e-puck2's where the recording names none)."""
@@ -54,25 +53,13 @@ class Recording:
         return np.stack([chord / np.sinc(dpsi / (2.0 * np.pi)), dpsi], axis=-1) / self.dt
 
 
-def to_wheels(a: Array, half_axle: Array) -> Array:
-    """Body velocities a (N, T, 2) [m/s, rad/s] as wheel ground speeds (N, T, 2) [m/s],
-    (v − ω·L/2, v + ω·L/2); half_axle (N, 1) [m]."""
-    v, w = a[..., 0], a[..., 1]
-    return np.stack([v - w * half_axle, v + w * half_axle], axis=-1)
-
-
-def to_body(a: Array, half_axle: Array) -> Array:
-    """Wheel ground speeds a (N, T, 2) [m/s] as body velocities (N, T, 2): the inverse of
-    `to_wheels`, ((l + r)/2, (r − l)/L)."""
-    left, right = a[..., 0], a[..., 1]
-    return np.stack([(left + right) / 2.0, (right - left) / (2.0 * half_axle)], axis=-1)
-
-
-def read_run(folder: Path, variant: str = "adaptive") -> Recording:
+def read_run(folder: Path, variant: str = "adaptive", link: bool = True) -> Recording:
     """The recording of ``variant`` in a formctl results folder (``timeseries.csv``; dt and
     substeps from its ``scenario.yaml`` where it has one, else from the time column). Its m(t)
     is known in a simulated run; in a drive of real robots (``summary.json`` ``backend:
-    robots``) it is not, whatever the m columns hold."""
+    robots``) it is not, whatever the m columns hold. The commands are the wheels the drive
+    sent where the folder has a ``link.csv`` (`formctl.identify.sent`), else the controller's
+    (v, ω); ``link=False``: the controller's always."""
     import pandas as pd
     import yaml
 
@@ -102,7 +89,7 @@ def read_run(folder: Path, variant: str = "adaptive") -> Recording:
     if len(t) < 50 or any(len(f) != len(t) for f in frames):
         raise InputError(f"{csv}: needs ≥ 50 ticks per robot, every robot on the same ticks")
     substeps = 1
-    half_axle = None
+    half_axle = mps = None
     dt = float(np.median(np.diff(t)))
     spec = folder / "scenario.yaml"
     if spec.is_file():
@@ -111,7 +98,7 @@ def read_run(folder: Path, variant: str = "adaptive") -> Recording:
             time = doc.get("time", {})
             scenario_dt = float(time.get("dt", dt))
             substeps = int(time.get("substeps", 1))
-            half_axle = _half_axles(doc.get("robots") or [], len(robots))
+            half_axle, mps = _geometry(doc.get("robots") or [], len(robots))
         except (yaml.YAMLError, AttributeError, TypeError, ValueError):
             raise InputError(f"{spec}: unreadable time or robots section") from None
         if not abs(dt - scenario_dt) <= 0.1 * scenario_dt:
@@ -129,6 +116,14 @@ def read_run(folder: Path, variant: str = "adaptive") -> Recording:
             raise InputError(f"{csv}: {', '.join(names)}: not numbers on every row") from None
 
     pose, u = cols("x", "y", "psi"), cols("v", "omega")
+    commands = "timeseries.csv"
+    if link and (folder / "link.csv").is_file():
+        from formctl.identify.sent import sent_commands
+
+        if half_axle is None or mps is None:
+            half_axle, mps = _geometry([], len(robots))
+        u = sent_commands(folder / "link.csv", len(t), half_axle, mps)
+        commands = "link.csv"
     m = cols("m_v", "m_omega") if {"m_v", "m_omega"} <= set(ts.columns) else None
     if m is not None and (not np.isfinite(m).all() or _robots(folder)):
         m = None
@@ -137,19 +132,29 @@ def read_run(folder: Path, variant: str = "adaptive") -> Recording:
             f"{csv}: poses and commands must be finite on every tick (a drive's stale truth "
             "poses are empty)"
         )
-    return Recording(dt=dt, pose=pose, u=u, m=m, substeps=max(substeps, 1), half_axle=half_axle)
+    return Recording(
+        dt=dt, pose=pose, u=u, m=m, substeps=max(substeps, 1), half_axle=half_axle,
+        commands=commands,
+    )  # fmt: skip
 
 
-def _half_axles(entries: list[Any], n: int) -> Array:
-    """L/2 (N,) [m] of a scenario file's ``robots`` list (the e-puck2's where it names none)."""
+def _geometry(entries: list[Any], n: int) -> tuple[Array, Array]:
+    """L/2 and the wheel's travel per step (N,) [m, m/step] of a scenario file's ``robots``
+    list (the e-puck2's where it names none)."""
     from formctl.scenario.sections import RobotConfig
 
-    axle = RobotConfig.model_fields["axle"].default
-    out = [float((entries[i] or {}).get("axle", axle)) if i < len(entries) else axle
-           for i in range(n)]  # fmt: skip
-    if not all(a > 0 for a in out):
-        raise ValueError("axle must be positive")
-    return np.array(out) / 2.0
+    fields = RobotConfig.model_fields
+    half, mps = [], []
+    for i in range(n):
+        entry = (entries[i] if i < len(entries) else None) or {}
+        axle = float(entry.get("axle", fields["axle"].default))
+        radius = float(entry.get("wheel_radius", fields["wheel_radius"].default))
+        steps = float(entry.get("steps_per_rev", fields["steps_per_rev"].default))
+        if not (axle > 0 and radius > 0 and steps > 0):
+            raise ValueError("axle, wheel_radius and steps_per_rev must be positive")
+        half.append(axle / 2.0)
+        mps.append(2.0 * np.pi * radius / steps)
+    return np.array(half), np.array(mps)
 
 
 def _robots(folder: Path) -> bool:

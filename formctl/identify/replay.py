@@ -11,7 +11,8 @@ from scipy.signal import lfilter
 
 from formctl.identify.estimates import Identified
 from formctl.identify.prediction import delayed
-from formctl.identify.recording import CHANNELS, WHEELS, Array, Recording, to_body, to_wheels
+from formctl.identify.recording import CHANNELS, Array, Recording
+from formctl.identify.wheels import WHEELS, to_body, to_wheels
 from formctl.kinematics import arc_step
 
 
