@@ -118,6 +118,13 @@ def identify(
                 f"m bias, {name}", f"{c.bias.value:.4g} {unit}",
                 f"{c.bias.low:.4g} … {c.bias.high:.4g} {unit}", "", "",
             )  # fmt: skip
+    for label, est, unit in (("lateral slip", fit.slip, "m/s"),
+                             ("wheel noise", fit.wheel_noise, "steps/s")):  # fmt: skip
+        if est is not None:
+            table.add_row(label, f"{est.value:.3g} {unit}",
+                          f"{est.low:.3g} … {est.high:.3g} {unit}", "", "")  # fmt: skip
+    for label, why in fit.notes.items():
+        table.add_row(label, "not estimated", why, "", "")
     out.print(table)
     if checked is not None:
         ck = Table(title="replay of the commands (pose error against the recording)")

@@ -29,7 +29,8 @@ reason (`NotExcitedError`).
 Modules: `recording` (the data), `prediction` (delay, lag, smoothing), `channel` (one channel's
 least squares and its bootstrap sums), `fit` (`identify`), `estimates` (what it finds),
 `replay` (`check`), `fragment` (the ``plant:`` YAML and ``--set`` arguments), `wheels` (the
-wheel channels of ``--wheels``), `sent` (a drive's sent wheels, ``link.csv``).
+wheel channels of ``--wheels``), `sent` (a drive's sent wheels, ``link.csv``), `noise` (wheel
+noise and lateral slip from what the fit leaves).
 """
 
 from formctl.identify.channel import TAU_GRID

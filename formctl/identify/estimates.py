@@ -8,6 +8,14 @@ from typing import Any
 
 import numpy as np
 
+#: Wheel noise below this [steps/s] is left out of the plant fragment (`Identified.plant`):
+#: half the e-puck's command resolution of 1 step/s, whose rounding moves the wheels more.
+WHEEL_NOISE_FLOOR = 0.5
+
+#: Lateral slip below this [m/s] is left out of the plant fragment (`Identified.plant`):
+#: 0.1 mm/s, 6 mm a minute.
+SLIP_FLOOR = 1e-4
+
 
 @dataclass
 class Estimate:
@@ -35,7 +43,9 @@ class ChannelFit:
 
 @dataclass
 class Identified:
-    """The plant of a recording: command delay (ticks and seconds), per channel fits."""
+    """The plant of a recording: command delay (ticks and seconds), per channel fits, the
+    lateral slip [m/s] and the wheel noise [steps/s] (None where not estimated: ``notes`` says
+    why)."""
 
     dt: float
     delay_ticks: Estimate
@@ -44,6 +54,9 @@ class Identified:
     robots: int
     known_m: bool
     excitation: dict[str, float] = field(default_factory=dict)
+    slip: Estimate | None = None
+    wheel_noise: Estimate | None = None
+    notes: dict[str, str] = field(default_factory=dict)
 
     @property
     def tau(self) -> float:
@@ -57,13 +70,22 @@ class Identified:
         return float(np.average(vals, weights=wts))
 
     def plant(self) -> dict[str, Any]:
-        """The ``plant:`` section these estimates mean (body-channel efficiency)."""
+        """The ``plant:`` section these estimates mean (efficiency per body channel or per
+        wheel); wheel noise and slip where their interval clears zero and they reach
+        `WHEEL_NOISE_FLOOR` and `SLIP_FLOOR` (`formctl.identify.noise` estimates them)."""
         eff = {c: {"bias": round(f.efficiency.value, 4)} for c, f in self.channels.items()}
-        return {
+        out: dict[str, Any] = {
             "command_delay": round(self.delay_ticks.value * self.dt, 6),
             "actuator_tau": round(self.tau, 5),
             "efficiency": [eff],
         }
+        n = self.wheel_noise
+        if n is not None and n.low > 0 and n.value >= WHEEL_NOISE_FLOOR:
+            out["wheel_noise"] = round(n.value, 2)
+        s = self.slip
+        if s is not None and (s.low > 0 or s.high < 0) and abs(s.value) >= SLIP_FLOOR:
+            out["slip"] = [{"bias": round(s.value, 5)}]
+        return out
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -84,5 +106,8 @@ class Identified:
                 for c, f in self.channels.items()
             },
             "excitation": self.excitation,
+            "slip": None if self.slip is None else self.slip.as_dict(),
+            "wheel_noise": None if self.wheel_noise is None else self.wheel_noise.as_dict(),
+            "notes": self.notes,
             "plant": self.plant(),
         }

@@ -10,6 +10,7 @@ import numpy as np
 from formctl.errors import InputError
 from formctl.identify.channel import Channel, Window, refine
 from formctl.identify.estimates import ChannelFit, Estimate, Identified
+from formctl.identify.noise import noise_of
 from formctl.identify.prediction import delayed, lagged
 from formctl.identify.recording import CHANNELS, Array, Recording
 from formctl.identify.wheels import WHEELS, to_wheels
@@ -148,7 +149,7 @@ def identify(
             r2=r2,
             rms=rms,
         )
-    return Identified(
+    fit = Identified(
         dt=dt,
         delay_ticks=interval(float(d), [float(x) for x in delays]),
         channels=channels,
@@ -157,6 +158,10 @@ def identify(
         known_m=not bias,
         excitation=excitation,
     )
+    fit.slip, fit.wheel_noise, why = noise_of(rec, fit, resamples, seed, white=box == 1)
+    if why is not None:
+        fit.notes["wheel noise"] = why
+    return fit
 
 
 def _excitation(

@@ -24,6 +24,10 @@ def fragment(fit: Identified, source: str) -> str:
             f"# {name}: tau {t.value:.4g} s [{t.low:.4g}, {t.high:.4g}], efficiency "
             f"{k.value:.4g} [{k.low:.4g}, {k.high:.4g}], R² {c.r2:.6f}"
         )
+    if (s := fit.slip) is not None:
+        lines.append(f"# slip {s.value:.3g} m/s [{s.low:.3g}, {s.high:.3g}]")
+    if (n := fit.wheel_noise) is not None:
+        lines.append(f"# wheel noise {n.value:.3g} steps/s [{n.low:.3g}, {n.high:.3g}]")
     lines.append("# as overrides: " + " ".join(f"--set '{a}'" for a in set_args(fit)))
     body = yaml.safe_dump({"plant": fit.plant()}, sort_keys=False, default_flow_style=False)
     return "\n".join(lines) + "\n" + body
@@ -34,11 +38,16 @@ def set_args(fit: Identified) -> list[str]:
     identified plant."""
     p = fit.plant()
     eff = ", ".join(f"{c}: {{bias: {e['bias']:g}}}" for c, e in p["efficiency"][0].items())
-    return [
+    out = [
         f"plant.command_delay={p['command_delay']:g}",
         f"plant.actuator_tau={p['actuator_tau']:g}",
         f"plant.efficiency=[{{{eff}}}]",
     ]
+    if "wheel_noise" in p:
+        out.append(f"plant.wheel_noise={p['wheel_noise']:g}")
+    if "slip" in p:
+        out.append(f"plant.slip=[{{bias: {p['slip'][0]['bias']:g}}}]")
+    return out
 
 
 def write_fragment(target: Path, text: str) -> None:

@@ -25,7 +25,8 @@ class Recording:
     dt [s]; pose (N, T, 3) [m, m, rad]; u (N, T, 2) commands [m/s, rad/s]; m (N, T, 2) the
     disturbance [m/s, rad/s], or None where it is unknown; substeps: of the simulator;
     half_axle (N,) [m]: half of each robot's wheel base L/2 (the wheel channels' conversion);
-    commands: the file the commands were read from (``link.csv``: the wheels a drive sent)."""
+    commands: the file the commands were read from (``link.csv``: the wheels a drive sent);
+    mps (N,) [m/step]: each wheel's travel per motor step."""
 
     dt: float
     pose: Array
@@ -34,6 +35,14 @@ class Recording:
     substeps: int = 1
     half_axle: Array | None = None
     commands: str = "timeseries.csv"
+    mps: Array | None = None
+
+    def steps(self) -> Array:
+        """Each robot's wheel travel per motor step (N, 1) [m/step] (the e-puck2's where the
+        recording names none)."""
+        if self.mps is not None:
+            return np.asarray(self.mps, float).reshape(-1, 1)
+        return _geometry([], self.pose.shape[0])[1].reshape(-1, 1)
 
     def axles(self) -> Array:
         """L/2 (N, 1) [m] of each robot (the e-puck2's where the recording names none)."""
@@ -46,11 +55,22 @@ class Recording:
 
     def velocities(self) -> Array:
         """The body velocities (N, T − 1, 2) [m/s, rad/s] over each tick, from the poses."""
+        return self._motion()[..., :2]
+
+    def lateral(self) -> Array:
+        """The sideways velocity (N, T − 1) [m/s] (left of the heading) over each tick: the
+        chord's part along the mid-tick normal, over the arc's sinc like v."""
+        return self._motion()[..., 2]
+
+    def _motion(self) -> Array:
         x, y, psi = (self.pose[..., i] for i in range(3))
         dpsi = np.angle(np.exp(1j * np.diff(psi, axis=1)))
         mid = psi[:, :-1] + dpsi / 2.0
-        chord = np.diff(x, axis=1) * np.cos(mid) + np.diff(y, axis=1) * np.sin(mid)
-        return np.stack([chord / np.sinc(dpsi / (2.0 * np.pi)), dpsi], axis=-1) / self.dt
+        dx, dy = np.diff(x, axis=1), np.diff(y, axis=1)
+        sinc = np.sinc(dpsi / (2.0 * np.pi))
+        chord = dx * np.cos(mid) + dy * np.sin(mid)
+        side = -dx * np.sin(mid) + dy * np.cos(mid)
+        return np.stack([chord / sinc, dpsi, side / sinc], axis=-1) / self.dt
 
 
 def read_run(folder: Path, variant: str = "adaptive", link: bool = True) -> Recording:
@@ -134,7 +154,7 @@ def read_run(folder: Path, variant: str = "adaptive", link: bool = True) -> Reco
         )
     return Recording(
         dt=dt, pose=pose, u=u, m=m, substeps=max(substeps, 1), half_axle=half_axle,
-        commands=commands,
+        commands=commands, mps=mps,
     )  # fmt: skip
 
 
