@@ -5,14 +5,16 @@ The plant: column3 on ``--backend physics`` with the left wheel's radius 5 % lar
 right's 5 % small (``physics.robots[].wheel_radius_error``). Each wheel's ground speed is then
 (1 ± 0.05) times its command: a per-wheel efficiency of the kinematic plant exactly, and, as
 v = (l + r)/2, ω = (r − l)/L, a coupling of v and ω that no per-channel efficiency represents
-(a forward command turns the robot at 0.05·2v/L ≈ 0.11 rad/s at 0.06 m/s). The baseline, whose
-controller has no adaptation to absorb the turn, leaves the path by 55 mm at its worst on
-physics and by 38 mm on the ideal kinematic plant (−32 %); with the identified plant by 53 mm
-(−5 %): 15 % is the done-when tolerance. The adaptive variant absorbs the wheels (its Θ is the
-turn); its RMS metrics and path deviation lie within 25 % (measured: −8 %, −2 %, −12 %). Its peak
-formation error is not a plant's: the rigid body's contact jitter and the wheel commander's
-acceleration limit set it (1.4–1.6× the kinematic one with nominal wheels, as
-tests/backends/test_physics.py measures), so it is not compared.
+(a forward command turns the robot at 0.05·2v/L ≈ 0.11 rad/s at 0.06 m/s). The whole identified
+plant goes to the kinematic simulator: delay, lag, the wheels' efficiencies and the wheel noise,
+which here stands for what the rigid body adds beyond model (1) (contacts, the wheel
+commander's acceleration limit: 127 steps/s of residual). The baseline, whose controller has no
+adaptation to absorb the turn, leaves the path by 55.4 mm at its worst on physics, by 53.8 mm
+(−3 %) on the identified plant and by 37.8 mm (−32 %) on the ideal one: 15 % is the done-when
+tolerance. The adaptive variant absorbs the wheels (its Θ is the turn): on the identified plant
+each of its metrics lies within 25 % (measured: peak and RMS formation error +4 %, −4 %, peak
+interdistance error −11 %, path deviation +7 %, 0 %); on the ideal plant its peak formation
+error is 32 % low, the rigid body's jitter missing.
 """
 
 from __future__ import annotations
@@ -28,6 +30,13 @@ from formctl.cli import app
 pytest.importorskip("mujoco")
 
 RADII = "physics.robots=[{wheel_radius_error: [0.05, -0.05]}]"
+ADAPTIVE = (
+    "formation_error_max_pct",
+    "formation_error_rms_pct",
+    "interdistance_error_max_pct",
+    "path_deviation_max_m",
+    "path_deviation_rms_m",
+)
 
 
 def run(tmp: Path, *args: str) -> dict:
@@ -54,13 +63,8 @@ def identified(physics: dict) -> dict:
 
 
 def sets(plant: dict) -> list[str]:
-    eff = plant["efficiency"][0]
-    return [
-        "--set", f"plant.command_delay={plant['command_delay']}",
-        "--set", f"plant.actuator_tau={plant['actuator_tau']}",
-        "--set", f"plant.efficiency=[{{left: {{bias: {eff['left']['bias']}}}, "
-                 f"right: {{bias: {eff['right']['bias']}}}}}]",
-    ]  # fmt: skip
+    """The identified ``plant:`` section, whole, as one override."""
+    return ["--set", "plant=" + json.dumps(plant)]
 
 
 def off(a: float, b: float) -> float:
@@ -86,5 +90,11 @@ def test_the_identified_plant_reproduces_the_physics_run(
     key = "path_deviation_max_m"
     assert off(sim["baseline"][key], phy["baseline"][key]) <= 0.15
     assert off(ideal["baseline"][key], phy["baseline"][key]) > 0.25
-    for key in ("formation_error_rms_pct", "path_deviation_rms_m", "path_deviation_max_m"):
+    for key in ADAPTIVE:
         assert off(sim["adaptive"][key], phy["adaptive"][key]) <= 0.25, key
+    assert (
+        off(
+            ideal["adaptive"]["formation_error_max_pct"], phy["adaptive"]["formation_error_max_pct"]
+        )
+        > 0.25
+    )
