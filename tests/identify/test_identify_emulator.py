@@ -1,32 +1,33 @@
 """`formctl identify` on a `formctl drive` of the emulated e-pucks with a configured plant: the
-loop as a lab runs it (the link, the wheel commander, integer wheel steps, the tracker's UDP
-frames at 50 Hz, real time), identified to the plant the emulator was given.
+loop as a lab runs it (`formctl emulate` in its own process, the link, the wheel commander,
+integer wheel steps, the tracker's UDP frames, real time), identified to the plant the emulator
+was given.
 
 The plant: excite3's (50 Hz, its raised rate limits) with a 0.03 s link delay, a 0.05 s motor
 lag and 15 % of the forward velocity lost (`formctl.plant.RobotPlant`, the simulator's terms on
-the emulator's clock), no disturbance, a noiseless tracker. The tolerances are the done-when's:
-10 % on τ and K, one control tick (0.02 s) on the delay, which here includes the tracker frame's
-age and the link's own latency (measured over 25 s: 0.04 s, τ 0.048 s, K_v 0.847, K_ω 0.999,
-R² 0.85 and 0.999). The drive's ticks jitter against the tracker's frames, so the fit averages
-velocity and prediction over 0.1 s (``--smooth``), which keeps the model exact; an R² below 0.5
-would say the fit explains little of the drive.
+the emulator's clock), no disturbance, a noiseless tracker at 200 Hz. The tolerances are the
+done-when's: 10 % on τ and K, one control tick (0.02 s) on the delay, which here includes the
+tracker frame's age and the link's own latency (measured over 25 s on a loaded 2-core machine:
+0.04 s, τ 0.052 and 0.050 s, K_v 0.849, K_ω 1.000, R² 0.81 and 0.998). A 50 Hz tracker's frames
+are up to a tick old, and later still when the machine is loaded: that age is lag to identify
+(τ 0.057–0.060 s measured under load). The drive's ticks jitter against the frames, so the fit
+averages velocity and prediction over 0.1 s (``--smooth``), which keeps the model exact; an R²
+below 0.5 would say the fit explains little of the drive.
 """
 
 from __future__ import annotations
 
 import json
+import signal
+import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from formctl.backends.epuck.emulator import Emulator, TrackerConfig
 from formctl.cli import app
-from formctl.loop.runner import build_batch
-from formctl.plant import RobotPlant
-from formctl.scenario import load_scenario
-from tests.cli.test_robots import free_udp_port
+from tests.cli.test_robots import FORMCTL, free_tcp_ports, free_udp_port
 from tests.conftest import session_pose_key
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -37,34 +38,39 @@ PLANT = [
     "plant.efficiency=[{v: {bias: 0.85}}]",
     "disturbance.scale=0",
 ]
+QUIET = ["sensing.noise_xy=0", "sensing.noise_psi=0"]
 
 pytestmark = pytest.mark.realtime
 
 
 @pytest.fixture(scope="module")
 def drive(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    s = load_scenario(SCENARIO, PLANT)
-    n = s.formation.robots
-    port = free_udp_port()
-    tracker = TrackerConfig(
-        port=port, rate=50, noise_xy=0.0, noise_psi=0.0, ids=list(range(n)),
-        key=session_pose_key(),
+    """`formctl emulate excite3` with the plant in its own process (its robots and tracker on
+    loopback), `formctl drive excite3` against it for 25 s."""
+    session_pose_key()  # the key both processes find (made here, not by emulate)
+    base, port = free_tcp_ports(3), free_udp_port()
+    sets = [a for s in PLANT + QUIET for a in ("--set", s)]
+    emu = subprocess.Popen(
+        [FORMCTL, "emulate", SCENARIO, *sets, "--listen", f"socket://127.0.0.1:{base}",
+         "--tracker", f"udp://127.0.0.1:{port}", "--tracker-rate", "200"],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT,
     )  # fmt: skip
-    emu = Emulator(
-        n,
-        poses=build_batch([s]).initial[0],
-        tracker=tracker,
-        plants=[RobotPlant(s, i) for i in range(n)],
-    )
     out = tmp_path_factory.mktemp("drive")
-    with emu:
+    try:
+        assert emu.stdout is not None
+        for i in range(3):
+            assert emu.stdout.readline().strip() == f"robot {i}: socket://127.0.0.1:{base + i}"
         args = ["drive", SCENARIO, "--out", str(out), "--no-plots", "--duration", "25",
                 "--poses", f"udp://127.0.0.1:{port}"]  # fmt: skip
-        for url in emu.urls:
-            args += ["-p", url]
-        for a in PLANT:
-            args += ["--set", a]
-        result = CliRunner().invoke(app, args)
+        for i in range(3):
+            args += ["-p", f"socket://127.0.0.1:{base + i}"]
+        result = CliRunner().invoke(app, args + [a for s in PLANT for a in ("--set", s)])
+        emu.send_signal(signal.SIGINT)
+        emu.communicate(timeout=20)
+    finally:
+        if emu.poll() is None:
+            emu.kill()
+            emu.wait()
     assert result.exit_code == 0, result.output
     (folder,) = (out / "excite3").iterdir()
     return folder
