@@ -48,9 +48,18 @@ def identify(
             "repeats or skips frames); 0: per tick",
         ),
     ] = 0.0,
+    wheels: Annotated[
+        bool,
+        typer.Option(
+            "--wheels",
+            help="efficiency per wheel (left, right) instead of per body channel (v, ω): "
+            "unequal wheels",
+        ),
+    ] = False,
     as_json: Annotated[bool, typer.Option("--json", help="print the estimates as JSON")] = False,
 ) -> None:
-    """Identify the plant of a recording: command delay, motor lag and efficiency per channel."""
+    """Identify the plant of a recording: command delay, motor lag and efficiency per channel
+    or per wheel."""
     from rich.table import Table
 
     from formctl import identify as ident
@@ -67,8 +76,11 @@ def identify(
         raise InputError(f"--smooth {smooth:g}: must be within 0 … 5 s")
     target = claim(out_path, run_dir / ident.FRAGMENT, force=force)
     rec = ident.read_run(run_dir, variant)
-    fit = ident.identify(rec, max_delay=max_delay, resamples=resamples, smooth=smooth)
+    fit = ident.identify(
+        rec, max_delay=max_delay, resamples=resamples, smooth=smooth, wheels=wheels
+    )
     result = fit.as_dict()
+    result["commands"] = rec.commands
     checked = ident.check(rec, fit) if check else None
     if checked is not None:
         result["check"] = {"identified": checked.identified, "ideal": checked.ideal}
@@ -77,7 +89,10 @@ def identify(
     if as_json:
         out.print_json(json.dumps(result))
         return
-    table = Table(title=f"identified plant ({fit.robots} robots, {fit.ticks} ticks)")
+    table = Table(
+        title=f"identified plant ({fit.robots} robots, {fit.ticks} ticks, commands from "
+        f"{rec.commands})"
+    )
     for col in ("parameter", "estimate", "95 % interval", "R²", "residual RMS"):
         table.add_column(col, justify="right" if col != "parameter" else "left")
     d = fit.delay_ticks
@@ -89,7 +104,7 @@ def identify(
         "",
     )
     for name, c in fit.channels.items():
-        unit = "m/s" if name == "v" else "rad/s"
+        unit = "rad/s" if name == "omega" else "m/s"
         table.add_row(
             f"actuator τ, {name}", f"{c.tau.value:.4g} s",
             f"{c.tau.low:.4g} … {c.tau.high:.4g} s", f"{c.r2:.5f}", f"{c.rms:.3g} {unit}",
@@ -103,6 +118,13 @@ def identify(
                 f"m bias, {name}", f"{c.bias.value:.4g} {unit}",
                 f"{c.bias.low:.4g} … {c.bias.high:.4g} {unit}", "", "",
             )  # fmt: skip
+    for label, est, unit in (("lateral slip", fit.slip, "m/s"),
+                             ("wheel noise", fit.wheel_noise, "steps/s")):  # fmt: skip
+        if est is not None:
+            table.add_row(label, f"{est.value:.3g} {unit}",
+                          f"{est.low:.3g} … {est.high:.3g} {unit}", "", "")  # fmt: skip
+    for label, why in fit.notes.items():
+        table.add_row(label, "not estimated", why, "", "")
     out.print(table)
     if checked is not None:
         ck = Table(title="replay of the commands (pose error against the recording)")

@@ -28,7 +28,9 @@ reason (`NotExcitedError`).
 
 Modules: `recording` (the data), `prediction` (delay, lag, smoothing), `channel` (one channel's
 least squares and its bootstrap sums), `fit` (`identify`), `estimates` (what it finds),
-`replay` (`check`), `fragment` (the ``plant:`` YAML and ``--set`` arguments).
+`replay` (`check`), `fragment` (the ``plant:`` YAML and ``--set`` arguments), `wheels` (the
+wheel channels of ``--wheels``), `sent` (a drive's sent wheels, ``link.csv``), `noise` (wheel
+noise and lateral slip from what the fit leaves).
 """
 
 from formctl.identify.channel import TAU_GRID
@@ -38,9 +40,11 @@ from formctl.identify.fragment import FRAGMENT, fragment, set_args, write_fragme
 from formctl.identify.prediction import delayed, lagged, smoothed
 from formctl.identify.recording import CHANNELS, Recording, read_run
 from formctl.identify.replay import CheckResult, check, pose_error, replay
+from formctl.identify.wheels import WHEELS, to_body, to_wheels
 
 __all__ = [
     "CHANNELS",
+    "WHEELS",
     "EXCITATION",
     "FRAGMENT",
     "MIN_COMMAND",
@@ -61,5 +65,7 @@ __all__ = [
     "replay",
     "set_args",
     "smoothed",
+    "to_body",
+    "to_wheels",
     "write_fragment",
 ]

@@ -23,28 +23,63 @@ class Recording:
     """N robots' recording at a fixed control period.
 
     dt [s]; pose (N, T, 3) [m, m, rad]; u (N, T, 2) commands [m/s, rad/s]; m (N, T, 2) the
-    disturbance [m/s, rad/s], or None where it is unknown; substeps: of the simulator."""
+    disturbance [m/s, rad/s], or None where it is unknown; substeps: of the simulator;
+    half_axle (N,) [m]: half of each robot's wheel base L/2 (the wheel channels' conversion);
+    commands: the file the commands were read from (``link.csv``: the wheels a drive sent);
+    mps (N,) [m/step]: each wheel's travel per motor step."""
 
     dt: float
     pose: Array
     u: Array
     m: Array | None
     substeps: int = 1
+    half_axle: Array | None = None
+    commands: str = "timeseries.csv"
+    mps: Array | None = None
+
+    def steps(self) -> Array:
+        """Each robot's wheel travel per motor step (N, 1) [m/step] (the e-puck2's where the
+        recording names none)."""
+        if self.mps is not None:
+            return np.asarray(self.mps, float).reshape(-1, 1)
+        return _geometry([], self.pose.shape[0])[1].reshape(-1, 1)
+
+    def axles(self) -> Array:
+        """L/2 (N, 1) [m] of each robot (the e-puck2's where the recording names none)."""
+        if self.half_axle is not None:
+            return np.asarray(self.half_axle, float).reshape(-1, 1)
+        from formctl.scenario.sections import RobotConfig
+
+        half = RobotConfig.model_fields["axle"].default / 2.0
+        return np.full((self.pose.shape[0], 1), half)
 
     def velocities(self) -> Array:
         """The body velocities (N, T − 1, 2) [m/s, rad/s] over each tick, from the poses."""
+        return self._motion()[..., :2]
+
+    def lateral(self) -> Array:
+        """The sideways velocity (N, T − 1) [m/s] (left of the heading) over each tick: the
+        chord's part along the mid-tick normal, over the arc's sinc like v."""
+        return self._motion()[..., 2]
+
+    def _motion(self) -> Array:
         x, y, psi = (self.pose[..., i] for i in range(3))
         dpsi = np.angle(np.exp(1j * np.diff(psi, axis=1)))
         mid = psi[:, :-1] + dpsi / 2.0
-        chord = np.diff(x, axis=1) * np.cos(mid) + np.diff(y, axis=1) * np.sin(mid)
-        return np.stack([chord / np.sinc(dpsi / (2.0 * np.pi)), dpsi], axis=-1) / self.dt
+        dx, dy = np.diff(x, axis=1), np.diff(y, axis=1)
+        sinc = np.sinc(dpsi / (2.0 * np.pi))
+        chord = dx * np.cos(mid) + dy * np.sin(mid)
+        side = -dx * np.sin(mid) + dy * np.cos(mid)
+        return np.stack([chord / sinc, dpsi, side / sinc], axis=-1) / self.dt
 
 
-def read_run(folder: Path, variant: str = "adaptive") -> Recording:
+def read_run(folder: Path, variant: str = "adaptive", link: bool = True) -> Recording:
     """The recording of ``variant`` in a formctl results folder (``timeseries.csv``; dt and
     substeps from its ``scenario.yaml`` where it has one, else from the time column). Its m(t)
     is known in a simulated run; in a drive of real robots (``summary.json`` ``backend:
-    robots``) it is not, whatever the m columns hold."""
+    robots``) it is not, whatever the m columns hold. The commands are the wheels the drive
+    sent where the folder has a ``link.csv`` (`formctl.identify.sent`), else the controller's
+    (v, ω); ``link=False``: the controller's always."""
     import pandas as pd
     import yaml
 
@@ -74,15 +109,18 @@ def read_run(folder: Path, variant: str = "adaptive") -> Recording:
     if len(t) < 50 or any(len(f) != len(t) for f in frames):
         raise InputError(f"{csv}: needs ≥ 50 ticks per robot, every robot on the same ticks")
     substeps = 1
+    half_axle = mps = None
     dt = float(np.median(np.diff(t)))
     spec = folder / "scenario.yaml"
     if spec.is_file():
         try:
-            time = (yaml.safe_load(spec.read_text()) or {}).get("time", {})
+            doc = yaml.safe_load(spec.read_text()) or {}
+            time = doc.get("time", {})
             scenario_dt = float(time.get("dt", dt))
             substeps = int(time.get("substeps", 1))
+            half_axle, mps = _geometry(doc.get("robots") or [], len(robots))
         except (yaml.YAMLError, AttributeError, TypeError, ValueError):
-            raise InputError(f"{spec}: unreadable time section") from None
+            raise InputError(f"{spec}: unreadable time or robots section") from None
         if not abs(dt - scenario_dt) <= 0.1 * scenario_dt:
             raise InputError(
                 f"{csv}: its ticks are {dt:g} s apart, the scenario's dt is {scenario_dt:g} s"
@@ -98,6 +136,14 @@ def read_run(folder: Path, variant: str = "adaptive") -> Recording:
             raise InputError(f"{csv}: {', '.join(names)}: not numbers on every row") from None
 
     pose, u = cols("x", "y", "psi"), cols("v", "omega")
+    commands = "timeseries.csv"
+    if link and (folder / "link.csv").is_file():
+        from formctl.identify.sent import sent_commands
+
+        if half_axle is None or mps is None:
+            half_axle, mps = _geometry([], len(robots))
+        u = sent_commands(folder / "link.csv", len(t), half_axle, mps)
+        commands = "link.csv"
     m = cols("m_v", "m_omega") if {"m_v", "m_omega"} <= set(ts.columns) else None
     if m is not None and (not np.isfinite(m).all() or _robots(folder)):
         m = None
@@ -106,7 +152,29 @@ def read_run(folder: Path, variant: str = "adaptive") -> Recording:
             f"{csv}: poses and commands must be finite on every tick (a drive's stale truth "
             "poses are empty)"
         )
-    return Recording(dt=dt, pose=pose, u=u, m=m, substeps=max(substeps, 1))
+    return Recording(
+        dt=dt, pose=pose, u=u, m=m, substeps=max(substeps, 1), half_axle=half_axle,
+        commands=commands, mps=mps,
+    )  # fmt: skip
+
+
+def _geometry(entries: list[Any], n: int) -> tuple[Array, Array]:
+    """L/2 and the wheel's travel per step (N,) [m, m/step] of a scenario file's ``robots``
+    list (the e-puck2's where it names none)."""
+    from formctl.scenario.sections import RobotConfig
+
+    fields = RobotConfig.model_fields
+    half, mps = [], []
+    for i in range(n):
+        entry = (entries[i] if i < len(entries) else None) or {}
+        axle = float(entry.get("axle", fields["axle"].default))
+        radius = float(entry.get("wheel_radius", fields["wheel_radius"].default))
+        steps = float(entry.get("steps_per_rev", fields["steps_per_rev"].default))
+        if not (axle > 0 and radius > 0 and steps > 0):
+            raise ValueError("axle, wheel_radius and steps_per_rev must be positive")
+        half.append(axle / 2.0)
+        mps.append(2.0 * np.pi * radius / steps)
+    return np.array(half), np.array(mps)
 
 
 def _robots(folder: Path) -> bool:
