@@ -13,6 +13,7 @@ from typing import Annotated, Any
 import typer
 
 from formctl.cli.common import SCENARIO_HELP, SetOption, app, err, handles_errors, scenario_file
+from formctl.cli.verbosity import error
 from formctl.errors import FormctlError
 from formctl.scenario import Scenario, json_schema, load_scenario
 
@@ -74,7 +75,7 @@ def validate(
             if r["ok"]:
                 err.print(f"{r['file']}: ok — {_line(r['scenario'])}", markup=False)
             for line in r["errors"]:
-                err.print(f"error: {line}", markup=False)
+                error(f"error: {line}")
         bad = sum(not r["ok"] for r in reports)
         if len(reports) > 1:
             err.print(f"{len(reports) - bad} of {len(reports)} files ok", markup=False)

@@ -21,6 +21,7 @@ from rich.console import Console
 
 from formctl import builtin, posix
 from formctl.cli.lazy import app as app  # the app the commands register on
+from formctl.cli.verbosity import CONSOLES, error, parameters
 from formctl.errors import FormctlError, InputError
 from formctl.printable import printable
 
@@ -42,6 +43,7 @@ class SafeConsole(Console):
 
 err = SafeConsole(stderr=True, highlight=False, soft_wrap=True)
 out = SafeConsole(highlight=False, soft_wrap=True)
+CONSOLES.update(err=err, out=out)  # ``-q`` silences both
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -55,7 +57,7 @@ def one_line(text: str) -> str:
 def fail(exc: FormctlError) -> typer.Exit:
     """Print every problem of ``exc`` on its own line; the exit carrying its code."""
     for line in exc.problems:
-        err.print(f"error: {one_line(line)}", markup=False)
+        error(f"error: {one_line(line)}")
     return typer.Exit(exc.exit_code)
 
 
@@ -75,20 +77,25 @@ def handles_errors(fn: F) -> F:
         # The other stop signals end a command like Ctrl-C does: through the same clean-up paths.
         with Interrupts(STOP_SIGNALS[1:]):
             try:
+                parameters(fn.__name__, kwargs)
                 return fn(*args, **kwargs)
             except FormctlError as exc:
                 raise fail(exc) from None
             except KeyboardInterrupt:
-                _say("interrupted")
+                _say("interrupted", always=True)
                 raise typer.Exit(130) from None
 
     return wrapper  # type: ignore[return-value]
 
 
-def _say(line: str) -> None:
-    """One line on stderr; a terminal that is gone (SIGHUP) must not turn a stop into a crash."""
+def _say(line: str, always: bool = False) -> None:
+    """One line on stderr (``always``: quiet or not, `formctl.cli.verbosity.error`); a terminal
+    that is gone (SIGHUP) must not turn a stop into a crash."""
     with contextlib.suppress(OSError):
-        err.print(line, markup=False)
+        if always:
+            error(line)
+        else:
+            err.print(line, markup=False)
 
 
 def say_stopping_simulation(signum: int) -> None:

@@ -29,6 +29,7 @@ from formctl.cli.common import (
     scenario_file,
     verdict_text,
 )
+from formctl.cli.verbosity import error, result
 
 #: what each command needs beyond the core, and the extra that brings it
 _NEEDS = {
@@ -50,7 +51,7 @@ def needs(what: str) -> None:
         try:
             importlib.import_module(m)
         except ImportError:
-            err.print(f"error: {what} needs {m}: pip install 'formctl[{extra}]'", markup=False)
+            error(f"error: {what} needs {m}: pip install 'formctl[{extra}]'")
             raise typer.Exit(2) from None
 
 
@@ -79,7 +80,7 @@ def export(
     total = sum(done.counts.values())
     what = "rows" if fmt in ("parquet", "csv-wide") else f"messages on {len(done.counts)} topics"
     err.print(f"{fmt}: {total} {what} — open with {FORMATS[fmt][0]}", markup=False)
-    out.print(str(done.path), markup=False)
+    result(done.path)
 
 
 @app.command()
@@ -104,7 +105,7 @@ def animate(
     needs(kind)
     a = animate_run(run_dir, kind, fps, speed, width, out_path, force)
     err.print(f"{kind}: {a.frames} frames of {a.width}×{a.height} px at {fps:g} fps", markup=False)
-    out.print(str(a.path), markup=False)
+    result(a.path)
 
 
 def _mapping(items: list[str] | None) -> dict[str, int] | None:
@@ -184,7 +185,7 @@ def evaluate(
         out.print(comparison_table(summary))
         if why:
             out.print(f"UNVERIFIED: {why}", markup=False)
-        out.print(f"results: {outcome.folder}", markup=False)
+        result(outcome.folder, f"results: {outcome.folder}")
     main = next(iter(summary["variants"].values()))
     if check and verdict_text(main, summary.get("poses"), why) != "PASS":
         raise typer.Exit(1)

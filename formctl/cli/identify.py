@@ -8,6 +8,7 @@ from typing import Annotated
 
 import typer
 
+from formctl.cli import verbosity
 from formctl.cli.common import ForceOption, app, err, handles_errors, out
 
 
@@ -76,6 +77,9 @@ def identify(
     result["fragment"] = str(target)
     if as_json:
         out.print_json(json.dumps(result))
+        return
+    if verbosity.quiet():
+        verbosity.result(target)
         return
     table = Table(title=f"identified plant ({fit.robots} robots, {fit.ticks} ticks)")
     for col in ("parameter", "estimate", "95 % interval", "R²", "residual RMS"):

@@ -112,12 +112,24 @@ class LazyGroup(TyperGroup):
 
 
 def _dressed(command: Any, name: str) -> Any:
-    """``command`` with placeholders in words and its examples (`formctl.cli.examples`)."""
+    """``command`` with placeholders in words, its examples (`formctl.cli.examples`) and
+    ``-q/--quiet``, ``-v/--verbose`` (`formctl.cli.verbosity`)."""
     from formctl.cli.examples import epilog
 
     if not getattr(command, "epilog", None):
         command.epilog = epilog(name)
+    with_verbosity(command)
     return in_words(command)
+
+
+def with_verbosity(command: Any) -> None:
+    """``-q`` and ``-v`` on ``command`` and on each of its sub-commands, once."""
+    from formctl.cli.verbosity import options
+
+    for sub in dict(getattr(command, "commands", None) or {}).values():
+        with_verbosity(sub)
+    if not any(p.name == "quiet" for p in command.params):
+        command.params.extend(options())
 
 
 #: The placeholder of a value by its Python type, where a parameter names none itself.

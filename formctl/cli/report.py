@@ -164,8 +164,7 @@ def report(
         for k, vals in c.differences:
             t.add_row(escape(k), *[escape(exact(v)) for v in vals])
         out.print(t)
-        for p in written:
-            out.print(f"written: {p}", markup=False)
+        quiet_result(target, written)
         return
     when = parse_since(since) if since is not None else None
     entries = select(scan(roots, exclude=[target]), when, last, scenario or [])
@@ -180,5 +179,14 @@ def report(
     blocks = report_blocks(entries, roots, target, title, regenerate, selection)
     written = write_outputs(blocks, target, title, "index.html", "report.md", "figures", formats)
     out.print(_summary_table(entries))
+    quiet_result(target, written)
+
+
+def quiet_result(target: Path, written: list[Path]) -> None:
+    """The files written, one line each, or with ``-q`` the report's folder alone."""
+    from formctl.cli import verbosity
+
+    if verbosity.quiet():
+        verbosity.result(target)
     for p in written:
         out.print(f"written: {p}", markup=False)

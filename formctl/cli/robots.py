@@ -32,6 +32,7 @@ from formctl.cli.common import (
     out,
     verdict_text,
 )
+from formctl.cli.verbosity import result
 from formctl.errors import InputError
 from formctl.experiments.drive import MAX_SERIAL_RATE, SERIAL_RATE, drive_experiment
 from formctl.results.schema import unverified
@@ -292,7 +293,7 @@ def drive(
             out.print(f"UNVERIFIED: {why}", markup=False)
         for line in _link_lines(outcome.robots):
             out.print(line, markup=False)
-        out.print(f"results: {outcome.folder}", markup=False)
+        result(outcome.folder, f"results: {outcome.folder}")
     if outcome.failure is not None:
         raise outcome.failure
     if outcome.interrupted:

@@ -11,6 +11,7 @@ from typing import Annotated, Any
 import typer
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
+from formctl.cli import verbosity
 from formctl.cli.common import (
     SCENARIO_HELP,
     Interrupts,
@@ -124,14 +125,9 @@ def run(
     name: NameOption = None,
     tag: TagOption = None,
     note: NoteOption = None,
-    quiet: Annotated[
-        bool,
-        typer.Option(
-            "--quiet", "-q", help="print only the results folder's path (errors still on stderr)"
-        ),
-    ] = False,
 ) -> None:
     """Simulate a scenario with and without the adaptive contour and judge both."""
+    quiet = verbosity.quiet()
     if quiet and as_json:
         raise InputError("--quiet and --json exclude each other: --json prints the summary")
     s = load(scenario, set_)

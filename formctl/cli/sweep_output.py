@@ -15,6 +15,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from formctl.cli.common import err, out
+from formctl.cli.verbosity import result
 from formctl.results.schema import jsonable
 from formctl.results.schema import metric as metric_row
 from formctl.sweep import analysis as sweep_analysis
@@ -226,7 +227,7 @@ def _report(outcome: SweepOutcome, spec: SweepSpec) -> None:
         out.print(f"  {k:<{width}}  {v}", markup=False)
     if s["plots"]:
         out.print(f"  {'figures':<{width}}  {', '.join(s['plots'])}", markup=False)
-    out.print(f"results: {outcome.folder}", markup=False)
+    result(outcome.folder, f"results: {outcome.folder}")
 
 
 def print_json(summary: dict[str, Any]) -> None:
@@ -282,4 +283,4 @@ def _report_edges(outcome: SweepOutcome, spec: SweepSpec) -> None:
         out.print(f"  {where + ': ' if where else ''}{text} — {f['runs']} runs", markup=False)
     if s["plots"]:
         out.print(f"  figures: {', '.join(s['plots'])}", markup=False)
-    out.print(f"results: {outcome.folder}", markup=False)
+    result(outcome.folder, f"results: {outcome.folder}")

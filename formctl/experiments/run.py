@@ -18,6 +18,7 @@ Both are evaluated in the steady regime and written to a new results folder:
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Callable, Sequence
 from contextlib import AbstractContextManager, nullcontext
 from dataclasses import dataclass
@@ -37,7 +38,10 @@ from formctl.results.label import RunLabel
 from formctl.results.schema import METRICS, OUTCOME, RunParameters, RunSummary, unverified
 from formctl.results.store import SUMMARY, ResultFolder
 from formctl.scenario import Scenario, dump_scenario
+from formctl.timing import phase
 from formctl.trajectory import dense_points
+
+log = logging.getLogger(__name__)
 
 #: A variant's name by its ``controller.law``: the law's own, the baseline for ``none``.
 VARIANT_OF_LAW = {"adaptive": "adaptive", "integral": "integral", "none": "baseline"}
@@ -205,7 +209,8 @@ def write_run(
 
         crit = scenario.criteria.formation_error_pct / 100 * scenario.formation.spacing
         path_xy = dense_points(scenario.trajectory)[::20]
-        figures = run_figures(columns, path_xy, crit, scenario.time.settle, scenario.name)
+        with phase(log, "draw the figures"):
+            figures = run_figures(columns, path_xy, crit, scenario.time.settle, scenario.name)
         for name, fig in figures.items():
             for fmt in formats:
                 folder.write_figure(str(Path(name).with_suffix(f".{fmt}")), fig)
@@ -298,16 +303,22 @@ def run_experiment(
         "shorten time.duration, raise time.dt, or pass --yes",
     )
     seed_run = seed_list(scenario.seed, seeds)
+    log.info("run %s: backend %s, variants %s, seeds %s", scenario.name, backend, names, seed_run)
+    log.info("parameters: %s", parameters(scenario))
     started = provenance.now()
     build_batch(scenarios)  # fail on bad geometry before a folder exists
     ResultFolder.preflight(root, results_bytes(scenario, len(names)), "the run's results")
     share = 1.0 / len(seed_run)  # of the progress: the run, then the other seeds
-    result = simulate(scenarios, keep=True, progress=_part(progress, 0.0, share), backend=backend)
+    with phase(log, f"simulate {len(names)} variants, {scenario.time.ticks} ticks"):
+        result = simulate(
+            scenarios, keep=True, progress=_part(progress, 0.0, share), backend=backend
+        )
     extra: dict[str, Any] | None = None
     spread_table = None
     spread_interrupted = False
     if len(seed_run) > 1 and not result.interrupted:
-        others = other_seeds(scenarios, seed_run[1:], backend, _part(progress, share, 1.0))
+        with phase(log, f"simulate seeds {seed_run[1]}…{seed_run[-1]}"):
+            others = other_seeds(scenarios, seed_run[1:], backend, _part(progress, share, 1.0))
         if others is None:
             spread_interrupted = True
         else:
@@ -315,7 +326,7 @@ def run_experiment(
             extra = {"seeds": field}
     if label is not None:
         extra = (extra or {}) | label.fields()
-    with writing():
+    with writing(), phase(log, "write the results folder"):
         folder = ResultFolder.create(
             root, scenario.name, name=None if label is None else label.name
         )

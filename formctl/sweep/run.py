@@ -18,6 +18,7 @@ final ``points.csv`` is identical to an uninterrupted sweep's.
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Callable, Iterator
 from concurrent.futures import Executor
 from dataclasses import dataclass
@@ -35,6 +36,9 @@ from formctl.sweep.exec import Task, execute
 from formctl.sweep.points import write_points
 from formctl.sweep.rows import RowStore, add_shared
 from formctl.sweep.spec import SWEEP_YAML, SweepSpec, plan
+from formctl.timing import phase
+
+log = logging.getLogger(__name__)
 
 LEDGER = "ledger.jsonl"
 
@@ -199,8 +203,13 @@ def _run_sweep(
     if progress is not None:
         progress(finished, total)
     status, error = "complete", None
+    log.info(
+        "sweep: %d points × %d seeds, %d batches to run of %d (%d units done)",
+        spec.points, len(spec.seeds), len(todo), len(tasks), finished,
+    )  # fmt: skip
     try:
-        execute(todo, on_done, executor, partial, stop)
+        with phase(log, f"simulate {len(todo)} batches"):
+            execute(todo, on_done, executor, partial, stop)
     except KeyboardInterrupt:
         status = "interrupted"
     except RunError as exc:
@@ -211,8 +220,22 @@ def _run_sweep(
         finished = sum(len(u) for u in entries.values())
         units = {(p, s) for u in entries.values() for p, s in u}
     add_shared(store, spec, units)
-    write_points(folder, sweep_analysis.POINTS_CSV, LEDGER, spec, store, tasks, units)
-    summary = sweep_analysis.write_results(
+    with phase(log, "write points.csv"):
+        write_points(folder, sweep_analysis.POINTS_CSV, LEDGER, spec, store, tasks, units)
+    with phase(log, "analyse, write summary and figures"):
+        summary = _results(folder, spec, store, status, created, metric, plots, finished,
+                           total, error, started)  # fmt: skip
+    if status == "complete":
+        folder.finish()
+    return SweepOutcome(folder.path, summary, status, error)
+
+
+def _results(
+    folder: ResultFolder, spec: SweepSpec, store: RowStore, status: str, created: str,
+    metric: str, plots: bool, finished: int, total: int, error: RunError | None, started: str,
+) -> dict[str, Any]:  # fmt: skip
+    """`formctl.sweep.analysis.write_results` of `_run_sweep`."""
+    return sweep_analysis.write_results(
         folder,
         spec,
         store,
@@ -225,6 +248,3 @@ def _run_sweep(
         error=None if error is None else "; ".join(error.problems),
         started=started,
     )
-    if status == "complete":
-        folder.finish()
-    return SweepOutcome(folder.path, summary, status, error)

@@ -9,7 +9,8 @@ from typing import Annotated, Any
 
 import typer
 
-from formctl.cli.common import app, err
+from formctl.cli.common import app
+from formctl.cli.verbosity import error
 from formctl.errors import InputError
 from formctl.results.target import claim
 
@@ -30,7 +31,7 @@ INSTALL = "the camera tracker needs OpenCV: pip install 'formctl[camera]'"
 
 def need_opencv() -> None:
     if importlib.util.find_spec("cv2") is None:
-        err.print(f"error: {INSTALL}", markup=False)
+        error(f"error: {INSTALL}")
         raise typer.Exit(2)
 
 
