@@ -3,7 +3,6 @@ moving, and external recordings judged like a run."""
 
 from __future__ import annotations
 
-import importlib
 import json
 import re
 import sys
@@ -29,30 +28,14 @@ from formctl.cli.common import (
     scenario_file,
     verdict_text,
 )
-from formctl.cli.verbosity import error, result
-
-#: what each command needs beyond the core, and the extra that brings it
-_NEEDS = {
-    "mcap": (("mcap", "foxglove"), "interop"),
-    "rosbag2": (("rosbags",), "interop"),
-    "parquet": (("pyarrow",), "interop"),
-    "csv-wide": ((), "interop"),
-    "mp4": (("imageio_ffmpeg",), "video"),
-    "gif": (("PIL",), "video"),
-    "recording": (("rosbags", "mcap"), "interop"),
-    "live": (("foxglove",), "interop"),
-}
+from formctl.cli.extras import EXTRAS, require
+from formctl.cli.verbosity import result
 
 
 def needs(what: str) -> None:
-    """Exit 2 with one line naming the extra when a library of ``what`` is not installed."""
-    modules, extra = _NEEDS[what]
-    for m in modules:
-        try:
-            importlib.import_module(m)
-        except ImportError:
-            error(f"error: {what} needs {m}: pip install 'formctl[{extra}]'")
-            raise typer.Exit(2) from None
+    """Exit 2 with one line naming the extra when a library of ``what`` is not installed
+    (`formctl.cli.extras`)."""
+    require(what)
 
 
 @app.command()
@@ -74,7 +57,7 @@ def export(
     """Export a run: Foxglove (mcap), ROS 2 (rosbag2), pandas (parquet), PlotJuggler (csv-wide)."""
     from formctl.results.export.write import FORMATS, export_run
 
-    if fmt in _NEEDS:
+    if fmt in EXTRAS:
         needs(fmt)
     done = export_run(run_dir, fmt, out_path, force)
     total = sum(done.counts.values())

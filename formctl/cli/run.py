@@ -31,6 +31,7 @@ from formctl.cli.common import (
     say_stopping_simulation,
     scenario_file,
 )
+from formctl.cli.extras import require
 from formctl.errors import InputError
 from formctl.experiments.run import backend_of, parse_laws, run_experiment
 from formctl.results.label import RunLabel
@@ -135,6 +136,10 @@ def run(
     law_list = parse_laws(laws) if laws is not None else None
     formats = figure_formats(figures)
     backend = backend_of(s, backend)
+    if backend == "physics":
+        require("physics")
+    if live:
+        require("live")
     if backend == "sim" and s.physics.disturbed() and not quiet:
         err.print("note: the physics: section is ignored by the kinematic simulator", markup=False)
     bar, update = _progress_callback(not (as_json or quiet))

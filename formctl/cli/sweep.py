@@ -24,6 +24,7 @@ from formctl.cli.common import (
     say_stopping_simulation,
     scenario_file,
 )
+from formctl.cli.extras import require
 from formctl.cli.sweep_output import SweepProgress, finish_output, print_json
 from formctl.errors import InputError
 from formctl.experiments.run import BACKENDS
@@ -171,6 +172,10 @@ def sweep(
         spec.named = {} if label is None else label.fields()
     # The first stop signal is held and read by the engine between blocks of ticks (`execute`),
     # which ends the sweep as interrupted and keeps what finished; a second one ends it at once.
+    if spec.base.physics.enabled:
+        require("physics")
+    if scheduler is not None:
+        require("scheduler")
     processes = spec.base.physics.enabled  # the physics loop is Python: processes, not threads
     with (
         compile_notice(),

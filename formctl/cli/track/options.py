@@ -3,13 +3,13 @@ from the options, and the ``--out`` file each writes."""
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 from typing import Annotated, Any
 
 import typer
 
 from formctl.cli.common import app
+from formctl.cli.extras import missing
 from formctl.cli.verbosity import error
 from formctl.errors import InputError
 from formctl.results.target import claim
@@ -30,7 +30,7 @@ INSTALL = "the camera tracker needs OpenCV: pip install 'formctl[camera]'"
 
 
 def need_opencv() -> None:
-    if importlib.util.find_spec("cv2") is None:
+    if missing("cv2"):
         error(f"error: {INSTALL}")
         raise typer.Exit(2)
 
