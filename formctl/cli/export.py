@@ -29,6 +29,7 @@ from formctl.cli.common import (
     verdict_text,
 )
 from formctl.cli.extras import EXTRAS, require
+from formctl.cli.progress import Steps
 from formctl.cli.verbosity import result
 
 
@@ -59,7 +60,8 @@ def export(
 
     if fmt in EXTRAS:
         needs(fmt)
-    done = export_run(run_dir, fmt, out_path, force)
+    with Steps(f"export {fmt}", "ticks") as step:
+        done = export_run(run_dir, fmt, out_path, force, progress=step)
     total = sum(done.counts.values())
     what = "rows" if fmt in ("parquet", "csv-wide") else f"messages on {len(done.counts)} topics"
     err.print(f"{fmt}: {total} {what} — open with {FORMATS[fmt][0]}", markup=False)
@@ -86,7 +88,8 @@ def animate(
 
     kind = "gif" if gif else "mp4"
     needs(kind)
-    a = animate_run(run_dir, kind, fps, speed, width, out_path, force)
+    with Steps(f"animate {kind}", "frames") as step:
+        a = animate_run(run_dir, kind, fps, speed, width, out_path, force, progress=step)
     err.print(f"{kind}: {a.frames} frames of {a.width}×{a.height} px at {fps:g} fps", markup=False)
     result(a.path)
 

@@ -6,7 +6,7 @@ existing file is replaced only with ``force``)."""
 from __future__ import annotations
 
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -37,10 +37,11 @@ def animate_run(
     width: int = 960,
     out: str | Path | None = None,
     force: bool = False,
+    progress: Callable[[int, int], None] | None = None,
 ) -> Animation:
     """Render the run at ``fps`` frames per second of video, ``speed`` simulated seconds per
-    second (1: real time), ``width`` pixels wide."""
-    from formctl.figures.animation import frames, write_gif, write_mp4
+    second (1: real time), ``width`` pixels wide; ``progress(done, total)`` after each frame."""
+    from formctl.figures.animation import frame_ticks, frames, write_gif, write_mp4
 
     if kind not in KINDS:
         raise InputError(f"unknown animation kind {kind!r} (mp4 or gif)")
@@ -53,13 +54,19 @@ def animate_run(
     data = read_run(run_dir)
     target = claim(out, data.folder / f"animation.{kind}", force=force)
     folder = ResultFolder(target.parent)
+    total = len(frame_ticks(data, fps, speed))
     it = frames(data, fps, speed, width)
     first = next(it)
     h, w = first.shape[:2]
 
     def chained() -> Iterator[Any]:
         yield first
-        yield from it
+        for j, frame in enumerate(it, start=1):
+            if progress is not None:
+                progress(j, total)
+            yield frame
+        if progress is not None:
+            progress(total, total)
 
     if kind == "gif":
         counted: list[int] = []

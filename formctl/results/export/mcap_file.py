@@ -20,6 +20,7 @@ opens the file with no set-up. The bytes depend only on the folder (no wall-cloc
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from typing import IO, Any
 
 from mcap.writer import CompressionType, Writer
@@ -45,8 +46,11 @@ def topics(data: RunData) -> dict[str, str]:
     return out
 
 
-def write_mcap(data: RunData, f: IO[bytes]) -> dict[str, int]:
-    """Write the MCAP file to ``f``; returns the message count per topic."""
+def write_mcap(
+    data: RunData, f: IO[bytes], progress: Callable[[int, int], None] | None = None
+) -> dict[str, int]:
+    """Write the MCAP file to ``f``; returns the message count per topic. ``progress(done,
+    total)`` after each tick of each variant."""
     from foxglove import messages as fm
 
     w = Writer(f, compression=CompressionType.ZSTD)
@@ -71,8 +75,12 @@ def write_mcap(data: RunData, f: IO[bytes]) -> dict[str, int]:
     put("/path", 0.0, scene.path_scene(dense_points(data.scenario.trajectory)[::10]).encode())
     ix, iy, ip = (COLUMNS.index(c) for c in ("x", "y", "psi"))
     rx, ry, rp = (COLUMNS.index(c) for c in ("x_ref", "y_ref", "psi_ref"))
+    total, done = sum(len(v.t) for v in data.variants), 0
     for v in data.variants:
         for k, t in enumerate(v.t):
+            done += 1
+            if progress is not None and done % 100 == 0:
+                progress(done, total)
             row = v.values[k]  # (N, C)
             put(f"/{v.name}/scene", t, scene.tick_scene(v.name, t, row[:, [ix, iy, ip]],
                                                         row[:, [rx, ry]]).encode())  # fmt: skip
@@ -83,5 +91,7 @@ def write_mcap(data: RunData, f: IO[bytes]) -> dict[str, int]:
                 put(f"{base}/reference", t, scene.pose_in_frame(t, r[rx], r[ry], r[rp]).encode())
                 msg: dict[str, Any] = scene.signals(t, r, COLUMNS)
                 put(f"{base}/signals", t, json.dumps(msg, allow_nan=False).encode())
+    if progress is not None:
+        progress(total, total)
     w.finish()
     return counts

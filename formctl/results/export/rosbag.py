@@ -16,6 +16,7 @@ reads it with rosbags' converter). `formctl evaluate` reads these bags back.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -72,8 +73,11 @@ class _Messages:
         return bytes(self.store.serialize_cdr(msg, kind))
 
 
-def write_rosbag2(data: RunData, target: Path) -> dict[str, int]:
-    """Write the bag as the directory ``target`` (which must not exist); message counts."""
+def write_rosbag2(
+    data: RunData, target: Path, progress: Callable[[int, int], None] | None = None
+) -> dict[str, int]:
+    """Write the bag as the directory ``target`` (which must not exist); message counts.
+    ``progress(done, total)`` after each tick of each variant."""
     from rosbags.rosbag2 import StoragePlugin, Writer
 
     m = _Messages(typestore())
@@ -93,8 +97,12 @@ def write_rosbag2(data: RunData, target: Path) -> dict[str, int]:
         put("/path", 0.0, m.Path(header=m.header(0.0), poses=path))
         cols = {c: COLUMNS.index(c) for c in ("x", "y", "psi", "x_ref", "y_ref", "psi_ref")}
         floats = [(c, COLUMNS.index(c)) for c in FLOATS]
+        total, done = sum(len(v.t) for v in data.variants), 0
         for v in data.variants:
             for k, t in enumerate(v.t):
+                done += 1
+                if progress is not None and done % 100 == 0:
+                    progress(done, total)
                 for i in range(v.robots):
                     r = v.values[k, i]
                     base = f"/{v.name}/robot{i}"
@@ -103,4 +111,6 @@ def write_rosbag2(data: RunData, target: Path) -> dict[str, int]:
                     put(f"{base}/reference", t, ref)
                     for c, j in floats:
                         put(f"{base}/{c}", t, m.Float64(data=float(r[j])))
+        if progress is not None:
+            progress(total, total)
     return counts

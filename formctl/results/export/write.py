@@ -11,6 +11,7 @@ default name, and nothing that exists is replaced without ``force``.
 from __future__ import annotations
 
 import sqlite3
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -18,6 +19,9 @@ from formctl.errors import InputError, RunError
 from formctl.results.export.run_data import RunData, read_run
 from formctl.results.store import ResultFolder
 from formctl.results.target import claim, replace_folder
+
+#: ``progress(done, total)`` of an export
+Progress = Callable[[int, int], None]
 
 #: format → (what opens it, default file name pattern)
 FORMATS: dict[str, tuple[str, str]] = {
@@ -56,24 +60,29 @@ def is_bag_folder(path: Path) -> bool:
     )
 
 
-def _bag(data: RunData, target: Path) -> dict[str, int]:
+def _bag(data: RunData, target: Path, progress: Progress | None) -> dict[str, int]:
     from formctl.results.export.rosbag import write_rosbag2
 
     counts: dict[str, int] = {}
     try:
-        replace_folder(target, lambda path: counts.update(write_rosbag2(data, path)))
+        replace_folder(target, lambda path: counts.update(write_rosbag2(data, path, progress)))
     except sqlite3.Error as exc:  # a full disk or a lost folder, reported by sqlite
         raise RunError(f"{target}: cannot write the bag: {exc}") from None
     return counts
 
 
 def export_run(
-    run_dir: str | Path, fmt: str, out: str | Path | None = None, force: bool = False
+    run_dir: str | Path,
+    fmt: str,
+    out: str | Path | None = None,
+    force: bool = False,
+    progress: Progress | None = None,
 ) -> Exported:
     """Export the run folder ``run_dir`` as ``fmt`` (a key of `FORMATS`) to ``out`` (default:
     in the run folder; an existing folder: inside it). InputError for an unknown format, a
     folder that is not a run, or an ``out`` that exists (unless ``force``; a bag folder is
-    replaced only by a bag)."""
+    replaced only by a bag). ``progress(done, total)``: ticks written of every variant's (MCAP
+    and rosbag2, the slow ones)."""
     if fmt not in FORMATS:
         raise InputError(f"--format: unknown format {fmt!r} (one of {', '.join(FORMATS)})")
     data = read_run(run_dir)
@@ -83,11 +92,13 @@ def export_run(
     folder = ResultFolder(target.parent)
     counts: dict[str, int] = {}
     if bag:
-        counts = _bag(data, target)
+        counts = _bag(data, target, progress)
     elif fmt == "mcap":
         from formctl.results.export.mcap_file import write_mcap
 
-        folder.write_file(target.name, lambda f: counts.update(write_mcap(data, f)), binary=True)
+        folder.write_file(
+            target.name, lambda f: counts.update(write_mcap(data, f, progress)), binary=True
+        )
     elif fmt == "parquet":
         from formctl.results.export.tables import write_parquet
 
