@@ -22,7 +22,10 @@ from formctl.backends.epuck.trackers import parse_pose_spec
 from formctl.cli.common import (
     SCENARIO_HELP,
     Interrupts,
+    NameOption,
+    NoteOption,
     SetOption,
+    TagOption,
     app,
     brief_json,
     comparison_table,
@@ -30,11 +33,13 @@ from formctl.cli.common import (
     handles_errors,
     load,
     out,
+    scenario_file,
     verdict_text,
 )
 from formctl.cli.verbosity import result
 from formctl.errors import InputError
 from formctl.experiments.drive import MAX_SERIAL_RATE, SERIAL_RATE, drive_experiment
+from formctl.results.label import RunLabel
 from formctl.results.schema import unverified
 from formctl.scenario import DriveConfig, Scenario, scenario_with
 
@@ -207,8 +212,12 @@ def drive(
         bool,
         typer.Option("--json", help="print the summary (or the --list-ports list) as JSON"),
     ] = False,
+    name: NameOption = None,
+    tag: TagOption = None,
+    note: NoteOption = None,
 ) -> None:
     posix.require("drive")
+    label = RunLabel.of(name, tag, note)
     if list_ports_:
         _list_ports(as_json)
         return
@@ -279,6 +288,8 @@ def drive(
         progress=progress,
         stopping=lambda: Interrupts(first=say_stopping, pause=True),
         pose_key=key,
+        label=label,
+        source=scenario_file(scenario),
     )
     if outcome.summary is None or outcome.folder is None:
         err.print("interrupted before the first tick: robots stopped", markup=False)

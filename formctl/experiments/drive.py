@@ -39,6 +39,7 @@ from formctl.experiments.run import variants_of, write_run
 from formctl.loop.runner import build_batch, recorder, run_loop, warm_up
 from formctl.plant import ki_bound, mu_bound
 from formctl.results import provenance
+from formctl.results.label import RunLabel
 from formctl.results.store import ResultFolder
 from formctl.results.table import compile_writer
 from formctl.scenario import DriveConfig, Scenario, scenario_with
@@ -208,6 +209,8 @@ def drive_experiment(
     progress: DriveProgress | None = None,
     stopping: Callable[[], AbstractContextManager[StopFlag | None]] | None = None,
     pose_key: bytes | None = None,
+    label: RunLabel | None = None,
+    source: str | Path | None = None,
 ) -> DriveOutcome:
     """Drive the robots of ``scenario`` with ``config`` and write the results under ``root``.
 
@@ -219,7 +222,9 @@ def drive_experiment(
     with it are taken (`formctl.backends.epuck.auth`; None: a notice says UDP poses are not
     authenticated). The results root is checked writable,
     with room for the run, before any port opens. Raises `InputError` (before any port opens)
-    and `RunError` (nothing recorded, or nowhere to record it).
+    and `RunError` (nothing recorded, or nowhere to record it). ``label``: the run's name
+    (also in its folder's name), tags and note; ``source``: the scenario's file, whose
+    repository's commit the provenance records.
     """
     note = notice or (lambda _line: None)
     started = provenance.now()
@@ -282,12 +287,13 @@ def drive_experiment(
         if interrupted:
             return DriveOutcome(None, None, backend.summary(), 0, None, signal, True)
         raise RunError("the run ended before its first tick; nothing was recorded")
-    folder = ResultFolder.create(root, s.name)
+    folder = ResultFolder.create(root, s.name, name=None if label is None else label.name)
     folder.write_csv("link.csv", pd.DataFrame(backend.link_table()))
     extra: dict[str, Any] = {
         "poses": backend.measured_on,
         "truth": config.truth,
         "robots": backend.summary(),
+        **({} if label is None else label.fields()),
     }
     if failure is not None:
         extra.update(status="failed", error=failure.problems)
@@ -295,7 +301,7 @@ def drive_experiment(
         extra.update(status="interrupted", signal=signal)
     summary = write_run(
         folder, s, result, names, backend="robots", plots=plots, extra=extra,
-        epoch0=backend.epoch0, started=started,
+        epoch0=backend.epoch0, started=started, source=source,
     )  # fmt: skip
     return DriveOutcome(
         folder.path,

@@ -528,3 +528,21 @@ def test_drive_json_prints_the_brief_summary_and_the_links(tmp_path):
     doc = json.loads(result.stdout)
     assert set(doc["variants"]) == {"adaptive"} and doc["run_dir"] == str(run_folder(tmp_path))
     assert len(doc["robots"]["links"]) == 3 and doc["robots"]["ticks"] > 0
+
+
+def test_a_named_drive_carries_its_name_tags_and_note(tmp_path, stopped):
+    with emulator_for([]) as emu:
+        result = drive(
+            emu, tmp_path, "--duration", "1", "--name", "Lab floor A", "--tag", "floor",
+            "--tag", "week 3", "--note", "new tyres", "-q",
+        )  # fmt: skip
+        assert stopped(emu)
+    assert result.exit_code == 0, result.output
+    folder = run_folder(tmp_path)
+    assert result.stdout == f"{folder}\n"
+    assert folder.name.endswith("-Lab-floor-A")  # the slug of the name
+    summary = json.loads((folder / "summary.json").read_text())
+    assert (summary["name"], summary["tags"], summary["note"]) == (
+        "Lab floor A", ["floor", "week 3"], "new tyres",
+    )  # fmt: skip
+    assert summary["provenance"]["scenario_git"] is not None
