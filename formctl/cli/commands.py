@@ -31,6 +31,7 @@ COMMANDS: tuple[tuple[str, str, str], ...] = (
         "formctl.cli.identify",
         "Identify a recording's plant: command delay, motor lag, efficiency.",
     ),
+    ("list", "formctl.cli.list", "List run, sweep, evaluate and drive folders by name, tag, date."),
     ("init", "formctl.cli.project", "Start a project folder with the built-in scenarios."),
     ("schema", "formctl.cli.check", "Print the JSON Schema of the scenario format (editors)."),
     ("compile", "formctl.cli.run", "Compile the simulation kernels now (the first run would)."),

@@ -64,6 +64,11 @@ EXAMPLES: dict[str, tuple[tuple[str, str], ...]] = {
         ),
         ("formctl evaluate poses.jsonl --scenario epuck3 --t0 100", "JSON lines, clock offset"),
     ),
+    "list": (
+        ("formctl list --tag floor --since 7d", "last week's runs tagged floor"),
+        ("formctl list --scenario column3 --name baseline", "column3 runs named …baseline…"),
+        ("formctl list --results lab/results --json", "another results root, as JSON"),
+    ),
     "init": (
         ("formctl init my-lab", "my-lab/scenarios/*.yaml and my-lab/results/"),
         ("formctl init . --force", "put the built-in scenarios back over edited copies"),
