@@ -104,7 +104,8 @@ def _verdict(doc: dict[str, Any]) -> str:
         return ""
     if first.get("diverged"):
         return "DIVERGED"
-    return {True: "PASS", False: "FAIL"}.get(first.get("pass"), "UNVERIFIED")
+    passed = first.get("pass")
+    return "UNVERIFIED" if not isinstance(passed, bool) else "PASS" if passed else "FAIL"
 
 
 def read(folder: Path) -> Listed:
