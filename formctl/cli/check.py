@@ -13,6 +13,7 @@ from typing import Annotated, Any
 import typer
 
 from formctl.cli.common import SCENARIO_HELP, SetOption, app, err, handles_errors, scenario_file
+from formctl.cli.complete import scenarios
 from formctl.cli.verbosity import error
 from formctl.errors import FormctlError
 from formctl.scenario import Scenario, json_schema, load_scenario
@@ -51,7 +52,9 @@ def _line(f: dict[str, Any]) -> str:
 def validate(
     scenario: Annotated[
         list[Path] | None,
-        typer.Argument(metavar="SCENARIO", help=SCENARIO_HELP, show_default=False),
+        typer.Argument(
+            metavar="SCENARIO", help=SCENARIO_HELP, show_default=False, autocompletion=scenarios
+        ),
     ] = None,
     set_: SetOption = None,
     as_json: Annotated[

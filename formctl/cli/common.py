@@ -20,6 +20,7 @@ import typer
 from rich.console import Console
 
 from formctl import builtin, posix
+from formctl.cli.complete import set_keys
 from formctl.cli.lazy import app as app  # the app the commands register on
 from formctl.cli.verbosity import CONSOLES, error, parameters
 from formctl.errors import FormctlError, InputError
@@ -221,6 +222,7 @@ SetOption = Annotated[
         "-s",
         metavar="FIELD=VALUE",
         help="override a field: dotted.key=value (value parsed as YAML); repeatable",
+        autocompletion=set_keys,
     ),
 ]
 

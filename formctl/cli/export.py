@@ -28,6 +28,7 @@ from formctl.cli.common import (
     scenario_file,
     verdict_text,
 )
+from formctl.cli.complete import EXPORT_FORMATS, choices, scenarios
 from formctl.cli.extras import EXTRAS, require
 from formctl.cli.progress import Steps
 from formctl.cli.verbosity import result
@@ -44,7 +45,13 @@ def needs(what: str) -> None:
 def export(
     run_dir: Annotated[Path, typer.Argument(help="a run folder (results/<scenario>/<stamp>)")],
     fmt: Annotated[
-        str, typer.Option("--format", "-f", help="mcap | rosbag2 | parquet | csv-wide")
+        str,
+        typer.Option(
+            "--format",
+            "-f",
+            help="mcap | rosbag2 | parquet | csv-wide",
+            autocompletion=choices(EXPORT_FORMATS),
+        ),
     ] = "mcap",
     out_path: Annotated[
         Path | None,
@@ -114,7 +121,10 @@ def _mapping(items: list[str] | None) -> dict[str, int] | None:
 @handles_errors
 def evaluate(
     recording: Annotated[Path, typer.Argument(help="rosbag2 folder, .bag, .mcap, .csv or .jsonl")],
-    scenario: Annotated[Path | None, typer.Option("--scenario", help="scenario YAML")] = None,
+    scenario: Annotated[
+        Path | None,
+        typer.Option("--scenario", help="scenario YAML", autocompletion=scenarios),
+    ] = None,
     set_: SetOption = None,
     map_: Annotated[
         list[str] | None,

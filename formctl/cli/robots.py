@@ -36,6 +36,7 @@ from formctl.cli.common import (
     scenario_file,
     verdict_text,
 )
+from formctl.cli.complete import MODELS, choices, scenarios
 from formctl.cli.verbosity import result
 from formctl.errors import InputError
 from formctl.experiments.drive import MAX_SERIAL_RATE, SERIAL_RATE, drive_experiment
@@ -122,7 +123,9 @@ def _link_lines(summary: dict[str, Any]) -> list[str]:
 def drive(
     scenario: Annotated[
         Path | None,
-        typer.Argument(metavar="SCENARIO", help=SCENARIO_HELP, show_default=False),
+        typer.Argument(
+            metavar="SCENARIO", help=SCENARIO_HELP, show_default=False, autocompletion=scenarios
+        ),
     ] = None,
     set_: SetOption = None,
     robots: Annotated[
@@ -187,7 +190,12 @@ def drive(
         ),
     ] = None,
     model: Annotated[
-        str | None, typer.Option("--model", help="epuck2 (binary, default) or epuck1 (ASCII)")
+        str | None,
+        typer.Option(
+            "--model",
+            help="epuck2 (binary, default) or epuck1 (ASCII)",
+            autocompletion=choices(MODELS),
+        ),
     ] = None,
     dry_run: Annotated[
         bool, typer.Option("--dry-run", help="run the loop but send no motor command (zeros only)")

@@ -31,6 +31,7 @@ from formctl.cli.common import (
     say_stopping_simulation,
     scenario_file,
 )
+from formctl.cli.complete import BACKENDS, FIGURE_FORMATS, LAWS, choices, comma_list, scenarios
 from formctl.cli.extras import require
 from formctl.errors import InputError
 from formctl.experiments.run import backend_of, parse_laws, run_experiment
@@ -71,7 +72,10 @@ def figure_formats(text: str) -> tuple[str, ...]:
 @handles_errors
 def run(
     scenario: Annotated[
-        Path | None, typer.Argument(metavar="SCENARIO", help=SCENARIO_HELP, show_default=False)
+        Path | None,
+        typer.Argument(
+            metavar="SCENARIO", help=SCENARIO_HELP, show_default=False, autocompletion=scenarios
+        ),
     ] = None,
     set_: SetOption = None,
     baseline: Annotated[
@@ -100,12 +104,19 @@ def run(
         ),
     ] = None,
     figures: Annotated[
-        str, typer.Option("--figures", help="figure formats, comma-separated: png,pdf,svg")
+        str,
+        typer.Option(
+            "--figures",
+            help="figure formats, comma-separated: png,pdf,svg",
+            autocompletion=comma_list(FIGURE_FORMATS),
+        ),
     ] = "png",
     backend: Annotated[
         str | None,
         typer.Option(
-            "--backend", help="sim (model (1)) | physics (MuJoCo); default: physics.enabled"
+            "--backend",
+            help="sim (model (1)) | physics (MuJoCo); default: physics.enabled",
+            autocompletion=choices(BACKENDS),
         ),
     ] = None,
     seeds: Annotated[
@@ -119,6 +130,7 @@ def run(
         str | None,
         typer.Option(
             "--laws",
+            autocompletion=comma_list(LAWS),
             help="one variant per control law, same seed: adaptive,integral,none "
             "(default: the scenario's law and the baseline)",
         ),

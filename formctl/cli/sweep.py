@@ -24,6 +24,7 @@ from formctl.cli.common import (
     say_stopping_simulation,
     scenario_file,
 )
+from formctl.cli.complete import choices, metrics, scenarios
 from formctl.cli.extras import require
 from formctl.cli.sweep_output import SweepProgress, finish_output, print_json
 from formctl.errors import InputError
@@ -61,7 +62,12 @@ def sweep(
     ] = None,
     scenario: Annotated[
         Path | None,
-        typer.Option("--scenario", metavar="SCENARIO", help=f"base scenario: {SCENARIO_HELP}"),
+        typer.Option(
+            "--scenario",
+            metavar="SCENARIO",
+            help=f"base scenario: {SCENARIO_HELP}",
+            autocompletion=scenarios,
+        ),
     ] = None,
     set_: SetOption = None,
     values: Annotated[
@@ -92,7 +98,10 @@ def sweep(
         Path | None, typer.Option("--resume", help="finish an interrupted sweep folder")
     ] = None,
     metric: Annotated[
-        str, typer.Option("--metric", help="judge points by this metric (lower is better)")
+        str,
+        typer.Option(
+            "--metric", help="judge points by this metric (lower is better)", autocompletion=metrics
+        ),
     ] = DEFAULT_METRIC,
     batch_size: Annotated[
         int | None,
@@ -108,7 +117,11 @@ def sweep(
     yes: Annotated[bool, typer.Option("--yes", help="allow more than 1,000,000 runs")] = False,
     backend: Annotated[
         str | None,
-        typer.Option("--backend", help="sim | physics (sets physics.enabled of the base)"),
+        typer.Option(
+            "--backend",
+            help="sim | physics (sets physics.enabled of the base)",
+            autocompletion=choices(BACKENDS),
+        ),
     ] = None,
     edge: Annotated[
         bool,

@@ -9,6 +9,7 @@ from typing import Annotated, Any
 import typer
 
 from formctl.cli.common import app
+from formctl.cli.complete import scenarios
 from formctl.cli.extras import missing
 from formctl.cli.verbosity import error
 from formctl.errors import InputError
@@ -64,7 +65,12 @@ def open_frames(
 
 ScenarioOption = Annotated[
     Path | None,
-    typer.Option("--scenario", "-S", help="scenario with the tracking: section and the robots"),
+    typer.Option(
+        "--scenario",
+        "-S",
+        help="scenario with the tracking: section and the robots",
+        autocompletion=scenarios,
+    ),
 ]
 
 
