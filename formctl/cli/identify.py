@@ -10,6 +10,7 @@ import typer
 
 from formctl.cli import verbosity
 from formctl.cli.common import ForceOption, app, err, handles_errors, out
+from formctl.cli.progress import Steps
 
 
 @app.command()
@@ -68,7 +69,10 @@ def identify(
         raise InputError(f"--smooth {smooth:g}: must be within 0 … 5 s")
     target = claim(out_path, run_dir / ident.FRAGMENT, force=force)
     rec = ident.read_run(run_dir, variant)
-    fit = ident.identify(rec, max_delay=max_delay, resamples=resamples, smooth=smooth)
+    with Steps("identify: bootstrap", "resamples") as step:
+        fit = ident.identify(
+            rec, max_delay=max_delay, resamples=resamples, smooth=smooth, progress=step
+        )
     result = fit.as_dict()
     checked = ident.check(rec, fit) if check else None
     if checked is not None:

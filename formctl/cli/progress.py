@@ -1,5 +1,6 @@
 """Progress of long work on stderr: a rich bar on a terminal; off a terminal (a log, CI) one
-plain line at most every `LINE_EVERY_S` seconds, and the last one; nothing with ``-q``.
+plain line each `LINE_EVERY_S` seconds of work, and the last one, so that work shorter than
+that says nothing; nothing with ``-q``.
 
 `Steps` is the ``progress(done, total)`` callable the library takes (`formctl.experiments.
 animate.animate_run`, `formctl.results.export.write.export_run`).
@@ -38,8 +39,8 @@ class Steps:
         self.terminal = err.is_terminal if terminal is None else terminal
         self.clock = clock
         self.bar: Progress | None = None
-        self.last_time = -float("inf")
-        self.said_last = False
+        self.last_time = clock()  # the first line comes LINE_EVERY_S after the start
+        self.said = self.said_last = False
 
     def __enter__(self) -> Steps:
         if self.enabled and self.terminal:
@@ -68,8 +69,10 @@ class Steps:
             return
         now = self.clock()
         last = done >= total
-        if (last and self.said_last) or (not last and now - self.last_time < LINE_EVERY_S):
+        if last and (self.said_last or not self.said):
             return
-        self.last_time, self.said_last = now, last
+        if not last and now - self.last_time < LINE_EVERY_S:
+            return
+        self.last_time, self.said, self.said_last = now, True, last
         pct = 100 * done / max(total, 1)
         err.print(f"{self.label}: {done}/{total} {self.unit} ({pct:.0f} %)", markup=False)

@@ -4,6 +4,7 @@ recording's excitation of each parameter judged against `EXCITATION`."""
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 
@@ -35,13 +36,15 @@ def identify(
     resamples: int = 200,
     seed: int = 0,
     smooth: float = 0.0,
+    progress: Callable[[int, int], None] | None = None,
 ) -> Identified:
     """The plant of recording ``rec``: command delay up to ``max_delay`` [s], each channel's lag
     and efficiency (and bias where m is unknown), each with its 95 % interval from
     ``resamples`` block-bootstrap draws (seeded: the same recording gives the same numbers).
     ``smooth`` [s]: fit the velocities and predictions averaged over that long (`smoothed`),
     for a pose stream that repeats or skips frames against the control ticks.
-    NotExcitedError where the recording does not excite a parameter."""
+    ``progress(done, resamples)`` after each bootstrap draw. NotExcitedError where the
+    recording does not excite a parameter."""
     dt = rec.dt
     box = max(int(round(smooth / dt)), 1)
     meas = rec.velocities()  # (N, T−1, 2)
@@ -112,7 +115,7 @@ def identify(
     boot = {name: Window(ch, fits[name][0], near, near[-1]) for name, ch in chans.items()}
     draws: dict[str, list[tuple[float, float, float]]] = {c: [] for c in chans}
     delays = []
-    for _ in range(resamples):
+    for r in range(resamples):
         w = np.zeros(ticks)
         for s in rng.integers(0, starts, nblocks):
             w[s : s + block] += 1.0
@@ -121,6 +124,8 @@ def identify(
         delays.append(near[i])
         for name in chans:
             draws[name].append(boot[name].fit(i, w))
+        if progress is not None:
+            progress(r + 1, resamples)
 
     def interval(value: float, xs: list[float]) -> Estimate:
         lo, hi = np.percentile(xs, [2.5, 97.5])

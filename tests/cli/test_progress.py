@@ -32,22 +32,33 @@ def test_off_a_terminal_lines_are_spaced_by_the_clock(capsys):
             clock.t += tick
             step(done, total)
     lines = capsys.readouterr().err.splitlines()
-    # one line at t = 0.01 s, then one each LINE_EVERY_S, and the last: 4 + 1 for 3 s over 10 s
-    assert len(lines) == math.ceil(total * tick / LINE_EVERY_S) + 1
-    assert lines[0] == "export mcap: 1/1000 ticks (0 %)"
-    assert lines[1] == "export mcap: 301/1000 ticks (30 %)"  # 3 s after the first
+    # one line at each LINE_EVERY_S (3, 6, 9 s) and the last: 4 for 10 s of work
+    assert len(lines) == math.floor(total * tick / LINE_EVERY_S) + 1
+    assert lines[0] == "export mcap: 300/1000 ticks (30 %)"
+    assert lines[-2] == "export mcap: 900/1000 ticks (90 %)"
     assert lines[-1] == "export mcap: 1000/1000 ticks (100 %)"
 
 
-def test_the_last_line_is_said_once_and_a_fast_job_says_little(capsys):
+def test_work_shorter_than_the_spacing_says_nothing(capsys):
     clock = Clock()
     with Steps("animate mp4", "frames", terminal=False, clock=clock) as step:
-        for done in range(1, 51):  # 50 frames in no time at all
+        for done in range(1, 51):  # 50 frames in 2.5 s
+            clock.t += 0.05
             step(done, 50)
         step(50, 50)
+    assert capsys.readouterr().err == ""
+
+
+def test_the_last_line_is_said_once(capsys):
+    clock = Clock()
+    with Steps("identify: bootstrap", "resamples", terminal=False, clock=clock) as step:
+        clock.t += 5.0
+        step(1, 2)
+        step(2, 2)
+        step(2, 2)
     assert capsys.readouterr().err.splitlines() == [
-        "animate mp4: 1/50 frames (2 %)",
-        "animate mp4: 50/50 frames (100 %)",
+        "identify: bootstrap: 1/2 resamples (50 %)",
+        "identify: bootstrap: 2/2 resamples (100 %)",
     ]
 
 
@@ -69,10 +80,9 @@ def test_export_reports_its_ticks_off_a_terminal_and_nothing_when_quiet(run_dir,
     took = time.monotonic() - t0
     assert res.exit_code == 0, res.output
     lines = [ln for ln in res.stderr.splitlines() if ln.startswith("export mcap: ")]
-    # 2 variants × 1200 ticks, reported each 100
-    assert lines[0].startswith("export mcap: 100/2400 ticks")
-    assert lines[-1] == "export mcap: 2400/2400 ticks (100 %)"
-    assert len(lines) <= 2 + took / LINE_EVERY_S  # not one per 100 ticks: 24 calls
+    # 2 variants × 1200 ticks, reported each 100 ticks: 24 calls, a line only each 3 s of them
+    assert len(lines) <= took / LINE_EVERY_S + 1
+    assert lines == [] or lines[-1] == "export mcap: 2400/2400 ticks (100 %)"
     quiet = runner.invoke(app, ["export", str(run_dir), "-q", "--out", str(tmp_path / "b.mcap")])
     assert quiet.exit_code == 0 and quiet.stderr == ""
     assert quiet.stdout == f"{tmp_path / 'b.mcap'}\n"
