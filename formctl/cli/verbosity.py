@@ -101,17 +101,27 @@ def _set(which: str) -> Any:
 
 def apply(ctx: Any, q: bool, v: bool) -> None:
     """Set the consoles and the ``formctl`` logger for one command (``ctx``: its click
-    context, which logs the total time when it closes)."""
+    context, which logs the total time when it closes, then puts both back as they are
+    without options: a program or test that goes on in the same process is not quiet)."""
     if q and v:
         raise UsageError("-q/--quiet and -v/--verbose exclude each other", ctx)
     _state["quiet"], _state["verbose"] = q, v
     for console in CONSOLES.values():
         console.quiet = q
     configure(v)
+    ctx.call_on_close(reset)  # called after the one below, which is registered later
     if v:
         t0 = time.perf_counter()
         name = ctx.command_path
         ctx.call_on_close(lambda: log.info("%s: %.3f s in all", name, time.perf_counter() - t0))
+
+
+def reset() -> None:
+    """Neither quiet nor verbose (the state between commands)."""
+    _state["quiet"] = _state["verbose"] = False
+    for console in CONSOLES.values():
+        console.quiet = False
+    configure(False)
 
 
 class _Since(logging.Formatter):

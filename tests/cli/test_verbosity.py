@@ -101,6 +101,12 @@ def test_verbose_logs_parameters_phases_and_total(tmp_path):
     total = next(ln for ln in log.splitlines() if ln.endswith(" s in all"))
     spent = float(simulate.rsplit(": ", 1)[1].removesuffix(" s"))
     assert 0 < spent <= float(total.rsplit(": ", 1)[1].split()[0])
-    assert logging.getLogger("formctl").handlers  # configured by the CLI for this command
-    cli("validate", "column3")  # without -v: the handler is gone again
-    assert not logging.getLogger("formctl").handlers
+    assert not logging.getLogger("formctl").handlers  # the command's handler is gone again
+
+
+def test_a_quiet_command_leaves_the_process_as_it_found_it():
+    from formctl.cli import verbosity
+    from formctl.cli.common import err, out
+
+    assert cli("validate", "column3", "-q").exit_code == 0
+    assert not (verbosity.quiet() or err.quiet or out.quiet)
