@@ -30,6 +30,7 @@ tangent.
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -39,12 +40,15 @@ import numpy as np
 
 from formctl.errors import InputError
 from formctl.experiments.recording import Recording, Tracks, read_recording
+from formctl.timing import phase
 
 if TYPE_CHECKING:  # the loop and the writers load on use: a hostile recording is refused first
     from formctl.experiments.run import RunOutcome
     from formctl.loop.batch import LoopResult
     from formctl.results.label import RunLabel
     from formctl.scenario import Scenario
+
+log = logging.getLogger(__name__)
 
 BACKEND = "recording"
 #: Long gaps listed per robot in ``summary.json`` (all are counted).
@@ -227,7 +231,8 @@ def evaluate_recording(
     if t0 is not None and not (math.isfinite(t0) and abs(t0) < 1e11):
         raise InputError(f"--t0 {t0}: expected a finite recording time [s]")
     n = scenario.formation.robots
-    rec: Recording = read_recording(recording, mapping, n, variant)
+    with phase(log, f"read {recording}"):
+        rec: Recording = read_recording(recording, mapping, n, variant)
     t = scenario.time
     clock = on_clock(rec.tracks, t.dt, t.ticks, scenario.evaluate.max_gap_ticks, t0)
     cover, why = coverage(scenario, clock.known)
@@ -235,7 +240,9 @@ def evaluate_recording(
     from formctl.experiments.run import RunOutcome, write_run
     from formctl.results.store import ResultFolder
 
-    result = judge(scenario, clock)
+    log.info("recording: %s; coverage %s", rec.source(), cover)
+    with phase(log, "judge"):
+        result = judge(scenario, clock)
     extra: dict[str, Any] = {
         "poses": "recording",
         "recording": rec.source() | {"t0": clock.start},
@@ -246,8 +253,9 @@ def evaluate_recording(
     if label is not None:
         extra |= label.fields()
     folder = ResultFolder.create(root, scenario.name, name=None if label is None else label.name)
-    summary = write_run(
-        folder, scenario, result, [BACKEND], backend=BACKEND, plots=plots, extra=extra,
-        source=source,
-    )  # fmt: skip
+    with phase(log, "write the results folder"):
+        summary = write_run(
+            folder, scenario, result, [BACKEND], backend=BACKEND, plots=plots, extra=extra,
+            source=source,
+        )  # fmt: skip
     return RunOutcome(folder.path, summary)

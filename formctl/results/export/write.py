@@ -10,6 +10,7 @@ default name, and nothing that exists is replaced without ``force``.
 
 from __future__ import annotations
 
+import logging
 import sqlite3
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -19,7 +20,9 @@ from formctl.errors import InputError, RunError
 from formctl.results.export.run_data import RunData, read_run
 from formctl.results.store import ResultFolder
 from formctl.results.target import claim, replace_folder
+from formctl.timing import phase
 
+log = logging.getLogger(__name__)
 #: ``progress(done, total)`` of an export
 Progress = Callable[[int, int], None]
 
@@ -85,7 +88,8 @@ def export_run(
     and rosbag2, the slow ones)."""
     if fmt not in FORMATS:
         raise InputError(f"--format: unknown format {fmt!r} (one of {', '.join(FORMATS)})")
-    data = read_run(run_dir)
+    with phase(log, f"read {run_dir}"):
+        data = read_run(run_dir)
     default = data.folder / FORMATS[fmt][1].format(scenario=data.scenario.name)
     bag = fmt == "rosbag2"
     target = claim(out, default, force=force, folder_output=bag, owned_folder=is_bag_folder)
@@ -107,4 +111,5 @@ def export_run(
         from formctl.results.export.tables import write_wide_csv
 
         folder.write_file(target.name, lambda f: counts.update(write_wide_csv(data, f)))
+    log.info("%s: %d messages or rows written to %s", fmt, sum(counts.values()), target)
     return Exported(target, fmt, counts)
