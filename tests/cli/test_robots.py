@@ -530,6 +530,7 @@ def test_drive_json_prints_the_brief_summary_and_the_links(tmp_path):
     assert len(doc["robots"]["links"]) == 3 and doc["robots"]["ticks"] > 0
 
 
+@pytest.mark.realtime
 def test_a_named_drive_carries_its_name_tags_and_note(tmp_path, stopped):
     with emulator_for([]) as emu:
         result = drive(
