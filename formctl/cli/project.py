@@ -10,6 +10,7 @@ import typer
 
 from formctl import builtin
 from formctl.cli.common import app, err, handles_errors, out
+from formctl.cli.verbosity import quiet, result
 from formctl.errors import InputError, RunError
 
 INIT_HELP = """Start a project: copy the built-in scenarios, comments and all, into
@@ -45,6 +46,8 @@ def init(
             shutil.copyfile(f, target / f.name)
     except OSError as exc:
         raise RunError(f"{folder}: cannot write there: {exc.strerror or exc}") from None
+    if quiet():
+        result(folder)
     for f in files:
         out.print(f"{target / f.name}", markup=False)
     err.print(f"{len(files)} scenarios in {target}; next: cd {folder} && formctl run", markup=False)

@@ -110,3 +110,11 @@ def test_a_quiet_command_leaves_the_process_as_it_found_it():
 
     assert cli("validate", "column3", "-q").exit_code == 0
     assert not (verbosity.quiet() or err.quiet or out.quiet)
+
+
+def test_quiet_init_and_markers_print_what_they_made(tmp_path):
+    lab = quiet_line("init", tmp_path / "lab")
+    assert Path(lab) == tmp_path / "lab" and (Path(lab) / "scenarios" / "column3.yaml").is_file()
+    pytest.importorskip("cv2")  # the camera extra draws the markers
+    sheet = quiet_line("track", "markers", "--ids", "0-1", "--out", tmp_path / "m.pdf")
+    assert Path(sheet) == tmp_path / "m.pdf" and Path(sheet).stat().st_size > 0

@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from formctl.cli.common import ForceOption, SetOption, handles_errors, out
+from formctl.cli.common import ForceOption, SetOption, handles_errors
 from formctl.cli.track.options import (
     BoardOption,
     ScenarioOption,
@@ -18,6 +18,7 @@ from formctl.cli.track.options import (
     track_app,
     write_out,
 )
+from formctl.cli.verbosity import result
 from formctl.errors import InputError
 from formctl.scenario import load_scenario
 
@@ -97,7 +98,7 @@ def markers(
             for a in tr.anchors
         ]
     write_out(out_, pdf_bytes(sheet(tiles, f"formctl markers — {name}; cut on the dashed lines")))
-    out.print(f"{len(tiles)} markers → {out_}", markup=False)
+    result(out_, f"{len(tiles)} markers → {out_}")
 
 
 @track_app.command()
@@ -119,4 +120,4 @@ def board(
     w, _ = spec.extent
     label = f"ChArUco {board}, squares {square * 1000:g} mm, markers {marker * 1000:g} mm"
     write_out(out_, pdf_bytes(sheet([Tile(spec.image(100), w * 1000, label)], label)))
-    out.print(f"board → {out_}", markup=False)
+    result(out_, f"board → {out_}")
