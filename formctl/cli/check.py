@@ -13,6 +13,8 @@ from typing import Annotated, Any
 import typer
 
 from formctl.cli.common import SCENARIO_HELP, SetOption, app, err, handles_errors, scenario_file
+from formctl.cli.complete import scenarios
+from formctl.cli.verbosity import error
 from formctl.errors import FormctlError
 from formctl.scenario import Scenario, json_schema, load_scenario
 
@@ -50,7 +52,9 @@ def _line(f: dict[str, Any]) -> str:
 def validate(
     scenario: Annotated[
         list[Path] | None,
-        typer.Argument(metavar="SCENARIO", help=SCENARIO_HELP, show_default=False),
+        typer.Argument(
+            metavar="SCENARIO", help=SCENARIO_HELP, show_default=False, autocompletion=scenarios
+        ),
     ] = None,
     set_: SetOption = None,
     as_json: Annotated[
@@ -74,7 +78,7 @@ def validate(
             if r["ok"]:
                 err.print(f"{r['file']}: ok — {_line(r['scenario'])}", markup=False)
             for line in r["errors"]:
-                err.print(f"error: {line}", markup=False)
+                error(f"error: {line}")
         bad = sum(not r["ok"] for r in reports)
         if len(reports) > 1:
             err.print(f"{len(reports) - bad} of {len(reports)} files ok", markup=False)

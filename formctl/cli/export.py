@@ -3,7 +3,6 @@ moving, and external recordings judged like a run."""
 
 from __future__ import annotations
 
-import importlib
 import json
 import re
 import sys
@@ -28,29 +27,16 @@ from formctl.cli.common import (
     scenario_file,
     verdict_text,
 )
-
-#: what each command needs beyond the core, and the extra that brings it
-_NEEDS = {
-    "mcap": (("mcap", "foxglove"), "interop"),
-    "rosbag2": (("rosbags",), "interop"),
-    "parquet": (("pyarrow",), "interop"),
-    "csv-wide": ((), "interop"),
-    "mp4": (("imageio_ffmpeg",), "video"),
-    "gif": (("PIL",), "video"),
-    "recording": (("rosbags", "mcap"), "interop"),
-    "live": (("foxglove",), "interop"),
-}
+from formctl.cli.complete import EXPORT_FORMATS, choices, scenarios
+from formctl.cli.extras import EXTRAS, require
+from formctl.cli.progress import Steps
+from formctl.cli.verbosity import result
 
 
 def needs(what: str) -> None:
-    """Exit 2 with one line naming the extra when a library of ``what`` is not installed."""
-    modules, extra = _NEEDS[what]
-    for m in modules:
-        try:
-            importlib.import_module(m)
-        except ImportError:
-            err.print(f"error: {what} needs {m}: pip install 'formctl[{extra}]'", markup=False)
-            raise typer.Exit(2) from None
+    """Exit 2 with one line naming the extra when a library of ``what`` is not installed
+    (`formctl.cli.extras`)."""
+    require(what)
 
 
 @app.command()
@@ -58,7 +44,13 @@ def needs(what: str) -> None:
 def export(
     run_dir: Annotated[Path, typer.Argument(help="a run folder (results/<scenario>/<stamp>)")],
     fmt: Annotated[
-        str, typer.Option("--format", "-f", help="mcap | rosbag2 | parquet | csv-wide")
+        str,
+        typer.Option(
+            "--format",
+            "-f",
+            help="mcap | rosbag2 | parquet | csv-wide",
+            autocompletion=choices(EXPORT_FORMATS),
+        ),
     ] = "mcap",
     out_path: Annotated[
         Path | None,
@@ -72,13 +64,14 @@ def export(
     """Export a run: Foxglove (mcap), ROS 2 (rosbag2), pandas (parquet), PlotJuggler (csv-wide)."""
     from formctl.results.export.write import FORMATS, export_run
 
-    if fmt in _NEEDS:
+    if fmt in EXTRAS:
         needs(fmt)
-    done = export_run(run_dir, fmt, out_path, force)
+    with Steps(f"export {fmt}", "ticks") as step:
+        done = export_run(run_dir, fmt, out_path, force, progress=step)
     total = sum(done.counts.values())
     what = "rows" if fmt in ("parquet", "csv-wide") else f"messages on {len(done.counts)} topics"
     err.print(f"{fmt}: {total} {what} — open with {FORMATS[fmt][0]}", markup=False)
-    out.print(str(done.path), markup=False)
+    result(done.path)
 
 
 @app.command()
@@ -101,9 +94,10 @@ def animate(
 
     kind = "gif" if gif else "mp4"
     needs(kind)
-    a = animate_run(run_dir, kind, fps, speed, width, out_path, force)
+    with Steps(f"animate {kind}", "frames") as step:
+        a = animate_run(run_dir, kind, fps, speed, width, out_path, force, progress=step)
     err.print(f"{kind}: {a.frames} frames of {a.width}×{a.height} px at {fps:g} fps", markup=False)
-    out.print(str(a.path), markup=False)
+    result(a.path)
 
 
 def _mapping(items: list[str] | None) -> dict[str, int] | None:
@@ -126,7 +120,10 @@ def _mapping(items: list[str] | None) -> dict[str, int] | None:
 @handles_errors
 def evaluate(
     recording: Annotated[Path, typer.Argument(help="rosbag2 folder, .bag, .mcap, .csv or .jsonl")],
-    scenario: Annotated[Path | None, typer.Option("--scenario", help="scenario YAML")] = None,
+    scenario: Annotated[
+        Path | None,
+        typer.Option("--scenario", help="scenario YAML", autocompletion=scenarios),
+    ] = None,
     set_: SetOption = None,
     map_: Annotated[
         list[str] | None,
@@ -183,7 +180,7 @@ def evaluate(
         out.print(comparison_table(summary))
         if why:
             out.print(f"UNVERIFIED: {why}", markup=False)
-        out.print(f"results: {outcome.folder}", markup=False)
+        result(outcome.folder, f"results: {outcome.folder}")
     main = next(iter(summary["variants"].values()))
     if check and verdict_text(main, summary.get("poses"), why) != "PASS":
         raise typer.Exit(1)

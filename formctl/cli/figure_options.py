@@ -8,6 +8,7 @@ from typing import Annotated
 
 import typer
 
+from formctl.cli.complete import FIGURE_FORMATS, comma_list
 from formctl.errors import InputError
 from formctl.figures.style import Style
 
@@ -39,6 +40,7 @@ FiguresOption = Annotated[
     typer.Option(
         "--figures",
         help="figure formats, comma-separated: png,pdf,svg [default: png; pdf with --style paper]",
+        autocompletion=comma_list(FIGURE_FORMATS),
     ),
 ]
 

@@ -8,7 +8,9 @@ from typing import Annotated
 
 import typer
 
+from formctl.cli import verbosity
 from formctl.cli.common import ForceOption, app, err, handles_errors, out
+from formctl.cli.progress import Steps
 
 
 @app.command()
@@ -76,9 +78,15 @@ def identify(
         raise InputError(f"--smooth {smooth:g}: must be within 0 … 5 s")
     target = claim(out_path, run_dir / ident.FRAGMENT, force=force)
     rec = ident.read_run(run_dir, variant)
-    fit = ident.identify(
-        rec, max_delay=max_delay, resamples=resamples, smooth=smooth, wheels=wheels
-    )
+    with Steps("identify: bootstrap", "resamples") as step:
+        fit = ident.identify(
+            rec,
+            max_delay=max_delay,
+            resamples=resamples,
+            smooth=smooth,
+            wheels=wheels,
+            progress=step,
+        )
     result = fit.as_dict()
     result["commands"] = rec.commands
     checked = ident.check(rec, fit) if check else None
@@ -88,6 +96,9 @@ def identify(
     result["fragment"] = str(target)
     if as_json:
         out.print_json(json.dumps(result))
+        return
+    if verbosity.quiet():
+        verbosity.result(target)
         return
     table = Table(
         title=f"identified plant ({fit.robots} robots, {fit.ticks} ticks, commands from "

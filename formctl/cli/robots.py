@@ -22,7 +22,10 @@ from formctl.backends.epuck.trackers import parse_pose_spec
 from formctl.cli.common import (
     SCENARIO_HELP,
     Interrupts,
+    NameOption,
+    NoteOption,
     SetOption,
+    TagOption,
     app,
     brief_json,
     comparison_table,
@@ -30,11 +33,15 @@ from formctl.cli.common import (
     handles_errors,
     load,
     out,
+    scenario_file,
     verdict_text,
 )
+from formctl.cli.complete import MODELS, choices, scenarios
 from formctl.cli.live import LiveOriginOption, LivePortOption, live_view
+from formctl.cli.verbosity import result
 from formctl.errors import InputError
 from formctl.experiments.drive import MAX_SERIAL_RATE, SERIAL_RATE, drive_experiment
+from formctl.results.label import RunLabel
 from formctl.results.schema import unverified
 from formctl.scenario import DriveConfig, Scenario, scenario_with
 
@@ -136,7 +143,9 @@ def _link_lines(summary: dict[str, Any]) -> list[str]:
 def drive(
     scenario: Annotated[
         Path | None,
-        typer.Argument(metavar="SCENARIO", help=SCENARIO_HELP, show_default=False),
+        typer.Argument(
+            metavar="SCENARIO", help=SCENARIO_HELP, show_default=False, autocompletion=scenarios
+        ),
     ] = None,
     set_: SetOption = None,
     robots: Annotated[
@@ -201,7 +210,12 @@ def drive(
         ),
     ] = None,
     model: Annotated[
-        str | None, typer.Option("--model", help="epuck2 (binary, default) or epuck1 (ASCII)")
+        str | None,
+        typer.Option(
+            "--model",
+            help="epuck2 (binary, default) or epuck1 (ASCII)",
+            autocompletion=choices(MODELS),
+        ),
     ] = None,
     dry_run: Annotated[
         bool, typer.Option("--dry-run", help="run the loop but send no motor command (zeros only)")
@@ -234,8 +248,12 @@ def drive(
     ] = False,
     live_port: LivePortOption = 8765,
     live_origin: LiveOriginOption = None,
+    name: NameOption = None,
+    tag: TagOption = None,
+    note: NoteOption = None,
 ) -> None:
     posix.require("drive")
+    label = RunLabel.of(name, tag, note)
     if list_ports_:
         _list_ports(as_json)
         return
@@ -311,6 +329,8 @@ def drive(
             stopping=lambda: Interrupts(first=say_stopping, pause=True),
             pose_key=key,
             watch=watch,
+            label=label,
+            source=scenario_file(scenario),
         )
     if outcome.summary is None or outcome.folder is None:
         err.print("interrupted before the first tick: robots stopped", markup=False)
@@ -325,7 +345,7 @@ def drive(
             out.print(f"UNVERIFIED: {why}", markup=False)
         for line in _link_lines(outcome.robots):
             out.print(line, markup=False)
-        out.print(f"results: {outcome.folder}", markup=False)
+        result(outcome.folder, f"results: {outcome.folder}")
     if outcome.failure is not None:
         raise outcome.failure
     if outcome.interrupted:

@@ -12,6 +12,7 @@ from typing import Annotated, Any
 import typer
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
+from formctl.cli import verbosity
 from formctl.cli.common import (
     SCENARIO_HELP,
     Interrupts,
@@ -31,6 +32,8 @@ from formctl.cli.common import (
     say_stopping_simulation,
     scenario_file,
 )
+from formctl.cli.complete import BACKENDS, LAWS, choices, comma_list, scenarios
+from formctl.cli.extras import require
 from formctl.cli.figure_options import (
     FiguresOption,
     StyleName,
@@ -77,7 +80,10 @@ def _progress_callback(enabled: bool) -> tuple[Any, Any]:
 @handles_errors
 def run(
     scenario: Annotated[
-        Path | None, typer.Argument(metavar="SCENARIO", help=SCENARIO_HELP, show_default=False)
+        Path | None,
+        typer.Argument(
+            metavar="SCENARIO", help=SCENARIO_HELP, show_default=False, autocompletion=scenarios
+        ),
     ] = None,
     set_: SetOption = None,
     baseline: Annotated[
@@ -116,7 +122,9 @@ def run(
     backend: Annotated[
         str | None,
         typer.Option(
-            "--backend", help="sim (model (1)) | physics (MuJoCo); default: physics.enabled"
+            "--backend",
+            help="sim (model (1)) | physics (MuJoCo); default: physics.enabled",
+            autocompletion=choices(BACKENDS),
         ),
     ] = None,
     seeds: Annotated[
@@ -130,6 +138,7 @@ def run(
         str | None,
         typer.Option(
             "--laws",
+            autocompletion=comma_list(LAWS),
             help="one variant per control law, same seed: adaptive,integral,none "
             "(default: the scenario's law and the baseline)",
         ),
@@ -137,14 +146,9 @@ def run(
     name: NameOption = None,
     tag: TagOption = None,
     note: NoteOption = None,
-    quiet: Annotated[
-        bool,
-        typer.Option(
-            "--quiet", "-q", help="print only the results folder's path (errors still on stderr)"
-        ),
-    ] = False,
 ) -> None:
     """Simulate a scenario with and without the adaptive contour and judge both."""
+    quiet = verbosity.quiet()
     if quiet and as_json:
         raise InputError("--quiet and --json exclude each other: --json prints the summary")
     s = load(scenario, set_)
@@ -155,6 +159,10 @@ def run(
         raise InputError(f"--live-wait {live_wait:g}: expected 0 to 3600 s")
     drawn = figure_style(style, width, figures)
     backend = backend_of(s, backend)
+    if backend == "physics":
+        require("physics")
+    if live:
+        require("live")
     if backend == "sim" and s.physics.disturbed() and not quiet:
         err.print("note: the physics: section is ignored by the kinematic simulator", markup=False)
     bar, update = _progress_callback(not (as_json or quiet))

@@ -24,6 +24,8 @@ from formctl.cli.common import (
     say_stopping_simulation,
     scenario_file,
 )
+from formctl.cli.complete import choices, metrics, scenarios
+from formctl.cli.extras import require
 from formctl.cli.figure_options import (
     FiguresOption,
     StyleName,
@@ -68,7 +70,12 @@ def sweep(
     ] = None,
     scenario: Annotated[
         Path | None,
-        typer.Option("--scenario", metavar="SCENARIO", help=f"base scenario: {SCENARIO_HELP}"),
+        typer.Option(
+            "--scenario",
+            metavar="SCENARIO",
+            help=f"base scenario: {SCENARIO_HELP}",
+            autocompletion=scenarios,
+        ),
     ] = None,
     set_: SetOption = None,
     values: Annotated[
@@ -99,7 +106,10 @@ def sweep(
         Path | None, typer.Option("--resume", help="finish an interrupted sweep folder")
     ] = None,
     metric: Annotated[
-        str, typer.Option("--metric", help="judge points by this metric (lower is better)")
+        str,
+        typer.Option(
+            "--metric", help="judge points by this metric (lower is better)", autocompletion=metrics
+        ),
     ] = DEFAULT_METRIC,
     batch_size: Annotated[
         int | None,
@@ -118,7 +128,11 @@ def sweep(
     yes: Annotated[bool, typer.Option("--yes", help="allow more than 1,000,000 runs")] = False,
     backend: Annotated[
         str | None,
-        typer.Option("--backend", help="sim | physics (sets physics.enabled of the base)"),
+        typer.Option(
+            "--backend",
+            help="sim | physics (sets physics.enabled of the base)",
+            autocompletion=choices(BACKENDS),
+        ),
     ] = None,
     edge: Annotated[
         bool,
@@ -183,6 +197,10 @@ def sweep(
         spec.named = {} if label is None else label.fields()
     # The first stop signal is held and read by the engine between blocks of ticks (`execute`),
     # which ends the sweep as interrupted and keeps what finished; a second one ends it at once.
+    if spec.base.physics.enabled:
+        require("physics")
+    if scheduler is not None:
+        require("scheduler")
     processes = spec.base.physics.enabled  # the physics loop is Python: processes, not threads
     with (
         compile_notice(),

@@ -3,13 +3,15 @@ from the options, and the ``--out`` file each writes."""
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 from typing import Annotated, Any
 
 import typer
 
-from formctl.cli.common import app, err
+from formctl.cli.common import app
+from formctl.cli.complete import scenarios
+from formctl.cli.extras import missing
+from formctl.cli.verbosity import error
 from formctl.errors import InputError
 from formctl.results.target import claim
 
@@ -29,8 +31,8 @@ INSTALL = "the camera tracker needs OpenCV: pip install 'formctl[camera]'"
 
 
 def need_opencv() -> None:
-    if importlib.util.find_spec("cv2") is None:
-        err.print(f"error: {INSTALL}", markup=False)
+    if missing("cv2"):
+        error(f"error: {INSTALL}")
         raise typer.Exit(2)
 
 
@@ -63,7 +65,12 @@ def open_frames(
 
 ScenarioOption = Annotated[
     Path | None,
-    typer.Option("--scenario", "-S", help="scenario with the tracking: section and the robots"),
+    typer.Option(
+        "--scenario",
+        "-S",
+        help="scenario with the tracking: section and the robots",
+        autocompletion=scenarios,
+    ),
 ]
 
 

@@ -24,6 +24,7 @@ the folder records (`formctl.results.export.run_data.RunData.epoch0`), never the
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from typing import IO, Any
 
 from mcap.writer import CompressionType, Writer
@@ -49,8 +50,11 @@ def topics(data: RunData) -> dict[str, str]:
     return out
 
 
-def write_mcap(data: RunData, f: IO[bytes]) -> dict[str, int]:
-    """Write the MCAP file to ``f``; returns the message count per topic."""
+def write_mcap(
+    data: RunData, f: IO[bytes], progress: Callable[[int, int], None] | None = None
+) -> dict[str, int]:
+    """Write the MCAP file to ``f``; returns the message count per topic. ``progress(done,
+    total)`` after each tick of each variant."""
     from foxglove import messages as fm
 
     w = Writer(f, compression=CompressionType.ZSTD)
@@ -77,8 +81,12 @@ def write_mcap(data: RunData, f: IO[bytes]) -> dict[str, int]:
     put("/path", start, scene.path_scene(path, start).encode())
     ix, iy, ip = (COLUMNS.index(c) for c in ("x", "y", "psi"))
     rx, ry, rp = (COLUMNS.index(c) for c in ("x_ref", "y_ref", "psi_ref"))
+    total, done = sum(len(v.t) for v in data.variants), 0
     for v in data.variants:
         for k, t in enumerate(v.t):
+            done += 1
+            if progress is not None and done % 100 == 0:
+                progress(done, total)
             row = v.values[k]  # (N, C)
             ns = start + scene.nanoseconds(t)
             poses = row[:, [ix, iy, ip]]
@@ -95,5 +103,7 @@ def write_mcap(data: RunData, f: IO[bytes]) -> dict[str, int]:
                 put(f"{base}/reference", ns, scene.pose_in_frame(ns, r[rx], r[ry], r[rp]).encode())
                 msg: dict[str, Any] = scene.signals(t, r, COLUMNS)
                 put(f"{base}/signals", ns, json.dumps(msg, allow_nan=False).encode())
+    if progress is not None:
+        progress(total, total)
     w.finish()
     return counts
