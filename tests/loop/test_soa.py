@@ -13,7 +13,7 @@ from formctl.loop.fused import run_fused
 from formctl.loop.runner import build_batch, recorder, simulator
 from formctl.scenario import Scenario, load_scenario
 
-SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
+SCENARIOS = Path(__file__).resolve().parents[2] / "formctl" / "scenarios"
 
 
 def _with(s: Scenario, **controller: object) -> Scenario:

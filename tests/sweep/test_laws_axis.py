@@ -43,7 +43,7 @@ def test_a_sweep_of_law_by_delay_has_a_point_per_pair_judged_by_its_own_law(
     assert got.exit_code == 0, got.output
     page = (report / "report.md").read_text()
     passing = int((laws["pass"]).sum())
-    assert f"({passing}/4 points)" in page
+    assert f"{passing}/4 points pass" in page
     assert "| integral: pass | integral: diverged |" in page
 
 
