@@ -100,7 +100,7 @@ def animate(
     result(a.path)
 
 
-def _mapping(items: list[str] | None) -> dict[str, int] | None:
+def mapping(items: list[str] | None) -> dict[str, int] | None:
     from formctl.errors import InputError
 
     if not items:
@@ -158,7 +158,7 @@ def evaluate(
         needs("recording")
     s = load(scenario, set_)
     outcome = evaluate_recording(
-        recording, s, _mapping(map_), out_dir, variant, t0, plots, label, scenario_file(scenario)
+        recording, s, mapping(map_), out_dir, variant, t0, plots, label, scenario_file(scenario)
     )
     summary = outcome.summary
     why = summary.get("unverified")

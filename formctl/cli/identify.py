@@ -4,21 +4,51 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
 from formctl.cli import verbosity
-from formctl.cli.common import ForceOption, app, err, handles_errors, out
+from formctl.cli.common import ForceOption, SetOption, app, err, handles_errors, out
+from formctl.cli.complete import scenarios
 from formctl.cli.progress import Steps
+
+if TYPE_CHECKING:
+    from formctl.identify import recording as ident_recording
 
 
 @app.command()
 @handles_errors
 def identify(
     run_dir: Annotated[
-        Path, typer.Argument(help="a run or drive folder (results/<scenario>/<stamp>)")
+        Path,
+        typer.Argument(
+            help="a run or drive folder (results/<scenario>/<stamp>), or a recording: rosbag2 "
+            "folder, .bag, .mcap, .csv or .jsonl"
+        ),
     ],
+    scenario: Annotated[
+        Path | None,
+        typer.Option(
+            "--scenario",
+            "-S",
+            help="of a recording: its dt, robots and wheels",
+            autocompletion=scenarios,
+        ),
+    ] = None,  # fmt: skip
+    set_: SetOption = None,
+    map_: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--map",
+            help="SOURCE=INDEX, of a recording: a pose or command source (topic, TF child "
+            "frame, table robot) → robot",
+        ),
+    ] = None,
+    t0: Annotated[
+        float | None,
+        typer.Option("--t0", help="of a recording: its time of the scenario's t = 0 [s]"),
+    ] = None,
     variant: Annotated[
         str, typer.Option("--variant", help="the variant of the run's timeseries.csv")
     ] = "adaptive",
@@ -61,23 +91,41 @@ def identify(
     as_json: Annotated[bool, typer.Option("--json", help="print the estimates as JSON")] = False,
 ) -> None:
     """Identify the plant of a recording: command delay, motor lag and efficiency per channel
-    or per wheel."""
+    or per wheel.
+
+    A run or drive folder holds its commands and poses; a recording made elsewhere is read as
+    formctl evaluate reads it, with --scenario and its commands (geometry_msgs/Twist or
+    TwistStamped, a table's v and omega) mapped to robots like its poses (--map)."""
     from rich.table import Table
 
     from formctl import identify as ident
     from formctl.errors import InputError
     from formctl.results.target import claim
 
-    if not run_dir.is_dir():
-        raise InputError(f"{run_dir}: no such folder")
+    external = not (run_dir / "timeseries.csv").is_file() and (
+        run_dir.is_file() or (run_dir / "metadata.yaml").is_file()
+    )
+    if not run_dir.exists():
+        raise InputError(f"{run_dir}: no such folder or recording")
     if not 0.0 <= max_delay <= 10.0:
         raise InputError(f"--max-delay {max_delay:g}: must be within 0 … 10 s")
     if not 20 <= resamples <= 10000:
         raise InputError(f"--resamples {resamples}: must be within 20 … 10000")
     if not 0.0 <= smooth <= 5.0:
         raise InputError(f"--smooth {smooth:g}: must be within 0 … 5 s")
-    target = claim(out_path, run_dir / ident.FRAGMENT, force=force)
-    rec = ident.read_run(run_dir, variant)
+    if external:
+        rec = _recording(run_dir, scenario, set_, map_, variant, t0)
+        default = run_dir.parent / f"{run_dir.stem}-{ident.FRAGMENT}"
+    elif scenario is not None or map_ or t0 is not None or set_:
+        raise InputError(
+            f"{run_dir}: --scenario, --set, --map and --t0 are for a recording; a run folder "
+            "has its own"
+        )
+    else:
+        default = run_dir / ident.FRAGMENT
+    target = claim(out_path, default, force=force)
+    if not external:
+        rec = ident.read_run(run_dir, variant)
     with Steps("identify: bootstrap", "resamples") as step:
         fit = ident.identify(
             rec,
@@ -149,3 +197,26 @@ def identify(
         out.print(ck)
     sets = " ".join(f"--set '{a}'" for a in ident.set_args(fit))
     err.print(f"plant: fragment written to {target}; as overrides: {sets}", markup=False)
+
+
+def _recording(
+    path: Path,
+    scenario: Path | None,
+    sets: list[str] | None,
+    maps: list[str] | None,
+    variant: str,
+    t0: float | None,
+) -> ident_recording.Recording:
+    """The external recording at ``path`` on the scenario's ticks (`formctl.identify.external`)."""
+    from formctl.cli.common import load
+    from formctl.cli.export import mapping, needs
+    from formctl.errors import InputError
+    from formctl.identify.external import read_external
+
+    if scenario is None:
+        raise InputError(
+            f"{path}: a recording: identify needs --scenario (its dt, robots and wheels)"
+        )
+    if path.is_dir() or path.suffix in (".bag", ".mcap"):
+        needs("recording")
+    return read_external(path, load(scenario, sets), mapping(maps), variant, t0)

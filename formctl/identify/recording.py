@@ -42,7 +42,7 @@ class Recording:
         recording names none)."""
         if self.mps is not None:
             return np.asarray(self.mps, float).reshape(-1, 1)
-        return _geometry([], self.pose.shape[0])[1].reshape(-1, 1)
+        return geometry([], self.pose.shape[0])[1].reshape(-1, 1)
 
     def axles(self) -> Array:
         """L/2 (N, 1) [m] of each robot (the e-puck2's where the recording names none)."""
@@ -118,7 +118,7 @@ def read_run(folder: Path, variant: str = "adaptive", link: bool = True) -> Reco
             time = doc.get("time", {})
             scenario_dt = float(time.get("dt", dt))
             substeps = int(time.get("substeps", 1))
-            half_axle, mps = _geometry(doc.get("robots") or [], len(robots))
+            half_axle, mps = geometry(doc.get("robots") or [], len(robots))
         except (yaml.YAMLError, AttributeError, TypeError, ValueError):
             raise InputError(f"{spec}: unreadable time or robots section") from None
         if not abs(dt - scenario_dt) <= 0.1 * scenario_dt:
@@ -141,7 +141,7 @@ def read_run(folder: Path, variant: str = "adaptive", link: bool = True) -> Reco
         from formctl.identify.sent import sent_commands
 
         if half_axle is None or mps is None:
-            half_axle, mps = _geometry([], len(robots))
+            half_axle, mps = geometry([], len(robots))
         u = sent_commands(folder / "link.csv", len(t), half_axle, mps)
         commands = "link.csv"
     m = cols("m_v", "m_omega") if {"m_v", "m_omega"} <= set(ts.columns) else None
@@ -158,7 +158,7 @@ def read_run(folder: Path, variant: str = "adaptive", link: bool = True) -> Reco
     )  # fmt: skip
 
 
-def _geometry(entries: list[Any], n: int) -> tuple[Array, Array]:
+def geometry(entries: list[Any], n: int) -> tuple[Array, Array]:
     """L/2 and the wheel's travel per step (N,) [m, m/step] of a scenario file's ``robots``
     list (the e-puck2's where it names none)."""
     from formctl.scenario.sections import RobotConfig

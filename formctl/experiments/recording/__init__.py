@@ -19,6 +19,11 @@ Every reader stays within `limits` (sizes checked before they are allocated, dec
 at the declared size) and ends any problem in one line (`InputError`). A pose whose x, y or ψ is
 not finite (NaN, inf, blank: an occluded marker) is kept as missing (NaN), never dropped, so
 that `formctl.experiments.evaluate` can count what the recording does not have.
+
+With ``commands`` the readers also collect the commands sent to the robots (`commands`:
+``geometry_msgs/Twist`` and ``TwistStamped``, a table's ``v``, ``omega``) for
+`formctl identify`; ``mapping`` then names each robot's command source as well (a topic, or
+the same table ``robot`` value as its poses).
 """
 
 from __future__ import annotations
@@ -37,6 +42,8 @@ Array = NDArray[Any]
 #: robot index → (t [s], x [m], y [m], ψ [rad]) samples, each (K,), sorted by t; x, y, ψ NaN
 #: where the pose is missing
 Tracks = dict[int, tuple[Array, Array, Array, Array]]
+#: robot index → (t (K,) [s], u (K, 2) [m/s, rad/s]) commands, sorted by t
+Commanded = dict[int, tuple[Array, Array]]
 #: what each kind of recording is called in ``summary.json`` ``recording.format``
 FORMATS = ("rosbag2", "bag", "mcap", "csv", "jsonl")
 
@@ -44,12 +51,14 @@ FORMATS = ("rosbag2", "bag", "mcap", "csv", "jsonl")
 @dataclass(frozen=True)
 class Recording:
     """The tracks of robots 0…N−1 and where they came from: the file, its format (`FORMATS`)
-    and the source of each robot (``mapping``: source → robot index)."""
+    and the source of each robot (``mapping``: source → robot index); ``commanded``: each
+    robot's commands, where they were read."""
 
     path: Path
     format: str
     mapping: dict[str, int]
     tracks: Tracks = field(repr=False)
+    commanded: Commanded = field(default_factory=dict, repr=False)
 
     def source(self) -> dict[str, Any]:
         """``summary.json`` ``recording``: file, format, mapping."""
@@ -66,13 +75,14 @@ def recording_format(p: Path) -> str:
     return kind[p.suffix]
 
 
-def read_samples(p: Path, fmt: str, variant: str | None = None) -> Samples:
-    """Every pose of the recording at ``p`` by source; one-line `InputError` for any problem."""
+def read_samples(p: Path, fmt: str, variant: str | None = None, commands: bool = False) -> Samples:
+    """Every pose (and with ``commands`` every command) of the recording at ``p`` by source;
+    one-line `InputError` for any problem."""
     from formctl.experiments.recording.bags import from_bag
     from formctl.experiments.recording.mcap_read import from_mcap
     from formctl.experiments.recording.tables import from_csv, from_jsonl
 
-    samples = Samples(str(p))
+    samples = Samples(str(p), commands)
     try:
         if fmt in ("rosbag2", "bag"):
             from_bag(p, samples)
@@ -92,30 +102,61 @@ def read_samples(p: Path, fmt: str, variant: str | None = None) -> Samples:
     return samples
 
 
+def _have(sources: dict[str, Any]) -> str:
+    return ", ".join(sorted(sources)[:8]) or "none"
+
+
 def read_recording(
-    path: str | Path, mapping: dict[str, int] | None, robots: int, variant: str | None = None
+    path: str | Path,
+    mapping: dict[str, int] | None,
+    robots: int,
+    variant: str | None = None,
+    commands: bool = False,
 ) -> Recording:
-    """The samples of robots 0…robots−1 from the recording at ``path``."""
+    """The samples of robots 0…robots−1 from the recording at ``path``; with ``commands``
+    their commands too, each robot's from the source ``mapping`` maps to it that has them."""
     p = Path(path)
     if not p.exists():
         raise InputError(f"{p}: no such recording")
     fmt = recording_format(p)
-    samples = read_samples(p, fmt, variant)
+    samples = read_samples(p, fmt, variant, commands)
+    sent = samples.commands.by_source if samples.commands is not None else {}
     if mapping is None:
         mapping = {str(i): i for i in range(robots)}
     tracks: Tracks = {}
+    commanded: Commanded = {}
     for src, idx in mapping.items():
         if not 0 <= idx < robots:
             raise InputError(f"--map {src}={idx}: robot index not in 0…{robots - 1}")
-        if src not in samples.by_source:
-            have = ", ".join(sorted(samples.by_source)[:8]) or "none"
-            raise InputError(f"{p}: no poses from {src!r} (sources with poses: {have})")
-        if idx in tracks:
-            raise InputError(f"--map {src}={idx}: robot {idx} is mapped twice")
-        tracks[idx] = samples.track(src)
+        if src not in samples.by_source and src not in sent:
+            with_commands = f"; with commands: {_have(sent)}" if commands else ""
+            kinds = "poses or commands" if commands else "poses"
+            raise InputError(
+                f"{p}: no {kinds} from {src!r} (sources with poses: "
+                f"{_have(samples.by_source)}{with_commands})"
+            )
+        if src in samples.by_source:
+            if idx in tracks:
+                raise InputError(f"--map {src}={idx}: robot {idx} is mapped twice")
+            tracks[idx] = samples.track(src)
+        if src in sent and samples.commands is not None:
+            if idx in commanded:
+                raise InputError(f"--map {src}={idx}: robot {idx}'s commands are mapped twice")
+            commanded[idx] = samples.commands.track(src)
     absent = sorted(set(range(robots)) - set(tracks))
     if absent:
         raise InputError(
             f"no poses for robot(s) {absent}: map a source to each (--map SOURCE=INDEX)"
         )
-    return Recording(p, fmt, dict(mapping), tracks)
+    if commands:
+        if not sent:
+            raise InputError(
+                f"{p}: no commands (geometry_msgs/Twist or TwistStamped messages, a table's v "
+                "and omega columns): identify needs the commands the robots were sent"
+            )
+        if unsent := sorted(set(range(robots)) - set(commanded)):
+            raise InputError(
+                f"no commands for robot(s) {unsent}: map a command source to each (--map "
+                f"/robot0/cmd_vel=0; sources with commands: {_have(sent)})"
+            )
+    return Recording(p, fmt, dict(mapping), tracks, commanded)

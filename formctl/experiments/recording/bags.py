@@ -29,7 +29,7 @@ from formctl.experiments.recording.limits import (
     MAX_RECORD_BYTES,
 )
 from formctl.experiments.recording.mcap_read import from_mcap
-from formctl.experiments.recording.samples import Samples, pose_type, poses_of, ros2_types
+from formctl.experiments.recording.samples import Samples, ros2_types
 
 BAG1_MAGIC = b"#ROSBAG V2.0\n"
 _CHUNK = 0x05
@@ -133,7 +133,8 @@ def _check_sqlite(db: Path) -> None:
 
 
 def from_bag(path: Path, samples: Samples) -> None:
-    """The poses of a rosbag2 folder or a ROS 1 ``.bag`` into ``samples``."""
+    """The poses (and commands, where ``samples`` collects them) of a rosbag2 folder or a ROS 1
+    ``.bag`` into ``samples``."""
     if path.is_dir():
         storage, files = _rosbag2_storage(path)
         if storage == "mcap":
@@ -152,10 +153,8 @@ def _with_rosbags(path: Path, samples: Samples) -> None:
     from rosbags.highlevel import AnyReader
 
     with AnyReader([path], default_typestore=ros2_types()) as reader:
-        conns = [c for c in reader.connections if pose_type(c.msgtype)]
+        conns = [c for c in reader.connections if samples.wanted(c.msgtype)]
         for conn, log_ns, raw in reader.messages(connections=conns):
             if len(raw) > MAX_MESSAGE_BYTES:
                 raise InputError(f"{path}: {conn.topic}: a message of {len(raw):,} bytes")
-            msg = reader.deserialize(raw, conn.msgtype)
-            for src, t, x, y, psi in poses_of(conn.topic, msg, log_ns):
-                samples.add(src, t, x, y, psi, conn.topic)
+            samples.take(conn.topic, conn.msgtype, reader.deserialize(raw, conn.msgtype), log_ns)

@@ -24,6 +24,10 @@ MAX_RECORD_BYTES = MAX_CHUNK_BYTES + 2**20
 MAX_RATIO = 100
 #: Poses of all robots together: 4 million (10 robots at 100 Hz for 66 min); 32 bytes each.
 MAX_POSES = 4_000_000
+#: Commands of all robots together (`formctl identify`): as many as poses.
+MAX_COMMANDS = MAX_POSES
+#: Largest |v| [m/s], |ω| [rad/s] of a command: a robot's are a few m/s or tens of rad/s.
+MAX_COMMAND = 1e3
 #: Distinct pose sources (topics, TF child frames, table robots).
 MAX_SOURCES = 10_000
 #: Characters of a source name (a topic, a frame, a table's robot value).

@@ -6,8 +6,9 @@ refused before it is read. Each chunk is decompressed here (`bounded.inflate`: t
 uncompressed size checked first, the output cut at that size) and its records parsed here too:
 a chunk may hold only schema, channel and message records, each inside the chunk, a message at
 most `MAX_MESSAGE_BYTES`. The file is read in order, not through its index, so no offset the
-file claims is trusted. Only what the poses need is kept: the schemas of pose types (at most
-`MAX_MESSAGE_BYTES` each) and the channels without their metadata.
+file claims is trusted. Only what the poses need is kept: the schemas of pose types (and of
+command types where the commands are read; at most `MAX_MESSAGE_BYTES` each) and the channels
+without their metadata.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from typing import Any
 from formctl.errors import InputError
 from formctl.experiments.recording.bounded import BoundedFile, Budget, inflate
 from formctl.experiments.recording.limits import MAX_MESSAGE_BYTES, MAX_RECORD_BYTES
-from formctl.experiments.recording.samples import Attr, Samples, pose_type, poses_of, ros2_types
+from formctl.experiments.recording.samples import Attr, Samples, ros2_types
 
 
 def _records(data: bytes, where: str) -> Iterator[Any]:
@@ -118,7 +119,7 @@ def from_mcap(path: Path, samples: Samples) -> None:
                 raise InputError(
                     f"{path}: schema {record.name[:80]!r} of {len(record.data):,} bytes"
                 )
-            schemas[record.id] = record if pose_type(record.name) else None
+            schemas[record.id] = record if samples.wanted(record.name) else None
         elif isinstance(record, Channel):
             channels[record.id] = Channel(
                 id=record.id, schema_id=record.schema_id, topic=record.topic,
@@ -130,7 +131,7 @@ def from_mcap(path: Path, samples: Samples) -> None:
                 raise InputError(f"{path}: a message on channel {record.channel_id}, never defined")
             schema = schemas.get(channel.schema_id)
             name = schema.name if schema is not None else ""
-            if not pose_type(name):
+            if not samples.wanted(name):
                 continue
             if channel.message_encoding == "cdr":
                 store = store or ros2_types()
@@ -165,5 +166,4 @@ def from_mcap(path: Path, samples: Samples) -> None:
                     f"{path}: {channel.topic}: {channel.message_encoding} messages are not read; "
                     "give ROS 2 (cdr), protobuf or JSON messages, or a rosbag2"
                 )
-            for src, t, x, y, psi in poses_of(channel.topic, msg, record.log_time):
-                samples.add(src, t, x, y, psi, channel.topic)
+            samples.take(channel.topic, name, msg, record.log_time)

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from formctl.errors import InputError
+from formctl.experiments.recording.commands import Commands, command_type
 from formctl.experiments.recording.limits import (
     MAX_COORD,
     MAX_NAME,
@@ -32,12 +33,32 @@ Pose = tuple[str, float, float, float, float]
 
 class Samples:
     """The poses of every source of one recording: (t, x, y, ψ) arrays of float64 per source,
-    at most `MAX_POSES` in all and `MAX_SOURCES` sources."""
+    at most `MAX_POSES` in all and `MAX_SOURCES` sources; with ``commands``, the recording's
+    commands too (`formctl.experiments.recording.commands`)."""
 
-    def __init__(self, where: str):
+    def __init__(self, where: str, commands: bool = False):
         self.where = where
         self.by_source: dict[str, tuple[array[float], ...]] = {}
         self.count = 0
+        self.commands = Commands(where) if commands else None
+
+    def wanted(self, msgtype: str) -> bool:
+        """Whether messages of ``msgtype`` are read: poses, and commands where they are
+        collected."""
+        return pose_type(msgtype) or (self.commands is not None and command_type(msgtype))
+
+    def take(self, topic: str, msgtype: str, msg: Any, log_ns: int) -> None:
+        """The poses, or the command, of one decoded message of a `wanted` type."""
+        if command_type(msgtype):
+            if self.commands is not None:
+                twist = getattr(msg, "twist", msg)  # a TwistStamped holds its Twist
+                header = getattr(msg, "header", None)
+                t = _stamp(getattr(header, "stamp", None), log_ns)
+                v, omega = float(twist.linear.x), float(twist.angular.z)
+                self.commands.add(topic, t, v, omega, topic)
+            return
+        for src, t, x, y, psi in poses_of(topic, msg, log_ns):
+            self.add(src, t, x, y, psi, topic)
 
     def _source(self, src: str) -> tuple[array[float], ...]:
         cols = self.by_source.get(src)

@@ -7,6 +7,12 @@ Within the bounds of `limits`: the file at most `MAX_TABLE_BYTES`, each line at 
 `MAX_KEYS` keys, and only the named columns are kept. An empty x or y (``null``, a blank cell,
 NaN) is a pose that is missing, as a motion-capture export writes an occluded marker; an empty
 ``t`` or ``robot`` is an `InputError` naming the line.
+
+Where the commands are read (`formctl identify`), the optional ``v`` [m/s] and ``omega``
+[rad/s] of a row are the command sent to its robot at ``t`` (formctl's ``timeseries.csv`` has
+them too): a row carries a pose, a command, or both; with both blank (or both absent, JSON
+lines) it carries none, and one without the other or a value that is not a number is an
+`InputError` naming the line.
 """
 
 from __future__ import annotations
@@ -30,6 +36,8 @@ from formctl.experiments.recording.samples import Samples
 
 NEEDED = ("t", "robot", "x", "y")
 COLUMNS = (*NEEDED, "psi", "variant")
+#: The command of a row, where the commands are read.
+COMMAND_COLUMNS = ("v", "omega")
 #: Rows, and bytes of rows, of a CSV parsed at a time: its parse costs a few tens of MB
 #: whatever the file's size and its lines' length.
 CSV_ROWS = 100_000
@@ -131,9 +139,10 @@ def _csv_chunk(df: Any, path: Path, samples: Samples, pick: str | None, seen: li
     ``samples``; returns the variant read (the first seen unless ``pick`` names one)."""
     import pandas as pd
 
-    df = df[[c for c in COLUMNS if c in df.columns]]
+    names = COLUMNS + (COMMAND_COLUMNS if samples.commands is not None else ())
+    df = df[[c for c in names if c in df.columns]]
     df = df.assign(line=df.index.to_numpy() + 2)
-    df = df.dropna(how="all", subset=[c for c in COLUMNS if c in df.columns])
+    df = df.dropna(how="all", subset=[c for c in names if c in df.columns])
     if "variant" in df.columns:
         for name in dict.fromkeys(df["variant"].dropna()):
             if name not in seen and len(seen) < 100:
@@ -155,7 +164,31 @@ def _csv_chunk(df: Any, path: Path, samples: Samples, pick: str | None, seen: li
     for r in dict.fromkeys(robot):
         sel = robot == r
         samples.extend(str(r), t[sel], xs[0][sel], xs[1][sel], psi[sel], lines[sel])
+    if samples.commands is not None:
+        _csv_commands(df, path, samples, robot, t)
     return pick
+
+
+def _csv_commands(df: Any, path: Path, samples: Samples, robot: Any, t: Any) -> None:
+    """The commands (``v``, ``omega``) of rows of a CSV into ``samples.commands``."""
+    import pandas as pd
+
+    have = [c for c in COMMAND_COLUMNS if c in df.columns]
+    if len(have) == 1:
+        other = "omega" if have[0] == "v" else "v"
+        raise InputError(f"{path}: a column {have[0]} but none {other} (a command is both)")
+    if not have or samples.commands is None:
+        return
+    lines = df["line"].to_numpy()
+    given = [df[c].notna().to_numpy() for c in COMMAND_COLUMNS]
+    u = [pd.to_numeric(df[c], errors="coerce").to_numpy(float) for c in COMMAND_COLUMNS]
+    bad = (given[0] != given[1]) | (given[0] & ~(np.isfinite(u[0]) & np.isfinite(u[1])))
+    if bad.any():
+        line = int(lines[int(np.argmax(bad))])
+        raise InputError(f"{path}: line {line}: v, omega: a command is two numbers, or both blank")
+    for r in dict.fromkeys(robot[given[0]]):
+        sel = given[0] & (robot == r)
+        samples.commands.extend(str(r), t[sel], u[0][sel], u[1][sel], lines[sel])
 
 
 def _number(obj: dict[str, Any], key: str, k: int, path: Path, absent: float | None) -> float:
@@ -205,5 +238,8 @@ def from_jsonl(path: Path, samples: Samples, variant: str | None) -> None:
         x, y = (_number(obj, c, k, path, None) for c in ("x", "y"))
         psi = _number(obj, "psi", k, path, 0.0)
         samples.add(str(robot), t, x, y, psi, f"line {k}")
+        if samples.commands is not None and ("v" in obj or "omega" in obj):
+            v, omega = (_number(obj, c, k, path, None) for c in COMMAND_COLUMNS)
+            samples.commands.add(str(robot), t, v, omega, f"line {k}")
     if variant is not None and seen and variant not in seen:
         _pick(seen, variant, path)
