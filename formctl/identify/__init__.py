@@ -30,7 +30,8 @@ Modules: `recording` (the data), `prediction` (delay, lag, smoothing), `channel`
 least squares and its bootstrap sums), `fit` (`identify`), `estimates` (what it finds),
 `replay` (`check`), `fragment` (the ``plant:`` YAML and ``--set`` arguments), `wheels` (the
 wheel channels of ``--wheels``), `sent` (a drive's sent wheels, ``link.csv``), `noise` (wheel
-noise and lateral slip from what the fit leaves).
+noise and lateral slip from what the fit leaves), `external` (a recording made elsewhere, read
+by evaluate's readers, its commands held over each tick).
 """
 
 from formctl.identify.channel import TAU_GRID
