@@ -33,8 +33,12 @@ MAPS = [a for i in range(3)
 
 
 @pytest.fixture(scope="module")
-def run(tmp_path_factory: pytest.TempPathFactory) -> pd.DataFrame:
-    folder = simulate(tmp_path_factory.mktemp("column3"), "column3")
+def folder(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return simulate(tmp_path_factory.mktemp("column3"), "column3")
+
+
+@pytest.fixture(scope="module")
+def run(folder: Path) -> pd.DataFrame:
     ts = pd.read_csv(folder / "timeseries.csv")
     return ts[ts["variant"] == "adaptive"].sort_values(["t", "robot"])
 
@@ -113,6 +117,16 @@ def table(path: Path, run: pd.DataFrame) -> Path:
     return path
 
 
+def jsonl(path: Path, run: pd.DataFrame) -> Path:
+    """JSON lines of robots 0 … 2: a pose and its command in one object per tick."""
+    with open(path, "w") as f:
+        for i, t, r in rows(run):
+            obj = {"t": t, "robot": i, "x": r.x, "y": r.y, "psi": r.psi, "v": r.v,
+                   "omega": r.omega}  # fmt: skip
+            f.write(json.dumps(obj) + "\n")
+    return path
+
+
 def identify(rec: Path, *extra: str) -> tuple[int, str, str]:
     r = CliRunner().invoke(app, ["identify", str(rec), "-S", "column3", "--json", *extra])
     return r.exit_code, r.stdout, r.stderr
@@ -152,6 +166,18 @@ def test_a_csv_with_v_and_omega_gives_the_plant(run: pd.DataFrame, tmp_path: Pat
     code, out, err = identify(table(tmp_path / "run.csv", run), *maps, "--resamples", "50")
     assert code == 0, err
     recovered_with_bias(out)
+
+
+def test_json_lines_with_v_and_omega_give_the_plant(run: pd.DataFrame, tmp_path: Path) -> None:
+    code, out, err = identify(jsonl(tmp_path / "run.jsonl", run), "--resamples", "50")
+    assert code == 0, err
+    recovered_with_bias(out)
+
+
+def test_a_run_folder_takes_no_recording_options(folder: Path) -> None:
+    r = CliRunner().invoke(app, ["identify", str(folder), "-S", "column3"])
+    assert "are for a recording" in one_line(r.exit_code, r.stderr)
+    assert not (folder / "identified-plant.yaml").exists()
 
 
 def test_the_hold_is_averaged_over_each_tick() -> None:
