@@ -31,11 +31,14 @@ least squares and its bootstrap sums), `fit` (`identify`), `estimates` (what it 
 `replay` (`check`), `fragment` (the ``plant:`` YAML and ``--set`` arguments), `wheels` (the
 wheel channels of ``--wheels``), `sent` (a drive's sent wheels, ``link.csv``), `noise` (wheel
 noise and lateral slip from what the fit leaves), `external` (a recording made elsewhere, read
-by evaluate's readers, its commands held over each tick).
+by evaluate's readers, its commands held over each tick). scipy and the compiled kernels load
+when a fit or a replay runs: reading a recording loads numpy alone, so that a hostile file is
+refused within the readers' bounds.
 """
 
 from formctl.identify.channel import TAU_GRID
 from formctl.identify.estimates import ChannelFit, Estimate, Identified
+from formctl.identify.external import read_external
 from formctl.identify.fit import EXCITATION, MIN_COMMAND, NotExcitedError, identify
 from formctl.identify.fragment import FRAGMENT, fragment, set_args, write_fragment
 from formctl.identify.prediction import delayed, lagged, smoothed
@@ -62,6 +65,7 @@ __all__ = [
     "identify",
     "lagged",
     "pose_error",
+    "read_external",
     "read_run",
     "replay",
     "set_args",

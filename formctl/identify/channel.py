@@ -4,7 +4,6 @@ grid points (`refine`), and the sums a block-bootstrap resample reweights (`Wind
 from __future__ import annotations
 
 import numpy as np
-from scipy.optimize import minimize_scalar
 
 from formctl.identify.prediction import delayed, lagged, smoothed
 from formctl.identify.recording import Array
@@ -64,6 +63,8 @@ class Channel:
 
 def refine(ch: Channel, d: int, w: Array, g: int) -> float:
     """τ [s] minimising the SSE between grid points g − 1 and g + 1."""
+    from scipy.optimize import minimize_scalar
+
     lo = TAU_GRID[max(g - 1, 0)]
     hi = TAU_GRID[min(g + 1, len(TAU_GRID) - 1)]
     if hi <= lo:

@@ -6,7 +6,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.signal import lfilter
 
 from formctl.identify.recording import Array
 
@@ -14,6 +13,8 @@ from formctl.identify.recording import Array
 def lagged(c: Array, tau: float, dt: float) -> Array:
     """The mean over each tick of the lag τ [s]'s output from rest, input c (..., T) held per
     tick (exact for a first-order lag; τ = 0: c itself)."""
+    from scipy.signal import lfilter
+
     if tau <= 0.0:
         return c
     a = math.exp(-dt / tau)
@@ -35,6 +36,8 @@ def smoothed(a: Array, ticks: int) -> Array:
     """The causal mean of a (..., T) over ``ticks`` ticks (zero before the recording: the
     robots stand before it starts). Linear and time-invariant, so it commutes with the delay
     and the lag, and the model holds between the smoothed velocity and smoothed prediction."""
+    from scipy.signal import lfilter
+
     if ticks <= 1:
         return a
     return lfilter(np.full(ticks, 1.0 / ticks), [1.0], a, axis=-1)

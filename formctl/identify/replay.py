@@ -7,13 +7,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import lfilter
 
 from formctl.identify.estimates import Identified
 from formctl.identify.prediction import delayed
 from formctl.identify.recording import CHANNELS, Array, Recording
 from formctl.identify.wheels import WHEELS, to_body, to_wheels
-from formctl.kinematics import arc_step
 
 
 @dataclass
@@ -30,6 +28,10 @@ def replay(rec: Recording, fit: Identified | None) -> Array:
     identified plant (None: model (1) exactly; its channels the body's or the wheels'), with
     its known m (or the fitted bias),
     integrated on the simulator's substeps with exact arcs."""
+    from scipy.signal import lfilter
+
+    from formctl.kinematics import arc_step
+
     dt, S = rec.dt, rec.substeps
     h = dt / S
     N, T, _ = rec.pose.shape

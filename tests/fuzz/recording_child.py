@@ -5,9 +5,11 @@ Each property writes a generated recording and reads it as `formctl evaluate` do
 `formctl.experiments.evaluate`): valid MCAP files (zstd, lz4, uncompressed), ROS 1 bags (bz2,
 lz4, uncompressed) and a rosbag2 folder with bytes overwritten, inserted or cut anywhere;
 MCAP files assembled from chunks of any declared size and compression; rosbag2 metadata of any
-YAML; JSON lines and CSV tables of generated cells. Each ends in tracks or a `FormctlError` of
-one-line problems; anything else (a traceback) is a failure. Prints one JSON line of figures:
-inputs tried per property, the failures, the peak resident memory (``VmHWM``).
+YAML; JSON lines and CSV tables of generated cells, commands among them. Each is read a second
+time as `formctl identify` reads it (`formctl.identify.external.read_external`: the commands
+too). Each read ends in tracks or a `FormctlError` of one-line problems; anything else (a
+traceback) is a failure. Prints one JSON line of figures: inputs tried per property, the
+failures, the peak resident memory (``VmHWM``).
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ sys.path.insert(0, str(ROOT))
 from formctl.errors import FormctlError  # noqa: E402
 from formctl.experiments.evaluate import coverage, on_clock  # noqa: E402
 from formctl.experiments.recording import read_recording  # noqa: E402
+from formctl.identify.external import read_external  # noqa: E402
 from formctl.scenario import load_scenario  # noqa: E402
 from tests.experiments import recording_files as rf  # noqa: E402
 
@@ -48,11 +51,19 @@ failures: list[str] = []
 
 def attempt(name: str, path: Path, mapping: dict[str, int] | None, shown: Any) -> None:
     tried[name] = tried.get(name, 0) + 1
+    for commands in (False, True):
+        one(name, path, mapping, shown, commands)
+
+
+def one(name: str, path: Path, mapping: dict[str, int] | None, shown: Any, commands: bool) -> None:
     try:
-        rec = read_recording(path, mapping, 3)
-        t = SCENARIO.time
-        clock = on_clock(rec.tracks, t.dt, t.ticks, SCENARIO.evaluate.max_gap_ticks)
-        coverage(SCENARIO, clock.known)
+        if commands:
+            read_external(path, SCENARIO, mapping)
+        else:
+            rec = read_recording(path, mapping, 3)
+            t = SCENARIO.time
+            clock = on_clock(rec.tracks, t.dt, t.ticks, SCENARIO.evaluate.max_gap_ticks)
+            coverage(SCENARIO, clock.known)
         outcomes["tracks"] += 1
     except FormctlError as exc:
         outcomes["errors"] += 1
@@ -195,7 +206,7 @@ NUMBERS = st.one_of(
     st.sampled_from([1e308, -1e308, 5e-324, 1e11, 1e12, 0.0]),
 )
 CELLS = st.one_of(st.none(), st.booleans(), NUMBERS, st.text(max_size=8))
-ROW_KEYS = st.sampled_from(["t", "robot", "x", "y", "psi", "variant", "extra"])
+ROW_KEYS = st.sampled_from(["t", "robot", "x", "y", "psi", "v", "omega", "variant", "extra"])
 
 
 @SETTINGS
@@ -210,7 +221,12 @@ ROW_KEYS = st.sampled_from(["t", "robot", "x", "y", "psi", "variant", "extra"])
                     "x": NUMBERS,
                     "y": NUMBERS,
                 },  # fmt: skip
-                optional={"psi": NUMBERS, "variant": st.sampled_from(["a", "b"])},
+                optional={
+                    "psi": NUMBERS,
+                    "v": NUMBERS,
+                    "omega": NUMBERS,
+                    "variant": st.sampled_from(["a", "b"]),
+                },  # fmt: skip
             ),
             YAML_TREES,
         ),
@@ -254,7 +270,11 @@ CSV_CELLS = st.one_of(
 HEADERS = st.one_of(
     st.just(["t", "robot", "x", "y"]),
     st.just(["t", "variant", "robot", "x", "y", "psi"]),
-    st.lists(st.sampled_from(["t", "robot", "x", "y", "psi", "variant", "z", ""]), max_size=7),
+    st.just(["t", "robot", "x", "y", "psi", "v", "omega"]),
+    st.lists(
+        st.sampled_from(["t", "robot", "x", "y", "psi", "v", "omega", "variant", "z", ""]),
+        max_size=9,
+    ),
 )
 
 

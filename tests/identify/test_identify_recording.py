@@ -255,3 +255,24 @@ def test_the_commands_are_read_within_the_limits(run, tmp_path: Path, monkeypatc
     path = tmp_path / "rec.csv"
     small(run).to_csv(path, index=False)
     assert "more than 100 commands" in one_line(*identify(path)[::2])
+
+
+def test_a_recording_is_read_before_the_fit_loads(run: pd.DataFrame, tmp_path: Path) -> None:
+    """Reading (and refusing) a recording loads neither scipy nor the compiled kernels: a
+    hostile file ends within the readers' bounds, not after the fit's libraries."""
+    import subprocess
+    import sys
+
+    path = tmp_path / "rec.csv"
+    small(run).to_csv(path, index=False)
+    code = (
+        "import sys; from formctl import identify as ident; "
+        "from formctl.scenario import load_scenario; "
+        f"rec = ident.read_external(__import__('pathlib').Path({str(path)!r}), "
+        "load_scenario('formctl/scenarios/column3.yaml'), None); "
+        "print(rec.pose.shape, sorted({m.split('.')[0] for m in sys.modules} & {'scipy', 'numba'}))"
+    )
+    root = Path(__file__).resolve().parents[2]
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=root,
+                         check=True).stdout  # fmt: skip
+    assert out.split() == ["(3,", "200,", "3)", "[]"], out
