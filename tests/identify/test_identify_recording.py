@@ -103,6 +103,35 @@ def mcap(path: Path, run: pd.DataFrame) -> Path:
     return path
 
 
+def bag1(path: Path, run: pd.DataFrame) -> Path:
+    """A ROS 1 bag (lz4 chunks) of PoseStamped and Twist, by rosbags."""
+    from rosbags.rosbag1 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS1_NOETIC)
+    ts = store.types
+    w = Writer(path)
+    w.set_compression(Writer.CompressionFormat.LZ4)
+    with w:
+        poses = [w.add_connection(f"/robot{i}/pose", rf.POSE, typestore=store) for i in range(3)]
+        cmds = [w.add_connection(f"/robot{i}/cmd_vel", TWIST, typestore=store) for i in range(3)]
+        for i, t, r in rows(run):
+            sec, ns = int(t), int(round(t * 1e9))
+            pose = ts[rf.POSE](
+                header=ts["std_msgs/msg/Header"](seq=0, frame_id="world",
+                    stamp=ts["builtin_interfaces/msg/Time"](sec=sec, nanosec=ns - sec * 10**9)),
+                pose=ts["geometry_msgs/msg/Pose"](
+                    position=ts["geometry_msgs/msg/Point"](x=r.x, y=r.y, z=0.0),
+                    orientation=ts["geometry_msgs/msg/Quaternion"](
+                        x=0.0, y=0.0, z=np.sin(r.psi / 2), w=np.cos(r.psi / 2))),
+            )  # fmt: skip
+            vec = ts["geometry_msgs/msg/Vector3"]
+            cmd = ts[TWIST](linear=vec(x=r.v, y=0.0, z=0.0), angular=vec(x=0.0, y=0.0, z=r.omega))
+            w.write(poses[i], ns, store.serialize_ros1(pose, rf.POSE))
+            w.write(cmds[i], ns, store.serialize_ros1(cmd, TWIST))
+    return path
+
+
 def table(path: Path, run: pd.DataFrame) -> Path:
     """A CSV of named robots: a pose row and a command row (x, y blank) per tick."""
     names = np.array(["east", "north", "west"])[run["robot"].to_numpy()]
@@ -159,6 +188,12 @@ def test_an_mcap_of_stamped_twists_gives_the_plant(run: pd.DataFrame, tmp_path: 
     code, out, err = identify(mcap(tmp_path / "drive.mcap", run), *MAPS, "--resamples", "50")
     assert code == 0, err
     assert recovered_with_bias(out)["commands"] == "drive.mcap (mcap)"
+
+
+def test_a_ros1_bag_of_twists_gives_the_plant(run: pd.DataFrame, tmp_path: Path) -> None:
+    code, out, err = identify(bag1(tmp_path / "run.bag", run), *MAPS, "--resamples", "50")
+    assert code == 0, err
+    assert recovered_with_bias(out)["commands"] == "run.bag (bag)"
 
 
 def test_a_csv_with_v_and_omega_gives_the_plant(run: pd.DataFrame, tmp_path: Path) -> None:
