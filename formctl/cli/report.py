@@ -137,6 +137,12 @@ def report(
         list[str] | None,
         typer.Option("--scenario", metavar="NAME", help="only this scenario's folders; repeatable"),
     ] = None,
+    tag: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--tag", metavar="TAG", help="only folders tagged TAG; repeatable: all of them"
+        ),
+    ] = None,
     style: StyleOption = StyleName.default,
     width: WidthOption = None,
     force: ForceOption = False,
@@ -191,7 +197,7 @@ def report(
         quiet_result(target, written)
         return
     when = parse_since(since) if since is not None else None
-    entries = select(scan(roots, exclude=[target]), when, last, scenario or [])
+    entries = select(scan(roots, exclude=[target]), when, last, scenario or [], tag or [])
     if as_json:
         sys.stdout.write(json.dumps(index_json(entries, roots), indent=2) + "\n")
         return
@@ -199,7 +205,7 @@ def report(
         err.print(
             f"warning: no run or sweep folders under {', '.join(map(str, roots))}", markup=False
         )
-    selection = describe(when, last, scenario or [])
+    selection = describe(when, last, scenario or [], tag or [])
     with using(drawn):
         blocks = report_blocks(entries, roots, target, title, regenerate, selection, linked)
     written = write_outputs(
