@@ -110,7 +110,7 @@ def test_mcap_has_foxglove_topics_schemas_and_one_message_per_tick(run_dir, ts):
 
 def started_ns(run_dir: Path) -> int:
     """The run's start as its summary.json records it (ISO 8601, to the second), Unix ns; a
-    run of this session, so within the last hour."""
+    run made by this test, so within the last hour."""
     started = json.loads((run_dir / "summary.json").read_text())["provenance"]["started"]
     epoch = datetime.fromisoformat(started).timestamp()
     assert abs(epoch - time.time()) < 3600
