@@ -1,7 +1,7 @@
 """What this platform offers of POSIX, for the few parts of formctl that need it.
 
 Simulation, sweeps, reports, exports and evaluation need nothing POSIX-only; they run on
-Linux, macOS and Windows alike (docs/platforms.md). What is POSIX-only:
+Linux, macOS and Windows alike (docs/reference/platforms.md). What is POSIX-only:
 
 * the terminal's signals: SIGHUP (a closed terminal or ssh session), SIGQUIT (Ctrl-\\), SIGTSTP
   and SIGCONT (Ctrl-Z, ``fg``). `signals` gives those of a list this platform has, so a stop

@@ -1,6 +1,6 @@
 """formctl where POSIX is not: simulation, sweeps, reports, exports and evaluation run on a
 Python without the terminal's signals (SIGHUP, SIGQUIT, SIGTSTP, SIGCONT) and without the
-``resource``, ``pty``, ``fcntl`` and ``termios`` modules, as on Windows (docs/platforms.md);
+``resource``, ``pty``, ``fcntl`` and ``termios`` modules, as on Windows (docs/reference/platforms.md);
 ``drive`` and ``emulate`` say in one line that they need a POSIX system.
 
 A child process removes all of these before it imports formctl, then runs the commands through
