@@ -23,8 +23,11 @@ ROOT = Path(__file__).resolve().parents[1]
 DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
 LINK = re.compile(r"!?\[(?:[^\]]|\][^(])*?\]\(([^)\s]+)(?:\s+\"[^\"]*\")?\)")
 HISTORY = re.compile(
-    r"\b(iss" r"ue #?\d+|previously|formerly|(this|the|previous|next|last) ses" r"sion"
-    r"|ses" r"sions? before|no longer|before this|used to be)\b|(?<![\w&/=])#\d{2,}\b",
+    r"\b(iss"
+    r"ue #?\d+|previously|formerly|(this|the|previous|next|last) ses"
+    r"sion"
+    r"|ses"
+    r"sions? before|no longer|before this|used to be)\b|(?<![\w&/=])#\d{2,}\b",
     re.IGNORECASE,
 )
 

@@ -1,7 +1,8 @@
 """formctl where POSIX is not: simulation, sweeps, reports, exports and evaluation run on a
 Python without the terminal's signals (SIGHUP, SIGQUIT, SIGTSTP, SIGCONT) and without the
 ``resource``, ``pty``, ``fcntl`` and ``termios`` modules, as on Windows
-(docs/reference/platforms.md); ``drive`` and ``emulate`` say in one line that they need a POSIX system.
+(docs/reference/platforms.md); ``drive`` and ``emulate`` say in one line that they need a
+POSIX system.
 
 A child process removes all of these before it imports formctl, then runs the commands through
 the CLI; the last one through `formctl.cli.main`, the console script's entry point.
