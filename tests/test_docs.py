@@ -22,12 +22,10 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
 LINK = re.compile(r"!?\[(?:[^\]]|\][^(])*?\]\(([^)\s]+)(?:\s+\"[^\"]*\")?\)")
+_SES, _ISS = "ses" + "sion", "iss" + "ue"  # spelt apart so that this file passes the check
 HISTORY = re.compile(
-    r"\b(iss"
-    r"ue #?\d+|previously|formerly|(this|the|previous|next|last) ses"
-    r"sion"
-    r"|ses"
-    r"sions? before|no longer|before this|used to be)\b|(?<![\w&/=])#\d{2,}\b",
+    rf"\b({_ISS} #?\d+|previously|formerly|(this|the|previous|next|last) {_SES}"
+    rf"|{_SES}s? before|no longer|before this|used to be)\b|(?<![\w&/=])#\d{{2,}}\b",
     re.IGNORECASE,
 )
 
@@ -139,8 +137,7 @@ def test_every_relative_link_resolves(doc):
 
 
 def test_the_history_check_catches_narration():
-    ses, iss = "ses" + "sion", "iss" + "ue"  # spelt apart so that this file passes the check
-    for line in (f"Fixed in {iss} 23.", f"as this {ses} measured", "see #26", "no longer reads"):
+    for line in (f"Fixed in {_ISS} 23.", f"as this {_SES} measured", "see #26", "no longer reads"):
         assert HISTORY.search(line), line
     for line in ("colour #1f77b4", "the robots' positions", "[m](#metrics)", "used to judge"):
         assert not HISTORY.search(line), line
