@@ -2,7 +2,10 @@
 
 Pose keys: every test session gets a config folder of its own (``XDG_CONFIG_HOME``), so the
 default pose key that `formctl drive`, `track` and `emulate` make and share is the test run's,
-never the user's; `session_pose_key` is that key.
+never the user's; `session_pose_key` is that key. It is made when the session starts, so no
+command under test meets the one-time "wrote a new pose key" note because it happened to be the
+first of its worker to need the key (tests/backends/epuck/test_auth.py makes keys in folders of
+its own).
 
 `wait_for` polls a condition (bounded): tests of threads, links and subprocesses assert on the
 state they wait for, never on how long something took. `stopped` waits for every emulated robot
@@ -55,6 +58,7 @@ def _own_config_home(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]
     saved = {k: os.environ.get(k) for k in ("XDG_CONFIG_HOME", "FORMCTL_POSE_KEY")}
     os.environ["XDG_CONFIG_HOME"] = str(tmp_path_factory.mktemp("config"))
     os.environ.pop("FORMCTL_POSE_KEY", None)
+    session_pose_key()
     yield
     for k, v in saved.items():
         if v is None:
