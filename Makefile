@@ -20,7 +20,8 @@ install: $(STAMP)
 run: $(STAMP)
 	$(BIN)/formctl run column3
 
-# the suite on every core (pytest-xdist), realtime tests included; TEST_WORKERS=0 runs it serially
+# the suite on every core (pytest-xdist), realtime tests included on a worker per realtime group
+# beside them (tests/conftest.py); TEST_WORKERS=0 runs it serially
 TEST_WORKERS ?= auto
 test: $(STAMP)
 	$(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadgroup

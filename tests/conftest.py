@@ -68,7 +68,7 @@ def _own_config_home(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]
 
 
 def session_pose_key() -> bytes:
-    """The default pose key of this test session (made at the first call)."""
+    """The default pose key of this test session."""
     from formctl.backends.epuck.auth import resolve_key
 
     key = resolve_key(None).key
@@ -102,16 +102,75 @@ def _shared_fixture(item: pytest.Item) -> str | None:
     return None
 
 
+#: The realtime tests in two xdist groups of about equal wall time (90 s each under
+#: ``pytest -m realtime -n 2 --durations=0``), each on a worker of its own: the robot link's
+#: (the backend, its guardian, the ways `formctl drive` exits, drives from the CLI) and the rest
+#: (tracking and the truth stream, datagram threats, the emulated plant). A realtime test spends
+#: most of its wall time waiting on the clock (81 s of CPU in those 142 s), so two at a time
+#: leave the cores to the CPU-bound tests.
+REALTIME_GROUPS = {
+    "realtime-link": (
+        "tests/backends/",
+        "tests/cli/test_robots.py",
+        "tests/cli/test_exit.py",
+        "tests/test_live.py",
+    ),
+}
+REALTIME_OTHERS = "realtime"
+
+
+def _realtime_group(item: pytest.Item) -> str:
+    path = item.nodeid.split("::", 1)[0]
+    for group, paths in REALTIME_GROUPS.items():
+        if path.startswith(paths):
+            return group
+    return REALTIME_OTHERS
+
+
+def pytest_xdist_auto_num_workers(config: pytest.Config) -> int:
+    """``-n auto``: a worker per core for the CPU-bound tests, and one more per realtime group
+    (its worker mostly waits on the clock)."""
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return (cores or 1) + len(REALTIME_GROUPS) + 1
+
+
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """xdist groups (``--dist loadgroup``). Realtime tests run one after the other on one
-    worker: an emulator answers each request within the link's 0.1 s reply timeout only if it
-    is not competing with another drive, emulator and guardian for the same two cores. Tests
+    """xdist groups (``--dist loadgroup``). Realtime tests run one after the other within
+    their group: an emulator answers each request within the link's 0.1 s reply timeout only if
+    it is not competing with more drives, emulators and guardians for the same two cores. Tests
     that read one module- or session-scoped fixture (a results tree, a run and its exports)
-    run on one worker, which computes it once."""
+    run on one worker, which computes it once.
+
+    Tests marked ``long`` go first: xdist hands out the groups largest first, then single
+    tests in this order, so a long one starts early instead of ending the run alone."""
     for item in items:
-        group = "realtime" if item.get_closest_marker("realtime") else _shared_fixture(item)
+        realtime = item.get_closest_marker("realtime") is not None
+        group = _realtime_group(item) if realtime else _shared_fixture(item)
         if group is not None:
             item.add_marker(pytest.mark.xdist_group(group))
+    items.sort(key=lambda item: item.get_closest_marker("long") is None)
+
+
+#: The niceness a pytest-xdist worker takes at its first test that is not realtime: the kernel
+#: then gives a realtime test's emulator, drive and guardian the core whenever they wake (weight
+#: 1024 against 110 at nice 10), so their 0.1 s replies do not wait behind the CPU-bound tests.
+CPU_BOUND_NICE = 10
+_lowered: list[bool] = []  # [True] once this worker lowered its priority
+
+
+def pytest_runtest_setup(item: pytest.Item) -> None:
+    """Under pytest-xdist, a worker lowers its own priority (`CPU_BOUND_NICE`, once: an
+    unprivileged process cannot raise it again) at its first test that is not realtime. xdist
+    hands each realtime group to a worker as its first unit (the groups are among the largest),
+    so no realtime test runs on a lowered worker; if one does, it says so."""
+    if not hasattr(item.config, "workerinput") or not hasattr(os, "nice"):
+        return
+    if item.get_closest_marker("realtime") is None:
+        if not _lowered:
+            os.nice(CPU_BOUND_NICE)
+            _lowered.append(True)
+    elif _lowered:
+        item.warn(pytest.PytestWarning("a realtime test on a worker of lowered priority"))
 
 
 @pytest.fixture(scope="session", autouse=True)

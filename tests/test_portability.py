@@ -88,6 +88,7 @@ def test_the_child_really_lacks_the_posix_parts(tmp_path):
     )
 
 
+@pytest.mark.long
 def test_run_sweep_report_export_and_evaluate_run_without_posix(tmp_path):
     mcap = importlib.util.find_spec("mcap") is not None
     fmt = "mcap" if mcap else "csv-wide"

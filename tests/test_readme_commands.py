@@ -11,7 +11,8 @@ the reader's shell. A command that fails fails the test with the script's output
 What is run for real: every line, except
 
 * a line marked ``# [hardware]`` (a robot's serial port, a camera): its command and every option it
-  names are checked against ``formctl <command> --help`` instead, so a renamed option fails here;
+  names are checked against ``formctl <command> --help`` (the typer app's, in this process)
+  instead, so a renamed option fails here;
 * blocks of ``make`` or ``pip`` lines (setting up; ``make test`` and the wheel test run those).
 
 The emulator's fixed ports (7777, 7778, …) are moved to free consecutive ones, in every line of
@@ -30,6 +31,9 @@ import sys
 from pathlib import Path
 
 import pytest
+from typer.testing import CliRunner
+
+from formctl.cli import app
 
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
@@ -88,33 +92,26 @@ def _options(help_text: str) -> set[str]:
     return set(re.findall(r"(?<![\w-])(--?[A-Za-z][\w-]*)", help_text))
 
 
-def _check_hardware_line(line: str, env: dict[str, str], cwd: Path) -> None:
+def _check_hardware_line(line: str) -> None:
     """The command of ``line`` exists and has every option the line names."""
     tokens = shlex.split(line.split(HARDWARE)[0])
     assert tokens[0] == "formctl", line
     words = [t for t in tokens[1:3] if not t.startswith("-")][:1]
     if words and words[0] == "track" and len(tokens) > 2 and not tokens[2].startswith("-"):
         words = tokens[1:3] if tokens[2] in ("markers", "board", "calibrate", "check") else words
-    shown = subprocess.run(
-        [sys.executable, "-m", "formctl", *words, "--help"],
-        capture_output=True,
-        text=True,
-        env={**env, "COLUMNS": "200"},
-        cwd=cwd,
-        timeout=120,
-    )
-    assert shown.returncode == 0, shown.stderr
+    shown = CliRunner().invoke(app, [*words, "--help"], env={"COLUMNS": "200"})
+    assert shown.exit_code == 0, shown.output
     named = {t.split("=")[0] for t in tokens if t.startswith("-")}
     missing = named - _options(shown.stdout)
     assert not missing, f"{line}: formctl {' '.join(words)} has no {sorted(missing)}"
 
 
-def _script(block: str, base: int, env: dict[str, str], cwd: Path) -> str:
+def _script(block: str, base: int) -> str:
     lines = []
     for line in block.splitlines():
         line = EMULATOR_PORT.sub(lambda m: f"127.0.0.1:{base + int(m[1]) - 7777}", line)
         if HARDWARE in line:
-            _check_hardware_line(line, env, cwd)
+            _check_hardware_line(line)
             continue
         lines.append(line)
     return "\n".join(lines)
@@ -129,19 +126,15 @@ def test_the_readme_holds_runnable_and_hardware_commands():
     assert HARDWARE in text
 
 
-def test_a_hardware_line_with_an_unknown_option_fails_its_check(tmp_path):
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    _check_hardware_line(
-        "formctl drive epuck3 -p /dev/ttyACM0 --dry-run  # [hardware]", env, tmp_path
-    )
+def test_a_hardware_line_with_an_unknown_option_fails_its_check():
+    _check_hardware_line("formctl drive epuck3 -p /dev/ttyACM0 --dry-run  # [hardware]")
     with pytest.raises(AssertionError, match="--no-such-option"):
-        _check_hardware_line(
-            "formctl drive -p /dev/ttyACM0 --no-such-option  # [hardware]", env, tmp_path
-        )
+        _check_hardware_line("formctl drive -p /dev/ttyACM0 --no-such-option  # [hardware]")
     with pytest.raises(AssertionError):
-        _check_hardware_line("formctl drivee -p /dev/ttyACM0  # [hardware]", env, tmp_path)
+        _check_hardware_line("formctl drivee -p /dev/ttyACM0  # [hardware]")
 
 
+@pytest.mark.long
 @pytest.mark.parametrize("doc", list(LEAVES), ids=lambda p: p.name)
 def test_the_commands_run_as_written_in_order(doc, tmp_path):
     bin_dir, work = tmp_path / "bin", tmp_path / "work"
@@ -158,7 +151,7 @@ def test_the_commands_run_as_written_in_order(doc, tmp_path):
         "MPLBACKEND": "Agg",
     }
     base = _free_base(8)
-    body = "\n".join(_script(block, base, env, work) for block in _blocks(doc))
+    body = "\n".join(_script(block, base) for block in _blocks(doc))
     script = f"set -euo pipefail\ntrap 'kill $(jobs -p) 2>/dev/null || true' EXIT\n{body}\n"
     done = subprocess.run(
         ["bash", "-c", script], capture_output=True, text=True, env=env, cwd=work, timeout=600

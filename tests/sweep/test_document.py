@@ -15,11 +15,14 @@ def doc(base, spec_of):
     return spec_of(base, "mu=0.01,0.1", "scale=0.5,1").document("2026-12-15T16:00:00+00:00")
 
 
-@pytest.mark.parametrize("chunk", [1, 7, 10_000])
+@pytest.mark.parametrize("chunk", [1, 7, document.CHUNK])
 def test_long_axes_in_chunks_give_safe_dumps_text(doc, monkeypatch, chunk):
+    """Three whole chunks and a part of one for the small chunks; at formctl's own chunk size one
+    whole chunk and a part (the joins are the small chunks' to check; this one checks the
+    production size, at a third of the pure-Python safe_dump that three chunks cost)."""
     monkeypatch.setattr(document, "CHUNK", chunk)
     monkeypatch.setattr(document, "LONG", min(chunk, document.LONG))
-    n = 3 * chunk + 2
+    n = (3 if chunk < document.CHUNK else 1) * chunk + 2
     mu = [float(f"{x:.12g}") for x in np.logspace(-4, 0, n)]
     mu[:4] = [1e-300, 5e-324, 1.7976931348623157e308, -0.0]  # extremes: libyaml writes them too
     doc["grid"] = {
