@@ -55,7 +55,6 @@ EXAMPLES: dict[str, tuple[tuple[str, str], ...]] = {
     "identify": (
         ("formctl identify results/excite3/20261215-120000", "the plant of a drive, a table"),
         ("formctl identify results/column3/20261215-120000 --check", "and its replay error"),
-        ("formctl identify RUN --json --out plant.yaml", "JSON; the fragment to plant.yaml"),
         (
             "formctl identify bag/ -S epuck3 --map /epuck0/pose=0 --map /epuck0/cmd_vel=0 …",
             "a ROS 2 recording: poses and cmd_vel",

@@ -20,10 +20,13 @@ import pandas as pd
 import pytest
 from typer.testing import CliRunner
 
-from formctl.cli import app
-from formctl.identify.external import held
-from tests.experiments import recording_files as rf
-from tests.identify.test_identify import recovered, simulate
+pytest.importorskip("mcap")  # the interop extra (the recording builders write MCAP and bags)
+pytest.importorskip("rosbags")
+
+from formctl.cli import app  # noqa: E402
+from formctl.identify.external import held  # noqa: E402
+from tests.experiments import recording_files as rf  # noqa: E402
+from tests.identify.test_identify import recovered, simulate  # noqa: E402
 
 T0 = 100.0  # the recording's time of the run's t = 0 [s]
 TWIST = "geometry_msgs/msg/Twist"
