@@ -41,6 +41,12 @@ def _cross_section_checks() -> tuple[str, ...] | None:
 _CHECKS = _cross_section_checks()
 
 
+def cross_section_checks() -> tuple[str, ...] | None:
+    """The names of the scenario's checks across sections, which a scenario whose sections were
+    validated on their own must still pass (None: only a whole validation will do)."""
+    return _CHECKS
+
+
 def scenario_with(base: Scenario, assignments: dict[str, Any]) -> Scenario:
     """A copy of ``base`` with dotted fields replaced by values (``{"controller.mu": 0.02}``),
     validated; raises `ScenarioError` naming the assignment (``--set controller.mu=-1: …``)."""
