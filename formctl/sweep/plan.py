@@ -30,6 +30,7 @@ import hashlib
 import json
 import math
 import re
+from array import array
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
@@ -185,6 +186,8 @@ class _PointScenarios:
         self._checks = cross_section_checks()
         # (section, leaf paths) -> the section's JSON text split at the leaves, or None
         self._templates: dict[tuple[str, tuple[str, ...]], list[str] | None] = {}
+        # swept field -> (section, dotted path in it), or None: not a field of a section
+        self._roads: dict[str, tuple[str, str] | None] = {}
         # (section, JSON text) -> the section validated from it
         self._sections: dict[tuple[str, str], BaseModel] = {}
 
@@ -193,12 +196,12 @@ class _PointScenarios:
             return None
         edits: dict[str, list[tuple[str, Any]]] = {}
         for key, value in point.items():
-            top, _, rest = key.partition(".")
-            field = Scenario.model_fields.get(top)
-            if not rest or field is None or field.metadata:
+            if key not in self._roads:
+                self._roads[key] = _section_leaf(key)
+            road = self._roads[key]
+            if road is None:
                 return None
-            if not (isinstance(field.annotation, type) and issubclass(field.annotation, BaseModel)):
-                return None
+            top, rest = road
             edits.setdefault(top, []).append((rest, value))
         updates: dict[str, BaseModel] = {}
         for top, pairs in edits.items():
@@ -240,6 +243,18 @@ class _PointScenarios:
                 self._sections.clear()
             self._sections[(top, text)] = section
         return section
+
+
+def _section_leaf(key: str) -> tuple[str, str] | None:
+    """``controller.mu`` → (``controller``, ``mu``): a field within a section `scenario_with`
+    validates on its own (a section without limits of its own on the scenario), else None."""
+    top, _, rest = key.partition(".")
+    field = Scenario.model_fields.get(top)
+    if not rest or field is None or field.metadata:  # metadata: the section's own limits
+        return None
+    if not (isinstance(field.annotation, type) and issubclass(field.annotation, BaseModel)):
+        return None
+    return top, rest
 
 
 def _value_json(value: Any) -> str:
@@ -292,16 +307,18 @@ def plan(spec: SweepSpec, share: bool = True, as_values: bool = False) -> list[T
 
     Runs are numbered in grid order (point, seed, variant); their keys are kept as 16-byte
     digests in one array and their owners found at the end by sorting it (`_owners`), and each
-    point's cost is four numbers in arrays (`_Costs`): about 40 bytes a run while planning, where
-    a dictionary of keys and one of costs took some 420 bytes a point of a 10⁶-point plan."""
+    point's cost is four numbers in arrays (`_Costs`), the runs' point, seed and variant too,
+    and each unit's tuple is rewritten in place once its simulated variants are known: about
+    40 bytes a run while planning, where a dictionary of keys and one of costs took some 420
+    bytes a point of a 10⁶-point plan."""
     n = spec.points
     costs = _Costs(n)
-    # per unit (point, seed, values, the point's variant names, its first run's number)
-    groups: dict[tuple[object, ...], list[tuple[int, int, Any, list[str], int]]] = {}
+    # per group: its units (point, seed, values, the point's variant names) and the number of
+    # each unit's first run
+    groups: dict[tuple[object, ...], tuple[list[Unit], array[int]]] = {}
     digests = bytearray()
-    run_point: list[int] = []
-    run_seed: list[int] = []
-    run_name: list[str] = []
+    run_point, run_seed, run_name = array("q"), array("q"), array("B")  # name: in `variant`
+    variant: dict[str, int] = {}
     lists: dict[tuple[str, ...], list[str]] = {}
     text = _KeyText()
     points = _PointScenarios(spec.base, spec.params)
@@ -310,32 +327,36 @@ def plan(spec: SweepSpec, share: bool = True, as_values: bool = False) -> list[T
         names, variants = variants_of(s, spec.baseline)
         names = lists.setdefault(tuple(names), list(names))
         costs.set(i, s)
-        group = groups.setdefault(shape_key(s), [])
+        group, firsts = groups.setdefault(shape_key(s), ([], array("q")))
         keys = [_digests(v, spec.seeds, text) for v in variants]
+        name_ids = [variant.setdefault(n, len(variant)) for n in names]
         values = tuple(point.values())  # in spec.params' order (`Task.params`)
         for j, seed in enumerate(spec.seeds):
-            group.append((i, seed, values, names, len(run_point)))
-            for name, key_of in zip(names, keys, strict=True):
+            group.append((i, seed, values, names))
+            firsts.append(len(run_point))
+            for name_id, key_of in zip(name_ids, keys, strict=True):
                 digests += key_of[j]
                 run_point.append(i)
                 run_seed.append(seed)
-                run_name.append(name)
-    owner = _owners(digests) if share else np.arange(len(run_point))
+                run_name.append(name_id)
+    runs = len(run_point)
+    owner = _owners(digests) if share else np.arange(runs)
     del digests
+    is_owner = (owner == np.arange(runs)).tolist()
     mine_of: dict[tuple[str, ...], list[str]] = {}
     units: list[list[Unit]] = []
-    for group_units in groups.values():
-        out: list[Unit] = []
-        for i, seed, values, names, first in group_units:
-            mine = tuple(n for k, n in enumerate(names) if owner[first + k] == first + k)
-            out.append((i, seed, values, mine_of.setdefault(mine, list(mine))))
-        units.append(out)
-    del groups
-    moved = np.flatnonzero(owner != np.arange(len(owner))).tolist()
+    for group, firsts in groups.values():
+        for u, ((i, seed, values, names), first) in enumerate(zip(group, firsts, strict=True)):
+            mine = tuple(n for k, n in enumerate(names) if is_owner[first + k])
+            group[u] = (i, seed, values, mine_of.setdefault(mine, list(mine)))  # in place
+        units.append(group)
+    del groups, is_owner
+    moved = np.flatnonzero(owner != np.arange(runs)).tolist()
+    named = list(variant)
     ids: dict[int, RunId] = {}  # one tuple per owner, however many runs it serves
     spec.shared = {
-        (run_point[k], run_seed[k], run_name[k]): ids.setdefault(
-            o, (run_point[o], run_seed[o], run_name[o])
+        (run_point[k], run_seed[k], named[run_name[k]]): ids.setdefault(
+            o, (run_point[o], run_seed[o], named[run_name[o]])
         )
         for k, o in zip(moved, owner[moved].tolist(), strict=True)
     }
