@@ -41,9 +41,9 @@ def test_the_plan_of_many_points_holds_a_couple_of_hundred_bytes_a_point(base, s
     """10⁴ μ points without the baseline: what the plan holds per point (its unit: the point
     number, a tuple of its value, a list slot each in its task; the grid's float: ≈ 140 B;
     the tasks and their shared variant lists are a few per 128 points) and its peak while
-    planning (the keys as 16-byte digests and the costs in arrays, then the units): measured
-    205 and 604 B. The plan of the previous layout (a dict of values per point, dicts of keys and
-    costs) held 398 B and peaked at 816 B."""
+    planning (the keys as 16-byte digests, the costs and the runs' numbers in arrays, then the
+    units, each rewritten in place): measured 216 and 484 B. The plan of a dict of values per
+    point and dicts of keys and costs held 398 B and peaked at 816 B."""
     import tracemalloc
 
     tracemalloc.start()
@@ -55,7 +55,7 @@ def test_the_plan_of_many_points_holds_a_couple_of_hundred_bytes_a_point(base, s
         tracemalloc.stop()
     assert sum(len(t.units) for t in spec.tasks) == 10_000 and not spec.shared
     assert held / 10_000 < 300, held / 10_000
-    assert peak / 10_000 < 720, peak / 10_000
+    assert peak / 10_000 < 560, peak / 10_000
 
 
 def test_the_plans_key_text_is_run_keys_text():
