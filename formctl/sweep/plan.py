@@ -29,6 +29,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import operator
 import re
 from array import array
 from collections.abc import Sequence
@@ -90,30 +91,43 @@ class _KeyText:
 
     def __init__(self) -> None:
         self._fields = tuple(Scenario.model_fields)
-        self._last: dict[str, tuple[object, object, bytes]] = {}
-        # (law, has robots) -> `_ignored` and the fields kept with their ``exclude``
-        self._kept: dict[tuple[str, bool], tuple[dict[str, Any], list[tuple[str, Any]]]] = {}
+        # (law, has robots) -> the fields' state: `_ignored`, the kept fields' ``exclude``, their
+        # getter, and the last values seen with their JSON pieces
+        self._kept: dict[tuple[str, bool], _FieldTexts] = {}
 
     def __call__(self, s: Scenario) -> bytes:
         which = (s.controller.law, bool(s.robots))
-        kept = self._kept.get(which)
-        if kept is None:
-            ignored = _ignored(s)
-            fields = [(n, ignored.get(n)) for n in self._fields if ignored.get(n) is not True]
-            kept = self._kept[which] = (ignored, fields)
-        ignored, fields = kept
-        parts = []
-        last_of = self._last
-        for name, exclude in fields:
-            value = getattr(s, name)
-            last = last_of.get(name)
-            if last is None or last[0] is not value or last[1] is not exclude:
-                text = _field_json(value, exclude)
-                if text is None:
-                    return s.model_dump_json(exclude=ignored).encode()
-                last = last_of[name] = (value, exclude, b'"%s":%s' % (name.encode(), text))
-            parts.append(last[2])
+        state = self._kept.get(which)
+        if state is None:
+            state = self._kept[which] = _FieldTexts(_ignored(s), self._fields)
+        values = state.get(s)
+        last = state.values
+        parts = list(state.parts)
+        for k in [k for k, (a, b) in enumerate(zip(values, last, strict=True)) if a is not b]:
+            text = _field_json(values[k], state.excludes[k])
+            if text is None:
+                return s.model_dump_json(exclude=state.ignored).encode()
+            parts[k] = state.heads[k] + text
+        state.values, state.parts = values, parts
         return b"{" + b",".join(parts) + b"}"
+
+
+class _FieldTexts:
+    """`_KeyText`'s state for one set of ignored fields: which fields it writes, with what
+    ``exclude``, and the last value of each with its JSON piece (``"name":…``)."""
+
+    def __init__(self, ignored: dict[str, Any], fields: Sequence[str]):
+        self.ignored = ignored
+        names = [n for n in fields if ignored.get(n) is not True]
+        self.excludes = [ignored.get(n) for n in names]
+        self.heads = [b'"%s":' % n.encode() for n in names]
+        self.get = operator.attrgetter(*names)
+        self.values: tuple[object, ...] = (_UNSEEN,) * len(names)
+        self.parts: list[bytes] = [b""] * len(names)
+
+
+#: A value no field holds: `_FieldTexts` has seen none yet.
+_UNSEEN = object()
 
 
 def _field_json(value: object, exclude: Any) -> bytes | None:
