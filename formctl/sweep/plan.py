@@ -29,7 +29,9 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import operator
 import re
+from array import array
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
@@ -41,6 +43,7 @@ from formctl.experiments.run import variants_of
 from formctl.loop import budget
 from formctl.loop.batch import geometry_key, shape_key
 from formctl.scenario import Scenario, scenario_with
+from formctl.scenario.overrides import cross_section_checks
 from formctl.sweep.exec import Task
 
 if TYPE_CHECKING:
@@ -88,25 +91,43 @@ class _KeyText:
 
     def __init__(self) -> None:
         self._fields = tuple(Scenario.model_fields)
-        self._last: dict[str, tuple[object, bytes]] = {}
+        # (law, has robots) -> the fields' state: `_ignored`, the kept fields' ``exclude``, their
+        # getter, and the last values seen with their JSON pieces
+        self._kept: dict[tuple[str, bool], _FieldTexts] = {}
 
     def __call__(self, s: Scenario) -> bytes:
-        ignored = _ignored(s)
-        parts = []
-        last_of = self._last
-        for name in self._fields:
-            exclude = ignored.get(name)
-            if exclude is True:
-                continue
-            value = getattr(s, name)
-            last = last_of.get(name)
-            if last is None or last[0] is not value:
-                text = _field_json(value, exclude)
-                if text is None:
-                    return s.model_dump_json(exclude=ignored).encode()
-                last = last_of[name] = (value, b'"%s":%s' % (name.encode(), text))
-            parts.append(last[1])
+        which = (s.controller.law, bool(s.robots))
+        state = self._kept.get(which)
+        if state is None:
+            state = self._kept[which] = _FieldTexts(_ignored(s), self._fields)
+        values = state.get(s)
+        last = state.values
+        parts = list(state.parts)
+        for k in [k for k, (a, b) in enumerate(zip(values, last, strict=True)) if a is not b]:
+            text = _field_json(values[k], state.excludes[k])
+            if text is None:
+                return s.model_dump_json(exclude=state.ignored).encode()
+            parts[k] = state.heads[k] + text
+        state.values, state.parts = values, parts
         return b"{" + b",".join(parts) + b"}"
+
+
+class _FieldTexts:
+    """`_KeyText`'s state for one set of ignored fields: which fields it writes, with what
+    ``exclude``, and the last value of each with its JSON piece (``"name":…``)."""
+
+    def __init__(self, ignored: dict[str, Any], fields: Sequence[str]):
+        self.ignored = ignored
+        names = [n for n in fields if ignored.get(n) is not True]
+        self.excludes = [ignored.get(n) for n in names]
+        self.heads = [b'"%s":' % n.encode() for n in names]
+        self.get = operator.attrgetter(*names)
+        self.values: tuple[object, ...] = (_UNSEEN,) * len(names)
+        self.parts: list[bytes] = [b""] * len(names)
+
+
+#: A value no field holds: `_FieldTexts` has seen none yet.
+_UNSEEN = object()
 
 
 def _field_json(value: object, exclude: Any) -> bytes | None:
@@ -150,6 +171,147 @@ def point_scenario(
         raise InputError(f"sweep point {index} ({what}): {problem}") from None
 
 
+#: Validated sections `_PointScenarios` keeps at most: a grid's faster axes' values, each once.
+_SECTIONS_KEPT = 4096
+#: What stands for a swept value in a section's JSON template (`_PointScenarios`).
+_SLOT = "\x00formctl-sweep-value\x00"
+
+
+class _PointScenarios:
+    """Grid points' scenarios as `scenario_with` makes them, each touched section validated once
+    per distinct content: a point's scenario is the base with the sections its assignments name
+    validated on their own (`formctl.scenario.overrides`), from the JSON text a
+    `ScenarioSource` holding the base's section with the values set gives pydantic. That text is
+    assembled from the section's text around the swept leaves (the base's section dumped once
+    per set of swept fields), and a section that some swept field leaves alone is kept by its
+    text once validated, so a 2-D grid of n × m points over two sections (m ≤ `_SECTIONS_KEPT`)
+    validates n + m sections, not n·m, and a 1-D grid one section a value without
+    re-dumping the base's. Sections are never changed in place, so the points share them.
+
+    ``__call__`` gives None wherever `scenario_with` would take another road (a top-level field,
+    a path through a list or missing from the base's data, a failed validation or check): the
+    caller then asks `scenario_with` itself, which also words the error."""
+
+    def __init__(self, base: Scenario, params: Sequence[str] = ()):
+        self._base = base
+        # the sections some swept field leaves alone, whose texts come back (only those kept)
+        tops = [p.partition(".")[0] for p in params]
+        self._kept = {t for t in tops if len(params) > 1 and tops.count(t) < len(params)}
+        self._checks = cross_section_checks()
+        # (section, leaf paths) -> the section's JSON text split at the leaves, or None
+        self._templates: dict[tuple[str, tuple[str, ...]], list[str] | None] = {}
+        # swept field -> (section, dotted path in it), or None: not a field of a section
+        self._roads: dict[str, tuple[str, str] | None] = {}
+        # (section, JSON text) -> the section validated from it
+        self._sections: dict[tuple[str, str], BaseModel] = {}
+
+    def __call__(self, point: dict[str, Any]) -> Scenario | None:
+        if self._checks is None:
+            return None
+        edits: dict[str, list[tuple[str, Any]]] = {}
+        for key, value in point.items():
+            if key not in self._roads:
+                self._roads[key] = _section_leaf(key)
+            road = self._roads[key]
+            if road is None:
+                return None
+            top, rest = road
+            edits.setdefault(top, []).append((rest, value))
+        updates: dict[str, BaseModel] = {}
+        for top, pairs in edits.items():
+            section = self._section(top, pairs)
+            if section is None:
+                return None
+            updates[top] = section
+        s = self._base.model_copy(update=updates)
+        try:
+            for name in self._checks:
+                getattr(s, name)()
+        except Exception:  # scenario_with's whole validation reports it
+            return None
+        return s
+
+    def _section(self, top: str, pairs: list[tuple[str, Any]]) -> BaseModel | None:
+        paths = tuple(rest for rest, _ in pairs)
+        if len(set(paths)) < len(paths):
+            return None
+        if (top, paths) not in self._templates:
+            self._templates[(top, paths)] = _template(getattr(self._base, top), paths)
+        template = self._templates[(top, paths)]
+        if template is None:
+            return None
+        pieces = [template[0]]
+        for (_, value), after in zip(pairs, template[1:], strict=True):
+            pieces += [_value_json(value), after]
+        text = "".join(pieces)
+        cached = self._sections.get((top, text))
+        if cached is not None:
+            return cached
+        model = type(getattr(self._base, top))
+        try:
+            section = model.model_validate_json(text, strict=True)
+        except ValueError:
+            return None
+        if top in self._kept:
+            if len(self._sections) >= _SECTIONS_KEPT:
+                self._sections.clear()
+            self._sections[(top, text)] = section
+        return section
+
+
+def _section_leaf(key: str) -> tuple[str, str] | None:
+    """``controller.mu`` → (``controller``, ``mu``): a field within a section `scenario_with`
+    validates on its own (a section without limits of its own on the scenario), else None."""
+    top, _, rest = key.partition(".")
+    field = Scenario.model_fields.get(top)
+    if not rest or field is None or field.metadata:  # metadata: the section's own limits
+        return None
+    if not (isinstance(field.annotation, type) and issubclass(field.annotation, BaseModel)):
+        return None
+    return top, rest
+
+
+def _value_json(value: Any) -> str:
+    """``json.dumps(value, default=str, allow_nan=True)`` (`ScenarioSource`'s text), a float's
+    or an int's written directly as ``json`` writes them (its repr; NaN, Infinity)."""
+    kind = type(value)
+    if kind is float:
+        if math.isfinite(value):
+            return float.__repr__(value)
+        return "NaN" if value != value else ("Infinity" if value > 0 else "-Infinity")
+    if kind is int:
+        return int.__repr__(value)
+    return json.dumps(value, default=str, allow_nan=True)
+
+
+def _template(section: BaseModel, paths: Sequence[str]) -> list[str] | None:
+    """The JSON text `ScenarioSource.validate` gives for ``section`` with the dotted ``paths``
+    set, split where their values go (in the order of ``paths``); None when a path is not a
+    leaf of dictionaries already in the section's data (`scenario_with` then assigns it)."""
+    data = section.model_dump(mode="json")
+    slots = []
+    for k, path in enumerate(paths):
+        node: Any = data
+        *parents, last = parts = path.split(".")
+        if not all(p.isidentifier() for p in parts):  # a list index: scenario_with's to place
+            return None
+        for part in parents:
+            node = node.get(part) if isinstance(node, dict) else None
+        if not isinstance(node, dict) or last not in node:
+            return None
+        node[last] = f"{_SLOT}{k}"
+        slots.append(json.dumps(f"{_SLOT}{k}"))
+    text = json.dumps(data, default=str, allow_nan=True)
+    out = []  # the slots in the order of ``paths``, else None
+    for slot in slots:
+        head, sep, text = text.partition(slot)
+        if not sep or slot in text:
+            return None
+        out.append(head)
+    out.append(text)
+    return out
+
+
 def plan(spec: SweepSpec, share: bool = True, as_values: bool = False) -> list[Task]:
     """The batches of a sweep, a pure function of the spec (resume relies on it); also sets
     ``spec.shared`` ({shared run: its owner}). ``share=False`` simulates every run (the
@@ -159,49 +321,56 @@ def plan(spec: SweepSpec, share: bool = True, as_values: bool = False) -> list[T
 
     Runs are numbered in grid order (point, seed, variant); their keys are kept as 16-byte
     digests in one array and their owners found at the end by sorting it (`_owners`), and each
-    point's cost is four numbers in arrays (`_Costs`): about 40 bytes a run while planning, where
-    a dictionary of keys and one of costs took some 420 bytes a point of a 10⁶-point plan."""
+    point's cost is four numbers in arrays (`_Costs`), the runs' point, seed and variant too,
+    and each unit's tuple is rewritten in place once its simulated variants are known: about
+    40 bytes a run while planning, where a dictionary of keys and one of costs took some 420
+    bytes a point of a 10⁶-point plan."""
     n = spec.points
     costs = _Costs(n)
-    # per unit (point, seed, values, the point's variant names, its first run's number)
-    groups: dict[tuple[object, ...], list[tuple[int, int, Any, list[str], int]]] = {}
+    # per group: its units (point, seed, values, the point's variant names) and the number of
+    # each unit's first run
+    groups: dict[tuple[object, ...], tuple[list[Unit], array[int]]] = {}
     digests = bytearray()
-    run_point: list[int] = []
-    run_seed: list[int] = []
-    run_name: list[str] = []
+    run_point, run_seed, run_name = array("q"), array("q"), array("B")  # name: in `variant`
+    variant: dict[str, int] = {}
     lists: dict[tuple[str, ...], list[str]] = {}
     text = _KeyText()
+    points = _PointScenarios(spec.base, spec.params)
     for i, point in enumerate(spec.assignments()):
-        s = point_scenario(spec.base, i, point, as_values)
+        s = points(point) or point_scenario(spec.base, i, point, as_values)
         names, variants = variants_of(s, spec.baseline)
         names = lists.setdefault(tuple(names), list(names))
         costs.set(i, s)
-        group = groups.setdefault(shape_key(s), [])
+        group, firsts = groups.setdefault(shape_key(s), ([], array("q")))
         keys = [_digests(v, spec.seeds, text) for v in variants]
+        name_ids = [variant.setdefault(n, len(variant)) for n in names]
         values = tuple(point.values())  # in spec.params' order (`Task.params`)
         for j, seed in enumerate(spec.seeds):
-            group.append((i, seed, values, names, len(run_point)))
-            for name, key_of in zip(names, keys, strict=True):
+            group.append((i, seed, values, names))
+            firsts.append(len(run_point))
+            for name_id, key_of in zip(name_ids, keys, strict=True):
                 digests += key_of[j]
                 run_point.append(i)
                 run_seed.append(seed)
-                run_name.append(name)
-    owner = _owners(digests) if share else np.arange(len(run_point))
+                run_name.append(name_id)
+    runs = len(run_point)
+    owner = _owners(digests) if share else np.arange(runs)
     del digests
+    is_owner = (owner == np.arange(runs)).tolist()
     mine_of: dict[tuple[str, ...], list[str]] = {}
     units: list[list[Unit]] = []
-    for group_units in groups.values():
-        out: list[Unit] = []
-        for i, seed, values, names, first in group_units:
-            mine = tuple(n for k, n in enumerate(names) if owner[first + k] == first + k)
-            out.append((i, seed, values, mine_of.setdefault(mine, list(mine))))
-        units.append(out)
-    del groups
-    moved = np.flatnonzero(owner != np.arange(len(owner))).tolist()
+    for group, firsts in groups.values():
+        for u, ((i, seed, values, names), first) in enumerate(zip(group, firsts, strict=True)):
+            mine = tuple(n for k, n in enumerate(names) if is_owner[first + k])
+            group[u] = (i, seed, values, mine_of.setdefault(mine, list(mine)))  # in place
+        units.append(group)
+    del groups, is_owner
+    moved = np.flatnonzero(owner != np.arange(runs)).tolist()
+    named = list(variant)
     ids: dict[int, RunId] = {}  # one tuple per owner, however many runs it serves
     spec.shared = {
-        (run_point[k], run_seed[k], run_name[k]): ids.setdefault(
-            o, (run_point[o], run_seed[o], run_name[o])
+        (run_point[k], run_seed[k], named[run_name[k]]): ids.setdefault(
+            o, (run_point[o], run_seed[o], named[run_name[o]])
         )
         for k, o in zip(moved, owner[moved].tolist(), strict=True)
     }
