@@ -39,7 +39,8 @@ from formctl.scenario import Scenario, scenario_with
 from formctl.sweep.edge import EdgeSearch
 from formctl.sweep.exec import Task
 from formctl.sweep.grid import grid_size, parse_grid, resolve_param, short_name
-from formctl.sweep.plan import RunId, plan, point_scenario
+from formctl.sweep.plan import RunId, plan
+from formctl.sweep.point_scenarios import point_scenario
 
 MAX_RUNS = 1_000_000  # points × seeds beyond which a sweep needs ``yes=True``
 #: Scenarios (variants included) per batched simulation: enough to fill the compiled loop,

@@ -1,4 +1,4 @@
-"""formctl.sweep.plan._PointScenarios: a grid point's scenario is `scenario_with`'s, each
+"""formctl.sweep.point_scenarios.PointScenarios: a grid point's scenario is `scenario_with`'s, each
 section validated once per content, and everything it cannot decide is left to `scenario_with`."""
 
 from __future__ import annotations
@@ -9,7 +9,8 @@ import pytest
 
 from formctl.errors import InputError, ScenarioError
 from formctl.scenario import scenario_with
-from formctl.sweep.plan import _PointScenarios, run_key
+from formctl.sweep.plan import run_key
+from formctl.sweep.point_scenarios import PointScenarios
 
 
 def _grid(axes: dict[str, list[object]]) -> list[dict[str, object]]:
@@ -30,7 +31,7 @@ def test_each_point_is_scenario_withs_scenario(base, axes):
     """Field for field and run key for run key, on 1-D and 2-D grids, nested fields, fields of
     one section and of two; the fast road is taken for every point of a grid of section
     leaves."""
-    points = _PointScenarios(base, list(axes))
+    points = PointScenarios(base, list(axes))
     for point in _grid(axes):
         got = points(point)
         want = scenario_with(base, point)
@@ -55,7 +56,7 @@ def test_a_section_a_swept_field_leaves_alone_is_validated_once_per_value(base, 
 
         monkeypatch.setattr(model, "model_validate_json", counted)
     axes = {"controller.mu": [1e-3, 0.01, 0.1], "formation.spacing": [0.1, 0.15, 0.2, 0.3]}
-    points = _PointScenarios(base, list(axes))
+    points = PointScenarios(base, list(axes))
     scenarios = [points(p) for p in _grid(axes)]
     assert sorted(calls) == ["ControllerConfig"] * 3 + ["FormationConfig"] * 4
     assert scenarios[0].formation is scenarios[4].formation  # same spacing, next μ
@@ -65,7 +66,7 @@ def test_a_section_a_swept_field_leaves_alone_is_validated_once_per_value(base, 
 
 def test_a_1d_grid_keeps_no_section(base):
     """Each value of a 1-D grid is its own section: none is kept (memory flat in the points)."""
-    points = _PointScenarios(base, ["controller.mu"])
+    points = PointScenarios(base, ["controller.mu"])
     for mu in (1e-3, 2e-3, 3e-3):
         assert points({"controller.mu": mu}).controller.mu == mu
     assert points._sections == {}
@@ -82,7 +83,7 @@ def test_a_1d_grid_keeps_no_section(base):
     ],
 )
 def test_what_fails_is_left_to_scenario_with_which_names_it(base, point):
-    assert _PointScenarios(base, list(point))(point) is None
+    assert PointScenarios(base, list(point))(point) is None
     ((key, _),) = point.items()
     with pytest.raises(ScenarioError, match=f"--set {key}="):
         scenario_with(base, point)
