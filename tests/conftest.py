@@ -2,7 +2,7 @@
 
 Pose keys: every test session gets a config folder of its own (``XDG_CONFIG_HOME``), so the
 default pose key that `formctl drive`, `track` and `emulate` make and share is the test run's,
-never the user's; `session_pose_key` is that key. It is made when the session starts, so no
+never the user's; `session_pose_key` is that key. It is made when the test run starts, so no
 command under test meets the one-time "wrote a new pose key" note because it happened to be the
 first of its worker to need the key (tests/backends/epuck/test_auth.py makes keys in folders of
 its own).
