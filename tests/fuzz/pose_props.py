@@ -167,12 +167,40 @@ def _peak_mib() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
+def _rss_mib() -> float:
+    """This process's resident memory now [MiB] (VmRSS)."""
+    for line in Path("/proc/self/status").read_text(encoding="ascii").splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024
+    return 0.0
+
+
+def _reset_peak() -> bool:
+    """Set VmHWM to the resident memory now (Linux's ``/proc/self/clear_refs``, value 5), so
+    that the peak then read is what came after; False where the system does not offer it."""
+    try:
+        Path("/proc/self/clear_refs").write_text("5", encoding="ascii")
+    except OSError:
+        return False
+    return True
+
+
 def main() -> int:
+    """Each property once on a trivial input first (whatever loading or compiling the parser
+    and the sources need happens there), then the peak is reset and every property runs: the
+    reported ``input_mib`` is what the inputs themselves took above that base."""
+    check(b'{"id": 0, "x": 0, "y": 0, "theta": 0}', "warm-up")
+    through_the_sources.hypothesis.inner_test([b'{"id": 0, "x": 0, "y": 0, "theta": 0}'])
+    tried.pop("warm-up", None)
+    tried.pop("sources", None)
+    base = _rss_mib()
+    reset = _reset_peak()
     for prop in (random_bytes, random_json, nested_json, well_formed, through_the_sources):
         prop()
     peak = _peak_mib()
     print(json.dumps({"tried": tried, "tracebacks": failures[:5], "failures": len(failures),
-                      "peak_mib": round(peak, 1)}))  # fmt: skip
+                      "peak_mib": round(peak, 1), "base_mib": round(base, 1),
+                      "input_mib": round(peak - base, 1) if reset else None}))  # fmt: skip
     return 0
 
 

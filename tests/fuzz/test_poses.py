@@ -5,8 +5,8 @@ stay within a memory bound.
 
 The properties (`tests/fuzz/pose_props.py`) run in a child process under RLIMIT_AS = 1.5 GiB
 and a timeout, so an input that ate memory would end that process, not the machine; the child
-reports what it tried and its peak resident memory. Budget: 300 examples per property,
-derandomized (deterministic in CI), about 10–20 s on two cores.
+reports what it tried and the resident memory its inputs took above its loaded base. Budget:
+300 examples per property, derandomized (deterministic in CI), about 10–20 s on two cores.
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 LIMIT = 1536 * 2**20  # bytes of address space for the child
 PEAK_MIB = 300  # resident memory the child may reach: ~170 MiB of imports, the rest inputs
+INPUT_MIB = 130  # of it, what the inputs may take above the child's loaded, warmed-up base
 
 
 def _limit() -> None:
@@ -45,4 +46,7 @@ def test_no_pose_message_raises_or_eats_memory():
         "random bytes", "random JSON", "nested JSON", "well-formed", "sources",
     }  # fmt: skip
     assert min(report["tried"].values()) >= 100  # each property really ran
-    assert report["peak_mib"] < PEAK_MIB
+    if report["input_mib"] is None:  # no way to reset the peak here: the whole process's
+        assert report["peak_mib"] < PEAK_MIB
+    else:  # the inputs' own share, whatever loading the parser took on this machine
+        assert report["input_mib"] < INPUT_MIB
