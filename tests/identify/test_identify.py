@@ -28,10 +28,11 @@ PLANT = [
 ]  # fmt: skip
 
 
-def simulate(tmp: Path, scenario: str, duration: float = 20.0) -> Path:
+def simulate(tmp: Path, scenario: str, duration: float = 20.0, plant: list[str] = PLANT) -> Path:
+    """The run folder of ``scenario`` simulated for ``duration`` s with the ``plant`` overrides."""
     result = CliRunner().invoke(
         app,
-        ["run", scenario, *PLANT, "--set", f"time.duration={duration:g}", "--set", "time.settle=5",
+        ["run", scenario, *plant, "--set", f"time.duration={duration:g}", "--set", "time.settle=5",
          "--out", str(tmp), "--no-plots", "--json"],
     )  # fmt: skip
     assert result.exit_code == 0, result.output

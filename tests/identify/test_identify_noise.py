@@ -22,6 +22,7 @@ from formctl import identify as ident
 from formctl.cli import app
 from formctl.identify.noise import residuals
 from formctl.scenario import load_scenario
+from tests.identify.test_identify import simulate
 
 PLANT = [
     "--set", "plant.command_delay=0.03",
@@ -30,19 +31,12 @@ PLANT = [
     "--set", "plant.wheel_noise=20",
     "--set", "plant.slip=[{bias: 0.004}]",
     "--set", "disturbance.scale=0",
-    "--set", "time.duration=20",
-    "--set", "time.settle=5",
 ]  # fmt: skip
 
 
 @pytest.fixture(scope="module")
 def column3(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    tmp = tmp_path_factory.mktemp("noise")
-    result = CliRunner().invoke(
-        app, ["run", "column3", *PLANT, "--out", str(tmp), "--no-plots", "--json"]
-    )
-    assert result.exit_code == 0, result.output
-    return Path(json.loads(result.stdout)["run_dir"])
+    return simulate(tmp_path_factory.mktemp("noise"), "column3", plant=PLANT)
 
 
 def test_wheel_noise_and_slip_are_identified(column3: Path) -> None:

@@ -22,25 +22,19 @@ from typer.testing import CliRunner
 
 from formctl import identify as ident
 from formctl.cli import app
+from tests.identify.test_identify import simulate
 
 PLANT = [
     "--set", "plant.command_delay=0.03",
     "--set", "plant.actuator_tau=0.05",
     "--set", "plant.efficiency=[{left: {bias: 1.05}, right: {bias: 0.95}}]",
     "--set", "disturbance.scale=0",
-    "--set", "time.duration=20",
-    "--set", "time.settle=5",
 ]  # fmt: skip
 
 
 @pytest.fixture(scope="module")
 def column3(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    tmp = tmp_path_factory.mktemp("wheels")
-    result = CliRunner().invoke(
-        app, ["run", "column3", *PLANT, "--out", str(tmp), "--no-plots", "--json"]
-    )
-    assert result.exit_code == 0, result.output
-    return Path(json.loads(result.stdout)["run_dir"])
+    return simulate(tmp_path_factory.mktemp("wheels"), "column3", plant=PLANT)
 
 
 def identified(folder: Path, *args: str) -> dict:

@@ -34,6 +34,22 @@ def command_type(msgtype: str) -> bool:
     return msgtype in COMMAND_TYPES
 
 
+def source_columns(
+    by_source: dict[str, tuple[array[float], ...]], src: str, n: int, where: str, what: str
+) -> tuple[array[float], ...]:
+    """The ``n`` float64 columns of source ``src`` in ``by_source``, made on its first use: an
+    `InputError` (``where``, a name over `MAX_NAME` characters or more than `MAX_SOURCES`
+    ``what`` sources) before anything is allocated for a source that breaks the bounds."""
+    cols = by_source.get(src)
+    if cols is None:
+        if len(src) > MAX_NAME:
+            raise InputError(f"{where}: a source name longer than {MAX_NAME} characters")
+        if len(by_source) >= MAX_SOURCES:
+            raise InputError(f"{where}: more than {MAX_SOURCES} {what} sources")
+        cols = by_source[src] = tuple(array("d") for _ in range(n))
+    return cols
+
+
 class Commands:
     """The commands of every source of one recording: (t, v, ω) arrays of float64 per source,
     at most `MAX_COMMANDS` in all and `MAX_SOURCES` sources."""
@@ -44,14 +60,7 @@ class Commands:
         self.count = 0
 
     def _source(self, src: str) -> tuple[array[float], ...]:
-        cols = self.by_source.get(src)
-        if cols is None:
-            if len(src) > MAX_NAME:
-                raise InputError(f"{self.where}: a source name longer than {MAX_NAME} characters")
-            if len(self.by_source) >= MAX_SOURCES:
-                raise InputError(f"{self.where}: more than {MAX_SOURCES} command sources")
-            cols = self.by_source[src] = (array("d"), array("d"), array("d"))
-        return cols
+        return source_columns(self.by_source, src, 3, self.where, "command")
 
     def _take(self, n: int) -> None:
         self.count += n

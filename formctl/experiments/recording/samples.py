@@ -16,12 +16,10 @@ from typing import Any
 import numpy as np
 
 from formctl.errors import InputError
-from formctl.experiments.recording.commands import Commands, command_type
+from formctl.experiments.recording.commands import Commands, command_type, source_columns
 from formctl.experiments.recording.limits import (
     MAX_COORD,
-    MAX_NAME,
     MAX_POSES,
-    MAX_SOURCES,
     MAX_TIME_S,
 )
 
@@ -61,14 +59,7 @@ class Samples:
             self.add(src, t, x, y, psi, topic)
 
     def _source(self, src: str) -> tuple[array[float], ...]:
-        cols = self.by_source.get(src)
-        if cols is None:
-            if len(src) > MAX_NAME:
-                raise InputError(f"{self.where}: a source name longer than {MAX_NAME} characters")
-            if len(self.by_source) >= MAX_SOURCES:
-                raise InputError(f"{self.where}: more than {MAX_SOURCES} pose sources")
-            cols = self.by_source[src] = (array("d"), array("d"), array("d"), array("d"))
-        return cols
+        return source_columns(self.by_source, src, 4, self.where, "pose")
 
     def add(self, src: str, t: float, x: float, y: float, psi: float, at: str = "") -> None:
         """One pose; ``at`` locates it for an error (``line 12``, a topic)."""
