@@ -48,6 +48,7 @@ from typing import Any
 
 import numpy as np
 from numba import njit
+from numba.core.compiler import CompilerBase, DefaultPassBuilder
 
 
 def light_cache_loads(namespace: dict[str, Any]) -> None:
@@ -1300,10 +1301,34 @@ def soa_supported(gains: Any, path: Any) -> bool:
 #: from the end), which makes the addresses opaque to the vectoriser
 _U = np.uint64
 
+
+class _DistinctArrays(CompilerBase):
+    """numba's nopython pipeline with its ``noalias`` flag set: every array an `_SOA` pass is
+    given is declared to share no memory with any other it is given (LLVM's ``noalias`` on
+    each data pointer), so the compiler vectorises loops that touch many rows without a
+    run-time overlap test between each pair (LLVM gives up beyond a handful of pairs:
+    "unsafe dependent memory operations").
+
+    Measured (column3 μ sweep, 256 points, the same run): with it and the passes' writes as
+    selects on values loaded unconditionally, `sweep_soa_block` takes 80 against 108 ns per
+    nominal robot-step, with the same bits. What it relies on: the jit option
+    ``pipeline_class`` (documented) and the compiler flag ``noalias`` (numba's own, not a
+    documented option, read by its lowering as of numba 0.68). A numba release that drops
+    the flag makes this a plain pipeline: the same results, at the slower speed
+    (tests/loop/test_soa.py checks the bits, not the speed). What it asks of the callers:
+    the arrays of one call never overlap (`sweep_soa_block` passes distinct `Lanes` fields
+    and distinct rows of them; tests/loop/test_soa.py holds the fields disjoint)."""
+
+    def define_pipelines(self) -> list[Any]:
+        self.state.flags.noalias = True
+        return [DefaultPassBuilder.define_nopython_pipeline(self.state)]
+
+
 #: the passes' options: numpy's error model (no test of each divisor, a branch that stops the
 #: vectoriser; every divisor of the passes is nonzero or its quotient unused), no reference
-#: counting (they allocate nothing), the GIL released
+#: counting (they allocate nothing), the GIL released, their arrays distinct (`_DistinctArrays`)
 _SOA: dict[str, Any] = {
+    "pipeline_class": _DistinctArrays,
     "cache": _CACHE,
     "fastmath": _FAST,
     "error_model": "numpy",
@@ -1323,7 +1348,8 @@ def _soa_plan(table, delta, before, inv_ds, m, rows, speed, length, forward, lef
     for b in range(_U(B)):
         x, y, _, _, c, sn = lookup(table, delta, before, inv_ds, m, rows[b], s_leader[b])
         s = s_leader[b] + ((lx[b] - x) * c + (ly[b] - y) * sn)
-        s_leader[b] = s if active[b] else s_leader[b]
+        kept = s_leader[b]
+        s_leader[b] = s if active[b] else kept
         st = speed[b] * t
         rate = speed[b]
         if st >= length[b]:
@@ -1398,14 +1424,19 @@ def _soa_control(meas, ref, dt, t, A, gain, ff, alpha, order, theta_lim, err2, h
             g = gain[b] * dt
             th0 = theta[0][n, b]
             th1 = theta[1][n, b]
-            psi_rate[n, b] = rw_[b] if upd else psi_rate[n, b]
+            kept = psi_rate[n, b]
+            psi_rate[n, b] = rw_[b] if upd else kept
             if upd:
                 th0 = th0 + g * dv_[b]
                 th1 = th1 + g * dw_[b]
-            prev[0][n, b] = x if act else prev[0][n, b]
-            prev[1][n, b] = y if act else prev[1][n, b]
-            prev[2][n, b] = psi if act else prev[2][n, b]
-            prev_ok[n, b] = fresh[n, b] if act else prev_ok[n, b]
+            kept = prev[0][n, b]
+            prev[0][n, b] = x if act else kept
+            kept = prev[1][n, b]
+            prev[1][n, b] = y if act else kept
+            kept = prev[2][n, b]
+            prev[2][n, b] = psi if act else kept
+            kept = prev_ok[n, b]
+            prev_ok[n, b] = fresh[n, b] if act else kept
             ex = ref[REF_X, n, b] - x
             ey = ref[REF_Y, n, b] - y
             vx = ref[REF_VX, n, b]
@@ -1436,14 +1467,21 @@ def _soa_control(meas, ref, dt, t, A, gain, ff, alpha, order, theta_lim, err2, h
             v = cp * Gx + sp * Gy + th0
             om = Fpsi + th1
             k = saturation(v, om, half_axle[n, b], lim_ms[n, b])
-            theta[0][n, b] = th0 if act else theta[0][n, b]
-            theta[1][n, b] = th1 if act else theta[1][n, b]
+            kept = theta[0][n, b]
+            theta[0][n, b] = th0 if act else kept
+            kept = theta[1][n, b]
+            theta[1][n, b] = th1 if act else kept
             h = 1.0 if k < 1.0 else 0.0
-            held[n, b] = h if act else held[n, b]
-            u[0][n, b] = v * k if act else u[0][n, b]
-            u[1][n, b] = om * k if act else u[1][n, b]
-            fpsi[n, b] = Fpsi if act else fpsi[n, b]
-            psiref[n, b] = psi_ref if act else psiref[n, b]
+            kept = held[n, b]
+            held[n, b] = h if act else kept
+            kept = u[0][n, b]
+            u[0][n, b] = v * k if act else kept
+            kept = u[1][n, b]
+            u[1][n, b] = om * k if act else kept
+            kept = fpsi[n, b]
+            fpsi[n, b] = Fpsi if act else kept
+            kept = psiref[n, b]
+            psiref[n, b] = psi_ref if act else kept
             ok = (
                 (abs(th0) <= theta_lim[0, b])
                 & (abs(th1) <= theta_lim[1, b])
@@ -1464,37 +1502,46 @@ def _soa_control(meas, ref, dt, t, A, gain, ff, alpha, order, theta_lim, err2, h
             u1 = 0.0 if stop else u[1][n, b]
             u[0][n, b] = u0
             u[1][n, b] = u1
-            expd[0][n, b] = u0 - theta[0][n, b] if act else expd[0][n, b]
-            expd[1][n, b] = u1 - theta[1][n, b] if act else expd[1][n, b]
-            hist[0][n, b] = u0 if act else hist[0][n, b]
-            hist[1][n, b] = u1 if act else hist[1][n, b]
+            kept = expd[0][n, b]
+            expd[0][n, b] = u0 - theta[0][n, b] if act else kept
+            kept = expd[1][n, b]
+            expd[1][n, b] = u1 - theta[1][n, b] if act else kept
+            kept = hist[0][n, b]
+            hist[0][n, b] = u0 if act else kept
+            kept = hist[1][n, b]
+            hist[1][n, b] = u1 if act else kept
 
 
 @njit(**_SOA)
-def _soa_period(mv, mw, j, didx, live, diverged, active, pmv, pmw, sub):
+def _soa_period(mv, mw, j, didx, live, diverged, active, pmv, pmw, sub, work):
     """Tick j's m (mv, mw (T, S, U, N), variant b seeing row didx[b]) into sub (2, S, N, B)
-    substep by substep, and over the period (`period_m`) into pmv, pmw (N, B) where
-    ``active``; live (B,) = not diverged."""
+    substep by substep, and over the period (`period_m`, summed in the same order) into pmv,
+    pmw (N, B) where ``active``; live (B,) = not diverged; work two (B,) arrays scratch."""
     S, N = mv.shape[1], mv.shape[3]
     B = didx.shape[0]
+    sv, sw = work[0], work[1]
     for b in range(_U(B)):
-        if active[b]:
-            live[b] = not diverged[b]
+        kept = live[b]
+        live[b] = (not diverged[b]) if active[b] else kept
     for n in range(_U(N)):
         for b in range(_U(B)):
-            d = didx[b]
-            sv = 0.0
-            sw = 0.0
-            for i in range(_U(S)):
+            sv[b] = 0.0
+            sw[b] = 0.0
+        for i in range(_U(S)):
+            for b in range(_U(B)):
+                d = didx[b]
                 a = mv[j, i, d, n]
                 c = mw[j, i, d, n]
                 sub[0, i, n, b] = a
                 sub[1, i, n, b] = c
-                sv += a
-                sw += c
-            if active[b]:
-                pmv[n, b] = sv / S
-                pmw[n, b] = sw / S
+                sv[b] += a
+                sw[b] += c
+        for b in range(_U(B)):
+            act = active[b]
+            kept_v = pmv[n, b]
+            kept_w = pmw[n, b]
+            pmv[n, b] = sv[b] / S if act else kept_v
+            pmw[n, b] = sw[b] / S if act else kept_w
 
 
 @njit(**_SOA)
@@ -1583,12 +1630,18 @@ def _soa_metrics(k, counted_tick, true, ref, theta, pmv, pmw, live, active, spac
             d = dist[n, b]
             v0[b] = e
             v1[b] = d
-            form[n, b] = e if active[b] else form[n, b]
-            pathd[n, b] = d if active[b] else pathd[n, b]
+            kept = form[n, b]
+            form[n, b] = e if active[b] else kept
+            kept = pathd[n, b]
+            pathd[n, b] = d if active[b] else kept
         for b in range(_U(B)):
             if n > 0 or N == 1:
-                wf[b] = max(wf[b], v0[b])
-            wp[b] = max(wp[b], v1[b])
+                worst = wf[b]
+                e = v0[b]
+                wf[b] = e if e > worst else worst  # max(wf, e), without its call
+            worst = wp[b]
+            d = v1[b]
+            wp[b] = d if d > worst else worst
         for b in range(_U(B)):
             r_v = abs(theta[0, n, b] - pmv[n, b])
             r_w = abs(theta[1, n, b] - pmw[n, b])
@@ -1627,20 +1680,20 @@ def _soa_metrics(k, counted_tick, true, ref, theta, pmv, pmw, live, active, spac
 
 
 @njit(**_SOA)
-def _soa_integrate(true, rows, u, sub, h, active, work):
+def _soa_integrate(rows, u, sub, h, active, work):
     """`integrate_variant` for every variant: model (1) over one period with m held on each
     substep (sub (2, S, N, B), `_soa_period`), true (3, N, B) (written through its rows, the
     tuple ``rows``) kept where not ``active``;
     work six (B,) arrays scratch."""
-    S, N, B = sub.shape[1], true.shape[1], true.shape[2]
     tx, ty, tpsi = rows
+    S, N, B = sub.shape[1], tx.shape[0], tx.shape[1]
     x_, y_, psi_, c_, s_ = work[0], work[1], work[2], work[3], work[4]
     for n in range(_U(N)):
         for b in range(_U(B)):
-            psi = true[2, n, b]
+            psi = tpsi[n, b]
             s, c = sincos(psi)
-            x_[b] = true[0, n, b]
-            y_[b] = true[1, n, b]
+            x_[b] = tx[n, b]
+            y_[b] = ty[n, b]
             psi_[b] = psi
             c_[b] = c
             s_[b] = s
@@ -1657,9 +1710,12 @@ def _soa_integrate(true, rows, u, sub, h, active, work):
                 s_[b] = s
         for b in range(_U(B)):
             act = active[b]
-            tx[n, b] = x_[b] if act else tx[n, b]
-            ty[n, b] = y_[b] if act else ty[n, b]
-            tpsi[n, b] = psi_[b] if act else tpsi[n, b]
+            kept = tx[n, b]
+            tx[n, b] = x_[b] if act else kept
+            kept = ty[n, b]
+            ty[n, b] = y_[b] if act else kept
+            kept = tpsi[n, b]
+            tpsi[n, b] = psi_[b] if act else kept
 
 
 @njit(**_SOA)
@@ -1671,7 +1727,8 @@ def _soa_measure(true, meas, noise, j, seeds, noise_std, active):
         for n in range(_U(N)):
             for b in range(_U(B)):
                 v = true[c, n, b] + noise_std[c, b] * noise[j, seeds[b], n, c]
-                meas[c, n, b] = v if active[b] else meas[c, n, b]
+                kept = meas[c, n, b]
+                meas[c, n, b] = v if active[b] else kept
 
 
 @njit(cache=_CACHE, fastmath=_FAST, inline="always")
@@ -1784,7 +1841,7 @@ def sweep_soa_block(
             L.held, (L.hist[r, 0], L.hist[r, 1]), L.div, L.div_at, L.active, L.bad,
             L.work,
         )  # fmt: skip
-        _soa_period(mv, mw, j, L.didx, L.live, L.div, L.active, L.mv, L.mw, L.sub)
+        _soa_period(mv, mw, j, L.didx, L.live, L.div, L.active, L.mv, L.mw, L.sub, L.work)
         _soa_place(k, T, D, bf, ids, m, L.prows, L.s_place, L.true, L.live, L.active,
                    L.lx, L.ly)  # fmt: skip
         for b in range(B):
@@ -1803,7 +1860,7 @@ def sweep_soa_block(
             L.place, _rows6(L.peak), _rows6(L.sumsq), L.count, L.lastv, L.form, L.pathd, L.s0,
             L.px, L.py, L.wf, L.wp, L.dist, L.work,
         )  # fmt: skip
-        _soa_integrate(L.true, (L.true[0], L.true[1], L.true[2]), L.u, L.sub, h, L.active,
+        _soa_integrate((L.true[0], L.true[1], L.true[2]), L.u, L.sub, h, L.active,
                        L.work)  # fmt: skip
         if (k + 1) % sense_every == 0:
             _soa_measure(L.true, L.meas, noise, j, L.seeds, L.noise_std, L.active)

@@ -111,3 +111,19 @@ def test_warm_up_compiles_both_sweep_blocks():
     warm_up()
     assert kernels.sweep_soa_block.signatures
     assert kernels.sweep_block.signatures
+
+
+def test_the_lanes_share_no_memory():
+    """The passes are compiled on the promise that no two arrays of one call overlap
+    (`kernels._DistinctArrays`): every field of `Lanes`, scratch rows included, is its own
+    allocation, so a call made of distinct fields and distinct rows of them keeps it."""
+    lanes = kernels.soa_lanes(B=7, N=3, order=2, R=4, S=2)
+    arrays = [
+        (name, a)
+        for name, field in zip(lanes._fields, lanes, strict=True)
+        for a in (field if isinstance(field, tuple) else (field,))
+    ]
+    assert len(arrays) > len(lanes._fields)  # the scratch tuple is counted row by row
+    for i, (name, a) in enumerate(arrays):
+        for other, b in arrays[i + 1 :]:
+            assert not np.shares_memory(a, b), (name, other)
