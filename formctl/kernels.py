@@ -200,12 +200,24 @@ def wrap(a: float) -> float:
     return a - _TWO_PI * np.rint(a * _INV_TWO_PI)
 
 
+#: [rad] the largest |z| `half_turn` takes its series for (beyond it: `sincos`)
+SMALL_TURN = 0.05
+
+
 @njit(cache=_CACHE, fastmath=_FAST, inline="always")
 def half_turn(z):
     """(cos z, sin z) for the small angles of one tick; series exact to 1e-12 for |z| ≤ 0.05."""
-    if abs(z) > 0.05:
+    if abs(z) > SMALL_TURN:
         s, c = sincos(z)
         return c, s
+    return small_turn(z)
+
+
+@njit(cache=_CACHE, fastmath=_FAST, inline="always")
+def small_turn(z):
+    """`half_turn`'s series alone, for a z the caller knows is not beyond `SMALL_TURN` (NaN
+    included, which `half_turn` also takes through the series): a loop whose every angle is
+    small costs no `sincos` (`_soa_control`, `_soa_integrate`)."""
     z2 = z * z
     return 1.0 - z2 * (0.5 - z2 / 24.0), z * (1.0 - z2 * (1.0 / 6.0 - z2 / 120.0))
 
@@ -363,7 +375,7 @@ def lookup(table, delta, before, inv_ds, m, row, s):
         u = 0.0
     elif u > m - 2.0:
         u = m - 2.0
-    i = np.uint64(u)  # unsigned: no test for negative indices, so the loads vectorise
+    i = np.uint64(np.int64(u))  # u ≥ 0: no test for negative indices, one conversion
     w = u - i
     j = np.uint64(row) + i
     return (
@@ -521,6 +533,12 @@ def body_rate(px, py, ppsi, x, y, psi, c, s, dt):
     c, s: cos ψ and sin ψ of the newer pose (the direction of ψ_mid is rotated from them)."""
     dpsi = wrap(psi - ppsi)
     ch, sh = half_turn(0.5 * dpsi)
+    return body_rate_turned(px, py, x, y, c, s, dpsi, ch, sh, dt)
+
+
+@njit(cache=_CACHE, fastmath=_FAST, inline="always")
+def body_rate_turned(px, py, x, y, c, s, dpsi, ch, sh, dt):
+    """`body_rate` from the heading step dpsi [rad] and (cos, sin) of its half (ch, sh)."""
     cm = c * ch + s * sh  # cos(ψ − Δψ/2)
     sm = s * ch - c * sh  # sin(ψ − Δψ/2)
     return ((x - px) * cm + (y - py) * sm) / dt, dpsi / dt
@@ -758,6 +776,12 @@ def arc(x, y, psi, c, s, v, w, h):
     Returns (x, y, psi, c, s) after the arc."""
     half = 0.5 * h * w
     ch, sh = half_turn(half)
+    return arc_turned(x, y, psi, c, s, v, half, ch, sh, h)
+
+
+@njit(cache=_CACHE, fastmath=_FAST, inline="always")
+def arc_turned(x, y, psi, c, s, v, half, ch, sh, h):
+    """`arc` from half the turn, half = ωh/2 [rad], and its (cos, sin) (ch, sh)."""
     ratio = sh / half if half != 0.0 else 1.0
     chord = v * h * ratio
     cm = c * ch - s * sh  # cos(ψ + ωh/2)
@@ -1372,6 +1396,27 @@ def _soa_plan(table, delta, before, inv_ds, m, rows, speed, length, forward, lef
             ref[REF_S, n, b] = s
 
 
+@njit(cache=_CACHE, fastmath=_FAST, inline="always")
+def _soa_rates(meas, prev, expd, dt, n, b, small, work):
+    """Lane b of robot n: (sin ψ, cos ψ) of its measured heading and its body rates' errors
+    fᵀ(F − ẋ̂) = m − Θ before filtering into the rows of ``work`` (`_soa_control`), the half
+    heading step's turn by its series where ``small`` (a constant: the loop holds no branch)."""
+    psi = meas[2, n, b]
+    sp, cp = sincos(psi)
+    dpsi = wrap(psi - prev[2][n, b])
+    if small:
+        ch, sh = small_turn(0.5 * dpsi)
+    else:
+        ch, sh = half_turn(0.5 * dpsi)
+    wv, ww = body_rate_turned(prev[0][n, b], prev[1][n, b], meas[0, n, b], meas[1, n, b], cp,
+                              sp, dpsi, ch, sh, dt)  # fmt: skip
+    work[0][b] = sp
+    work[1][b] = cp
+    work[2][b] = expd[0][n, b] - wv
+    work[3][b] = expd[1][n, b] - ww
+    work[4][b] = ww
+
+
 @njit(**_SOA)
 def _soa_control(meas, ref, dt, t, A, gain, ff, alpha, order, theta_lim, err2, half_axle,
                  lim_ms, law, ki, theta, prev, prev_ok, stages, expd, psi_rate, u, fpsi, psiref,
@@ -1387,16 +1432,16 @@ def _soa_control(meas, ref, dt, t, A, gain, ff, alpha, order, theta_lim, err2, h
     for b in range(_U(B)):
         bad[b] = False
     for n in range(_U(N)):
+        large = 0  # lanes whose half heading step is beyond the series of `half_turn`
         for b in range(_U(B)):
-            psi = meas[2, n, b]
-            sp, cp = sincos(psi)
-            wv, ww = body_rate(prev[0][n, b], prev[1][n, b], prev[2][n, b], meas[0, n, b],
-                               meas[1, n, b], psi, cp, sp, dt)  # fmt: skip
-            sp_[b] = sp
-            cp_[b] = cp
-            dv_[b] = expd[0][n, b] - wv  # fᵀ(F − ẋ̂) = m − Θ, before filtering
-            dw_[b] = expd[1][n, b] - ww
-            rw_[b] = ww
+            dpsi = wrap(meas[2, n, b] - prev[2][n, b])
+            large += abs(0.5 * dpsi) > SMALL_TURN
+        if large == 0:  # one loop or the other: each is straight-line code
+            for b in range(_U(B)):
+                _soa_rates(meas, prev, expd, dt, n, b, True, work)
+        else:
+            for b in range(_U(B)):
+                _soa_rates(meas, prev, expd, dt, n, b, False, work)
         for i in range(_U(order)):
             for b in range(_U(B)):
                 upd = prev_ok[n, b] & fresh[n, b] & active[b]
@@ -1586,14 +1631,14 @@ def _soa_catch_up(s_leader, before, active, catch):
 
 
 @njit(cache=_CACHE, fastmath=_FAST, inline="always")
-def _soa_add(peak, sumsq, v, n, live, counted_tick):
-    """One metric's values v (B,) of robot n into its peak and sum of squares (N, B) where the
-    tick counts (``live`` and ``counted_tick``)."""
+def _soa_add(peak, sumsq, v, n, live):
+    """One metric's values v (B,) of robot n into its peak and sum of squares (N, B) where
+    the variant is ``live`` (the caller adds only ticks that count)."""
     for b in range(_U(v.shape[0])):
-        counted = live[b] and counted_tick
+        counted = live[b]
         x = v[b]
         p = peak[n, b]
-        peak[n, b] = x if counted and x > p else p
+        peak[n, b] = x if counted & (x > p) else p
         s = sumsq[n, b]
         sumsq[n, b] = s + x * x if counted else s
 
@@ -1616,8 +1661,8 @@ def _soa_metrics(k, counted_tick, true, ref, theta, pmv, pmw, live, active, spac
         py[b] = ly + left[0, b] * c0
         wf[b] = 0.0
         wp[b] = 0.0
-        if live[b] and counted_tick:
-            count[b] += 1
+        kept = count[b]
+        count[b] = kept + 1 if live[b] & counted_tick else kept
     for n in range(_U(N)):
         for b in range(_U(B)):
             s = s0[b] if n == 0 else place[REF_S, n, b]
@@ -1668,15 +1713,35 @@ def _soa_metrics(k, counted_tick, true, ref, theta, pmv, pmw, live, active, spac
         else:
             for b in range(_U(B)):
                 v4[b] = 0.0
-        _soa_add(peak[0], sumsq[0], v0, n, live, counted_tick)
-        _soa_add(peak[1], sumsq[1], v1, n, live, counted_tick)
-        _soa_add(peak[2], sumsq[2], v2, n, live, counted_tick)
-        _soa_add(peak[3], sumsq[3], v3, n, live, counted_tick)
-        _soa_add(peak[4], sumsq[4], v4, n, live, counted_tick)
-        _soa_add(peak[5], sumsq[5], v5, n, live, counted_tick)
+        if counted_tick:  # before the settling time nothing is added
+            _soa_add(peak[0], sumsq[0], v0, n, live)
+            _soa_add(peak[1], sumsq[1], v1, n, live)
+            _soa_add(peak[2], sumsq[2], v2, n, live)
+            _soa_add(peak[3], sumsq[3], v3, n, live)
+            _soa_add(peak[4], sumsq[4], v4, n, live)
+            _soa_add(peak[5], sumsq[5], v5, n, live)
     for b in range(_U(B)):
-        if live[b] and (100.0 * wf[b] / spacing[b] > crit[b, 0] or wp[b] > crit[b, 1]):
-            last_violation[b] = k
+        over = (100.0 * wf[b] / spacing[b] > crit[b, 0]) | (wp[b] > crit[b, 1])
+        kept = last_violation[b]
+        last_violation[b] = k if live[b] & over else kept
+
+
+@njit(cache=_CACHE, fastmath=_FAST, inline="always")
+def _soa_arc(u, sub, h, n, i, b, small, work):
+    """Lane b of robot n over substep i: `arc` on the pose carried in the rows of ``work``
+    (`_soa_integrate`), its half turn by the series where ``small`` (a constant)."""
+    half = 0.5 * h * (u[1, n, b] - sub[1, i, n, b])
+    if small:
+        ch, sh = small_turn(half)
+    else:
+        ch, sh = half_turn(half)
+    x, y, psi, c, s = arc_turned(work[0][b], work[1][b], work[2][b], work[3][b], work[4][b],
+                                 u[0, n, b] - sub[0, i, n, b], half, ch, sh, h)  # fmt: skip
+    work[0][b] = x
+    work[1][b] = y
+    work[2][b] = psi
+    work[3][b] = c
+    work[4][b] = s
 
 
 @njit(**_SOA)
@@ -1698,16 +1763,15 @@ def _soa_integrate(rows, u, sub, h, active, work):
             c_[b] = c
             s_[b] = s
         for i in range(_U(S)):
+            large = 0  # lanes whose half turn is beyond the series of `half_turn`
             for b in range(_U(B)):
-                x, y, psi, c, s = arc(
-                    x_[b], y_[b], psi_[b], c_[b], s_[b], u[0, n, b] - sub[0, i, n, b],
-                    u[1, n, b] - sub[1, i, n, b], h,
-                )  # fmt: skip
-                x_[b] = x
-                y_[b] = y
-                psi_[b] = psi
-                c_[b] = c
-                s_[b] = s
+                large += abs(0.5 * h * (u[1, n, b] - sub[1, i, n, b])) > SMALL_TURN
+            if large == 0:  # one loop or the other: each is straight-line code
+                for b in range(_U(B)):
+                    _soa_arc(u, sub, h, n, i, b, True, work)
+            else:
+                for b in range(_U(B)):
+                    _soa_arc(u, sub, h, n, i, b, False, work)
         for b in range(_U(B)):
             act = active[b]
             kept = tx[n, b]
