@@ -365,7 +365,9 @@ def kernel_ns(points: int, repeat: int, lanes: bool) -> float:
     """ns per nominal robot-step (scenarios × robots × ticks, diverged ones counted in full) of
     the sweep's compiled block on the column3 μ sweep of ``points`` values in batches of 128
     (the command's in-process batch), ``lanes``: `kernels.sweep_soa_block`, else
-    `kernels.sweep_block`. Only the blocks are timed, not building the batches."""
+    `kernels.sweep_block`. Only the blocks are timed, not building the batches, in this
+    thread's CPU time (`time.thread_time`): the compute the block costs, which other jobs on
+    the machine do not inflate the way they inflate its wall time."""
     from formctl.loop.fused import run_fused
     from formctl.loop.runner import build_batch, recorder, simulator
 
@@ -383,9 +385,9 @@ def kernel_ns(points: int, repeat: int, lanes: bool) -> float:
             batch = build_batch(scen[i : i + 128])
             sim = simulator(batch)
             rec = recorder(batch, False, sim.block)
-            start = time.perf_counter()
+            start = time.thread_time()
             run_fused(batch, sim, rec, ticks, lanes=lanes)
-            seconds += time.perf_counter() - start
+            seconds += time.thread_time() - start
         return seconds
 
     once()  # warm-up: the compiled kernels
