@@ -371,13 +371,11 @@ def lookup(table, delta, before, inv_ds, m, row, s):
     and sin between samples 1 mm apart errs by (κ·1 mm)²/8 at most: below 2e-5 even on a 0.1 m
     fillet."""
     u = (s + before) * inv_ds
-    if not u >= 0.0:  # NaN too: any sample is as good, and the index stays in the table
-        u = 0.0
-    elif u > m - 2.0:
-        u = m - 2.0
-    i = np.uint64(np.int64(u))  # u ≥ 0: no test for negative indices, one conversion
+    u = u if u >= 0.0 else 0.0  # NaN too: any sample is as good, and the index stays in the table
+    u = m - 2.0 if u > m - 2.0 else u
+    i = np.int64(u)  # u ≥ 0: signed conversions are single instructions, unsigned ones are not
     w = u - i
-    j = np.uint64(row) + i
+    j = np.uint64(row) + np.uint64(i)  # unsigned: no test for a negative index
     return (
         table[j, 0] + w * delta[j, 0],
         table[j, 1] + w * delta[j, 1],
