@@ -5,6 +5,7 @@ import pytest
 
 from formctl.experiments.run import variants_of
 from formctl.loop.runner import simulate
+from formctl.planning import References
 from formctl.scenario import load_scenario
 from formctl.stability import stability_bound
 
@@ -126,14 +127,14 @@ def test_heading_rate_feedforward_is_the_derivative_of_the_heading_reference(off
     # A lane point moving at 0.1 m/s heading 0.3 rad and turning at κṡ = 0.4 rad/s.
     speed, heading, kappa_rate = 0.1, 0.3, 0.4
     lane = np.array([0.2, 0.1])
-    ref = np.zeros((7, 1, 1))
-    ref[0:2, 0, 0] = lane
-    ref[2:4, 0, 0] = speed * np.array([np.cos(heading), np.sin(heading)])
-    ref[4, 0, 0], ref[5, 0, 0] = heading, kappa_rate
+    rows = np.zeros((7, 1, 1))
+    rows[0:2, 0, 0] = lane
+    rows[2:4, 0, 0] = speed * np.array([np.cos(heading), np.sin(heading)])
+    rows[4, 0, 0], rows[5, 0, 0] = heading, kappa_rate
     p = lane + np.array(offset)
     psi = heading - 0.2 if any(offset) else heading
-    c.step(np.array([[[p[0], p[1], psi]]]), ref, 0.01, 0.0)
-    out = ref[:, 0, 0]
+    c.step(np.array([[[p[0], p[1], psi]]]), References(rows), 0.01, 0.0)
+    out = rows[:, 0, 0]
     psi_r = float(c.psi_ref[0, 0])
     assert psi_r == pytest.approx(_heading_reference(A, out, p), abs=1e-12)
     rate_ff = float(c.F_psi[0, 0]) - A[2, 2] * (psi_r - psi)
