@@ -204,8 +204,11 @@ def _encode(values: Any, index: dict[str, int], words: list[bytes]) -> tuple[np.
 
 
 def _packed(cells: list[bytes]) -> tuple[np.ndarray, np.ndarray]:
-    """Cells' bytes concatenated (uint8) and their start offsets (int64, one more than cells)."""
+    """Cells' bytes concatenated (uint8) and their start offsets (int64, one more than cells).
+    The bytes are a writable array whatever the cells (a bytearray's buffer, not a bytes'
+    read-only one): `write_rows` then has one type signature, the one `compile_writer` compiles,
+    instead of a compile of its own for each mix of text cells and odd floats."""
     starts = np.zeros(len(cells) + 1, np.int64)
     starts[1:] = np.cumsum([len(c) for c in cells]) if cells else []
-    data = np.frombuffer(b"".join(cells), np.uint8) if cells else np.zeros(1, np.uint8)
+    data = np.frombuffer(bytearray(b"".join(cells)), np.uint8)
     return (data if len(data) else np.zeros(1, np.uint8)), starts

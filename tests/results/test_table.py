@@ -50,6 +50,34 @@ def test_hard_values_give_pandas_bytes():
     assert csv_text(cols).encode() == pandas_bytes(cols)
 
 
+@pytest.mark.parametrize("text", [False, True], ids=["numbers", "text"])
+@pytest.mark.parametrize("odd", [0.5, 5e-324], ids=["digits", "python-formatted"])
+def test_any_mix_of_columns_gives_the_writer_the_signature_formctl_compile_compiles(
+    monkeypatch, text, odd
+):
+    """Text cells or not, floats formatted in compiled code or by Python (5e-324 is below the
+    compiled range): the writer gets arrays of the one type signature `compile_writer` (run by
+    `formctl compile`) compiles, so no table makes numba compile it again (1–2 s each)."""
+    from numba import typeof
+
+    from formctl.results import cells
+    from formctl.results.table import compile_writer
+
+    kernel, seen = cells.write_rows, []
+
+    def spy(*args):
+        seen.append(tuple(typeof(a) for a in args))
+        return kernel(*args)
+
+    monkeypatch.setattr(cells, "write_rows", spy)
+    compile_writer()
+    cols = {"x": np.array([odd, np.nan]), "i": np.array([1, 2])}
+    if text:
+        cols["s"] = np.array(["a", "b"], dtype=object)
+    assert csv_bytes(cols) == pandas_bytes(cols)
+    assert len(seen) == 2 and seen[1] == seen[0]
+
+
 @pytest.mark.parametrize("rows", [1, 7, 4096, 60_000, 100_000])
 def test_a_table_written_in_slices_is_the_same_bytes(rows):
     """points.csv of a 10⁶-point sweep is formatted a slice at a time (`csv_chunks`); the pieces
