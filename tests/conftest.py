@@ -16,6 +16,7 @@ returned, but the emulator may still be busy with earlier bytes.
 from __future__ import annotations
 
 import os
+import sys
 import time
 from collections.abc import Callable, Iterator
 from typing import Any
@@ -79,7 +80,15 @@ def session_pose_key() -> bytes:
 def pytest_configure(config: pytest.Config) -> None:
     """Under pytest-xdist the controller compiles (or loads) the kernels before it starts the
     workers, so every worker loads them from numba's cache instead of each compiling them at
-    once (two compiles of about 20 s of CPU each on a 2-core machine)."""
+    once (two compiles of about 20 s of CPU each on a 2-core machine).
+
+    The test run keeps bytecode (``__pycache__``, ignored by git) even where
+    ``PYTHONDONTWRITEBYTECODE`` is set, as `formctl compile` does for formctl's modules: pytest
+    then keeps the test modules as it rewrote their asserts, and every worker and every later
+    run reads them instead of parsing and rewriting some 200 modules again (4 s of CPU a
+    worker, measured with ``pytest --collect-only``). The commands the tests start keep the
+    setting they inherit."""
+    sys.dont_write_bytecode = False
     workers = getattr(config.option, "numprocesses", None)
     if workers and not hasattr(config, "workerinput") and not config.option.collectonly:
         from formctl.loop.runner import warm_up
