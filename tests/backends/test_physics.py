@@ -37,7 +37,7 @@ def drive(sets: list[str], u: tuple[float, float] = (V, 0.0), seconds: float = 2
     s = load_scenario(None, [*QUIET, "robots=[{initial: [0, 0, 0]}]", *sets])
     be = physics_backend(build_batch([s]))
     start = be.reset().true_poses[0, 0].copy()
-    cmd = np.broadcast_to(np.array(u, float), (1, 1, 2))
+    cmd = np.full((1, 1, 2), u, float)  # writable, as the loop's commands are
     for _ in range(int(round(seconds / s.time.dt))):
         obs = be.step(cmd)
     assert obs.true_poses is not None
