@@ -7,8 +7,8 @@ delayed pose its controller saw. A recording holds the true poses and nothing of
 controller measured, so `formctl evaluate` of a run's own export must give the run's metrics
 back, through both of formctl's exports (rosbag2 in cdr, MCAP in protobuf). The exports read the
 run's ``timeseries.csv``, whose poses carry 9 significant digits: a rounding of ≤ 5e-9 m on
-positions of a few metres against errors of a millimetre, a few 1e-6 relative (the worst
-measured here: 2.1e-6, polyline3's path deviation); the bound held is 1e-5.
+positions of a few metres against errors of a millimetre, about 1e-6 relative (the worst
+measured here: 9.4e-7, on polyline3); the bound held is 1e-5.
 """
 
 from __future__ import annotations
@@ -29,9 +29,11 @@ UNKNOWABLE = ("theta_residual", "controller_tracking_error")
 RTOL = 1e-5
 
 CASES = {
-    # 30 s of the 60 s runs (10 s in the steady regime) keep the exports a few seconds each.
-    "column3": ["time.duration=30"],
-    "polyline3": ["time.duration=30"],
+    # 20 s of the 60 s runs, 10 s of them in the steady regime (1000 ticks: every steady
+    # metric defined), keep the exports a few seconds each: the recording must give back the
+    # run's metrics whatever their values, so a shorter settle decides it as well.
+    "column3": ["time.duration=20", "time.settle=10"],
+    "polyline3": ["time.duration=20", "time.settle=10"],
     "epuck3-real": [],  # as shipped: delayed 30 frames/s camera, link delay, motor lag
 }
 
