@@ -4,6 +4,7 @@ that goes away (the sweep ends interrupted, exit 3, and resumes)."""
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import os
 import signal
@@ -15,7 +16,10 @@ from pathlib import Path
 
 import pytest
 
-pytest.importorskip("distributed")
+#: the dask extra; looked up, not imported, so collecting the suite does not load it
+pytestmark = pytest.mark.skipif(
+    importlib.util.find_spec("distributed") is None, reason="the dask extra is not installed"
+)
 
 ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
