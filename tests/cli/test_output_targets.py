@@ -150,10 +150,12 @@ def test_a_full_disk_leaves_the_earlier_bag_and_no_partial_one(run_dir, tmp_path
 
         resource.setrlimit(resource.RLIMIT_FSIZE, (64 * 1024, 64 * 1024))
 
+    # -q: no progress lines (one every 3 s of work off a terminal, as on a loaded machine)
+    # beside the one line of the error
     for fmt, out in (("rosbag2", bag), ("mcap", tmp_path / "rec.mcap")):
         r = subprocess.run(
             [sys.executable, "-m", "formctl", "export", str(run_dir), "-f", fmt, "--out", str(out)]
-            + ["--force"],
+            + ["--force", "-q"],
             capture_output=True,
             text=True,
             preexec_fn=limit,
