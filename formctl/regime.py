@@ -36,13 +36,14 @@ from __future__ import annotations
 
 import functools
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 from formctl.differentiator import ORDER
 from formctl.plant import loops_of, noise_of, outer_gains
-from formctl.scenario import Scenario
-from formctl.stability import Loop, noise_rms
+from formctl.scenario import DisturbanceConfig, Scenario
+from formctl.stability import Loop, Loops, Noise
+from formctl.stability.noise import noise_rms_many
 
 #: The classes, mildest first (a point over seeds takes its worst seed's: `worst`).
 REGIMES = ("stable", "noise_driven", "limit_cycle", "diverged")
@@ -51,6 +52,9 @@ FACTOR = 2.0
 #: Below this fraction of the Θ limit a residual is no oscillation at all.
 QUIET = 1e-3
 
+
+#: The scenario's fields other than the controller.
+_NOT_CONTROLLER = tuple(f for f in Scenario.model_fields if f != "controller")
 
 #: The classes a stable interval and the edge search's ``stable`` verdict exclude.
 UNSTABLE = ("limit_cycle", "diverged")
@@ -71,40 +75,95 @@ def worst(regimes: list[str]) -> str:
 def lag_rms(s: Scenario) -> tuple[float, float]:
     """(v [m/s], ω [rad/s]): the upper estimate of the error m's motion leaves in scenario
     ``s``'s contour, (μ + (D + 1)·dt + n·τ + τ_a)·ṁ_max per channel (module docstring)."""
+    return _lag(s, _rate_bounds(s.disturbance, s.formation.robots))
+
+
+def _rate_bounds(d: DisturbanceConfig, robots: int) -> tuple[float, float]:
+    """ṁ_max (v [m/s²], ω [rad/s²]): the largest rate bound (eq. 2) over the robots."""
+    bounds = d.bounds(robots)
+    return max(b["dm_v_max"] for b in bounds), max(b["dm_omega_max"] for b in bounds)
+
+
+def _lag(s: Scenario, rate: tuple[float, float]) -> tuple[float, float]:
     c = s.controller
     dc, dp = (0, 0) if c.predict else s.plant.delay_ticks(s.time.dt)
     d = c.differentiator
     lag = c.mu + (dc + dp + 1) * s.time.dt + ORDER[d.kind] * d.tau + s.plant.actuator_tau
-    bounds = s.disturbance.bounds(s.formation.robots)
-    return (
-        lag * max(b["dm_v_max"] for b in bounds),
-        lag * max(b["dm_omega_max"] for b in bounds),
-    )
+    return lag * rate[0], lag * rate[1]
 
 
 def classify(s: Scenario, metrics: Mapping[str, Any]) -> str:
     """The class of a finished run of scenario ``s`` from its summary ``metrics``
     (`formctl.loop.metrics.MetricAccumulator.summary`): one of `REGIMES`."""
-    if metrics.get("diverged"):
-        return "diverged"
-    r = (metrics.get("theta_residual_v_rms"), metrics.get("theta_residual_omega_rms"))
-    if not s.controller.adaptive or not all(isinstance(x, int | float) for x in r):
-        return "stable"  # no Θ, or no steady regime measured
-    res = (float(r[0]), float(r[1]))  # type: ignore[arg-type]
-    if not all(math.isfinite(x) for x in res):
-        return "diverged"
-    lag = lag_rms(s)
+    return classify_many([s], [metrics])[0]
+
+
+def classify_many(scenarios: Sequence[Scenario], metrics: Sequence[Mapping[str, Any]]) -> list[str]:
+    """`classify` of each run (a sweep's batch): the noise predictions of the runs that share
+    a contour and a noise (every μ of a sweep) made together (`noise_rms_many`), what the runs
+    share (their disturbance's bounds, their noise) found once."""
+    out: list[str] = []
+    rates: dict[tuple[int, int], tuple[float, float]] = {}  # id(disturbance), robots → ṁ_max
+    noises: dict[tuple[Any, ...], Noise] = {}
+    # runs to decide with the noise prediction, by contour, noise and dt
+    pending: dict[tuple[int, Noise, float], list[tuple[int, Scenario, Any, Any]]] = {}
+    contours: dict[int, Loops] = {}
+    for i, (s, m) in enumerate(zip(scenarios, metrics, strict=True)):
+        if m.get("diverged"):
+            out.append("diverged")
+            continue
+        r = (m.get("theta_residual_v_rms"), m.get("theta_residual_omega_rms"))
+        if not s.controller.adaptive or not all(isinstance(x, int | float) for x in r):
+            out.append("stable")  # no Θ, or no steady regime measured
+            continue
+        res = (float(r[0]), float(r[1]))  # type: ignore[arg-type]
+        if not all(math.isfinite(x) for x in res):
+            out.append("diverged")
+            continue
+        key = (id(s.disturbance), s.formation.robots)
+        if key not in rates:
+            rates[key] = _rate_bounds(s.disturbance, s.formation.robots)
+        lag = _lag(s, rates[key])
+        limit = s.controller.theta_limit
+        if all(res[k] <= max(FACTOR * lag[k], QUIET * limit[k]) for k in range(2)):
+            out.append("stable")
+            continue
+        dt = s.time.dt
+        if dt / s.controller.mu >= min(_critical(s)):
+            out.append("limit_cycle")  # no stationary error exists: the saturation holds it
+            continue
+        out.append("")  # decided below, with the noise prediction
+        shared = _noise_key(s)
+        if shared not in noises:
+            noises[shared] = noise_of(s)
+        loops = loops_of(s)
+        contours[id(loops)] = loops
+        pending.setdefault((id(loops), noises[shared], dt), []).append((i, s, res, lag))
+    for (loops_id, noise, dt), runs in pending.items():
+        mu = [s.controller.mu for _, s, _, _ in runs]
+        for (i, s, res, lag), sigma in zip(
+            runs, noise_rms_many(mu, dt, contours[loops_id], noise), strict=True
+        ):
+            out[i] = _explained(s, res, sigma, lag)
+    return out
+
+
+def _explained(
+    s: Scenario, res: tuple[float, float], sigma: tuple[float, float], lag: tuple[float, float]
+) -> str:
+    """Noise-driven when each residual ``res`` is within `FACTOR` × √(σ² + lag²) (or the
+    floor), σ the noise prediction ``sigma``; else a limit cycle."""
     limit = s.controller.theta_limit
-    if all(res[k] <= max(FACTOR * lag[k], QUIET * limit[k]) for k in range(2)):
-        return "stable"
-    dt = s.time.dt
-    if dt / s.controller.mu >= min(_critical(s)):
-        return "limit_cycle"  # no stationary error exists: the saturation holds it
-    sigma = noise_rms(s.controller.mu, dt, loops_of(s), noise_of(s))
     explained = (max(FACTOR * math.hypot(sigma[k], lag[k]), QUIET * limit[k]) for k in range(2))
     if all(x <= e for x, e in zip(res, explained, strict=True)):
         return "noise_driven"
     return "limit_cycle"
+
+
+def _noise_key(s: Scenario) -> tuple[Any, ...]:
+    """What `noise_of` reads of ``s``: every section but the controller (by identity: the
+    points of a sweep share the sections no swept field changes) and the Θ limit."""
+    return (*(id(getattr(s, f)) for f in _NOT_CONTROLLER), tuple(s.controller.theta_limit))
 
 
 def _critical(s: Scenario) -> tuple[float, float]:

@@ -11,7 +11,7 @@ import pytest
 
 from formctl.loop.runner import simulate
 from formctl.plant import loops_of, noise_of
-from formctl.regime import REGIMES, classify, lag_rms, unstable, worst
+from formctl.regime import REGIMES, classify, classify_many, lag_rms, unstable, worst
 from formctl.scenario import load_scenario
 from formctl.stability import noise_rms
 
@@ -95,3 +95,28 @@ def test_a_point_takes_its_worst_seeds_class_and_the_unstable_ones_are_excluded(
         True,
     ]
     assert unstable({"diverged": True}) and not unstable({"diverged": False})
+
+
+def test_a_batch_of_runs_is_classed_as_each_run_alone():
+    """column3 with 2 ticks of command delay and with its camera noise doubled, μ from half
+    the root-locus edge to 1 s, residuals from 10⁻⁵ to 10 in both channels, one diverged run
+    and one without a steady regime, mixed in one batch: every class comes out, and each
+    run's is what `classify` gives it alone."""
+    delayed = _column3("plant.command_delay=0.02")
+    noisy = _column3("sensing.noise_psi=0.006", "sensing.noise_xy=0.001")
+    runs, summaries = [], []
+    for base in (delayed, noisy):
+        for mu in np.geomspace(0.0004, 1.0, 12).tolist():
+            s = base.model_copy(
+                update={"controller": base.controller.model_copy(update={"mu": mu})}
+            )
+            for v, w in [(1e-5, 1e-5), (1e-3, 0.02), (0.01, 0.3), (0.05, 1.0), (1.0, 10.0)]:
+                runs.append(s)
+                summaries.append(
+                    {"diverged": False, "theta_residual_v_rms": v, "theta_residual_omega_rms": w}
+                )
+    runs += [delayed, noisy]
+    summaries += [{"diverged": True}, {"diverged": False, "theta_residual_v_rms": None}]
+    together = classify_many(runs, summaries)
+    assert together == [classify(s, m) for s, m in zip(runs, summaries, strict=True)]
+    assert set(together) == set(REGIMES)

@@ -18,7 +18,8 @@ from formctl.stability import (
     noise_rms,
     stability_bound,
 )
-from formctl.stability.zplane import white_variance
+from formctl.stability.noise import noise_rms_many
+from formctl.stability.zplane import largest_roots, white_variance, white_variances
 
 DT, TAU = 0.01, 0.03
 
@@ -31,6 +32,57 @@ def test_the_variance_of_an_ar1_process_is_one_over_one_minus_a_squared():
     # a pure gain and a two-tap moving average: d², and 1 + 1
     assert white_variance(np.array([3.0]), np.array([1.0])) == pytest.approx(9.0)
     assert white_variance(np.array([1.0, 1.0]), np.array([1.0, 0.0])) == pytest.approx(2.0)
+
+
+def _ar2_variance(r: float, theta: float) -> float:
+    """Σ h_k² of 1/(1 − 2r·cos θ·z⁻¹ + r²·z⁻²): poles r·e^{±jθ}."""
+    c = math.cos(theta)
+    return (1 + r * r) / ((1 - r * r) * ((1 + r * r) ** 2 - 4 * r * r * c * c))
+
+
+def test_the_variances_of_many_transfers_are_each_ones_closed_form_and_its_own():
+    """Second-order transfers with poles r·e^{±jθ} from well inside the circle to 0.999 of
+    it, summed together: each row is its closed form (to 1e-9) and the very number that row
+    gives alone (a row's arithmetic does not depend on the others, though they need from 2
+    to 14 doublings)."""
+    poles = [(r, t) for r in (0.1, 0.6, 0.95, 0.999) for t in (0.05, 1.0, 3.0)]
+    den = np.array([[1.0, -2 * r * math.cos(t), r * r] for r, t in poles])
+    num = np.tile([1.0, 0.0, 0.0], (len(poles), 1))
+    together = white_variances(num, den)
+    for k, (r, t) in enumerate(poles):
+        assert together[k] == pytest.approx(_ar2_variance(r, t), rel=1e-9)
+        assert together[k] == white_variance(num[k], den[k])
+
+
+def test_the_largest_roots_of_many_polynomials_are_numpys():
+    """Monic and not, with a root at 0 (a trailing zero), a leading zero, a constant: max |root|
+    of each row, as `numpy.roots` finds it."""
+    polys = np.array(
+        [
+            np.poly([0.5, -1.2, 0.3j, -0.3j]).real,
+            [2.0, -1.0, 0.1, 0.0, 0.0],  # 2z²(z² − z/2 + 1/20)
+            [0.0, 1.0, -0.7, 0.0, 0.0],
+            [0.0, 0.0, 0.0, 0.0, 3.0],
+            np.poly([0.99, 0.99, -0.5, 0.2]),
+        ]
+    )
+    expected = [np.abs(np.roots(p)).max(initial=0.0) for p in polys]
+    assert largest_roots(polys) == pytest.approx(expected, rel=1e-12)
+    assert largest_roots(polys)[[0, 2, 3]] == pytest.approx([1.2, 0.7, 0.0], rel=1e-9)
+
+
+@pytest.mark.parametrize("sets", [[], ["sensing.rate=25", "plant.command_delay=0.03"]])
+def test_the_noise_over_many_mu_is_each_mus_own(sets):
+    """column3's noise RMS at 60 values of μ from half its root-locus edge to 1 s, all at once:
+    each the number `noise_rms` gives at that μ alone (inf below the edge, where no stationary
+    error exists), with the camera at the loop's rate and at 25 Hz behind 3 ticks."""
+    s = load_scenario("formctl/scenarios/column3.yaml", sets)
+    loops, noise = loops_of(s), noise_of(s)
+    edge = s.time.dt / min(lp.critical_gain() for lp in loops)
+    mu = np.geomspace(0.5 * edge, 1.0, 60).tolist()
+    many = noise_rms_many(mu, s.time.dt, loops, noise)
+    assert many == [noise_rms(m, s.time.dt, loops, noise) for m in mu]
+    assert math.isinf(max(many[0])) and all(math.isfinite(x) for x in many[-1])
 
 
 def _recursion(mu: float, delay: int, ticks: int, seed: int = 0) -> float:

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from formctl.differentiator import ORDER
-from formctl.stability.zplane import Array, least_real, white_variance, z_power
+from formctl.stability.zplane import Array, largest_roots, least_real, white_variances, z_power
 
 
 @dataclass(frozen=True)
@@ -106,6 +106,14 @@ class Loop:
     def characteristic(self, g: float) -> Array:
         return np.polyadd(self.lhs, g * self.gain * self.rhs)
 
+    def characteristics(self, g: Array) -> Array:
+        """c(z) at each gain of ``g`` (B,) → (B, degree + 1): the rows `characteristic` gives."""
+        width = max(len(self.lhs), len(self.rhs))
+        out = np.zeros((len(g), width))
+        out[:, width - len(self.rhs) :] = (g * self.gain)[:, None] * self.rhs
+        out[:, width - len(self.lhs) :] += self.lhs
+        return out
+
     def stable(self, g: float) -> bool:
         return bool(np.all(np.abs(np.roots(self.characteristic(g))) < 1.0))
 
@@ -116,16 +124,37 @@ class Loop:
         the loop is unstable. Loops beyond `NOISE_MAX_DEGREE` integrate |H(e^{jω})|² over a
         grid instead of the Lyapunov sum (the same number, to the grid's resolution of the
         resonance; milliseconds where the sum would take minutes)."""
+        return float(self.rms_many(np.array([g], dtype=float), numerator, hold)[0])
+
+    def rms_many(self, g: Array, numerator: Array, hold: int = 1) -> Array:
+        """`rms` at each gain of ``g`` (B,) → (B,), the Lyapunov sums of the stable ones
+        together (`white_variances`): each the number `rms` gives for its gain alone."""
+        out = np.full(len(g), math.inf)
         if self.degree > NOISE_MAX_DEGREE:
-            return self._spectral_rms(g, numerator, hold)
-        den = self.characteristic(g)
-        if np.abs(np.roots(den)).max(initial=0.0) >= 1.0:
-            return math.inf
-        num = g * self.gain * np.polymul(numerator, z_power(self.n))
+            for i, gi in enumerate(g.tolist()):
+                out[i] = self._spectral_rms(gi, numerator, hold)
+            return out
+        den = self.characteristics(g)
+        ok = np.flatnonzero(largest_roots(den) < 1.0)
+        if not ok.size:
+            return out
+        num = (g[ok] * self.gain)[:, None] * np.polymul(numerator, z_power(self.n))
+        den = den[ok]
         if hold > 1:
-            num = np.polymul(num, np.ones(hold))
-            den = np.polymul(den, z_power(hold - 1))
-        return math.sqrt(white_variance(num, den) / hold)
+            pairs = [
+                (np.polymul(n, np.ones(hold)), np.polymul(d, z_power(hold - 1)))
+                for n, d in zip(num, den, strict=True)
+            ]
+            if len({(len(n), len(d)) for n, d in pairs}) > 1:  # a leading zero trimmed
+                var = np.array([white_variances(n[None], d[None])[0] for n, d in pairs])
+            else:
+                var = white_variances(
+                    np.array([n for n, _ in pairs]), np.array([d for _, d in pairs])
+                )
+        else:
+            var = white_variances(num, den)
+        out[ok] = np.sqrt(var / hold)
+        return out
 
     def _spectral_rms(self, g: float, numerator: Array, hold: int) -> float:
         """`rms` as (1/π)∫₀^π |H(e^{jω})|² dω by the midpoint rule, 32 points per tick of the

@@ -4,7 +4,10 @@ at which peak |m| plus its expected extreme stays inside the Θ limit (`noise_bo
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
+
+import numpy as np
 
 from formctl.stability.loop import NOISE_MAX_DEGREE, Loop
 
@@ -38,16 +41,37 @@ Loops = tuple[Loop, Loop]  # the forward and the heading channel's
 def noise_rms(mu: float, dt: float, loops: Loops, noise: Noise) -> tuple[float, float]:
     """Stationary RMS of Θ − m (v [m/s], ω [rad/s]) driven by the noise, for μ [s]; ``loops``:
     each channel's (`Loop.of` with its gain in F); 0 without noise, inf where unstable."""
-    g = dt / mu
+    return noise_rms_many([mu], dt, loops, noise)[0]
+
+
+def noise_rms_many(
+    mu: Sequence[float], dt: float, loops: Loops, noise: Noise
+) -> list[tuple[float, float]]:
+    """`noise_rms` at each μ [s] of ``mu`` (one contour, one noise: e.g. every μ of a sweep),
+    each loop's Lyapunov sums over the μ together (`Loop.rms_many`)."""
+    g = [dt / m for m in mu]
+    gains = np.array(g, dtype=float)
+    # per channel, each noise's std and the loop's RMS per unit of it at every μ
+    terms: list[list[tuple[float, list[float]]]] = []
+    for c, loop in enumerate(loops):
+        inputs = ((noise.pose[c], loop.pose, noise.hold), (noise.velocity[c], loop.wheel, 1))
+        terms.append(
+            [
+                (std, loop.rms_many(gains, num, hold).tolist())
+                for std, num, hold in inputs
+                if std > 0
+            ]
+        )
     out = []
-    for c in range(2):
-        var = 0.0
-        if noise.pose[c] > 0:
-            var += (noise.pose[c] * loops[c].rms(g, loops[c].pose, noise.hold)) ** 2
-        if noise.velocity[c] > 0:
-            var += (noise.velocity[c] * loops[c].rms(g, loops[c].wheel)) ** 2
-        out.append(math.sqrt(var) if math.isfinite(var) else math.inf)
-    return out[0], out[1]
+    for i in range(len(g)):
+        sigma = []
+        for c in range(2):
+            var = 0.0
+            for std, rms in terms[c]:
+                var += (std * rms[i]) ** 2
+            sigma.append(math.sqrt(var) if math.isfinite(var) else math.inf)
+        out.append((sigma[0], sigma[1]))
+    return out
 
 
 def noise_bound(mu_min: float, dt: float, loops: Loops, noise: Noise) -> float:

@@ -39,7 +39,7 @@ from typing import Any
 from formctl.errors import InputError, RunError
 from formctl.experiments.run import backend_of, variants_of
 from formctl.loop.runner import simulate
-from formctl.regime import classify
+from formctl.regime import classify_many
 from formctl.results.schema import jsonable
 from formctl.scenario import Scenario, scenario_with_checked
 
@@ -90,7 +90,7 @@ def run_task(
 ) -> list[dict[str, Any]]:
     """Simulate one batch (no time series kept) → its rows: point, seed, variant, the swept
     values, then the group metrics of `LoopResult.summary` and the run's ``regime``
-    (`formctl.regime.classify`), one per simulated run (shared runs have none:
+    (`formctl.regime.classify_many`), one per simulated run (shared runs have none:
     `formctl.sweep.plan`). Runs in any process."""
     scenarios: list[Scenario] = []
     labels: list[tuple[int, int, str, dict[str, Any]]] = []
@@ -112,12 +112,15 @@ def run_task(
     result = simulate(scenarios, keep=False, progress=progress, backend=backend_of(scenarios[0]))
     if result.interrupted:
         raise BatchInterrupted(f"batch {task.index} interrupted")
+    summaries = result.summary()
     rows = []
-    for (point, seed, name, values), s, metrics in zip(labels, runs, result.summary(), strict=True):
+    for (point, seed, name, values), metrics, regime in zip(
+        labels, summaries, classify_many(runs, summaries), strict=True
+    ):
         row: dict[str, Any] = {"point": point, "seed": seed, "variant": name}
         row.update(values)
         row.update(_clean(metrics))
-        row["regime"] = classify(s, metrics)
+        row["regime"] = regime
         rows.append(row)
     return rows
 
