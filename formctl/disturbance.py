@@ -20,6 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from formctl import kernels
+from formctl.loop.distinct import per_distinct
 from formctl.scenario import ChannelDisturbance, DisturbanceConfig
 
 Array = NDArray[Any]  # float arrays; shapes are in the docstrings
@@ -72,12 +73,9 @@ class Disturbance:
         variants share their untouched sections) are built once; equal rows of distinct
         objects merge in the arrays' own de-duplication, so the result is the same."""
         scale = scale or [1.0] * len(channels)
-        firsts, which = _first_of(  # the same objects at the same scale: one row
-            [
-                (sc, *(id(ch) for pair in row for ch in pair))
-                for row, sc in zip(channels, scale, strict=True)
-            ]
-        )
+        rows = per_distinct(channels, id, lambda row: tuple(id(ch) for pair in row for ch in pair))
+        # the same objects at the same scale: one row
+        firsts, which = _first_of(list(zip(scale, rows, strict=True)))
         if len(firsts) < len(channels):
             one = cls.from_channels([channels[j] for j in firsts], [scale[j] for j in firsts])
             return replace(one, index=one.index[which])

@@ -25,6 +25,7 @@ from numpy.typing import NDArray
 
 from formctl import kernels
 from formctl.disturbance import Disturbance
+from formctl.loop.distinct import per_distinct
 from formctl.scenario import ChannelDisturbance, FormationConfig, Scenario
 from formctl.stability import Loop, Noise, integral_bound, noise_bound, stability_bound
 
@@ -65,16 +66,23 @@ class Plant:
 
     @classmethod
     def build(cls, scenarios: list[Scenario], robots: int) -> Plant:
+        """The plant of each scenario (B of them) for N = ``robots`` robots; the rows of the
+        scenarios that share a plant section, or a fleet of robots, are made once."""
         dt = scenarios[0].time.dt
-        ticks = np.array([s.plant.delay_ticks(dt) for s in scenarios], np.intp).reshape(-1, 2)
+        plants = [s.plant for s in scenarios]
+        ticks = np.array(per_distinct(plants, id, lambda p: p.delay_ticks(dt)), np.intp)
+        ticks = ticks.reshape(-1, 2)
+        fleets = per_distinct(
+            scenarios, lambda s: id(s.robots), lambda s: [s.robot(i) for i in range(robots)]
+        )
 
         def per_robot(attr: str) -> Array:
-            return np.array([[getattr(s.robot(i), attr) for i in range(robots)] for s in scenarios])
+            return np.array(per_distinct(fleets, id, lambda f: [getattr(r, attr) for r in f]))
 
-        effs = [[s.plant.efficiency_for(i) for i in range(robots)] for s in scenarios]
-        slips = [[(s.plant.slip_for(i), _NONE) for i in range(robots)] for s in scenarios]
+        effs = per_distinct(plants, id, lambda p: [p.efficiency_for(i) for i in range(robots)])
+        slips = per_distinct(plants, id, lambda p: [(p.slip_for(i), _NONE) for i in range(robots)])
         return cls(
-            active=not all(s.plant.ideal() for s in scenarios),
+            active=not all(per_distinct(plants, id, lambda p: p.ideal())),
             cmd_delay=np.ascontiguousarray(ticks[:, 0]),
             pose_delay=np.ascontiguousarray(ticks[:, 1]),
             tau=np.array([s.plant.actuator_tau for s in scenarios], float),
@@ -82,9 +90,11 @@ class Plant:
             wheel_noise=np.array([s.plant.wheel_noise for s in scenarios], float),
             mps=2.0 * np.pi * per_robot("wheel_radius") / per_robot("steps_per_rev"),
             half_axle=per_robot("axle") / 2.0,
-            efficiency_body=Disturbance.from_channels([[(e.v, e.omega) for e in r] for r in effs]),
+            efficiency_body=Disturbance.from_channels(
+                per_distinct(effs, id, lambda r: [(e.v, e.omega) for e in r])
+            ),
             efficiency_wheels=Disturbance.from_channels(
-                [[(e.left, e.right) for e in r] for r in effs]
+                per_distinct(effs, id, lambda r: [(e.left, e.right) for e in r])
             ),
             slip=Disturbance.from_channels(slips),
             seeds=np.array([s.seed for s in scenarios]),

@@ -24,6 +24,7 @@ from formctl.controller import LAWS, Controller, ControllerParams, ControlOutput
 from formctl.differentiator import ORDER
 from formctl.disturbance import Disturbance
 from formctl.errors import InputError, RunError
+from formctl.loop.distinct import per_distinct
 from formctl.loop.recorder import Recorder, TickRows
 from formctl.planning import Planner, References, formation_offsets
 from formctl.plant import Plant
@@ -47,6 +48,11 @@ def _assumed_delays(s: Scenario) -> tuple[int, int]:
         return s.plant.delay_ticks(s.time.dt)
     command, pose = s.controller.predict_delay
     return int(round(command / s.time.dt)), int(round(pose / s.time.dt))
+
+
+def _delay_key(s: Scenario) -> tuple[object, ...]:
+    """What `_assumed_delays` reads of ``s``."""
+    return (id(s.plant), s.controller.predict_delay, s.time.dt)
 
 
 def shape_key(s: Scenario) -> tuple[object, ...]:
@@ -133,19 +139,25 @@ def build_batch(scenarios: list[Scenario]) -> Batch:
             geo[key] = len(configs)
             configs.append(s.trajectory)
         index.append(geo[key])
-    offsets = np.stack([formation_offsets(s.formation) for s in scenarios])  # (B, N, 2)
+    formations = [s.formation for s in scenarios]
+    offsets = np.stack(per_distinct(formations, id, formation_offsets))  # (B, N, 2)
     reach = float(np.abs(offsets[..., 0]).max()) + 2.0  # straight extensions kept in the table
     paths = _path_table(tuple(geo), configs, reach)
     path_index = np.asarray(index, np.intp)
     speed = np.array([s.trajectory.speed for s in scenarios])
     planner = Planner(paths, path_index, offsets, speed)
 
-    def robot_array(attr: str) -> Array:
-        return np.array([[getattr(s.robot(i), attr) for i in range(n)] for s in scenarios], float)
+    fleets = per_distinct(
+        scenarios, lambda s: id(s.robots), lambda s: [s.robot(i) for i in range(n)]
+    )
 
-    delays = np.array([_assumed_delays(s) for s in scenarios], np.intp)  # (B, 2)
+    def robot_array(attr: str) -> Array:
+        return np.array(per_distinct(fleets, id, lambda f: [getattr(r, attr) for r in f]), float)
+
+    delays = np.array(per_distinct(scenarios, _delay_key, _assumed_delays), np.intp)  # (B, 2)
+    controllers = [s.controller for s in scenarios]
     params = ControllerParams(
-        A=np.array([s.controller.A_matrix() for s in scenarios]),
+        A=np.array(per_distinct(controllers, lambda c: id(c.A), lambda c: c.A_matrix())),
         mu=np.array([s.controller.mu for s in scenarios]),
         adaptive=np.array([s.controller.adaptive for s in scenarios]),
         feedforward=np.array([s.controller.feedforward for s in scenarios]),

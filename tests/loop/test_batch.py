@@ -38,6 +38,41 @@ def test_shared_disturbance_sections_build_what_copies_build():
     assert np.array_equal(a(t)[:, 1], 0.5 * a(t)[:, 0])
 
 
+def test_shared_plant_and_robot_sections_build_what_copies_build():
+    """epuck3-real (delays, motor lag, wheel noise, efficiency terms) at four μ, its plant,
+    robots and formation shared as a sweep's points share them, and one point with a slower
+    motor: the batch's arrays are those of a batch whose every scenario holds its own deep
+    copy, and each section's row is made once (`per_distinct`)."""
+    from dataclasses import fields
+
+    from formctl.loop.distinct import per_distinct
+
+    base = load_scenario(
+        "formctl/scenarios/epuck3-real.yaml",
+        ["plant.efficiency=[{v: {bias: 0.8}}]", "plant.slip=[{bias: 0.01}]"],
+    )
+    shared = [scenario_with(base, {"controller.mu": m}) for m in (0.01, 0.02, 0.04, 0.08)]
+    shared.append(scenario_with(base, {"plant.actuator_tau": 0.05}))
+    copies = [s.model_copy(deep=True) for s in shared]
+    a, b = build_batch(shared), build_batch(copies)
+    for name in ("A", "mu", "lead", "ahead", "wheel_radius", "axle", "wheel_limit"):
+        assert np.array_equal(getattr(a.params, name), getattr(b.params, name)), name
+    assert np.array_equal(a.offsets, b.offsets)
+    for f in fields(a.plant):
+        x, y = getattr(a.plant, f.name), getattr(b.plant, f.name)
+        if isinstance(x, np.ndarray):
+            assert np.array_equal(x, y), f.name
+        elif hasattr(x, "bias"):  # the efficiency and slip signals: the values they give
+            t = np.linspace(0.0, 20.0, 5)
+            assert np.array_equal(x(t), y(t)), f.name
+        else:
+            assert x == y, f.name
+    assert a.plant.tau.tolist() == [base.plant.actuator_tau] * 4 + [0.05]
+    calls: list[int] = []
+    rows = per_distinct(shared, lambda s: id(s.plant), lambda s: calls.append(1) or s.plant)
+    assert len(calls) == 2 and rows[0] is rows[3] is shared[0].plant
+
+
 def test_large_path_tables_are_not_kept(monkeypatch):
     from formctl.loop import batch
 
