@@ -42,8 +42,7 @@ from typing import Any
 from formctl.differentiator import ORDER
 from formctl.plant import loops_of, noise_of, outer_gains
 from formctl.scenario import DisturbanceConfig, Scenario
-from formctl.stability import Loop, Loops, Noise
-from formctl.stability.noise import noise_rms_many
+from formctl.stability import Loop, Loops, Noise, noise_rms_many
 
 #: The classes, mildest first (a point over seeds takes its worst seed's: `worst`).
 REGIMES = ("stable", "noise_driven", "limit_cycle", "diverged")
@@ -85,6 +84,7 @@ def _rate_bounds(d: DisturbanceConfig, robots: int) -> tuple[float, float]:
 
 
 def _lag(s: Scenario, rate: tuple[float, float]) -> tuple[float, float]:
+    """`lag_rms` of ``s`` for its ṁ_max ``rate`` (v [m/s²], ω [rad/s²]): (v [m/s], ω [rad/s])."""
     c = s.controller
     dc, dp = (0, 0) if c.predict else s.plant.delay_ticks(s.time.dt)
     d = c.differentiator

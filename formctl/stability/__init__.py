@@ -102,7 +102,8 @@ integrator.
 law's edge. What a finished run's Θ − m says about
 the loop (diverged, limit cycle, noise-driven, stable) is `formctl.regime`.
 
-Modules: `loop` (`Loop`, `stability_bound`), `noise` (`noise_rms`, `noise_bound`), `integral`
+Modules: `loop` (`Loop`, `stability_bound`), `noise` (`noise_rms`, over many μ at once
+`noise_rms_many`, `noise_bound`), `integral`
 (the integral law's edge), `zplane` (polynomials in z on the unit circle).
 """
 
@@ -112,7 +113,7 @@ from formctl.stability.integral import (
     integral_critical,
 )
 from formctl.stability.loop import NOISE_MAX_DEGREE, Loop, stability_bound
-from formctl.stability.noise import Loops, Noise, noise_bound, noise_rms
+from formctl.stability.noise import Loops, Noise, noise_bound, noise_rms, noise_rms_many
 
 __all__ = [
     "NOISE_MAX_DEGREE",
@@ -124,5 +125,6 @@ __all__ = [
     "integral_critical",
     "noise_bound",
     "noise_rms",
+    "noise_rms_many",
     "stability_bound",
 ]
