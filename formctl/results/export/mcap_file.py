@@ -25,17 +25,21 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable
-from typing import IO, Any
+from typing import IO
 
-from mcap.writer import CompressionType, Writer
+import numpy as np
 
 from formctl.loop.recorder import COLUMNS
-from formctl.results.export import scene
-from formctl.results.export.run_data import RunData
+from formctl.results.export import scene, scene_columns
+from formctl.results.export.mcap_chunks import MESSAGE_HEADER, ChunkedMcap
+from formctl.results.export.run_data import RunData, VariantSeries
+from formctl.results.export.wire import Column, cat, const, fixed, flatten
 from formctl.trajectory import dense_points
 
 PROFILE = ""  # not a ROS profile: Foxglove's well-known schemas
 LIBRARY = "formctl"
+#: ticks encoded at once (bounds the memory of a long run's export to tens of MB)
+BLOCK_TICKS = 2000
 
 
 def topics(data: RunData) -> dict[str, str]:
@@ -50,59 +54,89 @@ def topics(data: RunData) -> dict[str, str]:
     return out
 
 
+def _record(channel: int, ns: np.ndarray, payload: Column) -> Column:
+    """MCAP Message records of one channel, one per row (sequence 0, publish time = log time)."""
+    rows = payload.rows
+    return cat(
+        const(bytes([0x05]), rows),
+        fixed(MESSAGE_HEADER.size - 9 + payload.lengths(), "<u8", rows),
+        fixed(channel, "<u2", rows),
+        fixed(0, "<u4", rows),
+        fixed(ns, "<u8", rows),
+        fixed(ns, "<u8", rows),
+        payload,
+    )
+
+
+def _block(
+    v: VariantSeries, ticks: slice, start: int, channels: dict[str, int]
+) -> tuple[bytes, np.ndarray, np.ndarray, np.ndarray]:
+    """The messages of ticks of variant v in file order: records, channel ids (M,), log times
+    (M,) [ns], record sizes (M,) [bytes] (per tick: /tf, the scene, then per robot its pose,
+    reference and signals)."""
+    t, values = v.t[ticks], v.values[ticks]
+    ns = start + np.rint(t * 1e9).astype(np.int64)
+    col = {c: COLUMNS.index(c) for c in ("x", "y", "psi", "x_ref", "y_ref", "psi_ref")}
+    poses = values[:, :, [col["x"], col["y"], col["psi"]]]
+    refs = values[:, :, [col["x_ref"], col["y_ref"]]]
+    parts = [
+        ("/tf", scene_columns.frame_transforms(v.name, ns, poses)),
+        (f"/{v.name}/scene", scene_columns.tick_scene(v.name, ns, poses, refs)),
+    ]
+    for i in range(v.robots):
+        r, base = values[:, i], f"/{v.name}/robot{i}"
+        pose = (r[:, col["x"]], r[:, col["y"]], r[:, col["psi"]])
+        ref = (r[:, col["x_ref"]], r[:, col["y_ref"]], r[:, col["psi_ref"]])
+        parts += [
+            (f"{base}/pose", scene_columns.pose_in_frame(ns, *pose)),
+            (f"{base}/reference", scene_columns.pose_in_frame(ns, *ref)),
+            (f"{base}/signals", scene_columns.signals(t, r, COLUMNS)),
+        ]
+    ids = np.array([channels[topic] for topic, _ in parts], np.int64)
+    records, _ = flatten(cat(*(_record(channels[topic], ns, p) for topic, p in parts)))
+    sizes = np.column_stack([MESSAGE_HEADER.size + p.lengths() for _, p in parts])
+    rows = len(ns)
+    return records, np.tile(ids, rows), np.repeat(ns, len(parts)), sizes.ravel()
+
+
 def write_mcap(
     data: RunData, f: IO[bytes], progress: Callable[[int, int], None] | None = None
 ) -> dict[str, int]:
     """Write the MCAP file to ``f``; returns the message count per topic. ``progress(done,
-    total)`` after each tick of each variant."""
+    total)`` after each block of ticks of each variant."""
     from foxglove import messages as fm
 
-    w = Writer(f, compression=CompressionType.ZSTD)
-    w.start(profile=PROFILE, library=LIBRARY)
+    w = ChunkedMcap(f, profile=PROFILE, library=LIBRARY)
     schema_ids: dict[str, int] = {}
     for cls in (fm.SceneUpdate, fm.FrameTransforms, fm.PoseInFrame):
         s = cls.get_schema()
-        schema_ids[s.name] = w.register_schema(s.name, s.encoding, s.data)
+        schema_ids[s.name] = w.schema(s.name, s.encoding, s.data)
     sig = json.dumps(scene.signals_schema()).encode()
-    schema_ids["formctl.Signals"] = w.register_schema("formctl.Signals", "jsonschema", sig)
+    schema_ids["formctl.Signals"] = w.schema("formctl.Signals", "jsonschema", sig)
     channels: dict[str, int] = {}
     for topic, name in topics(data).items():
         encoding = "json" if name == "formctl.Signals" else "protobuf"
-        channels[topic] = w.register_channel(topic, encoding, schema_ids[name])
+        channels[topic] = w.channel(topic, encoding, schema_ids[name])
     counts = dict.fromkeys(channels, 0)
 
     start = scene.start_ns(data.epoch0 or 0.0)
-
-    def put(topic: str, ns: int, payload: bytes) -> None:
-        w.add_message(channels[topic], log_time=ns, data=payload, publish_time=ns, sequence=0)
-        counts[topic] += 1
-
-    path = dense_points(data.scenario.trajectory)[::10]
-    put("/path", start, scene.path_scene(path, start).encode())
-    ix, iy, ip = (COLUMNS.index(c) for c in ("x", "y", "psi"))
-    rx, ry, rp = (COLUMNS.index(c) for c in ("x_ref", "y_ref", "psi_ref"))
+    path = scene.path_scene(dense_points(data.scenario.trajectory)[::10], start).encode()
+    head = MESSAGE_HEADER.pack(5, 22 + len(path), channels["/path"], 0, start, start)
+    w.add(head + path, np.array([channels["/path"]]), np.array([start]), np.array([len(head) + len(path)]))
+    counts["/path"] += 1
     total, done = sum(len(v.t) for v in data.variants), 0
     for v in data.variants:
-        for k, t in enumerate(v.t):
-            done += 1
-            if progress is not None and done % 100 == 0:
+        for k in range(0, len(v.t), BLOCK_TICKS):
+            ticks = slice(k, min(k + BLOCK_TICKS, len(v.t)))
+            records, ids, ns, sizes = _block(v, ticks, start, channels)
+            w.add(records, ids, ns, sizes)
+            done += ticks.stop - ticks.start
+            if progress is not None:
                 progress(done, total)
-            row = v.values[k]  # (N, C)
-            ns = start + scene.nanoseconds(t)
-            poses = row[:, [ix, iy, ip]]
-            put("/tf", ns, scene.frame_transforms(v.name, ns, poses).encode())
-            put(
-                f"/{v.name}/scene",
-                ns,
-                scene.tick_scene(v.name, ns, poses, row[:, [rx, ry]]).encode(),
-            )
-            for i in range(v.robots):
-                r = row[i]
-                base = f"/{v.name}/robot{i}"
-                put(f"{base}/pose", ns, scene.pose_in_frame(ns, r[ix], r[iy], r[ip]).encode())
-                put(f"{base}/reference", ns, scene.pose_in_frame(ns, r[rx], r[ry], r[rp]).encode())
-                msg: dict[str, Any] = scene.signals(t, r, COLUMNS)
-                put(f"{base}/signals", ns, json.dumps(msg, allow_nan=False).encode())
+        rows = len(v.t)
+        for topic in topics(data):
+            if topic == "/tf" or topic.startswith(f"/{v.name}/"):
+                counts[topic] += rows
     if progress is not None:
         progress(total, total)
     w.finish()

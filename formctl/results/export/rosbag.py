@@ -12,6 +12,10 @@ topic; bag time = the run's start + its clock t, Unix time [ns] (as the MCAP exp
 
 sqlite3 storage, bag format version 8 (``ros2 bag info``/``play`` on Iron and later; Humble
 reads it with rosbags' converter). `formctl evaluate` reads these bags back.
+
+The per-tick messages are CDR of a fixed layout (`POSE_CDR`, `FLOAT_CDR`: little-endian, the
+frame id always ``world``), so a variant's are assembled as numpy arrays and inserted into the
+bag's database in one ``executemany`` (`_insert`); the path goes through rosbags' serializer.
 """
 
 from __future__ import annotations
@@ -21,15 +25,32 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+from numpy.typing import NDArray
+
+from formctl.errors import InputError
 from formctl.loop.recorder import COLUMNS
-from formctl.results.export.run_data import RunData
-from formctl.results.export.scene import FRAME, nanoseconds, start_ns
+from formctl.results.export.run_data import RunData, VariantSeries
+from formctl.results.export.scene import FRAME, start_ns
+from formctl.results.export.scene_columns import heading_zw
 from formctl.trajectory import dense_points
+
+Array = NDArray[Any]
 
 FLOATS = ("formation_error", "path_deviation", "theta_v", "theta_omega")
 POSE = "geometry_msgs/msg/PoseStamped"
 PATH = "nav_msgs/msg/Path"
 FLOAT = "std_msgs/msg/Float64"
+#: CDR of a PoseStamped in ``world``: encapsulation (little endian), stamp, frame id, padding
+#: to 8 bytes, position x, y, z and orientation x, y, z, w [m, quaternion]
+POSE_CDR = np.dtype(
+    [("cdr", "<u4"), ("sec", "<i4"), ("nanosec", "<u4"), ("frame", "S10"), ("pad", "S6"),
+     ("pose", "<f8", (7,))]
+)
+#: CDR of a Float64: encapsulation, value
+FLOAT_CDR = np.dtype([("cdr", "<u4"), ("data", "<f8")], align=False)
+_LITTLE_ENDIAN = 0x0100  # bytes 00 01 00 00
+_FRAME = len(FRAME + "\0").to_bytes(4, "little") + (FRAME + "\0").encode()
 
 
 def typestore() -> Any:
@@ -74,11 +95,78 @@ class _Messages:
         return bytes(self.store.serialize_cdr(msg, kind))
 
 
+def _pose_cdr(ns: Array, x: Array, y: Array, psi: Array) -> Array:
+    """PoseStamped CDR (T,) `POSE_CDR` at Unix times ns (T,) [ns], x, y [m], heading ψ [rad]."""
+    sec = ns // 1_000_000_000
+    if len(sec) and not (0 <= sec.min() and sec.max() < 2**31):
+        raise InputError(f"a stamp of {sec.max()} s is beyond a ROS 2 stamp's int32 seconds")
+    out = np.zeros(len(ns), POSE_CDR)
+    out["cdr"], out["sec"], out["nanosec"] = _LITTLE_ENDIAN, sec, ns % 1_000_000_000
+    out["frame"] = _FRAME
+    qz, qw = heading_zw(psi)
+    out["pose"][:, 0], out["pose"][:, 1], out["pose"][:, 5], out["pose"][:, 6] = x, y, qz, qw
+    return out
+
+
+def _insert(w: Any, topic_ids: list[int], stamps: list[int], payloads: list[bytes]) -> None:
+    """Messages into the bag of ``w`` (a rosbags sqlite3 ``Writer``) in the order given: topic
+    ids, stamps [ns], CDR, as ``Writer.write`` would insert them one by one.
+
+    ``Writer.write`` costs 4.4 µs a message (a search of its connection list, then one
+    ``INSERT``), 0.95 s of a 60 s column3 run's 216,001 messages; one ``executemany`` of the same
+    statement takes 0.5 s, the same rows in the same order, the same database bytes. It relies on
+    rosbags' sqlite3 writer keeping its cursor as ``storage.cursor``, its messages table
+    ``messages(topic_id, timestamp, data)`` and its counts and time range in ``counts``,
+    ``min_timestamp``, ``max_timestamp`` (for ``metadata.yaml``); another layout breaks it,
+    and ``tests/results/test_export_bytes.py`` (a bag written through ``Writer.write`` too) says
+    so."""
+    w.storage.cursor.executemany(
+        "INSERT INTO messages (topic_id, timestamp, data) VALUES(?, ?, ?)",
+        zip(topic_ids, stamps, payloads, strict=True),
+    )
+    ids, n = np.unique(np.asarray(topic_ids), return_counts=True)
+    for i, k in zip(ids.tolist(), n.tolist(), strict=True):
+        w.counts[i] += k
+    if stamps:
+        w.min_timestamp = min(w.min_timestamp, min(stamps))
+        w.max_timestamp = max(w.max_timestamp, max(stamps))
+
+
+def _variant_messages(
+    v: VariantSeries, start: int, ids: dict[str, int]
+) -> tuple[list[int], list[int], list[bytes]]:
+    """Variant v's messages in bag order (per tick, per robot: pose, reference, `FLOATS`):
+    topic ids, stamps [ns], CDR."""
+    T, N = len(v.t), v.robots
+    ns = start + np.rint(v.t * 1e9).astype(np.int64)
+    per = 2 + len(FLOATS)
+    payloads: list[bytes] = [b""] * (T * N * per)
+    c = {name: COLUMNS.index(name) for name in ("x", "y", "psi", "x_ref", "y_ref", "psi_ref")}
+    topics_ = []
+    for i in range(N):
+        r, base = v.values[:, i], f"/{v.name}/robot{i}"
+        for k, (x, y, psi, name) in enumerate(
+            (("x", "y", "psi", "pose"), ("x_ref", "y_ref", "psi_ref", "reference"))
+        ):
+            b = _pose_cdr(ns, r[:, c[x]], r[:, c[y]], r[:, c[psi]]).tobytes()
+            size = POSE_CDR.itemsize
+            payloads[i * per + k :: N * per] = [b[j : j + size] for j in range(0, len(b), size)]
+            topics_.append(f"{base}/{name}")
+        for k, name in enumerate(FLOATS):
+            f = np.zeros(T, FLOAT_CDR)
+            f["cdr"], f["data"] = _LITTLE_ENDIAN, r[:, COLUMNS.index(name)]
+            b, size = f.tobytes(), FLOAT_CDR.itemsize
+            payloads[i * per + 2 + k :: N * per] = [b[j : j + size] for j in range(0, len(b), size)]
+            topics_.append(f"{base}/{name}")
+    order = np.array([ids[t] for t in topics_], np.int64)
+    return np.tile(order, T).tolist(), np.repeat(ns, N * per).tolist(), payloads
+
+
 def write_rosbag2(
     data: RunData, target: Path, progress: Callable[[int, int], None] | None = None
 ) -> dict[str, int]:
     """Write the bag as the directory ``target`` (which must not exist); message counts.
-    ``progress(done, total)`` after each tick of each variant."""
+    ``progress(done, total)`` after each variant."""
     from rosbags.rosbag2 import StoragePlugin, Writer
 
     m = _Messages(typestore())
@@ -88,32 +176,18 @@ def write_rosbag2(
         for topic, kind in topics(data).items():
             conns[topic] = w.add_connection(topic, kind, typestore=m.store)
             counts[topic] = 0
-
-        def put(topic: str, ns: int, msg: Any) -> None:
-            w.write(conns[topic], ns, m.cdr(msg, topics_kind[topic]))
-            counts[topic] += 1
-
-        topics_kind = topics(data)
         start = start_ns(data.epoch0 or 0.0)
         path = [m.pose(start, x, y, 0.0) for x, y in dense_points(data.scenario.trajectory)[::10]]
-        put("/path", start, m.Path(header=m.header(start), poses=path))
-        cols = {c: COLUMNS.index(c) for c in ("x", "y", "psi", "x_ref", "y_ref", "psi_ref")}
-        floats = [(c, COLUMNS.index(c)) for c in FLOATS]
+        w.write(conns["/path"], start, m.cdr(m.Path(header=m.header(start), poses=path), PATH))
+        counts["/path"] += 1
+        ids = {topic: c.id for topic, c in conns.items()}
         total, done = sum(len(v.t) for v in data.variants), 0
         for v in data.variants:
-            for k, t in enumerate(v.t):
-                ns = start + nanoseconds(t)
-                done += 1
-                if progress is not None and done % 100 == 0:
-                    progress(done, total)
-                for i in range(v.robots):
-                    r = v.values[k, i]
-                    base = f"/{v.name}/robot{i}"
-                    put(f"{base}/pose", ns, m.pose(ns, r[cols["x"]], r[cols["y"]], r[cols["psi"]]))
-                    ref = m.pose(ns, r[cols["x_ref"]], r[cols["y_ref"]], r[cols["psi_ref"]])
-                    put(f"{base}/reference", ns, ref)
-                    for c, j in floats:
-                        put(f"{base}/{c}", ns, m.Float64(data=float(r[j])))
-        if progress is not None:
-            progress(total, total)
+            _insert(w, *_variant_messages(v, start, ids))
+            for topic in counts:
+                if topic.startswith(f"/{v.name}/"):
+                    counts[topic] += len(v.t)
+            done += len(v.t)
+            if progress is not None:
+                progress(done, total)
     return counts
