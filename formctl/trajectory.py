@@ -22,13 +22,15 @@ Path kinds:
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from formctl import kernels
 from formctl.scenario import TrajectoryConfig
+
+if TYPE_CHECKING:
+    from formctl import kernels
 
 Array = NDArray[Any]  # float arrays; shapes are in the docstrings
 
@@ -168,6 +170,8 @@ class PathTable:
 
     def kernel_args(self) -> kernels.PathArrays:
         """The table as the compiled kernels take it."""
+        from formctl import kernels
+
         return kernels.PathArrays(
             self.table,
             self.delta,

@@ -24,34 +24,13 @@ from numpy.typing import NDArray
 
 from formctl import kernels
 from formctl.controller import ControlOutput
+from formctl.loop.columns import CHANNELS, COLUMNS
 from formctl.loop.metrics import MetricAccumulator
 from formctl.planning import References
 from formctl.trajectory import PathTable
 
 Array = NDArray[Any]  # float arrays; shapes are in the docstrings
 
-#: Columns of timeseries.csv after t, variant, robot (units in the README). The order is the
-#: channel order of `formctl.kernels` (C_X … C_PATH), s_ref excepted.
-CHANNELS = (
-    "x",
-    "y",
-    "psi",
-    "x_ref",
-    "y_ref",
-    "psi_ref",
-    "v",
-    "omega",
-    "theta_v",
-    "theta_omega",
-    "m_v",
-    "m_omega",
-    "F_psi",
-    "psi_rate",
-    "s_ref",
-    "formation_error",
-    "path_deviation",
-)
-COLUMNS = tuple(c for c in CHANNELS if c != "s_ref")
 _CSV = [CHANNELS.index(c) for c in COLUMNS]
 
 

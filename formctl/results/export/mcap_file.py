@@ -29,7 +29,7 @@ from typing import IO
 
 import numpy as np
 
-from formctl.loop.recorder import COLUMNS
+from formctl.loop.columns import COLUMNS
 from formctl.results.export import scene, scene_columns
 from formctl.results.export.mcap_chunks import MESSAGE_HEADER, ChunkedMcap
 from formctl.results.export.run_data import RunData, VariantSeries

@@ -29,7 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from formctl.errors import InputError
-from formctl.loop.recorder import COLUMNS
+from formctl.loop.columns import COLUMNS
 from formctl.results.export.run_data import RunData, VariantSeries
 from formctl.results.export.scene import FRAME, start_ns
 from formctl.results.export.scene_columns import heading_zw

@@ -32,7 +32,7 @@ from numpy.typing import NDArray
 from pydantic import ValidationError
 
 from formctl.errors import InputError
-from formctl.loop.recorder import COLUMNS
+from formctl.loop.columns import COLUMNS
 from formctl.results import provenance
 from formctl.results.schema import RunSummary
 from formctl.results.store import INCOMPLETE, SUMMARY

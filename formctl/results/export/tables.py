@@ -13,7 +13,7 @@ from typing import IO
 import numpy as np
 import pandas as pd
 
-from formctl.loop.recorder import COLUMNS
+from formctl.loop.columns import COLUMNS
 from formctl.results.export.run_data import RunData
 
 
