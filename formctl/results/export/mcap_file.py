@@ -59,7 +59,7 @@ def _record(channel: int, ns: np.ndarray, payload: Column) -> Column:
     rows = payload.rows
     return cat(
         const(bytes([0x05]), rows),
-        fixed(MESSAGE_HEADER.size - 9 + payload.lengths(), "<u8", rows),
+        fixed(MESSAGE_HEADER.size - 9 + payload.lengths, "<u8", rows),
         fixed(channel, "<u2", rows),
         fixed(0, "<u4", rows),
         fixed(ns, "<u8", rows),
@@ -94,7 +94,7 @@ def _block(
         ]
     ids = np.array([channels[topic] for topic, _ in parts], np.int64)
     records, _ = flatten(cat(*(_record(channels[topic], ns, p) for topic, p in parts)))
-    sizes = np.column_stack([MESSAGE_HEADER.size + p.lengths() for _, p in parts])
+    sizes = np.column_stack([MESSAGE_HEADER.size + p.lengths for _, p in parts])
     rows = len(ns)
     return records, np.tile(ids, rows), np.repeat(ns, len(parts)), sizes.ravel()
 
@@ -122,7 +122,12 @@ def write_mcap(
     start = scene.start_ns(data.epoch0 or 0.0)
     path = scene.path_scene(dense_points(data.scenario.trajectory)[::10], start).encode()
     head = MESSAGE_HEADER.pack(5, 22 + len(path), channels["/path"], 0, start, start)
-    w.add(head + path, np.array([channels["/path"]]), np.array([start]), np.array([len(head) + len(path)]))
+    w.add(
+        head + path,
+        np.array([channels["/path"]]),
+        np.array([start]),
+        np.array([len(head) + len(path)]),
+    )
     counts["/path"] += 1
     total, done = sum(len(v.t) for v in data.variants), 0
     for v in data.variants:

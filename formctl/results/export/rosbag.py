@@ -44,8 +44,14 @@ FLOAT = "std_msgs/msg/Float64"
 #: CDR of a PoseStamped in ``world``: encapsulation (little endian), stamp, frame id, padding
 #: to 8 bytes, position x, y, z and orientation x, y, z, w [m, quaternion]
 POSE_CDR = np.dtype(
-    [("cdr", "<u4"), ("sec", "<i4"), ("nanosec", "<u4"), ("frame", "S10"), ("pad", "S6"),
-     ("pose", "<f8", (7,))]
+    [
+        ("cdr", "<u4"),
+        ("sec", "<i4"),
+        ("nanosec", "<u4"),
+        ("frame", "S10"),
+        ("pad", "S6"),
+        ("pose", "<f8", (7,)),
+    ]
 )
 #: CDR of a Float64: encapsulation, value
 FLOAT_CDR = np.dtype([("cdr", "<u4"), ("data", "<f8")], align=False)
@@ -98,8 +104,6 @@ class _Messages:
 def _pose_cdr(ns: Array, x: Array, y: Array, psi: Array) -> Array:
     """PoseStamped CDR (T,) `POSE_CDR` at Unix times ns (T,) [ns], x, y [m], heading ψ [rad]."""
     sec = ns // 1_000_000_000
-    if len(sec) and not (0 <= sec.min() and sec.max() < 2**31):
-        raise InputError(f"a stamp of {sec.max()} s is beyond a ROS 2 stamp's int32 seconds")
     out = np.zeros(len(ns), POSE_CDR)
     out["cdr"], out["sec"], out["nanosec"] = _LITTLE_ENDIAN, sec, ns % 1_000_000_000
     out["frame"] = _FRAME
@@ -169,6 +173,14 @@ def write_rosbag2(
     ``progress(done, total)`` after each variant."""
     from rosbags.rosbag2 import StoragePlugin, Writer
 
+    start = start_ns(data.epoch0 or 0.0)
+    for v in data.variants:
+        last = (start + int(np.rint(v.t * 1e9).max())) // 1_000_000_000 if len(v.t) else 0
+        if last >= 2**31:
+            raise InputError(
+                f"{data.folder}: a stamp of {last} s (Unix time) is beyond a ROS 2 stamp's "
+                "int32 seconds"
+            )
     m = _Messages(typestore())
     counts: dict[str, int] = {}
     with Writer(target, version=8, storage_plugin=StoragePlugin.SQLITE3) as w:
@@ -176,7 +188,6 @@ def write_rosbag2(
         for topic, kind in topics(data).items():
             conns[topic] = w.add_connection(topic, kind, typestore=m.store)
             counts[topic] = 0
-        start = start_ns(data.epoch0 or 0.0)
         path = [m.pose(start, x, y, 0.0) for x, y in dense_points(data.scenario.trajectory)[::10]]
         w.write(conns["/path"], start, m.cdr(m.Path(header=m.header(start), poses=path), PATH))
         counts["/path"] += 1

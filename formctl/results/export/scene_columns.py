@@ -52,13 +52,11 @@ def heading_zw(psi: Array) -> tuple[Array, Array]:
     return np.array([math.sin(h) for h in half]), np.array([math.cos(h) for h in half])
 
 
-def pose(field: int, x: Array, y: Array, psi: Array | None, z: float = 0.0) -> Column:
-    """A ``foxglove.Pose`` field: position (x, y, z) (T,) [m], heading ψ (T,) [rad] (None: 0)."""
+def pose(field: int, x: Array, y: Array, z: float, q: tuple[Array, Array] | None) -> Column:
+    """A ``foxglove.Pose`` field: position (x, y, z) (T,) [m], rotation about z by its `heading_zw`
+    q (None: none)."""
     rows = len(x)
-    if psi is None:
-        qz, qw = np.zeros(rows), np.ones(rows)
-    else:
-        qz, qw = heading_zw(psi)
+    qz, qw = q if q is not None else (np.zeros(rows), np.ones(rows))
     return message(
         field,
         message(1, double(1, x, rows), double(2, y, rows), double(3, z, rows)),
@@ -68,7 +66,9 @@ def pose(field: int, x: Array, y: Array, psi: Array | None, z: float = 0.0) -> C
 
 def pose_in_frame(ns: Array, x: Array, y: Array, psi: Array) -> Column:
     """`scene.pose_in_frame` of every tick: (T,) each."""
-    return cat(timestamp(1, ns), string(2, scene.FRAME, len(ns)), pose(3, x, y, psi))
+    return cat(
+        timestamp(1, ns), string(2, scene.FRAME, len(ns)), pose(3, x, y, 0.0, heading_zw(psi))
+    )
 
 
 def frame_transforms(variant: str, ns: Array, poses: Array) -> Column:
@@ -78,7 +78,7 @@ def frame_transforms(variant: str, ns: Array, poses: Array) -> Column:
     parts = []
     for i in range(n):
         x, y, psi = (poses[:, i, k] for k in range(3))
-        known = np.isfinite(poses[:, i, :]).all(axis=1)
+        known = np.asarray(np.isfinite(poses[:, i, :]).all(axis=1))
         qz, qw = heading_zw(psi)
         transform = message(
             1,
@@ -99,15 +99,7 @@ def tick_scene(variant: str, ns: Array, poses: Array, refs: Array) -> Column:
     arrows, spheres, bodies = [], [], []
     for i in range(n):
         x, y, psi = (poses[:, i, k] for k in range(3))
-        qz, qw = heading_zw(psi)
-
-        def body_pose(field: int, z: float) -> Column:
-            return message(
-                field,
-                message(1, double(1, x, rows), double(2, y, rows), double(3, z, rows)),
-                message(2, double(3, qz, rows), double(4, qw, rows)),
-            )
-
+        q = heading_zw(psi)
         arrow = fm.ArrowPrimitive(
             shaft_length=0.05,
             shaft_diameter=0.008,
@@ -115,26 +107,38 @@ def tick_scene(variant: str, ns: Array, poses: Array, refs: Array) -> Column:
             head_diameter=0.02,
             color=scene.color(i),
         )
-        arrows.append(message(7, body_pose(1, H), const(arrow.encode(), rows)))
-        sphere = fm.SpherePrimitive(size=fm.Vector3(x=0.02, y=0.02, z=0.02), color=scene.color(i, 0.5))
+        arrows.append(message(7, pose(1, x, y, H, q), const(arrow.encode(), rows)))
+        sphere = fm.SpherePrimitive(
+            size=fm.Vector3(x=0.02, y=0.02, z=0.02), color=scene.color(i, 0.5)
+        )
         spheres.append(
-            message(9, pose(1, refs[:, i, 0], refs[:, i, 1], None, 0.005), const(sphere.encode(), rows))
+            message(
+                9, pose(1, refs[:, i, 0], refs[:, i, 1], 0.005, None), const(sphere.encode(), rows)
+            )
         )
         cylinder = fm.CylinderPrimitive(
-            size=fm.Vector3(x=D, y=D, z=H), bottom_scale=1.0, top_scale=1.0, color=scene.color(i, 0.8)
+            size=fm.Vector3(x=D, y=D, z=H),
+            bottom_scale=1.0,
+            top_scale=1.0,
+            color=scene.color(i, 0.8),
         )
-        bodies.append(message(10, body_pose(1, H / 2), const(cylinder.encode(), rows)))
+        bodies.append(message(10, pose(1, x, y, H / 2, q), const(cylinder.encode(), rows)))
     lines = []
     if n > 1:
         points = [
-            message(5, double(1, poses[:, k, 0], rows), double(2, poses[:, k, 1], rows), double(3, H, rows))
+            message(
+                5,
+                double(1, poses[:, k, 0], rows),
+                double(2, poses[:, k, 1], rows),
+                double(3, H, rows),
+            )
             for i in range(1, n)
             for k in (i - 1, i)
         ]
         links = message(
             11,
             varint(1, np.full(rows, int(fm.LinePrimitiveLineType.LineList.value))),
-            pose(2, np.zeros(rows), np.zeros(rows), None),
+            pose(2, np.zeros(rows), np.zeros(rows), 0.0, None),
             double(3, 0.004, rows),
             *points,
             _const_message(6, fm.Color(r=0.2, g=0.2, b=0.2, a=0.8), rows),
@@ -157,10 +161,12 @@ def signals(t: Array, values: Array, columns: tuple[str, ...]) -> Column:
     """`scene.signals` as JSON (``json.dumps``' separators, null where not finite) of every tick:
     t (T,) [s], one robot's values (T, C) in ``columns`` order."""
     table = np.column_stack([t, values[:, [columns.index(k) for k in scene.SIGNALS]]])
-    texts = [repr(v) for v in table.ravel().tolist()]
+    texts = repr(table.ravel().tolist())[1:-1].split(", ")  # float.__repr__, as json.dumps
     for j in np.flatnonzero(~np.isfinite(table.ravel())).tolist():
         texts[j] = "null"
     names = ("t", *scene.SIGNALS)
     template = "{" + ", ".join(f'"{k}": %s' for k in names) + "}"
     width = len(names)
-    return blobs([(template % tuple(texts[j : j + width])).encode() for j in range(0, len(texts), width)])
+    return blobs(
+        [(template % tuple(texts[j : j + width])).encode() for j in range(0, len(texts), width)]
+    )
