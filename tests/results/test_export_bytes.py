@@ -147,9 +147,11 @@ def test_mcap_is_the_file_add_message_writes(run, monkeypatch, chunk_size, block
     assert sum(counts.values()) == 1 + sum(len(v.t) * (2 + 3 * v.robots) for v in data.variants)
 
 
+@pytest.mark.parametrize("block", [rosbag.BLOCK_TICKS, 7])
 @pytest.mark.parametrize("damaged", [False, True])
-def test_bag_is_the_bag_write_writes(run, tmp_path, damaged):
+def test_bag_is_the_bag_write_writes(run, tmp_path, monkeypatch, block, damaged):
     data = hostile(run) if damaged else run
+    monkeypatch.setattr(rosbag, "BLOCK_TICKS", block)
     (tmp_path / "a").mkdir()
     (tmp_path / "b").mkdir()
     counts = rosbag.write_rosbag2(data, tmp_path / "a" / "x.rosbag2")

@@ -55,6 +55,8 @@ POSE_CDR = np.dtype(
 )
 #: CDR of a Float64: encapsulation, value
 FLOAT_CDR = np.dtype([("cdr", "<u4"), ("data", "<f8")], align=False)
+#: ticks assembled at once (bounds the memory of a long run's export to tens of MB)
+BLOCK_TICKS = 5000
 _LITTLE_ENDIAN = 0x0100  # bytes 00 01 00 00
 _FRAME = len(FRAME + "\0").to_bytes(4, "little") + (FRAME + "\0").encode()
 
@@ -136,19 +138,20 @@ def _insert(w: Any, topic_ids: list[int], stamps: list[int], payloads: list[byte
         w.max_timestamp = max(w.max_timestamp, max(stamps))
 
 
-def _variant_messages(
-    v: VariantSeries, start: int, ids: dict[str, int]
+def _block(
+    v: VariantSeries, ticks: slice, start: int, ids: dict[str, int]
 ) -> tuple[list[int], list[int], list[bytes]]:
-    """Variant v's messages in bag order (per tick, per robot: pose, reference, `FLOATS`):
-    topic ids, stamps [ns], CDR."""
-    T, N = len(v.t), v.robots
-    ns = start + np.rint(v.t * 1e9).astype(np.int64)
+    """The messages of ticks of variant v in bag order (per tick, per robot: pose, reference,
+    `FLOATS`): topic ids, stamps [ns], CDR."""
+    t, values = v.t[ticks], v.values[ticks]
+    T, N = len(t), v.robots
+    ns = start + np.rint(t * 1e9).astype(np.int64)
     per = 2 + len(FLOATS)
     payloads: list[bytes] = [b""] * (T * N * per)
     c = {name: COLUMNS.index(name) for name in ("x", "y", "psi", "x_ref", "y_ref", "psi_ref")}
     topics_ = []
     for i in range(N):
-        r, base = v.values[:, i], f"/{v.name}/robot{i}"
+        r, base = values[:, i], f"/{v.name}/robot{i}"
         for k, (x, y, psi, name) in enumerate(
             (("x", "y", "psi", "pose"), ("x_ref", "y_ref", "psi_ref", "reference"))
         ):
@@ -170,7 +173,7 @@ def write_rosbag2(
     data: RunData, target: Path, progress: Callable[[int, int], None] | None = None
 ) -> dict[str, int]:
     """Write the bag as the directory ``target`` (which must not exist); message counts.
-    ``progress(done, total)`` after each variant."""
+    ``progress(done, total)`` after each block of ticks of each variant."""
     from rosbags.rosbag2 import StoragePlugin, Writer
 
     start = start_ns(data.epoch0 or 0.0)
@@ -194,11 +197,13 @@ def write_rosbag2(
         ids = {topic: c.id for topic, c in conns.items()}
         total, done = sum(len(v.t) for v in data.variants), 0
         for v in data.variants:
-            _insert(w, *_variant_messages(v, start, ids))
+            for k in range(0, len(v.t), BLOCK_TICKS):
+                ticks = slice(k, min(k + BLOCK_TICKS, len(v.t)))
+                _insert(w, *_block(v, ticks, start, ids))
+                done += ticks.stop - ticks.start
+                if progress is not None:
+                    progress(done, total)
             for topic in counts:
                 if topic.startswith(f"/{v.name}/"):
                     counts[topic] += len(v.t)
-            done += len(v.t)
-            if progress is not None:
-                progress(done, total)
     return counts
