@@ -177,3 +177,11 @@ def test_varints_are_protobufs(n):
     digits = wire.varint_bytes(n)
     assert sum((b & 0x7F) << (7 * k) for k, b in enumerate(digits)) == n
     assert all(b & 0x80 for b in digits[:-1]) and not digits[-1] & 0x80
+
+
+def test_a_tick_before_1970_is_refused(run):
+    early = dataclasses.replace(run, epoch0=None)  # t = 0 at the Unix epoch
+    a = early.variants[0]
+    before = dataclasses.replace(a, t=a.t - 0.5)
+    with pytest.raises(InputError, match="before 1970"):
+        mcap_file.write_mcap(dataclasses.replace(early, variants=(before,)), io.BytesIO())

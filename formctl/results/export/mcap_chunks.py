@@ -2,12 +2,12 @@
 compression=ZSTD)`` with its defaults (1 MiB chunks, every index, statistics, summary offsets,
 CRCs of chunks and summary), taking thousands of messages in one call.
 
-``Writer.add_message`` costs about 15 µs of Python per message (a ``Message`` record built,
-statistics, a chunk index entry, seven small writes), 2 s of a 60 s column3 run's 132,001
-messages; here a block of messages arrives as one bytes object of Message records already
-assembled (`formctl.results.export.wire`), and a chunk is one slice of it, so writing costs
-the zstd compression and a few numpy calls per chunk. The non-message records are mcap's own
-(`mcap.records`, written by its ``RecordBuilder``).
+``Writer.add_message`` costs about 6 µs of Python per message (a ``Message`` record built,
+statistics, a chunk index entry, seven small writes): 0.8 s for a 60 s column3 run's 132,001
+messages, measured with their payloads ready. Here a block of messages arrives as one bytes
+object of Message records already assembled (`formctl.results.export.wire`) and a chunk is one
+slice of it: the same messages take 0.16 s, most of it zstd. The non-message records are
+mcap's own (`mcap.records`, written by its ``RecordBuilder``).
 
 What it copies from ``Writer`` and what breaks it: the schema and channel records opening the
 first chunk, a chunk closed after the first message that takes it past `CHUNK_SIZE` bytes,

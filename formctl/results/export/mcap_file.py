@@ -29,6 +29,7 @@ from typing import IO
 
 import numpy as np
 
+from formctl.errors import InputError
 from formctl.loop.columns import COLUMNS
 from formctl.results.export import scene, scene_columns
 from formctl.results.export.mcap_chunks import MESSAGE_HEADER, ChunkedMcap
@@ -106,6 +107,10 @@ def write_mcap(
     total)`` after each block of ticks of each variant."""
     from foxglove import messages as fm
 
+    start = scene.start_ns(data.epoch0 or 0.0)
+    first = min((float(v.t[0]) for v in data.variants if len(v.t)), default=0.0)
+    if start + scene.nanoseconds(first) < 0:
+        raise InputError(f"{data.folder}: a tick at t = {first:g} s falls before 1970 (Unix time)")
     w = ChunkedMcap(f, profile=PROFILE, library=LIBRARY)
     schema_ids: dict[str, int] = {}
     for cls in (fm.SceneUpdate, fm.FrameTransforms, fm.PoseInFrame):
@@ -119,7 +124,6 @@ def write_mcap(
         channels[topic] = w.channel(topic, encoding, schema_ids[name])
     counts = dict.fromkeys(channels, 0)
 
-    start = scene.start_ns(data.epoch0 or 0.0)
     path = scene.path_scene(dense_points(data.scenario.trajectory)[::10], start).encode()
     head = MESSAGE_HEADER.pack(5, 22 + len(path), channels["/path"], 0, start, start)
     w.add(

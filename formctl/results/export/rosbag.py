@@ -13,9 +13,10 @@ topic; bag time = the run's start + its clock t, Unix time [ns] (as the MCAP exp
 sqlite3 storage, bag format version 8 (``ros2 bag info``/``play`` on Iron and later; Humble
 reads it with rosbags' converter). `formctl evaluate` reads these bags back.
 
-The per-tick messages are CDR of a fixed layout (`POSE_CDR`, `FLOAT_CDR`: little-endian, the
-frame id always ``world``), so a variant's are assembled as numpy arrays and inserted into the
-bag's database in one ``executemany`` (`_insert`); the path goes through rosbags' serializer.
+The per-tick messages are CDR of a fixed layout (`POSE_CDR`, `FLOAT_CDR`: little-endian, as
+rosbags serializes on a little-endian machine; the frame id always ``world``), so blocks of
+`BLOCK_TICKS` ticks are assembled as numpy arrays and inserted into the bag's database with one
+``executemany`` each (`_insert`); the path goes through rosbags' serializer.
 """
 
 from __future__ import annotations
@@ -118,14 +119,14 @@ def _insert(w: Any, topic_ids: list[int], stamps: list[int], payloads: list[byte
     """Messages into the bag of ``w`` (a rosbags sqlite3 ``Writer``) in the order given: topic
     ids, stamps [ns], CDR, as ``Writer.write`` would insert them one by one.
 
-    ``Writer.write`` costs 4.4 µs a message (a search of its connection list, then one
-    ``INSERT``), 0.95 s of a 60 s column3 run's 216,001 messages; one ``executemany`` of the same
-    statement takes 0.5 s, the same rows in the same order, the same database bytes. It relies on
-    rosbags' sqlite3 writer keeping its cursor as ``storage.cursor``, its messages table
-    ``messages(topic_id, timestamp, data)`` and its counts and time range in ``counts``,
-    ``min_timestamp``, ``max_timestamp`` (for ``metadata.yaml``); another layout breaks it,
-    and ``tests/results/test_export_bytes.py`` (a bag written through ``Writer.write`` too) says
-    so."""
+    ``Writer.write`` costs about 5 µs a message (a search of its connection list, then one
+    ``INSERT``): 1.0–1.3 s for a 60 s column3 run's 216,000 per-tick messages with their CDR
+    ready; one ``executemany`` of the same statement takes 0.5–0.6 s, the same rows in the same
+    order, the same database bytes. It relies on rosbags' sqlite3 writer keeping its cursor as
+    ``storage.cursor``, its messages table ``messages(topic_id, timestamp, data)`` and its counts
+    and time range in ``counts``, ``min_timestamp``, ``max_timestamp`` (for ``metadata.yaml``);
+    another layout breaks it, and ``tests/results/test_export_bytes.py`` (a bag written through
+    ``Writer.write`` too) says so."""
     w.storage.cursor.executemany(
         "INSERT INTO messages (topic_id, timestamp, data) VALUES(?, ?, ?)",
         zip(topic_ids, stamps, payloads, strict=True),
