@@ -132,8 +132,9 @@ def _variants(ts: pd.DataFrame, where: Path) -> tuple[VariantSeries, ...]:
         line = int(np.flatnonzero(bad)[0]) + 2
         raise InputError(f"{where}: line {line}: t = {t_all[bad][0]:g} is not a time of a run")
     out = []
-    for name in dict.fromkeys(ts["variant"].astype(str)):  # file order, first appearance
-        d = ts[ts["variant"].astype(str) == name].sort_values(["t", "robot"], kind="stable")
+    names = ts["variant"].astype(str)
+    for name in map(str, names.unique()):  # file order, first appearance
+        d = ts[names == name].sort_values(["t", "robot"], kind="stable")
         robots = int(d["robot"].nunique())
         if robots == 0 or len(d) % robots:
             raise InputError(f"{where}: variant {name!r} has ragged ticks")
