@@ -18,12 +18,15 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from formctl.cli import app
-from formctl.errors import InputError
-from formctl.loop.columns import COLUMNS
-from formctl.results.export import mcap_chunks, mcap_file, rosbag, scene, wire
-from formctl.results.export.run_data import RunData, read_run
-from formctl.trajectory import dense_points
+pytest.importorskip("mcap")  # the interop extra: pip install 'formctl[interop]'
+pytest.importorskip("rosbags")
+
+from formctl.cli import app  # noqa: E402
+from formctl.errors import InputError  # noqa: E402
+from formctl.loop.columns import COLUMNS  # noqa: E402
+from formctl.results.export import mcap_chunks, mcap_file, rosbag, scene, wire  # noqa: E402
+from formctl.results.export.run_data import RunData, read_run  # noqa: E402
+from formctl.trajectory import dense_points  # noqa: E402
 
 
 @pytest.fixture(scope="module")
