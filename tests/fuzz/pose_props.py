@@ -185,10 +185,20 @@ def _reset_peak() -> bool:
     return True
 
 
+@settings(max_examples=1, deadline=None, derandomize=True, database=None)
+@given(st.text(min_size=1), st.binary(min_size=1))
+def _warm_strategies(text: str, data: bytes) -> None:
+    """One draw of text and bytes: Hypothesis builds its table of unicode characters on the
+    first text it draws in a checkout (about 190 MiB for a moment, kept in ``.hypothesis/``
+    for later runs), which is Hypothesis's memory, not the inputs'."""
+
+
 def main() -> int:
     """Each property once on a trivial input first (whatever loading or compiling the parser
-    and the sources need happens there), then the peak is reset and every property runs: the
-    reported ``input_mib`` is what the inputs themselves took above that base."""
+    and the sources need happens there, and Hypothesis's own tables: `_warm_strategies`), then
+    the peak is reset and every property runs: the reported ``input_mib`` is what the inputs
+    themselves took above that base."""
+    _warm_strategies()
     check(b'{"id": 0, "x": 0, "y": 0, "theta": 0}', "warm-up")
     through_the_sources.hypothesis.inner_test([b'{"id": 0, "x": 0, "y": 0, "theta": 0}'])
     tried.pop("warm-up", None)
