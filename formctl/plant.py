@@ -25,7 +25,7 @@ from numpy.typing import NDArray
 
 from formctl import kernels
 from formctl.disturbance import Disturbance
-from formctl.loop.distinct import per_distinct
+from formctl.loop.distinct import fleets, per_distinct, robot_rows
 from formctl.scenario import ChannelDisturbance, FormationConfig, Scenario
 from formctl.stability import Loop, Noise, integral_bound, noise_bound, stability_bound
 
@@ -72,12 +72,10 @@ class Plant:
         plants = [s.plant for s in scenarios]
         ticks = np.array(per_distinct(plants, id, lambda p: p.delay_ticks(dt)), np.intp)
         ticks = ticks.reshape(-1, 2)
-        fleets = per_distinct(
-            scenarios, lambda s: id(s.robots), lambda s: [s.robot(i) for i in range(robots)]
-        )
+        fleet = fleets(scenarios, robots)
 
         def per_robot(attr: str) -> Array:
-            return np.array(per_distinct(fleets, id, lambda f: [getattr(r, attr) for r in f]))
+            return np.array(robot_rows(fleet, attr))
 
         effs = per_distinct(plants, id, lambda p: [p.efficiency_for(i) for i in range(robots)])
         slips = per_distinct(plants, id, lambda p: [(p.slip_for(i), _NONE) for i in range(robots)])

@@ -24,7 +24,7 @@ from formctl.controller import LAWS, Controller, ControllerParams, ControlOutput
 from formctl.differentiator import ORDER
 from formctl.disturbance import Disturbance
 from formctl.errors import InputError, RunError
-from formctl.loop.distinct import per_distinct
+from formctl.loop.distinct import fleets, per_distinct, robot_rows
 from formctl.loop.recorder import Recorder, TickRows
 from formctl.planning import Planner, References, formation_offsets
 from formctl.plant import Plant
@@ -147,12 +147,10 @@ def build_batch(scenarios: list[Scenario]) -> Batch:
     speed = np.array([s.trajectory.speed for s in scenarios])
     planner = Planner(paths, path_index, offsets, speed)
 
-    fleets = per_distinct(
-        scenarios, lambda s: id(s.robots), lambda s: [s.robot(i) for i in range(n)]
-    )
+    fleet = fleets(scenarios, n)
 
     def robot_array(attr: str) -> Array:
-        return np.array(per_distinct(fleets, id, lambda f: [getattr(r, attr) for r in f]), float)
+        return np.array(robot_rows(fleet, attr), float)
 
     delays = np.array(per_distinct(scenarios, _delay_key, _assumed_delays), np.intp)  # (B, 2)
     controllers = [s.controller for s in scenarios]

@@ -5,7 +5,7 @@ holds one plant, one formation and one fleet of robots, however many points."""
 from __future__ import annotations
 
 from collections.abc import Callable, Hashable, Sequence
-from typing import TypeVar
+from typing import Any, TypeVar
 
 T = TypeVar("T")
 S = TypeVar("S")
@@ -26,3 +26,17 @@ def per_distinct(
         else:
             out.append(memo.setdefault(k, row(x)))
     return out
+
+
+def fleets(scenarios: Sequence[Any], robots: int) -> list[list[Any]]:
+    """Each scenario's robots 0 … ``robots`` − 1 (`Scenario.robot`), made once per distinct
+    ``robots`` section (the list is shared by the scenarios of one)."""
+    return per_distinct(
+        scenarios, lambda s: id(s.robots), lambda s: [s.robot(i) for i in range(robots)]
+    )
+
+
+def robot_rows(fleet: Sequence[list[Any]], attr: str) -> list[list[Any]]:
+    """(B, N) values of the robots' ``attr`` in each of the B `fleets` (each distinct fleet
+    read once)."""
+    return per_distinct(fleet, id, lambda f: [getattr(r, attr) for r in f])

@@ -32,7 +32,7 @@ from numpy.typing import NDArray
 from formctl.errors import InputError
 from formctl.loop.columns import COLUMNS
 from formctl.results.export.run_data import RunData, VariantSeries
-from formctl.results.export.scene import FRAME, start_ns
+from formctl.results.export.scene import FRAME, heading_zw, start_ns
 from formctl.trajectory import dense_points
 
 Array = NDArray[Any]
@@ -103,20 +103,13 @@ class _Messages:
         return bytes(self.store.serialize_cdr(msg, kind))
 
 
-def _quaternion_zw(psi: Array) -> tuple[Array, Array]:
-    """z, w of the rotation by ψ (T,) [rad] about z, through math.sin and math.cos as
-    `_Messages.pose` (no vectorised libm to round differently)."""
-    half = [float(p) / 2 for p in psi]
-    return np.array([math.sin(h) for h in half]), np.array([math.cos(h) for h in half])
-
-
 def _pose_cdr(ns: Array, x: Array, y: Array, psi: Array) -> Array:
     """PoseStamped CDR (T,) `POSE_CDR` at Unix times ns (T,) [ns], x, y [m], heading ψ [rad]."""
     sec = ns // 1_000_000_000
     out = np.zeros(len(ns), POSE_CDR)
     out["cdr"], out["sec"], out["nanosec"] = _LITTLE_ENDIAN, sec, ns % 1_000_000_000
     out["frame"] = _FRAME
-    qz, qw = _quaternion_zw(psi)
+    qz, qw = heading_zw(psi)
     out["pose"][:, 0], out["pose"][:, 1], out["pose"][:, 5], out["pose"][:, 6] = x, y, qz, qw
     return out
 

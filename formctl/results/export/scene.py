@@ -96,6 +96,13 @@ def heading(psi: float) -> fm.Quaternion:
     return fm.Quaternion(x=0.0, y=0.0, z=math.sin(psi / 2), w=math.cos(psi / 2))
 
 
+def heading_zw(psi: Array) -> tuple[Array, Array]:
+    """z, w of `heading` at each ψ (T,) [rad], through math.sin and math.cos as `heading`
+    computes them (numpy's vectorised sin and cos may round differently)."""
+    half = [float(p) / 2 for p in np.asarray(psi, float)]
+    return np.array([math.sin(h) for h in half]), np.array([math.cos(h) for h in half])
+
+
 def pose(x: float, y: float, psi: float, z: float = 0.0) -> fm.Pose:
     """A planar pose: position (x, y, z) [m], heading ψ [rad] about z."""
     return fm.Pose(position=fm.Vector3(x=float(x), y=float(y), z=z), orientation=heading(psi))

@@ -11,7 +11,6 @@ math.cos (as in `scene.heading`), so no vectorised libm rounds differently.
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
@@ -46,15 +45,9 @@ def timestamp(field: int, ns: Array) -> Column:
     return message(field, varint(1, ns // 1_000_000_000), varint(2, ns % 1_000_000_000))
 
 
-def heading_zw(psi: Array) -> tuple[Array, Array]:
-    """z, w of the rotation by ψ (T,) [rad] about z, as `scene.heading` computes them."""
-    half = [float(p) / 2 for p in np.asarray(psi, float)]
-    return np.array([math.sin(h) for h in half]), np.array([math.cos(h) for h in half])
-
-
 def pose(field: int, x: Array, y: Array, z: float, q: tuple[Array, Array] | None) -> Column:
-    """A ``foxglove.Pose`` field: position (x, y, z) (T,) [m], rotation about z by its `heading_zw`
-    q (None: none)."""
+    """A ``foxglove.Pose`` field: position (x, y, z) (T,) [m], rotation about z by its
+    `scene.heading_zw` q (None: none)."""
     rows = len(x)
     qz, qw = q if q is not None else (np.zeros(rows), np.ones(rows))
     return message(
@@ -67,7 +60,7 @@ def pose(field: int, x: Array, y: Array, z: float, q: tuple[Array, Array] | None
 def pose_in_frame(ns: Array, x: Array, y: Array, psi: Array) -> Column:
     """`scene.pose_in_frame` of every tick: (T,) each."""
     return cat(
-        timestamp(1, ns), string(2, scene.FRAME, len(ns)), pose(3, x, y, 0.0, heading_zw(psi))
+        timestamp(1, ns), string(2, scene.FRAME, len(ns)), pose(3, x, y, 0.0, scene.heading_zw(psi))
     )
 
 
@@ -79,7 +72,7 @@ def frame_transforms(variant: str, ns: Array, poses: Array) -> Column:
     for i in range(n):
         x, y, psi = (poses[:, i, k] for k in range(3))
         known = np.asarray(np.isfinite(poses[:, i, :]).all(axis=1))
-        qz, qw = heading_zw(psi)
+        qz, qw = scene.heading_zw(psi)
         transform = message(
             1,
             timestamp(1, ns),
@@ -99,7 +92,7 @@ def tick_scene(variant: str, ns: Array, poses: Array, refs: Array) -> Column:
     arrows, spheres, bodies = [], [], []
     for i in range(n):
         x, y, psi = (poses[:, i, k] for k in range(3))
-        q = heading_zw(psi)
+        q = scene.heading_zw(psi)
         arrow = fm.ArrowPrimitive(
             shaft_length=0.05,
             shaft_diameter=0.008,
