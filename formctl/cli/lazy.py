@@ -98,16 +98,16 @@ class LazyGroup(TyperGroup):
         return items + super(TyperGroup, self).shell_complete(ctx, incomplete)
 
     def resolve_command(self, ctx: Any, args: list[str]) -> Any:
-        """As typer's, with "did you mean" drawn from every command in the table."""
+        """As typer's, with "did you mean" drawn from every command in the table (click's own
+        suggestion draws from the commands loaded so far in this process: in a process that
+        ran some commands before, it names one of those)."""
         try:
             return super().resolve_command(ctx, args)
         except UsageError as exc:
-            names = self.list_commands(ctx)
-            if args and "Did you mean" not in exc.message:
-                close = difflib.get_close_matches(args[0], names)
-                if close:
-                    hint = ", ".join(repr(m) for m in close)
-                    exc.message = f"{exc.message.rstrip('.')}. Did you mean {hint}?"
+            if args and exc.message.startswith("No such command"):
+                close = difflib.get_close_matches(args[0], self.list_commands(ctx))
+                hint = f" Did you mean {', '.join(repr(m) for m in close)}?" if close else ""
+                exc.message = f"No such command {args[0]!r}.{hint}"
             raise
 
 

@@ -127,6 +127,13 @@ def test_shell_completion_is_on_and_completes_command_names():
 def test_a_mistyped_command_gets_a_did_you_mean():
     res = cli("valdate", "x.yaml")
     assert res.exit_code == 2 and "Did you mean 'validate'" in res.output
+    # the suggestion is drawn from every command, not only from those this process ran before
+    assert cli("evaluate", "--help").exit_code == 0
+    res = cli("valdate", "x.yaml")
+    assert res.exit_code == 2 and "Did you mean 'validate'" in res.output, res.output
+    res = cli("zzzzzz")
+    assert res.exit_code == 2 and "No such command 'zzzzzz'." in res.output
+    assert "Did you mean" not in res.output
 
 
 # --------------------------------------------------------------------------------------------
