@@ -2,8 +2,8 @@
 message through the libraries' own writers (``mcap.writer.Writer.add_message`` with
 `formctl.results.export.scene`'s messages, rosbags' ``Writer.write`` with its CDR serializer):
 byte for byte, on a 10 s column3 run (1000 ticks a variant), on the same run with poses not
-known (NaN), exact zeros and −0 in it and a variant cut short (as a diverged one is), in small
-chunks and blocks so that chunk and block boundaries fall everywhere.
+known (NaN), exact zeros and −0 in it and a variant cut short (as a diverged one is), and on its
+first 240 ticks in small chunks and blocks, so that chunk and block boundaries fall everywhere.
 """
 
 from __future__ import annotations
@@ -47,9 +47,15 @@ def run(tmp_path_factory: pytest.TempPathFactory) -> RunData:
     return read_run(json.loads(r.stdout)["run_dir"])
 
 
-def hostile(data: RunData) -> RunData:
+def head(data: RunData, ticks: int) -> RunData:
+    """The run's first ``ticks`` ticks of each variant."""
+    cut = [dataclasses.replace(v, t=v.t[:ticks], values=v.values[:ticks]) for v in data.variants]
+    return dataclasses.replace(data, variants=tuple(cut))
+
+
+def hostile(data: RunData, cut_to: int = 517) -> RunData:
     """The run with robot 0's pose unknown at ticks 3…5, exact zeros and −0 in poses,
-    references and signals, and the second variant cut to 517 ticks."""
+    references and signals, and the second variant cut to ``cut_to`` ticks."""
     a, b = data.variants
     values = a.values.copy()
     ix, iy, ip = (COLUMNS.index(c) for c in ("x", "y", "psi"))
@@ -59,7 +65,7 @@ def hostile(data: RunData) -> RunData:
     values[11, :, COLUMNS.index("x_ref")] = 0.0
     values[12, 0, COLUMNS.index("theta_v")] = np.inf
     values[13, 2, COLUMNS.index("formation_error")] = -0.0
-    cut = dataclasses.replace(b, t=b.t[:517], values=b.values[:517])
+    cut = dataclasses.replace(b, t=b.t[:cut_to], values=b.values[:cut_to])
     return dataclasses.replace(data, variants=(dataclasses.replace(a, values=values), cut))
 
 
@@ -137,10 +143,19 @@ def bag_one_by_one(data: RunData, target: Path) -> None:
                         w.write(conns[f"{base}/{name}"], ns, m.cdr(msg, rosbag.FLOAT))
 
 
-@pytest.mark.parametrize("chunk_size, block", [(mcap_chunks.CHUNK_SIZE, 2000), (40_000, 7)])
+#: (chunk size [B], block [ticks], ticks kept of each variant): the whole run in the writer's
+#: own sizes, and its first 240 ticks (19 chunks of 40 kB a variant, the cut variant 173
+#: ticks) in blocks of 7 ticks, so block and chunk boundaries fall at every offset of each other.
+#: A block costs the writer its numpy calls whatever its length, so small blocks go on a short run.
+SIZES = [(mcap_chunks.CHUNK_SIZE, 2000, None), (40_000, 7, 240)]
+
+
+@pytest.mark.parametrize("chunk_size, block, ticks", SIZES)
 @pytest.mark.parametrize("damaged", [False, True])
-def test_mcap_is_the_file_add_message_writes(run, monkeypatch, chunk_size, block, damaged):
-    data = hostile(run) if damaged else run
+def test_mcap_is_the_file_add_message_writes(run, monkeypatch, chunk_size, block, ticks, damaged):
+    data = run if ticks is None else head(run, ticks)
+    if damaged:
+        data = hostile(data) if ticks is None else hostile(data, cut_to=173)
     monkeypatch.setattr(mcap_chunks, "CHUNK_SIZE", chunk_size)
     monkeypatch.setattr(mcap_file, "BLOCK_TICKS", block)
     f = io.BytesIO()
