@@ -29,8 +29,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
 
-import pandas as pd
-
 from formctl.backends.epuck.backend import EpuckBackend
 from formctl.backends.epuck.trackers import parse_pose_spec
 from formctl.backends.epuck.truth import check_truth
@@ -302,7 +300,7 @@ def drive_experiment(
             return DriveOutcome(None, None, backend.summary(), 0, None, signal, True)
         raise RunError("the run ended before its first tick; nothing was recorded")
     folder = ResultFolder.create(root, s.name, name=None if label is None else label.name)
-    folder.write_csv("link.csv", pd.DataFrame(backend.link_table()))
+    folder.write_csv("link.csv", backend.link_table())
     extra: dict[str, Any] = {
         "poses": backend.measured_on,
         "truth": config.truth,

@@ -118,3 +118,39 @@ def test_small_and_single_column_tables():
     assert csv_bytes(empty) == b"a,b\n"
     mixed = {"a": [1, True, None, "x"], "b": [0.1, 0.2, 0.3, 0.4]}
     assert csv_bytes(mixed) == pandas_bytes(mixed)
+
+
+def test_a_drives_link_table_gives_pandas_bytes():
+    """link.csv: the columns `LinkLog` records (ints, floats with NaN and inf, booleans), and
+    a drive that recorded no row."""
+    from formctl.backends.epuck.linklog import LINK_COLUMNS, LinkLog
+
+    log = LinkLog()
+    assert csv_bytes(log.table()) == pandas_bytes(log.table())
+    rng = np.random.default_rng(5)
+    for tick in range(40):
+        for robot in range(3):
+            latency = [float("nan"), float("inf"), rng.uniform(0.5, 90.0)][tick % 3]
+            log.rows.append(
+                (
+                    tick,
+                    tick * 0.05 + 1e-10 * robot,
+                    robot,
+                    int(rng.integers(-1000, 1001)),
+                    -int(rng.integers(0, 1001)),
+                    bool(tick % 5 == 0),
+                    tick > 30,
+                    latency,
+                    tick // 7,
+                    0,
+                    tick // 3,
+                    -1 if tick < 2 else 3650,
+                    int(rng.integers(-32768, 32768)),
+                    0,
+                    max(rng.normal(0.0, 3.0), 0.0),
+                    tick // 11,
+                )
+            )
+    table = log.table()
+    assert list(table) == list(LINK_COLUMNS)
+    assert csv_bytes(table) == pandas_bytes(table)
