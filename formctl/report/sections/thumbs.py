@@ -38,6 +38,10 @@ FULL_WIDTH = 960
 #: WebP quality of a thumbnail (0-100; 75: lines and colours as drawn, text blurred as at any
 #: thumbnail size).
 THUMB_QUALITY = 75
+#: libwebp's effort (0-6), its default: the same quality; on the three figures of a column3 run
+#: 20 ms a thumbnail and 2.5 % more bytes than at 6, which took 41 ms (a report of 200 runs
+#: makes 600 thumbnails).
+THUMB_METHOD = 4
 #: Files up to this size are embedded in the HTML [bytes].
 EMBED_BYTES = 256 * 1024
 #: How the page explains its links, in each mode.
@@ -69,7 +73,7 @@ def thumbnail(png: bytes, width: int = THUMB_WIDTH) -> bytes:
         height = max(1, round(im.height * width / im.width))
         small = im.convert("RGB").resize((width, height), Image.Resampling.LANCZOS)
         out = io.BytesIO()
-        small.save(out, format="WEBP", quality=THUMB_QUALITY, method=6)
+        small.save(out, format="WEBP", quality=THUMB_QUALITY, method=THUMB_METHOD)
         return out.getvalue()
 
 
