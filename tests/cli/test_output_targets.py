@@ -18,7 +18,8 @@ from typer.testing import CliRunner
 
 from formctl.cli import app
 
-RUN = ["--set", "time.duration=1", "--set", "time.settle=0.5", "--no-plots", "--json"]
+#: Short runs with their figures (the reports below then copy them instead of drawing them again).
+RUN = ["--set", "time.duration=1", "--set", "time.settle=0.5", "--json"]
 
 
 def cli(*args: str) -> tuple[int, str, str]:
