@@ -10,6 +10,11 @@
   and a sweep record it: their scenario is a file);
 * ``python`` and the versions of the libraries the numbers depend on (`LIBRARIES`, read from
   the installed distributions' metadata: nothing is imported for it);
+
+formctl's own checkout and the libraries' versions are read once per process (the code a
+process runs is the code it loaded; each read cost 5-10 ms, which a process running many
+runs, a test suite or a notebook, paid every time); the scenario's repository is asked anew
+for every result, since a lab commits its scenarios between runs.
 * ``command``: the command line as typed (``shlex.join`` of ``sys.argv``), ``host`` and
   ``platform``;
 * ``started`` and ``finished``: ISO 8601 local times with their UTC offset
@@ -21,6 +26,7 @@ provenance never stops a run.
 
 from __future__ import annotations
 
+import functools
 import platform
 import shlex
 import socket
@@ -51,7 +57,12 @@ def epoch(stamp: str) -> float:
 
 
 def library_versions() -> dict[str, str | None]:
-    """Installed version of each of `LIBRARIES` (None: not installed)."""
+    """Installed version of each of `LIBRARIES` (None: not installed), read once per process."""
+    return dict(_library_versions())
+
+
+@functools.cache
+def _library_versions() -> dict[str, str | None]:
     out: dict[str, str | None] = {}
     for name in LIBRARIES:
         try:
@@ -76,17 +87,33 @@ def _git(*args: str, where: Path = _SOURCE) -> str | None:
 
 
 def git_state(where: Path | None = None) -> dict[str, Any] | None:
-    """``{"commit": sha, "dirty": bool}`` of the checkout formctl runs from, or of the
-    repository holding the folder ``where`` (git looks up from it); None outside one."""
+    """``{"commit": sha, "dirty": bool}`` of the checkout formctl runs from (read once per
+    process), or of the repository holding the folder ``where`` (git looks up from it); None
+    outside one."""
     if where is None:
-        where = _SOURCE
-        if not (_SOURCE / ".git").exists():  # an installed package: site-packages is no checkout
-            return None
-    commit = _git("rev-parse", "HEAD", where=where)
-    if not commit:
+        state = _own_git_state()
+        return None if state is None else dict(state)
+    return _git_state(where)
+
+
+@functools.cache
+def _own_git_state() -> dict[str, Any] | None:
+    if not (_SOURCE / ".git").exists():  # an installed package: site-packages is no checkout
         return None
-    status = _git("status", "--porcelain", "--untracked-files=no", where=where)
-    return {"commit": commit, "dirty": bool(status) if status is not None else None}
+    return _git_state(_SOURCE)
+
+
+def _git_state(where: Path) -> dict[str, Any] | None:
+    """One ``git status`` (porcelain v2, git 2.11 on): its ``# branch.oid`` header is the
+    commit, any other line a change to a tracked file."""
+    status = _git("status", "--porcelain=v2", "--branch", "--untracked-files=no", where=where)
+    if status is None:
+        return None
+    lines = status.splitlines()
+    commit = next((x.split()[2] for x in lines if x.startswith("# branch.oid ")), None)
+    if commit is None or commit == "(initial)":  # a repository without a commit yet
+        return None
+    return {"commit": commit, "dirty": any(not x.startswith("#") for x in lines)}
 
 
 def command_line() -> str:

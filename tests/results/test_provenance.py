@@ -83,3 +83,26 @@ def test_a_formation_of_one_has_no_formation_metrics_and_is_judged_by_its_path()
                 assert v[key] is None, key
         assert v["formation_pass"] is None and v["pass"] == v["path_pass"]
     assert adaptive["path_deviation_max_m"] is not None
+
+
+def test_a_repositorys_state_is_its_commit_and_whether_a_tracked_file_changed(tmp_path):
+    from formctl.results.provenance import git_state
+
+    def git(*args: str) -> str:
+        done = subprocess.run(["git", "-C", str(tmp_path), *args], capture_output=True,
+                              text=True, check=True)  # fmt: skip
+        return done.stdout.strip()
+
+    git("init", "-q")
+    git("config", "user.email", "lab@example.org")
+    git("config", "user.name", "lab")
+    (tmp_path / "lab.yaml").write_text("name: lab\n")
+    assert git_state(tmp_path) is None  # no commit yet
+    git("add", "lab.yaml")
+    git("commit", "-q", "-m", "scenarios")
+    head = git("rev-parse", "HEAD")
+    (tmp_path / "notes.txt").write_text("untracked\n")
+    assert git_state(tmp_path) == {"commit": head, "dirty": False}  # untracked files aside
+    (tmp_path / "lab.yaml").write_text("name: changed\n")
+    assert git_state(tmp_path) == {"commit": head, "dirty": True}
+    assert git_state(tmp_path.parent / "nowhere") is None
