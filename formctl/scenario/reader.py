@@ -37,7 +37,12 @@ MAX_NODES = 100_000
 Lines = dict[tuple[Any, ...], int]
 
 
-class _Loader(yaml.SafeLoader):
+#: libyaml's parser where PyYAML was built with it (its wheels are), else PyYAML's own: the
+#: same events, nodes and marks; column3.yaml read in 1.1 ms of CPU instead of 10.
+_SafeLoader: type[yaml.SafeLoader] = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
+class _Loader(_SafeLoader):  # type: ignore[valid-type, misc]
     """SafeLoader that reads ``1e-3`` as a float (YAML 1.1 demands a dot and a signed exponent)."""
 
 
@@ -77,6 +82,8 @@ def _yaml_problem(exc: yaml.YAMLError, origin: str, text: str) -> ScenarioError:
     if isinstance(exc, yaml.MarkedYAMLError):
         mark = exc.problem_mark or exc.context_mark
         line = mark.line + 1 if mark is not None else 1
+        if "maximum nesting depth" in str(exc.problem):  # libyaml's own bound, far beyond ours
+            return ScenarioError(f"{origin}:{line}: nested deeper than {MAX_DEPTH} levels")
         msg = f"{origin}:{line}: malformed YAML: {_one_line(exc.problem or exc)}"
         ctx = exc.context_mark
         if ctx is not None and exc.context and ctx.line + 1 != line:
