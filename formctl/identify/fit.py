@@ -13,7 +13,7 @@ from formctl.identify.channel import Channel, Window, refine
 from formctl.identify.estimates import ChannelFit, Estimate, Identified
 from formctl.identify.noise import noise_of
 from formctl.identify.prediction import delayed, lagged
-from formctl.identify.recording import CHANNELS, Array, Recording
+from formctl.identify.recording import CHANNELS, OFF_PERIOD, Array, Recording
 from formctl.identify.wheels import WHEELS, to_wheels
 
 #: Smallest RMS change of the predicted velocity, relative to its RMS, that one tick more
@@ -25,6 +25,10 @@ EXCITATION = 0.01
 #: Smallest RMS of a channel's command changes for its efficiency to be identified
 #: [m/s, rad/s]: a tenth of a wheel step per tick; the wheel channels' [m/s] like v's.
 MIN_COMMAND = (1e-3, 1e-2)
+
+#: Smallest share of the velocity samples that must be on time (`Recording.kept`) for a
+#: fixed-period plant to be fitted to them.
+MIN_KEPT = 0.5
 
 
 class NotExcitedError(InputError):
@@ -77,7 +81,14 @@ def identify(
         y = meas[..., j] + (0.0 if m is None else m[..., j])
         chans[name] = Channel(y, u, dt, bias, box)
     D = max(0, min(int(round(max_delay / dt)), ticks // 4))
-    ones = np.ones(ticks)
+    kept = rec.kept(box)  # None: every tick on time, every sample counts
+    ones = np.ones(ticks) if kept is None else kept
+    if kept is not None and kept.sum() < MIN_KEPT * ticks:
+        raise NotExcitedError(
+            f"{ticks - int(kept.sum())} of the recording's {ticks} velocity samples are within "
+            f"{box} tick(s) of a late tick (its interval off the {dt:g} s period by more than "
+            f"{OFF_PERIOD:.0%}); a fixed-period plant needs at least {MIN_KEPT:.0%} of them"
+        )
 
     def best_delay(w: Array, candidates: range) -> tuple[int, dict[str, int]]:
         costs, grids = [], []
@@ -99,9 +110,12 @@ def identify(
         z = delayed(ch.pred(tau)[None], d)[..., d:]
         sse, K, b = ch.sse(z, ones[d:])
         y = ch.y[:, d:]
-        tss = float(((y - y.mean()) ** 2).sum())
+        if kept is None:
+            tss, size = float(((y - y.mean()) ** 2).sum()), y.size
+        else:
+            tss, size = ch.tss(np.concatenate([np.zeros(d), kept[d:]])), y.shape[0] * kept[d:].sum()
         fits[name] = (tau, float(K[0]), float(b[0]), 1.0 - float(sse[0]) / tss,
-                      math.sqrt(float(sse[0]) / y.size))  # fmt: skip
+                      math.sqrt(float(sse[0]) / size))  # fmt: skip
 
     excitation = _excitation(chans, d, fits, dt)
     # One lag drives both wheels: a recording that excites it in one channel identifies it
@@ -132,6 +146,8 @@ def identify(
         w = np.zeros(ticks)
         for s in rng.integers(0, starts, nblocks):
             w[s : s + block] += 1.0
+        if kept is not None:
+            w *= kept
         costs = [sum(boot[c].cost(i, w) for c in chans) for i in range(len(near))]
         i = int(np.argmin(costs))
         delays.append(near[i])
@@ -166,6 +182,12 @@ def identify(
     fit.slip, fit.wheel_noise, why = noise_of(rec, fit, resamples, seed, white=box == 1)
     if why is not None:
         fit.notes["wheel noise"] = why
+    if kept is not None:
+        fit.notes["late ticks"] = (
+            f"{ticks - int(kept.sum())} of {ticks} velocity samples left out: within {box} "
+            f"tick(s) of a tick whose interval was off the {dt:g} s period by more than "
+            f"{OFF_PERIOD:.0%} (a missed deadline)"
+        )
     return fit
 
 

@@ -18,6 +18,12 @@ Array = NDArray[Any]  # float arrays; shapes are in the docstrings
 CHANNELS = ("v", "omega")
 
 
+#: A tick interval off the period by more than this fraction of it is late (`Recording.late`):
+#: a drive that meets its deadlines keeps every interval within about 7 % of the period (21.4 ms
+#: at most of 20 on excite3); one that missed a deadline waited 70 ms or more.
+OFF_PERIOD = 0.25
+
+
 @dataclass(frozen=True)
 class Recording:
     """N robots' recording at a fixed control period.
@@ -26,7 +32,9 @@ class Recording:
     disturbance [m/s, rad/s], or None where it is unknown; substeps: of the simulator;
     half_axle (N,) [m]: half of each robot's wheel base L/2 (the wheel channels' conversion);
     commands: the file the commands were read from (``link.csv``: the wheels a drive sent);
-    mps (N,) [m/step]: each wheel's travel per motor step."""
+    mps (N,) [m/step]: each wheel's travel per motor step; late (T − 1,) bool: the ticks whose
+    interval was off the period by more than `OFF_PERIOD` (a drive that missed deadlines), or
+    None where every tick kept it."""
 
     dt: float
     pose: Array
@@ -36,6 +44,17 @@ class Recording:
     half_axle: Array | None = None
     commands: str = "timeseries.csv"
     mps: Array | None = None
+    late: Array | None = None
+
+    def kept(self, box: int = 1) -> Array | None:
+        """Weights (T − 1,) of the velocity samples a fixed-period plant explains: 0 within
+        ``box`` samples of a late tick (over a late interval the robots ran their commands
+        longer than one period, and a box average of ``box`` samples spreads it), 1
+        elsewhere; None where no tick was late."""
+        if self.late is None or not self.late.any():
+            return None
+        near = np.convolve(self.late.astype(float), np.ones(2 * box + 1), mode="same")
+        return (near == 0).astype(float)
 
     def steps(self) -> Array:
         """Each robot's wheel travel per motor step (N, 1) [m/step] (the e-puck2's where the
@@ -152,9 +171,10 @@ def read_run(folder: Path, variant: str = "adaptive", link: bool = True) -> Reco
             f"{csv}: poses and commands must be finite on every tick (a drive's stale truth "
             "poses are empty)"
         )
+    late = np.abs(np.diff(t) - dt) > OFF_PERIOD * dt
     return Recording(
         dt=dt, pose=pose, u=u, m=m, substeps=max(substeps, 1), half_axle=half_axle,
-        commands=commands, mps=mps,
+        commands=commands, mps=mps, late=late if late.any() else None,
     )  # fmt: skip
 
 
