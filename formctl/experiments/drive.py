@@ -22,9 +22,10 @@ whose ``failure`` (a `RunError` that ended the drive after the folder was writte
 
 from __future__ import annotations
 
+import gc
 import math
-from collections.abc import Callable, Sequence
-from contextlib import AbstractContextManager, nullcontext
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import AbstractContextManager, contextmanager, nullcontext
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
@@ -69,6 +70,22 @@ class Pausable(Protocol):
     def pausing(self) -> bool: ...
 
     def suspend(self) -> None: ...
+
+
+@contextmanager
+def heap_held() -> Iterator[None]:
+    """The objects that exist when a drive's loop starts held out of Python's cyclic collector
+    until it ends (`gc.freeze`), so a full collection never stops the loop to search them: in a
+    process that imported much (a test run, a notebook: 200,000 objects) one took 80-90 ms, a
+    missed 20 ms deadline and a late tick. `formctl drive` froze them already (`formctl.cli.main`)
+    and keeps them so; a process that had frozen nothing gets them back afterwards."""
+    before = gc.get_freeze_count()
+    gc.freeze()
+    try:
+        yield
+    finally:
+        if before == 0:
+            gc.unfreeze()
 
 
 @dataclass
@@ -281,10 +298,11 @@ def drive_experiment(
             observer[0](*tick)
 
         try:
-            result = run_loop(
-                batch, backend, rec, s.time.ticks, ticked, stop, keep_errors=True,
-                on_tick=None if watch is None else on_tick,
-            )  # fmt: skip
+            with heap_held():
+                result = run_loop(
+                    batch, backend, rec, s.time.ticks, ticked, stop, keep_errors=True,
+                    on_tick=None if watch is None else on_tick,
+                )  # fmt: skip
         finally:
             backend.close()
     signal = flag() if flag is not None else None

@@ -178,3 +178,32 @@ def test_the_mu_warning_counts_the_outer_loop_through_the_camera_delay():
     assert "5 tick(s) of delay" in text and "below mu = 0.408 s" in text
     check_mu(load_scenario(real, ["plant.pose_delay=0.2", "controller.mu=0.7"]), notices.append)
     assert len(notices) == 1
+
+
+def test_a_drives_loop_holds_the_heap_out_of_the_collector_and_gives_it_back():
+    """Objects made before the loop are not searched by a collection during it (a full one took
+    80-90 ms in a process of 200,000 objects); a process that had frozen none gets its heap back,
+    one that had (`formctl drive`, after its imports) keeps it frozen."""
+    import gc
+
+    from formctl.experiments.drive import heap_held
+
+    frozen_here = gc.get_freeze_count()  # a command's main() run in this process froze some
+    gc.unfreeze()
+    try:
+        kept = [[i] for i in range(1000)]
+        assert any(o is kept for o in gc.get_objects())
+        with heap_held():
+            assert not any(o is kept for o in gc.get_objects())  # what a collection searches
+            during = [[i] for i in range(10)]
+            assert any(o is during for o in gc.get_objects())  # the loop's own: searched
+        assert gc.get_freeze_count() == 0 and any(o is kept for o in gc.get_objects())
+        gc.freeze()
+        frozen = gc.get_freeze_count()
+        with heap_held():
+            pass
+        assert gc.get_freeze_count() >= frozen  # still frozen, as `formctl drive` left it
+    finally:
+        gc.unfreeze()
+        if frozen_here:
+            gc.freeze()
