@@ -82,7 +82,7 @@ def identify(
         chans[name] = Channel(y, u, dt, bias, box)
     D = max(0, min(int(round(max_delay / dt)), ticks // 4))
     kept = rec.kept(box)  # None: every tick on time, every sample counts
-    ones = np.ones(ticks) if kept is None else kept
+    weights = np.ones(ticks) if kept is None else kept
     if kept is not None and kept.sum() < MIN_KEPT * ticks:
         raise NotExcitedError(
             f"{ticks - int(kept.sum())} of the recording's {ticks} velocity samples are within "
@@ -103,12 +103,12 @@ def identify(
         i = int(np.argmin(costs))
         return candidates[i], grids[i]
 
-    d, grid = best_delay(ones, range(D + 1))
+    d, grid = best_delay(weights, range(D + 1))
     fits: dict[str, tuple[float, float, float, float, float]] = {}
     for name, ch in chans.items():
-        tau = refine(ch, d, ones, grid[name])
+        tau = refine(ch, d, weights, grid[name])
         z = delayed(ch.pred(tau)[None], d)[..., d:]
-        sse, K, b = ch.sse(z, ones[d:])
+        sse, K, b = ch.sse(z, weights[d:])
         y = ch.y[:, d:]
         if kept is None:
             tss, size = float(((y - y.mean()) ** 2).sum()), y.size

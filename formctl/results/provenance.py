@@ -11,14 +11,15 @@
 * ``python`` and the versions of the libraries the numbers depend on (`LIBRARIES`, read from
   the installed distributions' metadata: nothing is imported for it);
 
-formctl's own checkout and the libraries' versions are read once per process (the code a
-process runs is the code it loaded; each read cost 5-10 ms, which a process running many
-runs, a test suite or a notebook, paid every time); the scenario's repository is asked anew
-for every result, since a lab commits its scenarios between runs.
 * ``command``: the command line as typed (``shlex.join`` of ``sys.argv``), ``host`` and
   ``platform``;
 * ``started`` and ``finished``: ISO 8601 local times with their UTC offset
   (``2026-12-15T11:23:32+01:00``).
+
+formctl's own checkout and the libraries' versions are read once per process (the code a
+process runs is the code it loaded; each read cost 5-10 ms, which a process running many
+runs, a test suite or a notebook, paid every time); the scenario's repository is asked anew
+for every result, since a lab commits its scenarios between runs.
 
 Git is asked with a 2 s limit and a missing git, a non-checkout or a timeout give ``git: null``:
 provenance never stops a run.

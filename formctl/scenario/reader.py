@@ -82,7 +82,7 @@ def _yaml_problem(exc: yaml.YAMLError, origin: str, text: str) -> ScenarioError:
     if isinstance(exc, yaml.MarkedYAMLError):
         mark = exc.problem_mark or exc.context_mark
         line = mark.line + 1 if mark is not None else 1
-        if "maximum nesting depth" in str(exc.problem):  # libyaml's own bound, far beyond ours
+        if "maximum nesting depth" in str(exc.problem):  # libyaml's scanner, reading ahead
             return ScenarioError(f"{origin}:{line}: nested deeper than {MAX_DEPTH} levels")
         msg = f"{origin}:{line}: malformed YAML: {_one_line(exc.problem or exc)}"
         ctx = exc.context_mark
