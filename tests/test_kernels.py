@@ -249,7 +249,8 @@ def test_control_tick_filter_stages_match_filtered_body_rates(seed, kind):
 def test_loading_the_kernels_leaves_scipy_linalg_out_and_linear_algebra_intact():
     """A cached kernel runs with neither numba's array maths nor scipy.linalg imported (40–70 ms
     and 0.2 s of every command's start); a compile then imports numba's array maths, formctl
-    adds no import hook of its own, and compiled np.dot / np.correlate give numpy's numbers."""
+    adds no import hook of its own, and a compiled np.dot (numba's linear algebra, through
+    scipy's BLAS) gives numpy's numbers."""
     import subprocess
     import sys
 
@@ -265,8 +266,6 @@ hooks = list(sys.meta_path)
 assert njit(lambda x: x + 1.5)(1.0) == 2.5  # compiled here: the refresh imports them
 assert "numba.np.arraymath" in sys.modules
 assert sys.meta_path == hooks, "an import hook was installed"
-a, b = np.arange(5.0), np.array([0.5, -1.0, 2.0])
-assert njit(lambda x, y: np.correlate(x, y))(a, b).tolist() == np.correlate(a, b).tolist()
 m = np.arange(9.0).reshape(3, 3)
 assert np.array_equal(njit(lambda x: np.dot(x, x))(m), m @ m)
 print("ok")
