@@ -17,29 +17,36 @@ from formctl.experiments.recording.limits import MAX_CHUNK_BYTES, decompressed_b
 
 
 class BoundedFile:
-    """A binary file whose ``read(n)`` never asks for more than the bytes left in it."""
+    """A binary file whose ``read(n)`` never asks for more than the bytes left in it. It keeps
+    its own position (the file is read through it alone, from where it stood when given):
+    mcap's stream reader reads a record field by field, half a million reads for a minute of
+    poses, and asking the file each time took a fifth of the reading."""
 
     def __init__(self, f: BinaryIO, where: str):
         self.f = f
         self.where = where
         self.size = os.fstat(f.fileno()).st_size
+        self.pos = f.tell()
 
     def read(self, n: int = -1) -> bytes:
-        left = self.size - self.f.tell()
+        left = self.size - self.pos
         if n is None or n < 0:
             n = left
         if n > left:
             raise InputError(
-                f"{self.where}: at byte {self.f.tell()}: a record declares {n:,} bytes, "
+                f"{self.where}: at byte {self.pos}: a record declares {n:,} bytes, "
                 f"the file has {left:,} left (truncated or damaged)"
             )
-        return self.f.read(n)
+        data = self.f.read(n)
+        self.pos += len(data)
+        return data
 
     def tell(self) -> int:
-        return self.f.tell()
+        return self.pos
 
     def seek(self, pos: int, whence: int = 0) -> int:
-        return self.f.seek(pos, whence)
+        self.pos = self.f.seek(pos, whence)
+        return self.pos
 
 
 class Budget:

@@ -14,6 +14,7 @@ without their metadata.
 from __future__ import annotations
 
 import json
+import struct
 from collections.abc import Iterator
 from io import BytesIO
 from pathlib import Path
@@ -24,28 +25,41 @@ from formctl.experiments.recording.bounded import BoundedFile, Budget, inflate
 from formctl.experiments.recording.limits import MAX_MESSAGE_BYTES, MAX_RECORD_BYTES
 from formctl.experiments.recording.samples import Attr, Samples, ros2_types
 
+#: A record's opcode and length: the nine bytes before its body.
+_HEAD = struct.Struct("<BQ")
+#: A message record's fields before its data: channel id, sequence, log and publish time [ns].
+_MESSAGE = struct.Struct("<HIQQ")
+
 
 def _records(data: bytes, where: str) -> Iterator[Any]:
-    """The schema, channel and message records of one decompressed chunk."""
+    """The schema, channel and message records of one decompressed chunk. Messages, nearly
+    every record, are unpacked here (the fields `mcap.records.Message.read` reads, at a fifth
+    of its cost); schemas and channels by mcap."""
     from mcap.data_stream import ReadDataStream
     from mcap.opcode import Opcode
     from mcap.records import Channel, Message, Schema
 
     pos, n = 0, len(data)
     view = memoryview(data)
+    head, fields = _HEAD.unpack_from, _MESSAGE.unpack_from
     while pos < n:
         if n - pos < 9:
             raise InputError(f"{where}: a record header cut short at byte {pos}")
-        opcode = data[pos]
-        length = int.from_bytes(data[pos + 1 : pos + 9], "little")
+        opcode, length = head(data, pos)
         if length > n - pos - 9:
             raise InputError(f"{where}: a record of {length:,} bytes overruns its chunk")
-        body = ReadDataStream(BytesIO(view[pos + 9 : pos + 9 + length]))
         if opcode == Opcode.MESSAGE:
             if length > MAX_MESSAGE_BYTES or length < 22:
                 raise InputError(f"{where}: a message of {length:,} bytes (limit 22…1 MiB)")
-            yield Message.read(body, length)
-        elif opcode == Opcode.SCHEMA:
+            channel_id, sequence, log_time, publish_time = fields(data, pos + 9)
+            yield Message(
+                channel_id=channel_id, sequence=sequence, log_time=log_time,
+                publish_time=publish_time, data=data[pos + 31 : pos + 9 + length],
+            )  # fmt: skip
+            pos += 9 + length
+            continue
+        body = ReadDataStream(BytesIO(view[pos + 9 : pos + 9 + length]))
+        if opcode == Opcode.SCHEMA:
             yield Schema.read(body)
         elif opcode == Opcode.CHANNEL:
             yield Channel.read(body)
@@ -113,6 +127,9 @@ def from_mcap(path: Path, samples: Samples) -> None:
     # channel without its metadata; ids are 16 bits, so at most 65,536 of each
     schemas: dict[int, Any] = {}
     channels: dict[int, Any] = {}
+    # channel id -> (channel, its schema, the schema's name) where its messages are read, else
+    # None; what the records so far define (a schema or channel record met again resets it)
+    reading: dict[int, tuple[Any, Any, str] | None] = {}
     for record in mcap_records(path):
         if isinstance(record, Schema):
             if len(record.data) > MAX_MESSAGE_BYTES:
@@ -120,50 +137,58 @@ def from_mcap(path: Path, samples: Samples) -> None:
                     f"{path}: schema {record.name[:80]!r} of {len(record.data):,} bytes"
                 )
             schemas[record.id] = record if samples.wanted(record.name) else None
-        elif isinstance(record, Channel):
+            reading.clear()
+            continue
+        if isinstance(record, Channel):
             channels[record.id] = Channel(
                 id=record.id, schema_id=record.schema_id, topic=record.topic,
                 message_encoding=record.message_encoding, metadata={},
             )  # fmt: skip
-        elif isinstance(record, Message):
+            reading.pop(record.id, None)
+            continue
+        if not isinstance(record, Message):
+            continue
+        if record.channel_id not in reading:
             channel = channels.get(record.channel_id)
             if channel is None:
                 raise InputError(f"{path}: a message on channel {record.channel_id}, never defined")
             schema = schemas.get(channel.schema_id)
             name = schema.name if schema is not None else ""
-            if not samples.wanted(name):
-                continue
-            if channel.message_encoding == "cdr":
-                store = store or ros2_types()
-                msg = store.deserialize_cdr(record.data, name)
-            elif channel.message_encoding == "json":
-                msg = Attr(json.loads(record.data))
-            elif channel.message_encoding == "protobuf" and schema is not None:
-                if schema.id not in decoders:
-                    protobuf = protobuf or _protobuf_decoders(path)
-                    try:
-                        decoders[schema.id] = protobuf.decoder_for("protobuf", schema)
-                    except _bad_protobuf() as e:  # a descriptor set that does not parse
-                        raise InputError(
-                            f"{path}: {channel.topic}: schema {name}: not a protobuf descriptor "
-                            f"set ({type(e).__name__})"
-                        ) from None
-                decode = decoders[schema.id]
-                if decode is None:
-                    raise InputError(
-                        f"{path}: {channel.topic}: schema {name} ({schema.encoding}) is not a "
-                        "protobuf descriptor set"
-                    )
+            reading[record.channel_id] = (channel, schema, name) if samples.wanted(name) else None
+        read = reading[record.channel_id]
+        if read is None:
+            continue
+        channel, schema, name = read
+        if channel.message_encoding == "cdr":
+            store = store or ros2_types()
+            msg = store.deserialize_cdr(record.data, name)
+        elif channel.message_encoding == "json":
+            msg = Attr(json.loads(record.data))
+        elif channel.message_encoding == "protobuf" and schema is not None:
+            if schema.id not in decoders:
+                protobuf = protobuf or _protobuf_decoders(path)
                 try:
-                    msg = decode(record.data)
-                except _bad_protobuf() as e:  # bytes that are not a message of the schema
+                    decoders[schema.id] = protobuf.decoder_for("protobuf", schema)
+                except _bad_protobuf() as e:  # a descriptor set that does not parse
                     raise InputError(
-                        f"{path}: {channel.topic}: a message that is not a {name} "
-                        f"({type(e).__name__})"
+                        f"{path}: {channel.topic}: schema {name}: not a protobuf descriptor "
+                        f"set ({type(e).__name__})"
                     ) from None
-            else:
+            decode = decoders[schema.id]
+            if decode is None:
                 raise InputError(
-                    f"{path}: {channel.topic}: {channel.message_encoding} messages are not read; "
-                    "give ROS 2 (cdr), protobuf or JSON messages, or a rosbag2"
+                    f"{path}: {channel.topic}: schema {name} ({schema.encoding}) is not a "
+                    "protobuf descriptor set"
                 )
-            samples.take(channel.topic, name, msg, record.log_time)
+            try:
+                msg = decode(record.data)
+            except _bad_protobuf() as e:  # bytes that are not a message of the schema
+                raise InputError(
+                    f"{path}: {channel.topic}: a message that is not a {name} ({type(e).__name__})"
+                ) from None
+        else:
+            raise InputError(
+                f"{path}: {channel.topic}: {channel.message_encoding} messages are not read; "
+                "give ROS 2 (cdr), protobuf or JSON messages, or a rosbag2"
+            )
+        samples.take(channel.topic, name, msg, record.log_time)

@@ -105,7 +105,7 @@ class Samples:
 
 def yaw(q: Any) -> float:
     """The heading [rad] of a quaternion (x, y, z, w attributes)."""
-    x, y, z, w = (float(getattr(q, k)) for k in ("x", "y", "z", "w"))
+    x, y, z, w = float(q.x), float(q.y), float(q.z), float(q.w)
     return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
 
 
