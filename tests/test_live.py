@@ -328,11 +328,16 @@ def test_drive_live_shows_the_robots_as_they_move(tmp_path):
     signals = [(ns, json.loads(p)) for ns, p, _, _ in received.messages["/adaptive/robot0/signals"]]
     assert len(signals) >= 10  # 3 s at 20 Hz: 60 ticks, each offered to the view
     ts = [s["t"] for _, s in signals]
-    assert ts == sorted(ts) and ts[0] >= 0 and ts[-1] <= 3.0
+    (folder,) = (tmp_path / "column3").iterdir()
+    rows = (folder / "timeseries.csv").read_text().splitlines()[1:]
+    ticks = np.array([float(r.split(",")[0]) for r in rows])  # the drive's own tick times
+    # each shown at the time the drive recorded for its tick (a late tick at its real time:
+    # the last one may come after 3 s on a loaded machine)
+    assert ts == sorted(ts) and ts[0] >= 0
+    assert all(np.abs(ticks - t).min() < 1e-6 for t in ts)
     # stamped in Unix time: the drive's t = 0 (its epoch column) + t
     assert all(begin * 1e9 <= ns <= end * 1e9 for ns, _ in signals)
-    (folder,) = (tmp_path / "column3").iterdir()
-    first = (folder / "timeseries.csv").read_text().splitlines()[1].split(",")
+    first = rows[0].split(",")
     epoch0 = float(first[1]) - float(first[0])
     ns, s = signals[0]
     assert abs(ns - (epoch0 + s["t"]) * 1e9) < 2e3  # to the microsecond of the epoch column
