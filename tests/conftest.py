@@ -111,12 +111,13 @@ def _shared_fixture(item: pytest.Item) -> str | None:
     return None
 
 
-#: The realtime tests in two xdist groups of about equal wall time (90 s each under
-#: ``pytest -m realtime -n 2 --durations=0``), each on a worker of its own: the robot link's
-#: (the backend, its guardian, the ways `formctl drive` exits, drives from the CLI) and the rest
-#: (tracking and the truth stream, datagram threats, the emulated plant). A realtime test spends
-#: most of its wall time waiting on the clock (81 s of CPU in those 142 s), so two at a time
-#: leave the cores to the CPU-bound tests.
+#: The realtime tests in two xdist groups, each on a worker of its own: the robot link's (the
+#: backend, its guardian, the ways `formctl drive` exits, drives from the CLI) and the rest
+#: (tracking and the truth stream, datagram threats, the emulated plant, the README's and the
+#: tutorial's commands, whose emulated drive is real time: on a worker of lowered priority its
+#: emulator missed the link's 0.1 s replies behind the realtime tests' processes). Most
+#: realtime tests spend their wall time waiting on the clock, so two at a time leave the cores
+#: to the CPU-bound tests.
 REALTIME_GROUPS = {
     "realtime-link": (
         "tests/backends/",

@@ -112,6 +112,7 @@ def test_a_hardware_line_with_an_unknown_option_fails_its_check():
 
 
 @pytest.mark.long
+@pytest.mark.realtime  # the emulated drive answers each request within the link's 0.1 s
 @pytest.mark.parametrize("doc", list(LEAVES), ids=lambda p: p.name)
 def test_the_commands_run_as_written_in_order(doc, tmp_path):
     bin_dir, work = tmp_path / "bin", tmp_path / "work"
