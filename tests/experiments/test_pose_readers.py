@@ -147,5 +147,5 @@ def test_each_shape_of_message_gives_what_reading_it_field_by_field_gives():
             assert x == 0.1 * k and math.isclose(psi, 0.3 * k - 1.0, abs_tol=1e-12)
             if k == 0 or isinstance(msg, _Unstamped):
                 assert t == (log_ns + k) * 1e-9  # no stamp, or a zero one: the log time
-            else:
-                assert t > 1.7e9
+            else:  # the stamp: its seconds and nanoseconds
+                assert t == (1_700_000_000 + k) + (123_456_789 * k % 10**9) * 1e-9

@@ -119,20 +119,32 @@ class Attr:
         self.__dict__.update({k: Attr(v) if isinstance(v, dict) else v for k, v in d.items()})
 
 
+#: The names a stamp's seconds and its nanoseconds go by, first found first: ROS 2 (sec,
+#: nanosec), ROS 1 and Foxglove JSON (sec, nsec), protobuf's Timestamp (seconds, nanos).
+_SECONDS = ("sec", "seconds")
+_NANOSECONDS = ("nanosec", "nsec", "nanos")
+
+
+def _name_of(obj: Any, names: tuple[str, ...]) -> str | None:
+    """The first of ``names`` that ``obj`` has, or None."""
+    return next((n for n in names if hasattr(obj, n)), None)
+
+
+def _stamp_time(stamp: Any, sec: str | None, nsec: str | None, log_ns: int) -> float:
+    """The time [s] of ``stamp`` from its fields ``sec`` and ``nsec`` (None: 0), or the log
+    time [ns] where it is not positive."""
+    t = (float(getattr(stamp, sec)) if sec else 0.0) + (
+        float(getattr(stamp, nsec)) if nsec else 0.0
+    ) * 1e-9
+    return t if t > 0 else log_ns * 1e-9
+
+
 def _stamp(header_stamp: Any, log_ns: int) -> float:
+    """The time [s] of a message's stamp (None: its log time [ns])."""
     if header_stamp is None:
         return log_ns * 1e-9
-    # ROS 2: sec, nanosec; ROS 1 and Foxglove JSON: sec, nsec; protobuf Timestamp: seconds, nanos
-    sec = float(getattr(header_stamp, "sec", getattr(header_stamp, "seconds", 0)))
-    nsec = float(
-        getattr(
-            header_stamp,
-            "nanosec",
-            getattr(header_stamp, "nsec", getattr(header_stamp, "nanos", 0)),
-        )
-    )
-    t = sec + nsec * 1e-9
-    return t if t > 0 else log_ns * 1e-9
+    sec, nsec = _name_of(header_stamp, _SECONDS), _name_of(header_stamp, _NANOSECONDS)
+    return _stamp_time(header_stamp, sec, nsec, log_ns)
 
 
 def poses_of(topic: str, msg: Any, log_ns: int) -> list[Pose]:
@@ -184,28 +196,16 @@ _READERS_KEPT = 256
 _STAMPS: dict[type, tuple[str | None, str | None]] = {}
 
 
-def _name_of(obj: Any, names: tuple[str, ...]) -> str | None:
-    """The first of ``names`` that ``obj`` has, or None (as `_stamp`'s nested getattr picks)."""
-    return next((n for n in names if hasattr(obj, n)), None)
-
-
 def _typed_stamp(stamp: Any, log_ns: int) -> float:
     """`_stamp` of a decoded stamp, its fields' names looked up once per class."""
     if stamp is None:
         return log_ns * 1e-9
     names = _STAMPS.get(type(stamp))
     if names is None:
-        names = _STAMPS[type(stamp)] = (
-            _name_of(stamp, ("sec", "seconds")),
-            _name_of(stamp, ("nanosec", "nsec", "nanos")),
-        )
-    if len(_STAMPS) > _READERS_KEPT:
-        _STAMPS.clear()
-    sec, nsec = names
-    t = (float(getattr(stamp, sec)) if sec else 0.0) + (
-        float(getattr(stamp, nsec)) if nsec else 0.0
-    ) * 1e-9
-    return t if t > 0 else log_ns * 1e-9
+        if len(_STAMPS) >= _READERS_KEPT:
+            _STAMPS.clear()
+        names = _STAMPS[type(stamp)] = (_name_of(stamp, _SECONDS), _name_of(stamp, _NANOSECONDS))
+    return _stamp_time(stamp, *names, log_ns)
 
 
 def _reader_of(msg: Any) -> Callable[[str, Any, int], list[Pose]] | None:
