@@ -83,11 +83,17 @@ def identify(
     D = max(0, min(int(round(max_delay / dt)), ticks // 4))
     kept = rec.kept(box)  # None: every tick on time, every sample counts
     weights = np.ones(ticks) if kept is None else kept
+    late = (  # the samples left out, and why
+        ""
+        if kept is None
+        else f"{ticks - int(kept.sum())} of {ticks} velocity samples within {box} tick(s) of a "
+        f"tick whose interval was off the {dt:g} s period by more than {OFF_PERIOD:.0%} (a "
+        "missed deadline)"
+    )
     if kept is not None and kept.sum() < MIN_KEPT * ticks:
         raise NotExcitedError(
-            f"{ticks - int(kept.sum())} of the recording's {ticks} velocity samples are within "
-            f"{box} tick(s) of a late tick (its interval off the {dt:g} s period by more than "
-            f"{OFF_PERIOD:.0%}); a fixed-period plant needs at least {MIN_KEPT:.0%} of them"
+            f"{late}: a fixed-period plant needs at least {MIN_KEPT:.0%} of the samples "
+            "outside them"
         )
 
     def best_delay(w: Array, candidates: range) -> tuple[int, dict[str, int]]:
@@ -183,11 +189,7 @@ def identify(
     if why is not None:
         fit.notes["wheel noise"] = why
     if kept is not None:
-        fit.notes["late ticks"] = (
-            f"{ticks - int(kept.sum())} of {ticks} velocity samples left out: within {box} "
-            f"tick(s) of a tick whose interval was off the {dt:g} s period by more than "
-            f"{OFF_PERIOD:.0%} (a missed deadline)"
-        )
+        fit.notes["late ticks"] = f"{late}: left out"
     return fit
 
 

@@ -10,7 +10,6 @@
   and a sweep record it: their scenario is a file);
 * ``python`` and the versions of the libraries the numbers depend on (`LIBRARIES`, read from
   the installed distributions' metadata: nothing is imported for it);
-
 * ``command``: the command line as typed (``shlex.join`` of ``sys.argv``), ``host`` and
   ``platform``;
 * ``started`` and ``finished``: ISO 8601 local times with their UTC offset

@@ -211,7 +211,7 @@ def _typed_stamp(stamp: Any, log_ns: int) -> float:
 def _reader_of(msg: Any) -> Callable[[str, Any, int], list[Pose]] | None:
     """`poses_of` for the class of ``msg``, with the choices it makes by the fields a message
     has (an Odometry's pose inside a PoseWithCovariance, a header's stamp or a Foxglove
-    timestamp, the stamp's field names) made once: the same numbers in a third of the time."""
+    timestamp, the stamp's field names) made once, not at every message: the same numbers."""
     if hasattr(msg, "transforms"):  # several poses, each with its own stamp
         return None
     odometry = hasattr(msg.pose, "pose")
