@@ -67,11 +67,17 @@ def variants_of(
     if laws is not None:
         scenarios = [with_law(scenario, law) for law in laws]
         return [variant_name(v) for v in scenarios], scenarios
-    names, scenarios = [variant_name(scenario)], [scenario]
+    names = variant_names(scenario, baseline)
+    return names, [scenario, with_law(scenario, "none")][: len(names)]
+
+
+def variant_names(scenario: Scenario, baseline: bool = True) -> list[str]:
+    """The names of `variants_of`'s variants (without ``laws``), without making them: the
+    scenario's, then the baseline's unless it is off or the scenario has no Θ itself."""
+    names = [variant_name(scenario)]
     if baseline and scenario.controller.law != "none":
         names.append("baseline")
-        scenarios.append(with_law(scenario, "none"))
-    return names, scenarios
+    return names
 
 
 def parse_laws(text: str) -> list[str]:

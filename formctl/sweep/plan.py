@@ -2,21 +2,22 @@
 
 A sweep's *units* (point × seed) each need one run per variant (`variants_of`: the adaptive one
 and, unless ``baseline`` is off, the baseline without Θ). Two runs whose **resolved scenarios
-are identical once the fields they ignore are set aside** (`run_key`) give the same numbers, so
-only the first of them in grid order (its *owner*) is simulated; the others are *shared*: their
-rows in ``points.csv`` are copies of the owner's row with their own point, seed and swept values
-(`formctl.sweep.rows.add_shared`). The baseline of a μ sweep is the example: it ignores μ, so
-a 41-point μ sweep runs 42 scenarios, not 82. The ledger holds the owners' rows only; a resume
-re-plans and re-derives the shared ones, so the finished ``points.csv`` is byte-identical to a
-sweep that ran every run (tests/sweep/test_share.py holds them equal).
+are identical once the fields they ignore are set aside** (`formctl.sweep.keys.run_key`) give
+the same numbers, so only the first of them in grid order (its *owner*) is simulated; the others
+are *shared*: their rows in ``points.csv`` are copies of the owner's row with their own point,
+seed and swept values (`formctl.sweep.rows.add_shared`). The baseline of a μ sweep is the
+example: it ignores μ, so a 41-point μ sweep runs 42 scenarios, not 82. The ledger holds the
+owners' rows only; a resume re-plans and re-derives the shared ones, so the finished
+``points.csv`` is byte-identical to a sweep that ran every run (tests/sweep/test_share.py holds
+them equal).
 
-What a run ignores (`IGNORED`, by what the simulator reads): the scenario's ``name`` and
-``description``, the real-robot sections (``drive``, a robot's ``port`` and ``tracker_id``),
-and the fields of the laws a variant does not run (`LAW_IGNORED`): for the baseline
-(``controller.law: none``) those of the adaptive contour and of integral action
+What a run ignores (`formctl.sweep.keys.IGNORED`, by what the simulator reads): the scenario's
+``name`` and ``description``, the real-robot sections (``drive``, a robot's ``port`` and
+``tracker_id``), and the fields of the laws a variant does not run (`keys.LAW_IGNORED`): for
+the baseline (``controller.law: none``) those of the adaptive contour and of integral action
 (``controller.mu``, ``controller.theta_limit``, ``controller.ki``: with Θ ≡ 0 none enters the
 loop), ``controller.ki`` for the adaptive law, ``controller.mu`` for the integral one.
-Everything else counts, so a new scenario section is part of the key until it is listed here.
+Everything else counts, so a new scenario section is part of the key until it is listed there.
 
 Batches. Units whose scenarios share `shape_key` form a group (first appearance order); a
 group is cut into the fewest batches of at most ``batch_size`` simulated runs, of nearly equal
@@ -26,127 +27,29 @@ seeds, baseline, batch size), which is what lets a resume run exactly the missin
 
 from __future__ import annotations
 
-import hashlib
 import math
-import operator
 from array import array
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from pydantic import BaseModel
 
-from formctl.experiments.run import variants_of
+from formctl.experiments.run import variant_names
 from formctl.loop import budget
 from formctl.loop.batch import geometry_key, shape_key
 from formctl.scenario import Scenario, scenario_with
 from formctl.sweep.exec import Task
+from formctl.sweep.keys import DigestKeys, GridKeyError, GridKeys
 from formctl.sweep.point_scenarios import PointScenarios, point_scenario
 
 if TYPE_CHECKING:
     from formctl.sweep.spec import SweepSpec
-
-#: Fields no run reads from the simulator's point of view: (section path, field).
-IGNORED: tuple[tuple[str, ...], ...] = (("name",), ("description",), ("drive",))
-#: Fields of each robot entry only the real-robot loop reads.
-ROBOT_IGNORED = ("port", "tracker_id")
-#: Fields a variant without Θ ignores.
-NON_ADAPTIVE_IGNORED = ("mu", "theta_limit", "ki")
-#: Fields each law ignores (`NON_ADAPTIVE_IGNORED` for none: with Θ ≡ 0 neither enters).
-LAW_IGNORED = {"none": NON_ADAPTIVE_IGNORED, "adaptive": ("ki",), "integral": ("mu",)}
 
 #: (point, seed, variant) of one run.
 RunId = tuple[int, int, str]
 #: (point, seed, swept values (a dict, or a tuple in `Task.params` order), variants simulated)
 #: of one unit.
 Unit = tuple[int, int, Any, list[str]]
-
-
-def run_key(s: Scenario) -> bytes:
-    """Canonical JSON of what a run of ``s`` depends on (`IGNORED` left out), its seed last:
-    equal keys, equal results. Serialised by pydantic in the models' field order (the same for
-    every scenario), a tenth of the cost of dumping to Python and sorting keys through
-    ``json``; JSON is one-to-one on the values, so distinct runs never share a key."""
-    return s.model_dump_json(exclude=_ignored(s)).encode() + b"/seed=%d" % s.seed
-
-
-def _digests(s: Scenario, seeds: Sequence[int], text: _KeyText | None = None) -> list[bytes]:
-    """`run_key` of ``s`` with each of ``seeds``, as 16-byte BLAKE2b digests (a sweep of 10⁶ runs
-    keeps one per owner: 16 bytes, not the few kB of the JSON), serialising ``s`` once (through
-    ``text``'s cache of sections when given)."""
-    body = text(s) if text is not None else s.model_dump_json(exclude=_ignored(s)).encode()
-    return [hashlib.blake2b(body + b"/seed=%d" % seed, digest_size=16).digest() for seed in seeds]
-
-
-class _KeyText:
-    """`run_key`'s JSON without the seed, assembled from the JSON of each top-level field, the
-    last one of each field kept with its object: the points of a sweep share their untouched
-    sections with the base (`formctl.scenario.overrides`), so a μ sweep serialises one section a
-    point, not the whole scenario (5 µs, not 20), and holds one section's text per field, however
-    many points. Pydantic writes a model as ``{"field":value,…}`` in field order with no spaces,
-    so the pieces join to its very text (tests/sweep/test_share.py holds them equal)."""
-
-    def __init__(self) -> None:
-        self._fields = tuple(Scenario.model_fields)
-        # (law, has robots) -> the fields' state: `_ignored`, the kept fields' ``exclude``, their
-        # getter, and the last values seen with their JSON pieces
-        self._kept: dict[tuple[str, bool], _FieldTexts] = {}
-
-    def __call__(self, s: Scenario) -> bytes:
-        which = (s.controller.law, bool(s.robots))
-        state = self._kept.get(which)
-        if state is None:
-            state = self._kept[which] = _FieldTexts(_ignored(s), self._fields)
-        values = state.get(s)
-        last = state.values
-        parts = list(state.parts)
-        for k in [k for k, (a, b) in enumerate(zip(values, last, strict=True)) if a is not b]:
-            text = _field_json(values[k], state.excludes[k])
-            if text is None:
-                return s.model_dump_json(exclude=state.ignored).encode()
-            parts[k] = state.heads[k] + text
-        state.values, state.parts = values, parts
-        return b"{" + b",".join(parts) + b"}"
-
-
-class _FieldTexts:
-    """`_KeyText`'s state for one set of ignored fields: which fields it writes, with what
-    ``exclude``, and the last value of each with its JSON piece (``"name":…``)."""
-
-    def __init__(self, ignored: dict[str, Any], fields: Sequence[str]):
-        self.ignored = ignored
-        names = [n for n in fields if ignored.get(n) is not True]
-        self.excludes = [ignored.get(n) for n in names]
-        self.heads = [b'"%s":' % n.encode() for n in names]
-        self.get = operator.attrgetter(*names)
-        self.values: tuple[object, ...] = (_UNSEEN,) * len(names)
-        self.parts: list[bytes] = [b""] * len(names)
-
-
-#: A value no field holds: `_FieldTexts` has seen none yet.
-_UNSEEN = object()
-
-
-def _field_json(value: object, exclude: Any) -> bytes | None:
-    """One top-level field's JSON as pydantic writes it within the scenario (``exclude`` as
-    `_ignored` gives it for that field); None for a field that is neither a section nor a list
-    of them (none is, today), which the whole scenario's serialisation then writes."""
-    if isinstance(value, BaseModel):
-        return value.model_dump_json(exclude=exclude).encode()
-    if isinstance(value, list) and all(isinstance(r, BaseModel) for r in value):  # robots
-        inner = exclude["__all__"] if exclude else None
-        return b"[" + b",".join(r.model_dump_json(exclude=inner).encode() for r in value) + b"]"
-    return None
-
-
-def _ignored(s: Scenario) -> dict[str, Any]:
-    """`IGNORED` as pydantic's ``exclude`` for ``s`` (the seed, too: `run_key` appends it)."""
-    out: dict[str, Any] = {name: True for (name,) in IGNORED}
-    out["seed"] = True
-    if s.robots:
-        out["robots"] = {"__all__": set(ROBOT_IGNORED)}
-    out["controller"] = set(LAW_IGNORED[s.controller.law])
-    return out
 
 
 def plan(spec: SweepSpec, share: bool = True, as_values: bool = False) -> list[Task]:
@@ -156,44 +59,56 @@ def plan(spec: SweepSpec, share: bool = True, as_values: bool = False) -> list[T
     a time (none kept); ``as_values``: a 1-D sweep whose values were not checked on their own,
     whose errors name the value (`point_scenario`).
 
-    Runs are numbered in grid order (point, seed, variant); their keys are kept as 16-byte
-    digests in one array and their owners found at the end by sorting it (`_owners`), and each
-    point's cost is four numbers in arrays (`_Costs`), the runs' point, seed and variant too,
-    and each unit's tuple is rewritten in place once its simulated variants are known: about
-    40 bytes a run while planning, where a dictionary of keys and one of costs took some 420
-    bytes a point of a 10⁶-point plan."""
+    The runs' keys come from the grid where it can key them (`GridKeys`), else from their
+    scenarios' JSON (`DigestKeys`): the same owners either way (`formctl.sweep.keys`)."""
+    grid = GridKeys.of(spec) if share else None
+    if grid is not None:
+        try:
+            return _plan(spec, grid, as_values)
+        except GridKeyError:
+            pass
+    return _plan(spec, DigestKeys(spec) if share else None, as_values)
+
+
+def _plan(spec: SweepSpec, keys: GridKeys | DigestKeys | None, as_values: bool) -> list[Task]:
+    """`plan` with the run keys of ``keys`` (None: no run shared).
+
+    Runs are numbered in grid order (point, seed, variant); their owners are found at the end
+    (``keys.owners``), each point's cost is four numbers in arrays (`_Costs`), the runs' point,
+    seed and variant too, and each unit's tuple is rewritten in place once its simulated
+    variants are known: about 40 bytes a run while planning, where a dictionary of keys and
+    one of costs took some 420 bytes a point of a 10⁶-point plan."""
     n = spec.points
     costs = _Costs(n)
     # per group: its units (point, seed, values, the point's variant names) and the number of
     # each unit's first run
     groups: dict[tuple[object, ...], tuple[list[Unit], array[int]]] = {}
-    digests = bytearray()
     run_point, run_seed, run_name = array("q"), array("q"), array("B")  # name: in `variant`
     variant: dict[str, int] = {}
     lists: dict[tuple[str, ...], list[str]] = {}
-    text = _KeyText()
     points = PointScenarios(spec.base, spec.params)
     for i, point in enumerate(spec.assignments()):
         s = points(point) or point_scenario(spec.base, i, point, as_values)
-        names, variants = variants_of(s, spec.baseline)
-        names = lists.setdefault(tuple(names), list(names))
+        names = variant_names(s, spec.baseline)
+        names = lists.setdefault(tuple(names), names)
         costs.set(i, s)
         group, firsts = groups.setdefault(shape_key(s), ([], array("q")))
-        keys = [_digests(v, spec.seeds, text) for v in variants]
+        if keys is not None:
+            keys.add(point, s)
         name_ids = [variant.setdefault(n, len(variant)) for n in names]
         values = tuple(point.values())  # in spec.params' order (`Task.params`)
-        for j, seed in enumerate(spec.seeds):
+        for seed in spec.seeds:
             group.append((i, seed, values, names))
             firsts.append(len(run_point))
-            for name_id, key_of in zip(name_ids, keys, strict=True):
-                digests += key_of[j]
+            for name_id in name_ids:
                 run_point.append(i)
                 run_seed.append(seed)
                 run_name.append(name_id)
     runs = len(run_point)
-    owner = _owners(digests) if share else np.arange(runs)
-    del digests
-    is_owner = (owner == np.arange(runs)).tolist()
+    named = list(variant)
+    every = np.arange(runs)
+    owner = every if keys is None else keys.owners(run_point, run_seed, run_name, named)
+    is_owner = (owner == every).tolist()
     mine_of: dict[tuple[str, ...], list[str]] = {}
     units: list[list[Unit]] = []
     for group, firsts in groups.values():
@@ -202,8 +117,7 @@ def plan(spec: SweepSpec, share: bool = True, as_values: bool = False) -> list[T
             group[u] = (i, seed, values, mine_of.setdefault(mine, list(mine)))  # in place
         units.append(group)
     del groups, is_owner
-    moved = np.flatnonzero(owner != np.arange(runs)).tolist()
-    named = list(variant)
+    moved = np.flatnonzero(owner != every).tolist()
     ids: dict[int, RunId] = {}  # one tuple per owner, however many runs it serves
     spec.shared = {
         (run_point[k], run_seed[k], named[run_name[k]]): ids.setdefault(
@@ -212,14 +126,6 @@ def plan(spec: SweepSpec, share: bool = True, as_values: bool = False) -> list[T
         for k, o in zip(moved, owner[moved].tolist(), strict=True)
     }
     return _tasks(spec.base, units, costs, spec.batch_size, spec.baseline, 0, spec.params)
-
-
-def _owners(digests: bytearray) -> np.ndarray:
-    """Per run (16-byte digests of their keys, in run order): the number of the first run with
-    the same key, its owner (itself when it is the first)."""
-    keys = np.frombuffer(bytes(digests), dtype=[("hi", ">u8"), ("lo", ">u8")])
-    _, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
-    return np.asarray(first[inverse.ravel()], np.int64)
 
 
 class _Costs:

@@ -85,7 +85,7 @@ class PointScenarios:
         edits: dict[str, list[tuple[str, Any]]] = {}
         for key, value in point.items():
             if key not in self._roads:
-                self._roads[key] = _section_leaf(key)
+                self._roads[key] = section_leaf(key)
             road = self._roads[key]
             if road is None:
                 return None
@@ -133,7 +133,7 @@ class PointScenarios:
         return section
 
 
-def _section_leaf(key: str) -> tuple[str, str] | None:
+def section_leaf(key: str) -> tuple[str, str] | None:
     """``controller.mu`` → (``controller``, ``mu``): a field within a section `scenario_with`
     validates on its own (a section without limits of its own on the scenario), else None."""
     top, _, rest = key.partition(".")

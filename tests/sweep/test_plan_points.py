@@ -9,7 +9,7 @@ import pytest
 
 from formctl.errors import InputError, ScenarioError
 from formctl.scenario import scenario_with
-from formctl.sweep.plan import run_key
+from formctl.sweep.keys import run_key
 from formctl.sweep.point_scenarios import PointScenarios
 
 

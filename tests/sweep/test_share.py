@@ -5,7 +5,8 @@ from __future__ import annotations
 import json
 
 from formctl.experiments.run import variants_of
-from formctl.sweep.plan import plan, run_key
+from formctl.sweep.keys import run_key
+from formctl.sweep.plan import plan
 from formctl.sweep.run import LEDGER, run_sweep
 
 
@@ -65,7 +66,7 @@ def test_the_plans_key_text_is_run_keys_text():
     from pathlib import Path
 
     from formctl.scenario import load_scenario, scenario_with
-    from formctl.sweep.plan import _KeyText
+    from formctl.sweep.keys import _KeyText
 
     text = _KeyText()
     scenarios = []
