@@ -100,6 +100,19 @@ def animate(
     result(a.path)
 
 
+def _judged(recording: dict[str, object]) -> str:
+    """``judged: robot 0 from /adaptive/robot0/pose, … (variant adaptive)``: the sources the
+    verdict saw."""
+    mapping = recording["mapping"]
+    assert isinstance(mapping, dict)
+    pairs = sorted(mapping.items(), key=lambda kv: kv[1])
+    variant = recording.get("variant")
+    of = f" (variant {variant})" if variant else ""
+    if all(src == str(i) for src, i in pairs):
+        return f"judged: the recording's robots {', '.join(src for src, _ in pairs)}{of}"
+    return "judged: " + ", ".join(f"robot {i} from {src}" for src, i in pairs) + of
+
+
 def mapping(items: list[str] | None) -> dict[str, int] | None:
     from formctl.errors import InputError
 
@@ -130,7 +143,11 @@ def evaluate(
         typer.Option("--map", help="SOURCE=INDEX: a topic, TF child frame or table robot → robot"),
     ] = None,
     variant: Annotated[
-        str | None, typer.Option("--variant", help="of a formctl timeseries.csv")
+        str | None,
+        typer.Option(
+            "--variant",
+            help="the variant of a formctl recording (timeseries.csv, an export) [the first]",
+        ),
     ] = None,
     t0: Annotated[
         float | None, typer.Option("--t0", help="recording time of the scenario's t = 0 [s]")
@@ -178,6 +195,7 @@ def evaluate(
         sys.stdout.write(json.dumps(brief, indent=2) + "\n")
     else:
         out.print(comparison_table(summary))
+        out.print(_judged(summary["recording"]), markup=False)
         if why:
             out.print(f"UNVERIFIED: {why}", markup=False)
         result(outcome.folder, f"results: {outcome.folder}")

@@ -81,6 +81,7 @@ def test_complete_recording_passes_with_full_coverage_and_says_where_it_came_fro
     run = json.loads((run_dir / "summary.json").read_text())["variants"]["adaptive"]
     assert run["pass"] is True  # the noise-free sim run meets the paper's criteria
     assert code == 0 and "PASS" in stdout and "UNVERIFIED" not in stdout
+    assert "judged: the recording's robots 0, 1, 2\n" in stdout
     assert s["poses"] == "recording" and "unverified" not in s
     assert s["recording"] == {
         "file": str(rec),
@@ -214,3 +215,30 @@ def test_a_slower_recording_is_bridged_up_to_max_gap_ticks(hz, max_gap, covered)
     k = np.flatnonzero(known)
     assert clock.poses[k, 0, 0] == pytest.approx(0.1 * DT * k, abs=1e-12)
     assert np.isnan(clock.poses[~known, 0, 0]).all()
+
+
+def test_a_table_of_variants_is_judged_on_the_one_named_and_says_which(run_dir, poses, tmp_path):
+    both = pd.concat([poses.assign(variant="adaptive"), poses.assign(variant="slow")])
+    both.loc[both["variant"] == "slow", "x"] += 0.5  # half a metre off the path
+    rec = tmp_path / "two.csv"
+    both.to_csv(rec, index=False)
+    code, first, stdout, _ = evaluate(rec, run_dir, tmp_path / "a", "--check")
+    assert code == 0 and first["recording"]["variant"] == "adaptive"
+    assert "judged: the recording's robots 0, 1, 2 (variant adaptive)" in stdout
+    code, slow, _, _ = evaluate(rec, run_dir, tmp_path / "b", "--variant", "slow")
+    assert code == 0 and slow["recording"]["variant"] == "slow"
+    assert slow["variants"]["recording"]["path_deviation_max_m"] > 10 * 0.01  # the criterion
+    code, _, _, stderr = evaluate(rec, run_dir, tmp_path / "c", "--variant", "fast")
+    assert code == 2 and stderr.strip().endswith("no variant 'fast' (has adaptive, slow)")
+
+
+def test_sources_no_name_maps_are_asked_for_in_one_line(run_dir, poses, tmp_path):
+    rec = jsonl(tmp_path / "named.jsonl", poses.assign(robot="epuck" + poses["robot"].astype(str)))
+    code, _, _, stderr = evaluate(rec, run_dir, tmp_path / "out")
+    assert code == 2 and len(stderr.strip().splitlines()) == 1
+    assert "no source named for each of robots 0…2" in stderr and "--map SOURCE=INDEX" in stderr
+    assert "epuck0, epuck1, epuck2" in stderr
+    maps = [a for i in range(3) for a in ("--map", f"epuck{i}={i}")]
+    code, s, stdout, _ = evaluate(rec, run_dir, tmp_path / "out", *maps)
+    assert code == 0 and s["recording"]["mapping"] == {f"epuck{i}": i for i in range(3)}
+    assert "judged: robot 0 from epuck0, robot 1 from epuck1, robot 2 from epuck2" in stdout

@@ -5,7 +5,8 @@ The metrics are functions of the true poses and the scenario (`formctl.loop.metr
 follower's prescribed position is placed from the leader's *true* pose, never from the noisy,
 delayed pose its controller saw. A recording holds the true poses and nothing of what the
 controller measured, so `formctl evaluate` of a run's own export must give the run's metrics
-back, through both of formctl's exports (rosbag2 in cdr, MCAP in protobuf). The exports read the
+back, through both of formctl's exports (rosbag2 in cdr, MCAP in protobuf), whose topics name
+each robot of each variant without a ``--map``. The exports read the
 run's ``timeseries.csv``, whose poses carry 9 significant digits: a rounding of ≤ 5e-9 m on
 positions of a few metres against errors of a millimetre, about 1e-6 relative (the worst
 measured here: 9.4e-7, on polyline3); the bound held is 1e-5.
@@ -52,8 +53,14 @@ def test_a_run_exported_and_evaluated_gives_every_metric_back(name, tmp_path):
     for fmt in ("rosbag2", "mcap"):
         recording = export_run(run.folder, fmt, tmp_path / f"run.{fmt}").path
         for variant in ("adaptive", "baseline"):
+            # no --map: the export's topics name the robots; the first variant unless named
+            named = None if variant == "adaptive" else variant
+            ev = evaluate_recording(
+                recording, s, None, tmp_path / "evaluated", variant=named, plots=False
+            )
             mapping = {f"/{variant}/robot{i}/pose": i for i in range(s.formation.robots)}
-            ev = evaluate_recording(recording, s, mapping, tmp_path / "evaluated", plots=False)
+            assert ev.summary["recording"]["mapping"] == mapping, fmt
+            assert ev.summary["recording"]["variant"] == variant, fmt
             want = run.summary["variants"][variant]
             got = ev.summary["variants"]["recording"]
             assert ev.summary["ticks"] == run.summary["ticks"]

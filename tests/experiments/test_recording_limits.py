@@ -123,7 +123,7 @@ BOMBS: dict[str, tuple[str, Callable[[Path], object], str]] = {
     "MCAP of 900 MiB of schemas after 10 MB of attachment": (
         "s.mcap",
         lambda p: rf.mcap_file(p, _schema_chunks(30, 60, 2**19), rf.attachment(10 * M)),
-        "no poses from '0' (sources with poses: none)",  # read to its end, nothing kept
+        "no source named for each of robots 0…2",  # read to its end, nothing kept
     ),
     "MCAP record declaring 2^62 bytes": (
         "r.mcap",

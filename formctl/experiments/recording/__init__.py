@@ -13,7 +13,8 @@ Message types: ``geometry_msgs/PoseStamped``, ``nav_msgs/Odometry``, ``tf2_msgs/
 (one source per ``child_frame_id``) and Foxglove's ``PoseInFrame`` in JSON. A message's time is
 its header stamp, or the log time when the stamp is zero. Heading ψ is the yaw of the
 quaternion. ``mapping`` names the source of each robot: a topic, a TF child frame, or a ``robot``
-value of a table (tables default to robots 0…N−1).
+value of a table; without one, the names `default_mapping` knows (a table's robots 0…N−1, a
+formctl export's ``/<variant>/robot<i>/pose``, ``/robot<i>/pose``, a TF frame ``robot<i>``).
 
 Every reader stays within `limits` (sizes checked before they are allocated, decompression cut
 at the declared size) and ends any problem in one line (`InputError`). A pose whose x, y or ψ is
@@ -28,6 +29,7 @@ the same table ``robot`` value as its poses).
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -59,10 +61,13 @@ class Recording:
     mapping: dict[str, int]
     tracks: Tracks = field(repr=False)
     commanded: Commanded = field(default_factory=dict, repr=False)
+    #: the formctl variant read (of a table, or of an export's topics), else None
+    variant: str | None = None
 
     def source(self) -> dict[str, Any]:
-        """``summary.json`` ``recording``: file, format, mapping."""
-        return {"file": str(self.path), "format": self.format, "mapping": dict(self.mapping)}
+        """``summary.json`` ``recording``: file, format, mapping (and the variant read)."""
+        out = {"file": str(self.path), "format": self.format, "mapping": dict(self.mapping)}
+        return out | ({"variant": self.variant} if self.variant is not None else {})
 
 
 def recording_format(p: Path) -> str:
@@ -122,7 +127,10 @@ def read_recording(
     samples = read_samples(p, fmt, variant, commands)
     sent = samples.commands.by_source if samples.commands is not None else {}
     if mapping is None:
-        mapping = {str(i): i for i in range(robots)}
+        mapping, exported = default_mapping(samples.by_source, robots, variant, p)
+        variant = exported or samples.variant
+    else:
+        variant = samples.variant
     tracks: Tracks = {}
     commanded: Commanded = {}
     for src, idx in mapping.items():
@@ -159,4 +167,35 @@ def read_recording(
                 f"no commands for robot(s) {unsent}: map a command source to each (--map "
                 f"/robot0/cmd_vel=0; sources with commands: {_have(sent)})"
             )
-    return Recording(p, fmt, dict(mapping), tracks, commanded)
+    return Recording(p, fmt, dict(mapping), tracks, commanded, variant)
+
+
+#: The topic of a robot's true pose in formctl's exports (MCAP, rosbag2): variant, robot.
+EXPORTED = re.compile(r"/([^/]+)/robot(\d+)/pose")
+#: The names that make a robot's source without ``--map``, tried in this order (i: the robot).
+NAMED = ("{i}", "/robot{i}/pose", "robot{i}")
+
+
+def default_mapping(
+    sources: dict[str, Any], robots: int, variant: str | None, p: Path
+) -> tuple[dict[str, int], str | None]:
+    """Each robot's source when ``--map`` names none, and the formctl variant it is of: a
+    table's robots 0…N−1; a formctl export's ``/<variant>/robot<i>/pose`` (``variant``, else the
+    first variant the recording holds); ``/robot<i>/pose``; a TF child frame ``robot<i>``. The
+    first of these that names every robot; else an `InputError` asking for ``--map``."""
+    held = [m[1] for s in sources if (m := EXPORTED.fullmatch(s)) and m[2] == "0"]
+    variants = list(dict.fromkeys(held))
+    if variant is not None and variants and variant not in variants:
+        raise InputError(f"{p}: no variant {variant!r} (has {', '.join(variants[:8])})")
+    tried: list[tuple[str, str | None]] = [("{i}", None)]
+    tried += [(f"/{v}/robot{{i}}/pose", v) for v in ([variant] if variant else variants)]
+    tried += [(form, None) for form in NAMED[1:]]
+    for form, of in tried:
+        names = [form.format(i=i) for i in range(robots)]
+        if all(name in sources for name in names):
+            return {name: i for i, name in enumerate(names)}, of
+    forms = ", ".join(form.replace("{i}", "<i>") for form, _ in tried)
+    raise InputError(
+        f"{p}: no source named for each of robots 0…{robots - 1} ({forms}): map a source to "
+        f"each (--map SOURCE=INDEX; sources with poses: {_have(sources)})"
+    )

@@ -37,6 +37,8 @@ class Samples:
 
     def __init__(self, where: str, commands: bool = False):
         self.where = where
+        #: the variant of a formctl table that was read (its rows of other variants left out)
+        self.variant: str | None = None
         self.by_source: dict[str, tuple[array[float], ...]] = {}
         self.count = 0
         self.commands = Commands(where) if commands else None

@@ -117,6 +117,7 @@ def from_csv(path: Path, samples: Samples, variant: str | None) -> None:
         raise InputError(f"{path}: empty (need a header t, robot, x, y)") from None
     if variant is not None and seen and variant not in seen:
         _pick(seen, variant, path)
+    samples.variant = pick if seen else None
 
 
 def _strict(chunks: Any, path: Path) -> Iterator[Any]:
@@ -243,3 +244,4 @@ def from_jsonl(path: Path, samples: Samples, variant: str | None) -> None:
             samples.commands.add(str(robot), t, v, omega, f"line {k}")
     if variant is not None and seen and variant not in seen:
         _pick(seen, variant, path)
+    samples.variant = pick if seen else None
