@@ -62,9 +62,9 @@ import numpy as np
 
 from formctl.experiments.run import variants_of
 from formctl.loop.runner import simulate
-from formctl.scenario import load_scenario
+from formctl.scenario import Scenario, load_scenario
 from formctl.sweep.run import run_sweep
-from formctl.sweep.spec import build_spec
+from formctl.sweep.spec import SweepSpec, build_spec
 
 ROOT = Path(__file__).resolve().parents[1]
 COLUMN3 = ROOT / "formctl" / "scenarios" / "column3.yaml"
@@ -394,12 +394,18 @@ def kernel_ns(points: int, repeat: int, lanes: bool) -> float:
     return best_of(repeat, once) / (points * base.formation.robots * ticks) * 1e9
 
 
+def _planned(base: Scenario, n: int) -> SweepSpec:
+    """The plan of a μ grid of ``n`` points with its baseline, every point validated."""
+    return build_spec(base, [f"mu=logspace(-4,0,{n})"], yes=True)
+
+
 def compute_limit(repeat: int, sizes: list[int]) -> None:
     """The sweep against its compute limit, measured in this run: the compiled sweep tick's ns
     per nominal robot-step (structure of arrays; variant by variant beside it), then the whole
     command `formctl sweep 'mu=logspace(-4,0,N)' --no-baseline --no-plots` at each N, in this
     process and with ``--workers 2``, as seconds and as multiples of the limit (the kernel's
-    ns × N × robots × ticks: what the simulation alone costs on one core)."""
+    ns × N × robots × ticks: what the simulation alone costs on one core). Planning (every
+    point validated, the runs it shares found) is timed on its own at 10⁴ and 10⁵ points."""
     base = load_scenario(COLUMN3)
     robots, ticks = base.formation.robots, base.time.ticks
     soa = kernel_ns(1000, repeat, lanes=True)
@@ -411,6 +417,12 @@ def compute_limit(repeat: int, sizes: list[int]) -> None:
         f"  variant by variant (sweep_block)       {by_variant:6.1f} ns per nominal robot-step "
         f"({by_variant / soa:.2f}× the lanes)"
     )
+    for n in (10_000, 100_000):
+        plan_s = best_of(1 if n > 10_000 else repeat, lambda n=n: _timed(lambda: _planned(base, n)))
+        print(
+            f"  planning {n:>7,} points with the baseline (build_spec)  {plan_s:6.2f} s "
+            f"({plan_s / n * 1e6:.0f} µs a point)"
+        )
     print(f"{'whole command':34} {'seconds':>8} {'× limit':>8} {'--workers 2':>12} {'gain':>6}")
     with tempfile.TemporaryDirectory() as tmp_name:
         tmp = Path(tmp_name)
