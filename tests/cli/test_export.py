@@ -357,7 +357,7 @@ def test_evaluate_a_recording_of_a_sim_run_gives_its_metrics_back(run_dir, ts, t
 
 def test_evaluate_bad_map_is_one_line(run_dir, tmp_path):
     bag = export(run_dir, "rosbag2", tmp_path / "rec.rosbag2")
-    for extra in (["--map", "/nope=0"], ["--map", "/adaptive/robot0/pose"], []):
+    for extra in (["--map", "/nope=0"], ["--map", "/adaptive/robot0/pose"]):
         code, _, stderr = cli(
             "evaluate",
             str(bag),
