@@ -11,6 +11,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from formctl.errors import InputError
+from formctl.scenario.reader import SAFE_LOADER
 
 Array = NDArray[Any]  # float arrays; shapes are in the docstrings
 
@@ -133,7 +134,7 @@ def read_run(folder: Path, variant: str = "adaptive", link: bool = True) -> Reco
     spec = folder / "scenario.yaml"
     if spec.is_file():
         try:
-            doc = yaml.safe_load(spec.read_text()) or {}
+            doc = yaml.load(spec.read_text(), Loader=SAFE_LOADER) or {}
             time = doc.get("time", {})
             scenario_dt = float(time.get("dt", dt))
             substeps = int(time.get("substeps", 1))

@@ -38,11 +38,12 @@ Lines = dict[tuple[Any, ...], int]
 
 
 #: libyaml's parser where PyYAML was built with it (its wheels are), else PyYAML's own: the
-#: same events, nodes and marks; column3.yaml read in 1.1 ms of CPU instead of 10.
-_SafeLoader: type[yaml.SafeLoader] = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+#: same events, nodes and marks; column3.yaml read in 1.1 ms of CPU instead of 10. Every YAML
+#: formctl reads goes through it (a report reads the scenario.yaml of each run it shows).
+SAFE_LOADER: type[yaml.SafeLoader] = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 
 
-class _Loader(_SafeLoader):  # type: ignore[valid-type, misc]
+class _Loader(SAFE_LOADER):  # type: ignore[valid-type, misc]
     """SafeLoader that reads ``1e-3`` as a float (YAML 1.1 demands a dot and a signed exponent)."""
 
 

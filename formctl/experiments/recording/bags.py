@@ -30,6 +30,7 @@ from formctl.experiments.recording.limits import (
 )
 from formctl.experiments.recording.mcap_read import from_mcap
 from formctl.experiments.recording.samples import Samples, ros2_types
+from formctl.scenario.reader import SAFE_LOADER
 
 BAG1_MAGIC = b"#ROSBAG V2.0\n"
 _CHUNK = 0x05
@@ -103,11 +104,9 @@ def _rosbag2_storage(path: Path) -> tuple[str, list[Path]]:
     if meta.stat().st_size > MAX_METADATA_BYTES:
         raise InputError(f"{meta}: larger than {MAX_METADATA_BYTES:,} bytes")
     text = meta.read_text(encoding="utf-8", errors="replace")
-    if "*" in text and any(
-        isinstance(e, yaml.AliasEvent) for e in yaml.parse(text, yaml.SafeLoader)
-    ):
+    if "*" in text and any(isinstance(e, yaml.AliasEvent) for e in yaml.parse(text, SAFE_LOADER)):
         raise InputError(f"{meta}: uses YAML aliases, which rosbag2 never writes")
-    doc = yaml.safe_load(text)
+    doc = yaml.load(text, Loader=SAFE_LOADER)
     info = doc.get("rosbag2_bagfile_information") if isinstance(doc, dict) else None
     if not isinstance(info, dict):
         raise InputError(f"{meta}: no rosbag2_bagfile_information")

@@ -25,6 +25,7 @@ from pydantic import BaseModel, ValidationError
 from formctl.report.read.entries import Variant
 from formctl.results.schema import VariantSummary, jsonable
 from formctl.results.store import SUMMARY
+from formctl.scenario.reader import SAFE_LOADER
 
 #: The largest summary.json / scenario.yaml / sweep.yaml a report reads [bytes]; formctl writes
 #: a few kB, so anything near this is not a formctl file.
@@ -122,10 +123,10 @@ def yaml_file(path: Path) -> tuple[dict[str, Any] | None, str, str]:
     try:
         text = path.read_text(encoding="utf-8")
         if "&" in text or "*" in text:
-            events = yaml.parse(text, Loader=yaml.SafeLoader)
+            events = yaml.parse(text, Loader=SAFE_LOADER)
             if any(isinstance(ev, yaml.AliasEvent) for ev in events):
                 return None, text, f"{path.name}: uses YAML aliases, which formctl never writes"
-        doc = yaml.safe_load(text)
+        doc = yaml.load(text, Loader=SAFE_LOADER)
     except (OSError, UnicodeDecodeError, RecursionError) as exc:
         return None, "", f"{path.name}: cannot read: {type(exc).__name__}"
     except yaml.YAMLError as exc:
