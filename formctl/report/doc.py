@@ -92,13 +92,16 @@ class Table:
 class Figure:
     """A PNG figure: ``name`` is its file name beside the Markdown; ``png`` its bytes. With
     ``thumb`` (a smaller PNG or WebP) the HTML shows that instead: linked to ``href`` (the
-    full-size figure) when given, else at the page's width."""
+    full-size figure) when given, else at the page's width. ``drawn``: drawn by the report,
+    no file of a results folder; a linked page's writer puts the PNG beside the page and
+    sets ``href`` to it (`formctl.report.sections.write.write_outputs`)."""
 
     name: str
     png: bytes
     caption: str
     thumb: bytes | None = None
     href: str | None = None
+    drawn: bool = False
 
 
 @dataclass

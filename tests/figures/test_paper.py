@@ -19,6 +19,7 @@ import pytest
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.text import Text
+from PIL import Image
 from typer.testing import CliRunner
 
 from formctl.cli import app
@@ -320,7 +321,8 @@ def test_the_report_draws_the_figures_it_regenerates_in_the_paper_style(tmp_path
     out = tmp_path / "report"
     cli("report", str(tmp_path), "--out", str(out), "--format", "html", "--style", "paper")
     page = (out / "index.html").read_text(encoding="utf-8")
-    widths = re.findall(
-        r'<img src="data:image/png;base64,[^"]*" alt="Fig\. [^"]*" width="(\d+)"', page
-    )
-    assert len(widths) == 3 and {int(w) for w in widths} == {round(SINGLE * PAPER_DPI)}
+    # each drawn figure is a thumbnail linked to its full-size PNG beside the page
+    linked = re.findall(r'<a href="(figures/[^"]+\.png)"><img class="thumb"[^>]* alt="Fig\. ', page)
+    assert len(linked) == 3
+    widths = {Image.open(out / href).size[0] for href in linked}
+    assert widths == {round(SINGLE * PAPER_DPI)}

@@ -57,7 +57,7 @@ def test_html_index_and_sections(tree: Tree, html_report: tuple[Path, str]) -> N
 def test_missing_figures_are_regenerated_or_explained(
     tree: Tree, html_report: tuple[Path, str]
 ) -> None:
-    _, page = html_report
+    out, page = html_report
 
     def section(path: Path, kind: str = "run") -> str:
         anchor = f"{kind}-{path.parent.name}-{path.name}".replace("_", "-").lower()
@@ -65,6 +65,11 @@ def test_missing_figures_are_regenerated_or_explained(
 
     assert len(images(section(tree.mu01))) == 3  # --no-plots run: drawn from timeseries.csv
     assert "drawn from timeseries.csv by the report" in section(tree.mu01)
+    # as thumbnails, each linked to the full-size PNG the report wrote beside its page
+    linked = re.findall(r'<a href="(figures/[^"]+)"><img class="thumb"', section(tree.mu01))
+    assert len(linked) == 3
+    for href in linked:
+        assert (out / unquote(href)).read_bytes()[:8] == PNG
     assert "the run did not finish" in section(tree.crashed)
     full = section(tree.sweep_full, "sweep")
     assert len(images(full)) == 1 and "drawn by the report" not in full

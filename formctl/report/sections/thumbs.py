@@ -7,8 +7,9 @@
   the page anywhere; larger files (timeseries.csv, the full figures) linked by their absolute
   ``file://`` URL (`file_url`): a relative link broke as soon as the page moved, an absolute one
   keeps working from a copy of the page on the same machine or wherever the results folder is
-  mounted at the same path. A report of 200 runs stays a page that opens at once (about
-  60 kB a run). The page says so (`LINK_NOTE`).
+  mounted at the same path. A figure the report drew itself (of a run written with
+  ``--no-plots``) is a thumbnail too, linked to its PNG in the report's folder. A report of 200
+  runs stays a page that opens at once (about 60 kB a run). The page says so (`LINK_NOTE`).
 * self-contained (``--self-contained``): one file that needs no other, to mail or attach: each
   figure embedded once, `FULL_WIDTH` pixels wide and shown at the page's width (no link to
   click); small data files embedded as in the linked mode; larger ones named, with their size
@@ -94,10 +95,10 @@ def embeddable(path: Path) -> tuple[bytes, str] | None:
 
 def figure(name: str, png: bytes, caption: str, file: Path | None, linked: bool) -> Figure:
     """A figure of the report: in a linked page a `thumbnail` linked to ``file`` (the PNG in
-    its folder; None: a figure the report drew, embedded whole); in a self-contained page
-    embedded `FULL_WIDTH` pixels wide, with no link."""
+    its folder; None: a figure the report drew, whose PNG the report writes beside its page);
+    in a self-contained page embedded `FULL_WIDTH` pixels wide, with no link."""
     if not linked:
         return Figure(name, png, caption, thumbnail(png, FULL_WIDTH))
     if file is None:
-        return Figure(name, png, caption)
+        return Figure(name, png, caption, thumbnail(png), drawn=True)
     return Figure(name, png, caption, thumbnail(png), file_url(file))

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from urllib.parse import quote
 
 from formctl.errors import InputError, RunError
 from formctl.report.doc import Block, figures_of, to_html, to_markdown
@@ -25,21 +26,28 @@ def write_outputs(
     """Write ``html_name`` (``self_contained``: a page that refers to no other file,
     `formctl.report.doc.to_html`) and/or ``md_name`` with its PNGs in ``figdir/``,
     each atomically; figures of an earlier report no longer referenced are removed — only in a
-    folder that already held formctl's `REPORT_MARKER`, never in one it did not write. The HTML
-    is written last. Returns the written paths (documents first)."""
+    folder that already held formctl's `REPORT_MARKER`, never in one it did not write. A linked
+    page's figures drawn by the report (``Figure.drawn``) are written in ``figdir/`` too, their
+    thumbnails linked to them. The HTML is written last. Returns the written paths (documents
+    first)."""
     try:
         ours = (out_dir / REPORT_MARKER).is_file()
         folder = ResultFolder.fixed(out_dir)
         folder.write_text(REPORT_MARKER, "written by formctl report; skipped when scanning\n")
         written: list[Path] = []
+        figs = figures_of(blocks)
         if "md" in formats:
-            figs = figures_of(blocks)
             for f in figs:
                 folder.write_bytes(f"{figdir}/{f.name}", f.png)
             if ours:
                 folder.remove_except(figdir, {f.name for f in figs})
             written.append(folder.write_text(md_name, to_markdown(blocks, figdir)))
         if "html" in formats:
+            for f in figs if not self_contained else []:
+                if f.drawn:
+                    if "md" not in formats:
+                        folder.write_bytes(f"{figdir}/{f.name}", f.png)
+                    f.href = f"{quote(figdir)}/{quote(f.name)}"
             page = to_html(title, blocks, self_contained)
             written.insert(0, folder.write_text(html_name, page))
         return written
