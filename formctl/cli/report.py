@@ -30,6 +30,7 @@ from formctl.report.read.index import index_json
 from formctl.report.read.scan import folder_holding, scan
 from formctl.report.read.select import describe, parse_since, select
 from formctl.report.sections.compare import compare_blocks
+from formctl.report.sections.drawn import FIGURES
 from formctl.report.sections.page import report_blocks
 from formctl.report.sections.text import exact
 from formctl.report.sections.write import check_target, write_outputs
@@ -209,7 +210,7 @@ def report(
     with using(drawn):
         blocks = report_blocks(entries, roots, target, title, regenerate, selection, linked)
     written = write_outputs(
-        blocks, target, title, "index.html", "report.md", "figures", formats, not linked
+        blocks, target, title, "index.html", "report.md", FIGURES, formats, not linked
     )
     out.print(_summary_table(entries))
     quiet_result(target, written)

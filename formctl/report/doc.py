@@ -94,7 +94,8 @@ class Figure:
     ``thumb`` (a smaller PNG or WebP) the HTML shows that instead: linked to ``href`` (the
     full-size figure) when given, else at the page's width. ``drawn``: drawn by the report,
     no file of a results folder; a linked page's writer puts the PNG beside the page and
-    sets ``href`` to it (`formctl.report.sections.write.write_outputs`)."""
+    sets ``href`` to it (`formctl.report.sections.write.write_outputs`), and records ``key``
+    (what it was drawn from: `formctl.report.sections.drawn`)."""
 
     name: str
     png: bytes
@@ -102,6 +103,7 @@ class Figure:
     thumb: bytes | None = None
     href: str | None = None
     drawn: bool = False
+    key: str = ""
 
 
 @dataclass

@@ -11,6 +11,7 @@ import pandas as pd
 from formctl.errors import FormctlError
 from formctl.report.doc import Block, Code, Columns, Content, Heading, Para, Section, Table
 from formctl.report.read.entries import RunEntry, ratio
+from formctl.report.sections.drawn import FIGURES, Kept, drawn_key
 from formctl.report.sections.text import (
     badge,
     diag,
@@ -201,11 +202,27 @@ def _regenerate_run_figures(e: RunEntry, missing: list[str]) -> dict[str, bytes]
     return {name: png_bytes(fig) for name, fig in figures.items()}
 
 
-def _run_figures(e: RunEntry, regenerate: bool, linked: bool) -> list[Block]:
+def _drawn_figures(
+    e: RunEntry, missing: list[str], out_dir: Path
+) -> tuple[dict[str, bytes], dict[str, str]]:
+    """The ``missing`` figures of ``e`` (in that order): kept in the report's folder from an
+    earlier report where drawn from the same inputs, else drawn; and each one's key
+    (`formctl.report.sections.drawn`)."""
+    kept = Kept(out_dir / FIGURES)
+    keys = {name: drawn_key(e, name) for name in missing}
+    found = {n: kept.get(f"{e.anchor}-{n}", keys[n]) for n in missing}
+    todo = [n for n in missing if found[n] is None]
+    fresh = _regenerate_run_figures(e, todo) if todo else {}
+    made = {n: png for n in missing if (png := found[n] or fresh.get(n)) is not None}
+    return made, keys
+
+
+def _run_figures(e: RunEntry, regenerate: bool, linked: bool, out_dir: Path) -> list[Block]:
     blocks: list[Block] = []
     have = {name: p.read_bytes() for name, p in e.figures.items()}
     missing = [name for name, _ in RUN_FIGURES if name not in have]
     made: dict[str, bytes] = {}
+    keys: dict[str, str] = {}
     why = ""
     if missing and e.state != "incomplete":
         if not regenerate:
@@ -214,7 +231,7 @@ def _run_figures(e: RunEntry, regenerate: bool, linked: bool) -> list[Block]:
             why = "no timeseries.csv to draw them from"
         else:
             try:
-                made = _regenerate_run_figures(e, missing)
+                made, keys = _drawn_figures(e, missing, out_dir)
             except (OSError, ValueError, KeyError, pd.errors.ParserError) as exc:
                 why = f"could not be drawn from timeseries.csv: {type(exc).__name__}: {exc}"
     if missing and e.state == "incomplete":
@@ -231,7 +248,8 @@ def _run_figures(e: RunEntry, regenerate: bool, linked: bool) -> list[Block]:
         png = have.get(name) or made.get(name)
         if png:  # a file in the run folder (a thumbnail linked to it), or drawn here
             file = e.figures[name] if name in have else None
-            blocks.append(figure(f"{e.anchor}-{name}", png, caption(name, e), file, linked))
+            key = "" if name in have else keys[name]
+            blocks.append(figure(f"{e.anchor}-{name}", png, caption(name, e), file, linked, key))
     gone = [n for n in missing if n not in made]
     if gone:
         blocks.append(Para(f"Figures missing ({', '.join(gone)}): {why}.", "note"))
@@ -291,7 +309,7 @@ def run_section(
                     f"{n} diverged at {at}: its metrics cover only the ticks before that.", "muted"
                 )
             )
-    blocks += _run_figures(e, regenerate, linked)
+    blocks += _run_figures(e, regenerate, linked, out_dir)
     if e.scenario_text:
         blocks.append(Code(e.scenario_text, "Resolved scenario (scenario.yaml)"))
     made_by = provenance_block(s.provenance if s is not None else None)

@@ -93,12 +93,15 @@ def embeddable(path: Path) -> tuple[bytes, str] | None:
         return None
 
 
-def figure(name: str, png: bytes, caption: str, file: Path | None, linked: bool) -> Figure:
+def figure(
+    name: str, png: bytes, caption: str, file: Path | None, linked: bool, key: str = ""
+) -> Figure:
     """A figure of the report: in a linked page a `thumbnail` linked to ``file`` (the PNG in
-    its folder; None: a figure the report drew, whose PNG the report writes beside its page);
-    in a self-contained page embedded `FULL_WIDTH` pixels wide, with no link."""
+    its folder; None: a figure the report drew, whose PNG the report writes beside its page,
+    with ``key``: `formctl.report.sections.drawn`); in a self-contained page embedded
+    `FULL_WIDTH` pixels wide, with no link."""
     if not linked:
         return Figure(name, png, caption, thumbnail(png, FULL_WIDTH))
     if file is None:
-        return Figure(name, png, caption, thumbnail(png), drawn=True)
+        return Figure(name, png, caption, thumbnail(png), drawn=True, key=key)
     return Figure(name, png, caption, thumbnail(png), file_url(file))

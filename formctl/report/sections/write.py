@@ -10,6 +10,7 @@ from urllib.parse import quote
 from formctl.errors import InputError, RunError
 from formctl.report.doc import Block, figures_of, to_html, to_markdown
 from formctl.report.read.scan import REPORT_MARKER
+from formctl.report.sections.drawn import MANIFEST, manifest
 from formctl.results.store import ResultFolder
 
 
@@ -28,19 +29,21 @@ def write_outputs(
     each atomically; figures of an earlier report no longer referenced are removed — only in a
     folder that already held formctl's `REPORT_MARKER`, never in one it did not write. A linked
     page's figures drawn by the report (``Figure.drawn``) are written in ``figdir/`` too, their
-    thumbnails linked to them. The HTML is written last. Returns the written paths (documents
-    first)."""
+    thumbnails linked to them, and what each was drawn from in its `MANIFEST`
+    (`formctl.report.sections.drawn`: the next report shows them without drawing them again).
+    The HTML is written last. Returns the written paths (documents first)."""
     try:
         ours = (out_dir / REPORT_MARKER).is_file()
         folder = ResultFolder.fixed(out_dir)
         folder.write_text(REPORT_MARKER, "written by formctl report; skipped when scanning\n")
         written: list[Path] = []
         figs = figures_of(blocks)
+        beside = [f for f in figs if f.drawn and ("md" in formats or not self_contained)]
         if "md" in formats:
             for f in figs:
                 folder.write_bytes(f"{figdir}/{f.name}", f.png)
             if ours:
-                folder.remove_except(figdir, {f.name for f in figs})
+                folder.remove_except(figdir, {f.name for f in figs} | {MANIFEST})
             written.append(folder.write_text(md_name, to_markdown(blocks, figdir)))
         if "html" in formats:
             for f in figs if not self_contained else []:
@@ -48,6 +51,10 @@ def write_outputs(
                     if "md" not in formats:
                         folder.write_bytes(f"{figdir}/{f.name}", f.png)
                     f.href = f"{quote(figdir)}/{quote(f.name)}"
+        if any(f.key for f in beside):  # what each was drawn from, for the next report
+            kept = manifest((f.name, f.key, f.png) for f in beside if f.key)
+            folder.write_text(f"{figdir}/{MANIFEST}", kept)
+        if "html" in formats:
             page = to_html(title, blocks, self_contained)
             written.insert(0, folder.write_text(html_name, page))
         return written

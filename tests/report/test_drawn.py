@@ -1,0 +1,98 @@
+"""formctl.report.sections.drawn: the figures a report draws are drawn once per report folder.
+
+A report rebuilt in the same folder shows the figures it drew before, byte for byte what a
+fresh draw gives (the page and the Markdown are the same bytes as a report drawn afresh in a
+new folder), as long as what they were drawn from is unchanged; another style, an edited
+timeseries.csv, an edited kept figure or an unreadable manifest draw them again.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from formctl.report.sections import run as run_sections
+from formctl.report.sections.drawn import FIGURES, MANIFEST
+
+from .folders import PNG, cli, fresh_run
+
+
+@pytest.fixture(scope="module")
+def plain(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A results root holding one run written with --no-plots."""
+    root = tmp_path_factory.mktemp("results")
+    fresh_run(root, "--no-plots")
+    return root
+
+
+def _report(results: Path, out: Path, *extra: str) -> None:
+    cli("report", str(results), "--out", str(out), "-q", *extra)
+
+
+@pytest.fixture
+def draws(monkeypatch: pytest.MonkeyPatch) -> list[list[str]]:
+    """The figures each report draws (the names asked of the regeneration, per call)."""
+    calls: list[list[str]] = []
+    draw = run_sections._regenerate_run_figures
+
+    def counted(e, missing):
+        calls.append(list(missing))
+        return draw(e, missing)
+
+    monkeypatch.setattr(run_sections, "_regenerate_run_figures", counted)
+    return calls
+
+
+def test_a_rebuilt_report_shows_the_figures_it_drew_as_a_fresh_draw_gives(plain, tmp_path, draws):
+    kept, fresh = tmp_path / "kept", tmp_path / "fresh"
+    _report(plain, kept)
+    assert len(draws) == 1 and len(draws[0]) == 3
+    _report(plain, kept)
+    assert len(draws) == 1  # nothing drawn the second time
+    _report(plain, fresh)
+    assert len(draws) == 2
+    for name in ("index.html", "report.md"):
+        assert (kept / name).read_bytes() == (fresh / name).read_bytes(), name
+    pngs = sorted(p.name for p in (kept / FIGURES).glob("*.png"))
+    assert len(pngs) == 3
+    for name in pngs:
+        assert (kept / FIGURES / name).read_bytes() == (fresh / FIGURES / name).read_bytes()
+    doc = json.loads((kept / FIGURES / MANIFEST).read_text())
+    assert sorted(doc) == pngs
+    assert all(len(e["key"]) == len(e["sha256"]) == 64 for e in doc.values())
+
+
+def test_other_inputs_or_an_edited_figure_are_drawn_again(plain, tmp_path, draws):
+    out = tmp_path / "report"
+    _report(plain, out)
+    _report(plain, out, "--style", "paper")  # another style: every figure again
+    assert [len(d) for d in draws] == [3, 3]
+    (fig,) = [p for p in (out / FIGURES).glob("*.png") if "fig3a" in p.name]
+    drawn = fig.read_bytes()
+    fig.write_bytes(drawn[:-10])  # a kept figure edited: that one again, rewritten whole
+    _report(plain, out, "--style", "paper")
+    assert [len(d) for d in draws] == [3, 3, 1] and "fig3a" in draws[-1][0]
+    assert fig.read_bytes() == drawn and drawn[:8] == PNG
+    (out / FIGURES / MANIFEST).write_text("{not json")  # unreadable: all again, no error
+    _report(plain, out, "--style", "paper")
+    assert [len(d) for d in draws] == [3, 3, 1, 3]
+
+
+def test_an_edited_timeseries_is_drawn_again(tmp_path, draws):
+    root = tmp_path / "results"
+    run = fresh_run(root, "--no-plots")
+    out = tmp_path / "report"
+    _report(root, out)
+    ts = run / "timeseries.csv"
+    ts.write_text(ts.read_text().replace("\n", "\r\n", 1))  # the same rows, other bytes
+    _report(root, out)
+    assert [len(d) for d in draws] == [3, 3]
+
+
+def test_a_self_contained_page_keeps_nothing_beside_it(plain, tmp_path, draws):
+    out = tmp_path / "one"
+    _report(plain, out, "--self-contained", "--format", "html")
+    _report(plain, out, "--self-contained", "--format", "html")
+    assert [len(d) for d in draws] == [3, 3] and not (out / FIGURES).exists()
