@@ -1,4 +1,5 @@
-"""formctl.report.sections.drawn: the figures a report draws are drawn once per report folder.
+"""formctl.report.sections.drawn: the figures a report draws (a --no-plots run's, a sweep's
+plot from points.csv) are drawn once per report folder.
 
 A report rebuilt in the same folder shows the figures it drew before, byte for byte what a
 fresh draw gives (the page and the Markdown are the same bytes as a report drawn afresh in a
@@ -96,3 +97,23 @@ def test_a_self_contained_page_keeps_nothing_beside_it(plain, tmp_path, draws):
     _report(plain, out, "--self-contained", "--format", "html")
     _report(plain, out, "--self-contained", "--format", "html")
     assert [len(d) for d in draws] == [3, 3] and not (out / FIGURES).exists()
+
+
+def test_a_sweeps_plot_drawn_from_points_csv_is_kept_too(tree, tmp_path, monkeypatch):
+    from formctl.figures import compare
+
+    curves: list[str] = []
+    draw = compare.sweep_curve
+
+    def counted(*args, **kw):
+        curves.append(args[-1])
+        return draw(*args, **kw)
+
+    monkeypatch.setattr(compare, "sweep_curve", counted)
+    kept, fresh = tmp_path / "kept", tmp_path / "fresh"
+    for out in (kept, kept, fresh):
+        _report(tree.sweep_bare, out)
+    assert len(curves) == 2  # the second report into `kept` drew none
+    assert (kept / "index.html").read_bytes() == (fresh / "index.html").read_bytes()
+    (name,) = json.loads((kept / FIGURES / MANIFEST).read_text())
+    assert name.endswith("-sweep-regenerated.png")

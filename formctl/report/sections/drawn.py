@@ -1,12 +1,14 @@
 """Figures the report draws itself, drawn once per report folder.
 
 A run written with ``--no-plots`` gets its three figures drawn by the report from its
-``timeseries.csv`` (`formctl.report.sections.run`), about 0.3 s of CPU a figure; a linked page
-or a Markdown report writes them in its `FIGURES` folder (`formctl.report.sections.write`).
-Beside them, `MANIFEST` records each one's *key*: SHA-256 over what it was drawn from — the
-bytes of the run's ``timeseries.csv`` and ``scenario.yaml``, the run's criteria, spacing and
-settle time, its scenario's name, the figure's name, the style and width in force, and the
-versions of formctl and matplotlib — and the SHA-256 of the PNG written. A later report into
+``timeseries.csv`` (`formctl.report.sections.run`), about 0.3 s of CPU a figure, and a sweep
+without ``sweep.png`` its plot from ``points.csv`` (`formctl.report.sections.sweep`); a linked
+page or a Markdown report writes them in its `FIGURES` folder
+(`formctl.report.sections.write`). Beside them, `MANIFEST` records each one's *key*: SHA-256
+over what it was drawn from — the bytes of the folder's files it read (a run's
+``timeseries.csv`` and ``scenario.yaml``, a sweep's ``points.csv``), what else the drawing
+reads (criteria, spacing, settle time, names, the metric), the style and width in force, and
+the versions of formctl and matplotlib — and the SHA-256 of the PNG written. A later report into
 the same folder shows the PNG of a figure whose key is unchanged and whose file still holds
 those bytes, instead of drawing it again: the bytes a draw would give, since drawing is
 deterministic (tests/report/test_drawn.py holds a report from the kept figures byte-identical
@@ -19,7 +21,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -33,34 +35,42 @@ MANIFEST = ".drawn.json"
 _BLOCK = 1 << 20
 
 
-def drawn_key(e: RunEntry, name: str) -> str:
-    """The key of figure ``name`` of run ``e`` drawn in the style in force (hex SHA-256)."""
+def drawn_key(folder: Path, files: Sequence[str], inputs: dict[str, Any]) -> str:
+    """The key of a figure drawn from ``files`` of ``folder`` and ``inputs`` (JSON-able), in
+    the style in force (hex SHA-256)."""
     import matplotlib
 
     from formctl import __version__
     from formctl.figures.style import current
 
     style = current()
-    h = hashlib.sha256()
     head = {
-        "figure": name,
-        "scenario": e.scenario,
-        "criteria": e.criteria,
-        "spacing": e.params.get("spacing"),
-        "settle": e.params.get("settle"),
+        "inputs": inputs,
         "style": [style.name, style.width],
         "versions": [__version__, matplotlib.__version__],
     }
-    h.update(json.dumps(head, sort_keys=True, default=str).encode())
-    for file in ("timeseries.csv", "scenario.yaml"):
+    h = hashlib.sha256(json.dumps(head, sort_keys=True, default=str).encode())
+    for file in files:
         h.update(b"\0" + file.encode() + b"\0")
         try:
-            with open(e.path / file, "rb") as f:
+            with open(folder / file, "rb") as f:
                 for block in iter(lambda: f.read(_BLOCK), b""):
                     h.update(block)
         except OSError:
             h.update(b"(unreadable)")
     return h.hexdigest()
+
+
+def run_key(e: RunEntry, name: str) -> str:
+    """The key of figure ``name`` of run ``e``, drawn from its timeseries.csv."""
+    inputs = {
+        "figure": name,
+        "scenario": e.scenario,
+        "criteria": e.criteria,
+        "spacing": e.params.get("spacing"),
+        "settle": e.params.get("settle"),
+    }
+    return drawn_key(e.path, ("timeseries.csv", "scenario.yaml"), inputs)
 
 
 class Kept:

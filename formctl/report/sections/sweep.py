@@ -11,6 +11,7 @@ import pandas as pd
 from formctl.report.doc import Block, Content, Details, Heading, Mono, Para, Section, Table
 from formctl.report.read.entries import HEADLINE, SweepEntry, variant_verdict
 from formctl.report.read.files import variant_row
+from formctl.report.sections.drawn import FIGURES, Kept, drawn_key
 from formctl.report.sections.text import (
     criteria_text,
     fmt,
@@ -98,7 +99,7 @@ def _points_table(s: SweepEntry) -> list[Block]:
     return [Details(f"Points ({len(rows)}; seeds passing and diverged per variant)", blocks)]
 
 
-def _sweep_figures(s: SweepEntry, linked: bool) -> list[Block]:
+def _sweep_figures(s: SweepEntry, linked: bool, out_dir: Path) -> list[Block]:
     blocks: list[Block] = []
     captions = {
         "sweep.png": f"{s.metric} against {', '.join(s.params) or 'the swept parameter'}",
@@ -120,18 +121,17 @@ def _sweep_figures(s: SweepEntry, linked: bool) -> list[Block]:
 
     crit = s.criteria.get(JUDGED[s.metric]) if s.metric in JUDGED else None
     title = f"{s.label}: {metric(s.metric).label} against {' × '.join(s.params)}"
-    fig = sweep_curve(s.points, s.params, s.metric, crit, title)
-    blocks.insert(
-        0,
-        figure(
-            f"{s.anchor}-sweep-regenerated.png",
-            png_bytes(fig),
-            f"{s.metric} against {', '.join(s.params)} — drawn by the report "
-            "from points.csv (the sweep wrote no sweep.png)",
-            None,
-            linked,
-        ),
+    name = f"{s.anchor}-sweep-regenerated.png"
+    inputs = {"params": s.params, "metric": s.metric, "criterion": crit, "title": title}
+    key = drawn_key(s.path, ("points.csv",), inputs)
+    drawn = Kept(out_dir / FIGURES).get(name, key)
+    if drawn is None:
+        drawn = png_bytes(sweep_curve(s.points, s.params, s.metric, crit, title))
+    caption = (
+        f"{s.metric} against {', '.join(s.params)} — drawn by the report "
+        "from points.csv (the sweep wrote no sweep.png)"
     )
+    blocks.insert(0, figure(name, drawn, caption, None, linked, key))
     return blocks
 
 
@@ -165,7 +165,7 @@ def sweep_section(s: SweepEntry, out_dir: Path, linked: bool = True) -> Section:
     if s.spec.get("fingerprint"):
         facts.append(["fingerprint", Mono(str(s.spec["fingerprint"]))])
     blocks.append(Table([], facts, css="facts"))
-    blocks += _sweep_figures(s, linked)
+    blocks += _sweep_figures(s, linked, out_dir)
     blocks += _points_table(s)
     made_by = provenance_block(s.summary.provenance if s.summary is not None else None)
     if made_by is not None:
