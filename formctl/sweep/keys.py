@@ -252,6 +252,8 @@ class GridKeys:
         seed = seed.ravel()
         name = np.frombuffer(run_name, np.uint8)
         values = math.prod(sizes)
+        if len(named) * len(seeds) * values >= 2**63:  # beyond int64: the digests key them
+            raise GridKeyError
         key = np.empty(len(name), np.int64)  # < variants × seeds × values
         law_of = {variant: law for law, variant in VARIANT_OF_LAW.items()}
         for v, variant in enumerate(named):
