@@ -139,7 +139,7 @@ def _ignored(s: Scenario) -> dict[str, Any]:
 
 
 class GridKeyError(Exception):
-    """A point's validated scenario does not keep a swept value as given (`GridKeys`)."""
+    """A grid `GridKeys` cannot key: a kept value it cannot number, or keys beyond int64."""
 
 
 class DigestKeys:
@@ -213,7 +213,7 @@ class GridKeys:
             if kind is float and not math.isfinite(kept):
                 raise GridKeyError  # pydantic writes NaN and ±inf alike
             number = self._number[k]
-            if kind is type(value) and kept == value:
+            if kept is value or (kind is type(value) and repr(kept) == repr(value)):
                 if number and index[k] in number:  # one value kept as two
                     raise GridKeyError
                 continue
