@@ -30,7 +30,7 @@ from formctl.report.read.index import index_json
 from formctl.report.read.scan import folder_holding, scan
 from formctl.report.read.select import describe, parse_since, select
 from formctl.report.sections.compare import compare_blocks
-from formctl.report.sections.drawn import FIGURES
+from formctl.report.sections.drawn import FIGURES, Kept, keeping
 from formctl.report.sections.page import report_blocks
 from formctl.report.sections.text import exact
 from formctl.report.sections.write import check_target, write_outputs
@@ -207,10 +207,11 @@ def report(
             f"warning: no run or sweep folders under {', '.join(map(str, roots))}", markup=False
         )
     selection = describe(when, last, scenario or [], tag or [])
-    with using(drawn):
+    store = Kept(target / FIGURES) if linked else None  # a self-contained page keeps none
+    with using(drawn), keeping(store):
         blocks = report_blocks(entries, roots, target, title, regenerate, selection, linked)
     written = write_outputs(
-        blocks, target, title, "index.html", "report.md", FIGURES, formats, not linked
+        blocks, target, title, "index.html", "report.md", FIGURES, formats, not linked, store
     )
     out.print(_summary_table(entries))
     quiet_result(target, written)

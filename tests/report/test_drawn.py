@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from formctl.report.sections import run as run_sections
-from formctl.report.sections.drawn import FIGURES, MANIFEST
+from formctl.report.sections.drawn import FIGURES, MANIFEST, THUMBNAILS
 
 from .folders import PNG, cli, fresh_run
 
@@ -60,7 +60,7 @@ def test_a_rebuilt_report_shows_the_figures_it_drew_as_a_fresh_draw_gives(plain,
     assert len(pngs) == 3
     for name in pngs:
         assert (kept / FIGURES / name).read_bytes() == (fresh / FIGURES / name).read_bytes()
-    doc = json.loads((kept / FIGURES / MANIFEST).read_text())
+    doc = json.loads((kept / FIGURES / MANIFEST).read_text())["drawn"]
     assert sorted(doc) == pngs
     assert all(len(e["key"]) == len(e["sha256"]) == 64 for e in doc.values())
 
@@ -115,5 +115,33 @@ def test_a_sweeps_plot_drawn_from_points_csv_is_kept_too(tree, tmp_path, monkeyp
         _report(tree.sweep_bare, out)
     assert len(curves) == 2  # the second report into `kept` drew none
     assert (kept / "index.html").read_bytes() == (fresh / "index.html").read_bytes()
-    (name,) = json.loads((kept / FIGURES / MANIFEST).read_text())
+    (name,) = json.loads((kept / FIGURES / MANIFEST).read_text())["drawn"]
     assert name.endswith("-sweep-regenerated.png")
+
+
+def test_a_rebuilt_linked_page_embeds_the_thumbnails_it_made(tmp_path, monkeypatch):
+    """A run with its figures: the first report makes their three thumbnails, the next one
+    none (the page the same bytes), an edited kept thumbnail is made again."""
+    from formctl.report.sections import thumbs
+
+    root = tmp_path / "results"
+    fresh_run(root)
+    made: list[int] = []
+    scale = thumbs._scaled.__wrapped__
+
+    def counted(png: bytes, width: int) -> bytes:
+        made.append(width)
+        return scale(png, width)
+
+    monkeypatch.setattr(thumbs, "_scaled", counted)
+    out = tmp_path / "report"
+    _report(root, out, "--format", "html")
+    first = (out / "index.html").read_bytes()
+    assert made == [thumbs.THUMB_WIDTH] * 3
+    _report(root, out, "--format", "html")
+    assert len(made) == 3 and (out / "index.html").read_bytes() == first
+    kept = sorted((out / FIGURES / THUMBNAILS).iterdir())
+    assert len(kept) == 3
+    kept[0].write_bytes(kept[0].read_bytes()[:-4])
+    _report(root, out, "--format", "html")
+    assert len(made) == 4 and (out / "index.html").read_bytes() == first

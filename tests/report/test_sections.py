@@ -93,13 +93,16 @@ def test_markdown_only_with_pngs_beside(tree: Tree, tmp_path: Path) -> None:
 
 
 def test_rebuild_prunes_stale_figures_and_leaves_no_temp_files(tree: Tree, tmp_path: Path) -> None:
+    def shown(folder: Path) -> list[str]:  # the figures, not what the report keeps beside
+        return sorted(p.name for p in folder.iterdir() if not p.name.startswith("."))
+
     cli("report", str(tree.plotted), str(tree.sweep_full), "--out", str(tmp_path))
-    first = set(p.name for p in (tmp_path / "figures").iterdir())
-    assert len(first) == 4
+    assert len(shown(tmp_path / "figures")) == 4
+    # the run's three thumbnails (the sweep's plot is narrower than one: shown as it is)
+    assert len(shown(tmp_path / "figures" / ".thumbnails")) == 3
     cli("report", str(tree.sweep_full), "--out", str(tmp_path))
-    assert [p.name for p in (tmp_path / "figures").iterdir()] == [
-        "sweep-column3-mu-20261212-101500-sweep.png"
-    ]
+    assert shown(tmp_path / "figures") == ["sweep-column3-mu-20261212-101500-sweep.png"]
+    assert shown(tmp_path / "figures" / ".thumbnails") == []
     assert not list(tmp_path.rglob("*.tmp"))
 
 

@@ -1,4 +1,5 @@
-"""Figures the report draws itself, drawn once per report folder.
+"""Figures the report draws itself, and the thumbnails of a linked page, made once per report
+folder.
 
 A run written with ``--no-plots`` gets its three figures drawn by the report from its
 ``timeseries.csv`` (`formctl.report.sections.run`), about 0.3 s of CPU a figure, and a sweep
@@ -13,15 +14,21 @@ the same folder shows the PNG of a figure whose key is unchanged and whose file 
 those bytes, instead of drawing it again: the bytes a draw would give, since drawing is
 deterministic (tests/report/test_drawn.py holds a report from the kept figures byte-identical
 to one drawn afresh). Anything else — another input, another version, an edited or missing
-file, an unreadable manifest — draws the figure anew. A self-contained page writes no figure
-beside it, and keeps none.
+file, an unreadable manifest — draws the figure anew.
+
+The thumbnails a linked page embeds (`formctl.report.sections.thumbs`, about 34 ms of CPU a
+run figure, three a run) are kept the same way in `THUMBNAILS`, named by their figure's SHA-256
+and width, each with its own SHA-256 in the manifest: a report of 200 runs makes its 600 once,
+not each time it is rebuilt. A self-contained page writes no figure beside it, and keeps none.
 """
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from contextvars import ContextVar
 from pathlib import Path
 from typing import Any
 
@@ -29,8 +36,10 @@ from formctl.report.read.entries import RunEntry
 
 #: The report's folder of figures beside its page (and its Markdown).
 FIGURES = "figures"
-#: The keys of the figures the report drew, in `FIGURES`: {file name: {key, sha256}}.
+#: In `FIGURES`: the keys of the figures the report drew and the hashes of its thumbnails.
 MANIFEST = ".drawn.json"
+#: In `FIGURES`: the thumbnails the report made, named by their figure's hash and width.
+THUMBNAILS = ".thumbnails"
 #: Read in blocks of this many bytes when a run's files are hashed.
 _BLOCK = 1 << 20
 
@@ -74,7 +83,10 @@ def run_key(e: RunEntry, name: str) -> str:
 
 
 class Kept:
-    """The figures an earlier report kept in ``folder`` (its `FIGURES`), by file name."""
+    """What the reports before kept in ``folder`` (the report's `FIGURES`, its `MANIFEST`):
+    the figures they drew, by file name (`drawn`), and the thumbnails they made, by the
+    figure's bytes and the width (`thumbnail`); and the thumbnails this report uses
+    (``thumbnails``: file name in `THUMBNAILS` → bytes), for its writer to keep in turn."""
 
     def __init__(self, folder: Path):
         self.folder = folder
@@ -82,24 +94,71 @@ class Kept:
             doc = json.loads((folder / MANIFEST).read_text(encoding="utf-8"))
         except (OSError, ValueError):
             doc = {}
-        self._entries: dict[str, Any] = doc if isinstance(doc, dict) else {}
+        doc = doc if isinstance(doc, dict) else {}
+        self._drawn: dict[str, Any] = _mapping(doc.get("drawn"))
+        self._thumbs: dict[str, Any] = _mapping(doc.get("thumbnails"))
+        self.thumbnails: dict[str, bytes] = {}
 
-    def get(self, file: str, key: str) -> bytes | None:
-        """The PNG kept as ``file`` if it was drawn from ``key`` and is as it was written."""
-        entry = self._entries.get(file)
-        if not isinstance(entry, dict) or entry.get("key") != key:
-            return None
+    def _file(self, name: str, sha: object) -> bytes | None:
         try:
-            png = (self.folder / file).read_bytes()
+            data = (self.folder / name).read_bytes()
         except OSError:
             return None
-        return png if hashlib.sha256(png).hexdigest() == entry.get("sha256") else None
+        return data if hashlib.sha256(data).hexdigest() == sha else None
+
+    def drawn(self, file: str, key: str) -> bytes | None:
+        """The PNG kept as ``file`` if it was drawn from ``key`` and is as it was written."""
+        entry = self._drawn.get(file)
+        if not isinstance(entry, dict) or entry.get("key") != key:
+            return None
+        return self._file(file, entry.get("sha256"))
+
+    def thumbnail(self, png: bytes, width: int, make: Callable[[bytes, int], bytes]) -> bytes:
+        """The thumbnail of ``png`` at ``width`` [px]: kept, as it was written, else
+        ``make(png, width)``; either way one this report keeps (the figure itself when it is
+        no wider: not a thumbnail, nothing kept)."""
+        name = f"{hashlib.sha256(png).hexdigest()[:32]}-{width}.webp"
+        thumb = self.thumbnails.get(name)
+        if thumb is None and name in self._thumbs:
+            thumb = self._file(f"{THUMBNAILS}/{name}", self._thumbs[name])
+        if thumb is None:
+            thumb = make(png, width)
+            if thumb == png:
+                return png
+        self.thumbnails[name] = thumb
+        return thumb
 
 
-def manifest(figures: Iterable[tuple[str, str, bytes]]) -> str:
-    """`MANIFEST`'s text for the (file name, key, PNG) of the figures the report drew."""
+def _mapping(value: Any) -> dict[str, Any]:
+    return value if isinstance(value, dict) else {}
+
+
+_KEPT: ContextVar[Kept | None] = ContextVar("formctl_report_kept", default=None)
+
+
+def kept() -> Kept | None:
+    """The `Kept` of the report being built (`keeping`), else None."""
+    return _KEPT.get()
+
+
+@contextlib.contextmanager
+def keeping(store: Kept | None) -> Iterator[Kept | None]:
+    """Build a report with ``store``: its thumbnails and drawn figures come from it first."""
+    token = _KEPT.set(store)
+    try:
+        yield store
+    finally:
+        _KEPT.reset(token)
+
+
+def manifest(drawn: Iterable[tuple[str, str, bytes]], thumbnails: dict[str, bytes]) -> str:
+    """`MANIFEST`'s text: the (file name, key, PNG) of the figures the report drew, and the
+    thumbnails it made (file name in `THUMBNAILS` → bytes)."""
+    sha = hashlib.sha256
     doc = {
-        file: {"key": key, "sha256": hashlib.sha256(png).hexdigest()}
-        for file, key, png in sorted(figures)
+        "drawn": {
+            file: {"key": key, "sha256": sha(png).hexdigest()} for file, key, png in sorted(drawn)
+        },
+        "thumbnails": {name: sha(data).hexdigest() for name, data in sorted(thumbnails.items())},
     }
     return json.dumps(doc, indent=1, sort_keys=True) + "\n"

@@ -30,6 +30,7 @@ import io
 from pathlib import Path
 
 from formctl.report.doc import Figure
+from formctl.report.sections.drawn import kept
 
 #: Width of an embedded thumbnail [px], shown at that width: a run figure is 1350 px wide (9 in
 #: at 150 dpi), so its 10 pt tick labels are set at 9.9 px, its 8 pt legends at 7.9 px.
@@ -62,10 +63,18 @@ SELF_CONTAINED_NOTE = (
 _MIME = {".json": "application/json", ".yaml": "text/yaml", ".csv": "text/csv"}
 
 
-@functools.lru_cache(maxsize=64)
 def thumbnail(png: bytes, width: int = THUMB_WIDTH) -> bytes:
     """``png`` scaled down to ``width`` pixels (aspect kept), as WebP; unchanged if narrower.
-    (Remembered for the same bytes: copies of a run folder share their figures.)"""
+    Made once per report folder (`formctl.report.sections.drawn.Kept`) for the report being
+    built, else made here: about 34 ms of CPU a run figure."""
+    store = kept()
+    return _scaled(png, width) if store is None else store.thumbnail(png, width, _scaled)
+
+
+@functools.lru_cache(maxsize=64)
+def _scaled(png: bytes, width: int) -> bytes:
+    """`thumbnail` made (remembered for the same bytes: copies of a run folder share their
+    figures)."""
     from PIL import Image
 
     with Image.open(io.BytesIO(png)) as im:

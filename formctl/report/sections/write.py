@@ -10,7 +10,7 @@ from urllib.parse import quote
 from formctl.errors import InputError, RunError
 from formctl.report.doc import Block, figures_of, to_html, to_markdown
 from formctl.report.read.scan import REPORT_MARKER
-from formctl.report.sections.drawn import MANIFEST, manifest
+from formctl.report.sections.drawn import MANIFEST, THUMBNAILS, Kept, manifest
 from formctl.results.store import ResultFolder
 
 
@@ -23,6 +23,7 @@ def write_outputs(
     figdir: str,
     formats: Sequence[str],
     self_contained: bool = False,
+    store: Kept | None = None,
 ) -> list[Path]:
     """Write ``html_name`` (``self_contained``: a page that refers to no other file,
     `formctl.report.doc.to_html`) and/or ``md_name`` with its PNGs in ``figdir/``,
@@ -30,8 +31,9 @@ def write_outputs(
     folder that already held formctl's `REPORT_MARKER`, never in one it did not write. A linked
     page's figures drawn by the report (``Figure.drawn``) are written in ``figdir/`` too, their
     thumbnails linked to them, and what each was drawn from in its `MANIFEST`
-    (`formctl.report.sections.drawn`: the next report shows them without drawing them again).
-    The HTML is written last. Returns the written paths (documents first)."""
+    (`formctl.report.sections.drawn`: the next report shows them without drawing them again);
+    with ``store``, the thumbnails the report used are kept in ``figdir/`` as well. The HTML is
+    written last. Returns the written paths (documents first)."""
     try:
         ours = (out_dir / REPORT_MARKER).is_file()
         folder = ResultFolder.fixed(out_dir)
@@ -51,9 +53,14 @@ def write_outputs(
                     if "md" not in formats:
                         folder.write_bytes(f"{figdir}/{f.name}", f.png)
                     f.href = f"{quote(figdir)}/{quote(f.name)}"
-        if any(f.key for f in beside):  # what each was drawn from, for the next report
-            kept = manifest((f.name, f.key, f.png) for f in beside if f.key)
-            folder.write_text(f"{figdir}/{MANIFEST}", kept)
+        thumbs = store.thumbnails if store is not None else {}
+        for name, data in thumbs.items():
+            folder.write_bytes(f"{figdir}/{THUMBNAILS}/{name}", data)
+        if ours and store is not None:
+            folder.remove_except(f"{figdir}/{THUMBNAILS}", set(thumbs))
+        drawn = [(f.name, f.key, f.png) for f in beside if f.key]
+        if drawn or thumbs:  # what each was drawn from, and the thumbnails, for the next report
+            folder.write_text(f"{figdir}/{MANIFEST}", manifest(drawn, thumbs))
         if "html" in formats:
             page = to_html(title, blocks, self_contained)
             written.insert(0, folder.write_text(html_name, page))
