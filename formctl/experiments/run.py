@@ -68,7 +68,7 @@ def variants_of(
         scenarios = [with_law(scenario, law) for law in laws]
         return [variant_name(v) for v in scenarios], scenarios
     names = variant_names(scenario, baseline)
-    return names, [scenario, with_law(scenario, "none")][: len(names)]
+    return names, [scenario] + [with_law(scenario, "none") for _ in names[1:]]
 
 
 def variant_names(scenario: Scenario, baseline: bool = True) -> list[str]:

@@ -108,7 +108,8 @@ def _plan(spec: SweepSpec, keys: GridKeys | DigestKeys | None, as_values: bool) 
     named = list(variant)
     every = np.arange(runs)
     owner = every if keys is None else keys.owners(run_point, run_seed, run_name, named)
-    is_owner = (owner == every).tolist()
+    owns = owner == every
+    is_owner = owns.tolist()
     mine_of: dict[tuple[str, ...], list[str]] = {}
     units: list[list[Unit]] = []
     for group, firsts in groups.values():
@@ -117,7 +118,7 @@ def _plan(spec: SweepSpec, keys: GridKeys | DigestKeys | None, as_values: bool) 
             group[u] = (i, seed, values, mine_of.setdefault(mine, list(mine)))  # in place
         units.append(group)
     del groups, is_owner
-    moved = np.flatnonzero(owner != every).tolist()
+    moved = np.flatnonzero(~owns).tolist()
     ids: dict[int, RunId] = {}  # one tuple per owner, however many runs it serves
     spec.shared = {
         (run_point[k], run_seed[k], named[run_name[k]]): ids.setdefault(

@@ -187,7 +187,7 @@ def default_mapping(
     variants = list(dict.fromkeys(held))
     if variant is not None and variants and variant not in variants:
         raise InputError(f"{p}: no variant {variant!r} (has {', '.join(variants[:8])})")
-    tried: list[tuple[str, str | None]] = [("{i}", None)]
+    tried: list[tuple[str, str | None]] = [(NAMED[0], None)]
     tried += [(f"/{v}/robot{{i}}/pose", v) for v in ([variant] if variant else variants)]
     tried += [(form, None) for form in NAMED[1:]]
     for form, of in tried:

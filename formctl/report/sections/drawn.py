@@ -141,6 +141,11 @@ def kept() -> Kept | None:
     return _KEPT.get()
 
 
+def kept_in(out_dir: Path) -> Kept:
+    """The `Kept` of the report being built, else what the report folder ``out_dir`` keeps."""
+    return _KEPT.get() or Kept(out_dir / FIGURES)
+
+
 @contextlib.contextmanager
 def keeping(store: Kept | None) -> Iterator[Kept | None]:
     """Build a report with ``store``: its thumbnails and drawn figures come from it first."""

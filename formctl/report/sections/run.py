@@ -11,7 +11,7 @@ import pandas as pd
 from formctl.errors import FormctlError
 from formctl.report.doc import Block, Code, Columns, Content, Heading, Para, Section, Table
 from formctl.report.read.entries import RunEntry, ratio
-from formctl.report.sections.drawn import FIGURES, Kept, kept, run_key
+from formctl.report.sections.drawn import kept_in, run_key
 from formctl.report.sections.text import (
     badge,
     diag,
@@ -208,7 +208,7 @@ def _drawn_figures(
     """The ``missing`` figures of ``e`` (in that order): kept in the report's folder from an
     earlier report where drawn from the same inputs, else drawn; and each one's key
     (`formctl.report.sections.drawn`)."""
-    store = kept() or Kept(out_dir / FIGURES)
+    store = kept_in(out_dir)
     keys = {name: run_key(e, name) for name in missing}
     found = {n: store.drawn(f"{e.anchor}-{n}", keys[n]) for n in missing}
     todo = [n for n in missing if found[n] is None]

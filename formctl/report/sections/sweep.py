@@ -11,7 +11,7 @@ import pandas as pd
 from formctl.report.doc import Block, Content, Details, Heading, Mono, Para, Section, Table
 from formctl.report.read.entries import HEADLINE, SweepEntry, variant_verdict
 from formctl.report.read.files import variant_row
-from formctl.report.sections.drawn import FIGURES, Kept, drawn_key, kept
+from formctl.report.sections.drawn import drawn_key, kept_in
 from formctl.report.sections.text import (
     criteria_text,
     fmt,
@@ -124,7 +124,7 @@ def _sweep_figures(s: SweepEntry, linked: bool, out_dir: Path) -> list[Block]:
     name = f"{s.anchor}-sweep-regenerated.png"
     inputs = {"params": s.params, "metric": s.metric, "criterion": crit, "title": title}
     key = drawn_key(s.path, ("points.csv",), inputs)
-    drawn = (kept() or Kept(out_dir / FIGURES)).drawn(name, key)
+    drawn = kept_in(out_dir).drawn(name, key)
     if drawn is None:
         drawn = png_bytes(sweep_curve(s.points, s.params, s.metric, crit, title))
     caption = (

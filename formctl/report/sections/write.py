@@ -40,7 +40,7 @@ def write_outputs(
         folder.write_text(REPORT_MARKER, "written by formctl report; skipped when scanning\n")
         written: list[Path] = []
         figs = figures_of(blocks)
-        beside = [f for f in figs if f.drawn and ("md" in formats or not self_contained)]
+        beside = [f for f in figs if f.drawn]  # drawn by the report: a linked page's only
         if "md" in formats:
             for f in figs:
                 folder.write_bytes(f"{figdir}/{f.name}", f.png)
@@ -48,11 +48,10 @@ def write_outputs(
                 folder.remove_except(figdir, {f.name for f in figs} | {MANIFEST})
             written.append(folder.write_text(md_name, to_markdown(blocks, figdir)))
         if "html" in formats:
-            for f in figs if not self_contained else []:
-                if f.drawn:
-                    if "md" not in formats:
-                        folder.write_bytes(f"{figdir}/{f.name}", f.png)
-                    f.href = f"{quote(figdir)}/{quote(f.name)}"
+            for f in beside:
+                if "md" not in formats:
+                    folder.write_bytes(f"{figdir}/{f.name}", f.png)
+                f.href = f"{quote(figdir)}/{quote(f.name)}"
         thumbs = store.thumbnails if store is not None else {}
         for name, data in thumbs.items():
             folder.write_bytes(f"{figdir}/{THUMBNAILS}/{name}", data)
