@@ -15,6 +15,7 @@ returned, but the emulator may still be busy with earlier bytes.
 
 from __future__ import annotations
 
+import gc
 import os
 import sys
 import time
@@ -188,7 +189,14 @@ def _compiled_kernels() -> None:
     """Compile (or load) the simulation kernels once before any test, as a first `formctl run`
     does: a test that checks a command's stderr must not meet the one-time "compiling the
     simulation kernels" notice because it happened to be the first to need one kernel
-    (tests/cli/test_first.py checks that notice itself, with the cache state patched)."""
+    (tests/cli/test_first.py checks that notice itself, with the cache state patched).
+
+    Then the heap as it stands (the test modules, formctl, numpy, numba and its kernels) is set
+    aside from the cyclic collector (`gc.freeze`, as `formctl.cli.commands` does for a command
+    after its imports): a full collection otherwise walks those hundreds of thousands of
+    objects again each time, about a tenth of a worker's CPU (perf, whole suite)."""
     from formctl.loop.runner import warm_up
 
     warm_up()
+    gc.collect()
+    gc.freeze()

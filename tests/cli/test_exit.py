@@ -100,7 +100,10 @@ def test_a_command_in_this_process_leaves_the_collector_as_it_was():
     assert gc.isenabled()
     result = CliRunner().invoke(app, ["validate", "column3"], catch_exceptions=False)
     assert result.exit_code == 0, result.output
-    assert gc.isenabled() and gc.get_freeze_count() == before
+    after = gc.get_freeze_count()
+    # nothing frozen by the command and nothing given back (a frozen object whose last
+    # reference goes is still freed, so the count may only drop, by what died)
+    assert gc.isenabled() and after <= before and (after == 0) == (before == 0)
 
 
 def test_compile_writes_bytecode_even_where_python_would_not(tmp_path, monkeypatch):

@@ -10,6 +10,7 @@ timeseries.csv, an edited kept figure or an unreadable manifest draw them again.
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import pytest
@@ -30,6 +31,12 @@ def plain(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def _report(results: Path, out: Path, *extra: str) -> None:
     cli("report", str(results), "--out", str(out), "-q", *extra)
+
+
+def _page(path: Path) -> bytes:
+    """A report page's bytes without the minute it was generated in (two reports a few seconds
+    apart can straddle a minute)."""
+    return re.sub(rb"Generated \d{4}-\d\d-\d\d \d\d:\d\d", b"Generated <when>", path.read_bytes())
 
 
 @pytest.fixture
@@ -55,7 +62,7 @@ def test_a_rebuilt_report_shows_the_figures_it_drew_as_a_fresh_draw_gives(plain,
     _report(plain, fresh)
     assert len(draws) == 2
     for name in ("index.html", "report.md"):
-        assert (kept / name).read_bytes() == (fresh / name).read_bytes(), name
+        assert _page(kept / name) == _page(fresh / name), name
     pngs = sorted(p.name for p in (kept / FIGURES).glob("*.png"))
     assert len(pngs) == 3
     for name in pngs:
@@ -114,7 +121,7 @@ def test_a_sweeps_plot_drawn_from_points_csv_is_kept_too(tree, tmp_path, monkeyp
     for out in (kept, kept, fresh):
         _report(tree.sweep_bare, out)
     assert len(curves) == 2  # the second report into `kept` drew none
-    assert (kept / "index.html").read_bytes() == (fresh / "index.html").read_bytes()
+    assert _page(kept / "index.html") == _page(fresh / "index.html")
     (name,) = json.loads((kept / FIGURES / MANIFEST).read_text())["drawn"]
     assert name.endswith("-sweep-regenerated.png")
 
@@ -136,12 +143,12 @@ def test_a_rebuilt_linked_page_embeds_the_thumbnails_it_made(tmp_path, monkeypat
     monkeypatch.setattr(thumbs, "_scaled", counted)
     out = tmp_path / "report"
     _report(root, out, "--format", "html")
-    first = (out / "index.html").read_bytes()
+    first = _page(out / "index.html")
     assert made == [thumbs.THUMB_WIDTH] * 3
     _report(root, out, "--format", "html")
-    assert len(made) == 3 and (out / "index.html").read_bytes() == first
+    assert len(made) == 3 and _page(out / "index.html") == first
     kept = sorted((out / FIGURES / THUMBNAILS).iterdir())
     assert len(kept) == 3
     kept[0].write_bytes(kept[0].read_bytes()[:-4])
     _report(root, out, "--format", "html")
-    assert len(made) == 4 and (out / "index.html").read_bytes() == first
+    assert len(made) == 4 and _page(out / "index.html") == first
