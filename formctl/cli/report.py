@@ -26,7 +26,7 @@ from formctl.errors import InputError
 from formctl.figures.style import using
 from formctl.report.read.compare import compare, compare_json
 from formctl.report.read.entries import Entry, RunEntry, SweepEntry
-from formctl.report.read.index import index_json
+from formctl.report.read.index import generated_at, index_json
 from formctl.report.read.scan import folder_holding, scan
 from formctl.report.read.select import describe, parse_since, select
 from formctl.report.sections.compare import compare_blocks
@@ -150,8 +150,11 @@ def report(
 ) -> None:
     """Build the report of runs and sweeps: index with verdicts, per-run and per-sweep sections.
     --style and --width draw the run figures the report draws itself (of a run written with
-    --no-plots); figures in the folders are shown as they were written."""
+    --no-plots); figures in the folders are shown as they were written. With SOURCE_DATE_EPOCH
+    set (seconds since 1970, UTC) the report says it was generated then, so a rebuild of
+    unchanged folders gives the same bytes."""
     drawn = figure_style(style, width, None)
+    generated_at()  # a SOURCE_DATE_EPOCH that is no time stops the report before it writes
     roots = list(paths) if paths else [results]
     if not paths and not results.exists():
         raise InputError(f"{results}: no such folder — run `formctl run` first, or give folders")

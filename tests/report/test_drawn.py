@@ -152,3 +152,30 @@ def test_a_rebuilt_linked_page_embeds_the_thumbnails_it_made(tmp_path, monkeypat
     kept[0].write_bytes(kept[0].read_bytes()[:-4])
     _report(root, out, "--format", "html")
     assert len(made) == 4 and _page(out / "index.html") == first
+
+
+def test_with_source_date_epoch_a_rebuilt_report_is_the_same_bytes(plain, tmp_path, monkeypatch):
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", "1767323045")  # 2026-01-02 03:04:05 UTC
+    kept, fresh = tmp_path / "kept", tmp_path / "fresh"
+    _report(plain, kept)
+    _report(plain, kept)
+    _report(plain, fresh)
+    for name in ("index.html", "report.md"):
+        assert (kept / name).read_bytes() == (fresh / name).read_bytes(), name
+    assert "Generated 2026-01-02 03:04 by formctl" in (kept / "index.html").read_text("utf-8")
+    index = json.loads(cli("report", str(plain), "--json").stdout)
+    assert index["generated"] == "2026-01-02T03:04:05+00:00"
+
+
+@pytest.mark.parametrize("value", ["yesterday", "1.5e9", "99999999999999999999"])
+def test_a_source_date_epoch_that_is_no_time_is_one_line_and_writes_nothing(
+    plain, tmp_path, monkeypatch, value
+):
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", value)
+    out = tmp_path / "report"
+    bad = cli("report", str(plain), "--out", str(out), ok=False)
+    assert bad.exit_code == 2
+    assert bad.output.strip().splitlines() == [
+        f"error: SOURCE_DATE_EPOCH={value!r}: not a time in whole seconds since 1970-01-01 UTC"
+    ]
+    assert not out.exists()

@@ -7,12 +7,14 @@ sweep row its counts, intervals and best point. Standard JSON (`jsonable`).
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
-from datetime import datetime
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
 import formctl
+from formctl.errors import InputError
 from formctl.report.read.entries import Entry, RunEntry, SweepEntry
 from formctl.results.schema import BRIEF, jsonable
 
@@ -94,6 +96,26 @@ def entry_json(e: Entry) -> dict[str, Any]:
     return jsonable(doc)
 
 
+#: The reproducible-builds convention's variable: whole seconds since 1970-01-01 UTC, the time a
+#: report then says it was generated, so that a report rebuilt from unchanged folders is the same
+#: bytes.
+SOURCE_DATE_EPOCH = "SOURCE_DATE_EPOCH"
+
+
+def generated_at() -> datetime:
+    """When this report is generated: now (local time), or the UTC time that
+    ``SOURCE_DATE_EPOCH`` gives; an `InputError` names a value that is not whole seconds."""
+    raw = os.environ.get(SOURCE_DATE_EPOCH)
+    if raw is None or not raw.strip():
+        return datetime.now()
+    try:
+        return datetime.fromtimestamp(int(raw), UTC)
+    except (ValueError, OverflowError, OSError):
+        raise InputError(
+            f"{SOURCE_DATE_EPOCH}={raw!r}: not a time in whole seconds since 1970-01-01 UTC"
+        ) from None
+
+
 def index_json(entries: Sequence[Entry], roots: Sequence[Path]) -> dict[str, Any]:
     """The whole index: ``{formctl, generated, roots, counts, entries: [newest first]}``."""
     counts: dict[str, int] = {}
@@ -102,7 +124,7 @@ def index_json(entries: Sequence[Entry], roots: Sequence[Path]) -> dict[str, Any
         counts[e.state] = counts.get(e.state, 0) + 1
     return {
         "formctl": formctl.__version__,
-        "generated": datetime.now().isoformat(timespec="seconds"),
+        "generated": generated_at().isoformat(timespec="seconds"),
         "roots": [str(r) for r in roots],
         "counts": counts,
         "entries": [entry_json(e) for e in entries],

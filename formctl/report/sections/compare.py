@@ -4,7 +4,6 @@ factors and the overlaid trajectories and deviations."""
 
 from __future__ import annotations
 
-from datetime import datetime
 from pathlib import Path
 
 import pandas as pd
@@ -14,6 +13,7 @@ from formctl.errors import FormctlError
 from formctl.report.doc import Block, Content, Figure, Heading, Link, Mono, Para, Table
 from formctl.report.read.compare import Comparison
 from formctl.report.read.entries import IMPROVEMENT
+from formctl.report.read.index import generated_at
 from formctl.report.sections.text import exact, factor, rel, state_text, variant_badge
 from formctl.results.schema import TABLE, default_criteria, metric
 
@@ -62,7 +62,7 @@ def compare_blocks(c: Comparison, out_dir: Path) -> list[Block]:
     blocks: list[Block] = [
         Heading(1, f"formctl report — comparison of {len(c.runs)} runs"),
         Para(
-            f"Generated {datetime.now():%Y-%m-%d %H:%M} by formctl {formctl.__version__}.", "muted"
+            f"Generated {generated_at():%Y-%m-%d %H:%M} by formctl {formctl.__version__}.", "muted"
         ),
         Table(
             ["", "run", "date", "backend", "verdict (with Θ)", "baseline", "state"],

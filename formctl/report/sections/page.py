@@ -4,13 +4,12 @@ unreadable folders, then a section per run and per sweep."""
 from __future__ import annotations
 
 from collections.abc import Sequence
-from datetime import datetime
 from pathlib import Path
 
 import formctl
 from formctl.report.doc import Block, Content, Heading, Link, Mono, Para, Table
 from formctl.report.read.entries import Entry, RunEntry, SweepEntry
-from formctl.report.read.index import key_params
+from formctl.report.read.index import generated_at, key_params
 from formctl.report.sections.run import run_section
 from formctl.report.sections.sweep import best_text, grid_text, interval_text, sweep_section
 from formctl.report.sections.text import (
@@ -177,7 +176,7 @@ def report_blocks(
         Heading(1, title),
         Para(
             [
-                f"Generated {datetime.now():%Y-%m-%d %H:%M} by formctl {formctl.__version__} from ",
+                f"Generated {generated_at():%Y-%m-%d %H:%M} by formctl {formctl.__version__} from ",
                 *_roots(roots),
                 f" — {_n(len(runs), 'run')} ({passing} pass), "
                 f"{_n(len(sweeps), 'sweep')}, {len(entries) - len(runs) - len(sweeps)} unreadable. "
