@@ -131,6 +131,9 @@ _CACHE = _cache_writable()
 
 # References: rows of the (7, B, N) array written by plan_tick.
 REF_X, REF_Y, REF_VX, REF_VY, REF_HEADING, REF_RATE, REF_S = range(7)
+# and three more of the structure-of-arrays plan (`_soa_plan`): the path's curvature and the
+# cos and sin of its heading at REF_S, which the lane distances start from (`_soa_metrics`)
+REF_K, REF_C, REF_SN = range(7, 10)
 
 # Recorder channels, rows of a (C, T, B, N) block (`formctl.loop.recorder.CHANNELS` names them).
 (
@@ -961,11 +964,27 @@ def lane_distance(table, delta, before, inv_ds, m, row, px, py, s, left):
     d = 0.0
     for _ in range(2):
         x, y, _, k, c, sn = lookup(table, delta, before, inv_ds, m, row, s)
-        qx = x - left * sn
-        qy = y + left * c
-        along = (px - qx) * c + (py - qy) * sn
-        d = -(px - qx) * sn + (py - qy) * c
-        s += along / max(1.0 - k * (left + d), 0.2)
+        s, d = lane_step(px, py, s, left, x - left * sn, y + left * c, k, c, sn)
+    return abs(d)
+
+
+@njit(cache=_CACHE, fastmath=_FAST, inline="always")
+def lane_step(px, py, s, left, qx, qy, k, c, sn):
+    """One Newton step of `lane_distance` from arc length s [m], given the lane's point (qx, qy)
+    there, the path's curvature k and the cos c and sin sn of its heading: (the next s, the
+    signed distance d [m] of (px, py) from the lane at s)."""
+    along = (px - qx) * c + (py - qy) * sn
+    d = -(px - qx) * sn + (py - qy) * c
+    return s + along / max(1.0 - k * (left + d), 0.2), d
+
+
+@njit(cache=_CACHE, fastmath=_FAST, inline="always")
+def lane_distance_from(table, delta, before, inv_ds, m, row, px, py, s, left, qx, qy, k, c, sn):
+    """`lane_distance` whose first lookup, at s, the caller already made (`lane_step`'s qx, qy,
+    k, c, sn): the same steps, so the same bits, with one lookup fewer."""
+    s, d = lane_step(px, py, s, left, qx, qy, k, c, sn)
+    x, y, _, k, c, sn = lookup(table, delta, before, inv_ds, m, row, s)
+    s, d = lane_step(px, py, s, left, x - left * sn, y + left * c, k, c, sn)
     return abs(d)
 
 
@@ -1296,7 +1315,7 @@ def soa_lanes(B: int, N: int, order: int, R: int, S: int) -> Any:
 
     u64, flag, i64 = np.uint64, np.bool_, np.int64
     return Lanes(
-        true=z(3, N, B), meas=z(3, N, B), ref=z(7, N, B), place=z(7, N, B), theta=z(2, N, B),
+        true=z(3, N, B), meas=z(3, N, B), ref=z(10, N, B), place=z(10, N, B), theta=z(2, N, B),
         prev=z(3, N, B), prev_ok=z(N, B, dtype=flag), stages=z(3, max(order, 1), N, B),
         expd=z(2, N, B), psi_rate=z(N, B), u=z(2, N, B), fpsi=z(N, B), psiref=z(N, B),
         fresh=z(N, B, dtype=flag), held=z(N, B), hist=z(R, 2, N, B), A=z(9, B), gain=z(B),
@@ -1363,7 +1382,7 @@ _SOA: dict[str, Any] = {
 def _soa_plan(table, delta, before, inv_ds, m, rows, speed, length, forward, left, s_leader,
               t, lx, ly, active, st_, rate_, ref):  # fmt: skip
     """`plan_variant` for every variant: the leader's progress s_leader (B,) from its
-    position (lx, ly) (B,) (kept where not ``active``), then the references ref (7, N, B);
+    position (lx, ly) (B,) (kept where not ``active``), then the references ref (10, N, B);
     st_, rate_ (B,) scratch. forward, left: (N, B)."""
     B = s_leader.shape[0]
     N = forward.shape[0]
@@ -1392,6 +1411,9 @@ def _soa_plan(table, delta, before, inv_ds, m, rows, speed, length, forward, lef
             ref[REF_HEADING, n, b] = h
             ref[REF_RATE, n, b] = k * rate_[b]
             ref[REF_S, n, b] = s
+            ref[REF_K, n, b] = k
+            ref[REF_C, n, b] = c
+            ref[REF_SN, n, b] = sn
 
 
 @njit(cache=_CACHE, fastmath=_FAST, inline="always")
@@ -1648,25 +1670,36 @@ def _soa_metrics(k, counted_tick, true, ref, theta, pmv, pmw, live, active, spac
     """`metrics_variant` for every variant, after `_soa_place` and the placing `_soa_plan`:
     rows of `Lanes` (peak, sumsq: tuples of their six rows); s0, px, py, wf, wp (B,), dist
     (N, B), vals (six (B,) arrays) scratch. The lane distances (path lookups, which do not
-    vectorise) first, then robot by robot each quantity in a loop over the variants of its
-    own (few arrays a loop: the compiler checks each pair it writes and reads for overlap)."""
+    vectorise) first, each from the lookup its place was computed with (the leader's here, a
+    follower's in the placing plan: `lane_distance_from`), then robot by robot each quantity
+    in a loop over the variants of its own (few arrays a loop: the compiler checks each pair it
+    writes and reads for overlap)."""
     N, B = true.shape[1], true.shape[2]
+    v0, v1, v2, v3, v4, v5 = vals
     for b in range(_U(B)):
         s = s_leader[b] + forward[0, b]
-        lx, ly, _, _, c0, sn0 = lookup(table, delta, before, inv_ds, m, rows[b], s)
+        lx, ly, _, k0, c0, sn0 = lookup(table, delta, before, inv_ds, m, rows[b], s)
         s0[b] = s
         px[b] = lx - left[0, b] * sn0
         py[b] = ly + left[0, b] * c0
+        v0[b] = k0  # the leader's lookup, for its lane distance below (vals are scratch)
+        v1[b] = c0
+        v2[b] = sn0
         wf[b] = 0.0
         wp[b] = 0.0
         kept = count[b]
         count[b] = kept + 1 if live[b] & counted_tick else kept
-    for n in range(_U(N)):
+    for b in range(_U(B)):  # the leader's lane point is its place (px, py) of the loop above
+        dist[0, b] = lane_distance_from(table, delta, before, inv_ds, m, rows[b], true[0, 0, b],
+                                        true[1, 0, b], s0[b], left[0, b], px[b], py[b], v0[b],
+                                        v1[b], v2[b])  # fmt: skip
+    for n in range(_U(1), _U(N)):  # a follower's: its place, where the placing plan looked up
         for b in range(_U(B)):
-            s = s0[b] if n == 0 else place[REF_S, n, b]
-            dist[n, b] = lane_distance(table, delta, before, inv_ds, m, rows[b], true[0, n, b],
-                                       true[1, n, b], s, left[n, b])  # fmt: skip
-    v0, v1, v2, v3, v4, v5 = vals
+            dist[n, b] = lane_distance_from(
+                table, delta, before, inv_ds, m, rows[b], true[0, n, b], true[1, n, b],
+                place[REF_S, n, b], left[n, b], place[REF_X, n, b], place[REF_Y, n, b],
+                place[REF_K, n, b], place[REF_C, n, b], place[REF_SN, n, b],
+            )  # fmt: skip
     for n in range(_U(N)):
         for b in range(_U(B)):
             e = norm(true[0, n, b] - place[REF_X, n, b], true[1, n, b] - place[REF_Y, n, b])
