@@ -154,7 +154,7 @@ def report(
     set (seconds since 1970, UTC) the report says it was generated then, so a rebuild of
     unchanged folders gives the same bytes."""
     drawn = figure_style(style, width, None)
-    generated_at()  # a SOURCE_DATE_EPOCH that is no time stops the report before it writes
+    generated = generated_at()  # before anything is written: a SOURCE_DATE_EPOCH that is no time
     roots = list(paths) if paths else [results]
     if not paths and not results.exists():
         raise InputError(f"{results}: no such folder — run `formctl run` first, or give folders")
@@ -182,7 +182,7 @@ def report(
             sys.stdout.write(json.dumps(compare_json(c), indent=2) + "\n")
             return
         written = write_outputs(
-            compare_blocks(c, target),
+            compare_blocks(c, target, generated),
             target,
             "formctl report — compare",
             "compare.html",
@@ -203,7 +203,7 @@ def report(
     when = parse_since(since) if since is not None else None
     entries = select(scan(roots, exclude=[target]), when, last, scenario or [], tag or [])
     if as_json:
-        sys.stdout.write(json.dumps(index_json(entries, roots), indent=2) + "\n")
+        sys.stdout.write(json.dumps(index_json(entries, roots, generated), indent=2) + "\n")
         return
     if not entries:
         err.print(
@@ -212,7 +212,9 @@ def report(
     selection = describe(when, last, scenario or [], tag or [])
     store = Kept(target / FIGURES) if linked else None  # a self-contained page keeps none
     with using(drawn), keeping(store):
-        blocks = report_blocks(entries, roots, target, title, regenerate, selection, linked)
+        blocks = report_blocks(
+            entries, roots, target, title, generated, regenerate, selection, linked
+        )
     written = write_outputs(
         blocks, target, title, "index.html", "report.md", FIGURES, formats, not linked, store
     )

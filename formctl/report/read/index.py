@@ -116,15 +116,18 @@ def generated_at() -> datetime:
         ) from None
 
 
-def index_json(entries: Sequence[Entry], roots: Sequence[Path]) -> dict[str, Any]:
-    """The whole index: ``{formctl, generated, roots, counts, entries: [newest first]}``."""
+def index_json(
+    entries: Sequence[Entry], roots: Sequence[Path], generated: datetime
+) -> dict[str, Any]:
+    """The whole index: ``{formctl, generated, roots, counts, entries: [newest first]}``,
+    ``generated`` the time of `generated_at`."""
     counts: dict[str, int] = {}
     for e in entries:
         counts[e.kind] = counts.get(e.kind, 0) + 1
         counts[e.state] = counts.get(e.state, 0) + 1
     return {
         "formctl": formctl.__version__,
-        "generated": generated_at().isoformat(timespec="seconds"),
+        "generated": generated.isoformat(timespec="seconds"),
         "roots": [str(r) for r in roots],
         "counts": counts,
         "entries": [entry_json(e) for e in entries],

@@ -4,6 +4,7 @@ factors and the overlaid trajectories and deviations."""
 
 from __future__ import annotations
 
+from datetime import datetime
 from pathlib import Path
 
 import pandas as pd
@@ -13,7 +14,6 @@ from formctl.errors import FormctlError
 from formctl.report.doc import Block, Content, Figure, Heading, Link, Mono, Para, Table
 from formctl.report.read.compare import Comparison
 from formctl.report.read.entries import IMPROVEMENT
-from formctl.report.read.index import generated_at
 from formctl.report.sections.text import exact, factor, rel, state_text, variant_badge
 from formctl.results.schema import TABLE, default_criteria, metric
 
@@ -57,13 +57,12 @@ def _metrics_tables(c: Comparison) -> list[Block]:
     return blocks
 
 
-def compare_blocks(c: Comparison, out_dir: Path) -> list[Block]:
-    """The comparison page: runs, scenario differences, metrics side by side, overlays."""
+def compare_blocks(c: Comparison, out_dir: Path, generated: datetime) -> list[Block]:
+    """The comparison page: runs, scenario differences, metrics side by side, overlays;
+    ``generated`` the time it says it was generated (`formctl.report.read.index.generated_at`)."""
     blocks: list[Block] = [
         Heading(1, f"formctl report — comparison of {len(c.runs)} runs"),
-        Para(
-            f"Generated {generated_at():%Y-%m-%d %H:%M} by formctl {formctl.__version__}.", "muted"
-        ),
+        Para(f"Generated {generated:%Y-%m-%d %H:%M} by formctl {formctl.__version__}.", "muted"),
         Table(
             ["", "run", "date", "backend", "verdict (with Θ)", "baseline", "state"],
             [

@@ -4,12 +4,13 @@ unreadable folders, then a section per run and per sweep."""
 from __future__ import annotations
 
 from collections.abc import Sequence
+from datetime import datetime
 from pathlib import Path
 
 import formctl
 from formctl.report.doc import Block, Content, Heading, Link, Mono, Para, Table
 from formctl.report.read.entries import Entry, RunEntry, SweepEntry
-from formctl.report.read.index import generated_at, key_params
+from formctl.report.read.index import key_params
 from formctl.report.sections.run import run_section
 from formctl.report.sections.sweep import best_text, grid_text, interval_text, sweep_section
 from formctl.report.sections.text import (
@@ -161,11 +162,13 @@ def report_blocks(
     roots: Sequence[Path],
     out_dir: Path,
     title: str,
+    generated: datetime,
     regenerate: bool = True,
     selection: str = "",
     linked: bool = True,
 ) -> list[Block]:
-    """The whole report: header, index, a section per run and per sweep. ``selection``: the
+    """The whole report: header, index, a section per run and per sweep. ``generated``: the
+    time it says it was generated (`formctl.report.read.index.generated_at`); ``selection``: the
     filters that chose the folders (``--since``, ``--last``, ``--scenario``), said on top;
     ``linked``: a page linked to the results folders, else one that needs no other file
     (`formctl.report.sections.thumbs`)."""
@@ -176,7 +179,7 @@ def report_blocks(
         Heading(1, title),
         Para(
             [
-                f"Generated {generated_at():%Y-%m-%d %H:%M} by formctl {formctl.__version__} from ",
+                f"Generated {generated:%Y-%m-%d %H:%M} by formctl {formctl.__version__} from ",
                 *_roots(roots),
                 f" — {_n(len(runs), 'run')} ({passing} pass), "
                 f"{_n(len(sweeps), 'sweep')}, {len(entries) - len(runs) - len(sweeps)} unreadable. "
