@@ -113,7 +113,8 @@ def _shared_fixture(item: pytest.Item) -> str | None:
 
 
 #: The realtime tests in two xdist groups, each on a worker of its own: the robot link's (the
-#: backend, its guardian, the ways `formctl drive` exits, drives from the CLI) and the rest
+#: backend, its guardian, the ways `formctl drive` exits, drives from the CLI, the plant
+#: identified from an emulated drive) and the rest
 #: (tracking and the truth stream, datagram threats, the emulated plant, the README's and the
 #: tutorial's commands, whose emulated drive is real time: on a worker of lowered priority its
 #: emulator missed the link's 0.1 s replies behind the realtime tests' processes). Most
@@ -125,6 +126,7 @@ REALTIME_GROUPS = {
         "tests/cli/test_robots.py",
         "tests/cli/test_exit.py",
         "tests/test_live.py",
+        "tests/identify/test_identify_emulator.py",
     ),
 }
 REALTIME_OTHERS = "realtime"

@@ -154,7 +154,7 @@ def test_a_stop_signal_ends_a_simulation_between_blocks_as_an_interrupt(tmp_path
     inside numpy by the signal handler, an interrupt once came out as a TypeError: exit 1. And a
     sweep stopped before its first batch finished could not write its empty table: exit 1.)"""
     column3 = str(ROOT / "formctl" / "scenarios" / "column3.yaml")
-    long = ["--set", "time.duration=120", "--set", "time.settle=10"]
+    long = ["--set", "time.duration=20", "--set", "time.settle=10"]
     for command in (
         ["run", column3, "--no-plots", *long],
         ["sweep", "mu=0.01,0.02,0.05", "--scenario", column3, "--batch-size", "1", *long],
