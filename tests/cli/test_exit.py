@@ -150,9 +150,9 @@ SimBackend.advance = advance
 @pytest.mark.realtime
 def test_a_stop_signal_ends_a_simulation_between_blocks_as_an_interrupt(tmp_path):
     """`formctl run` and `formctl sweep` hold the first stop signal and end at the next block's
-    end: exit 130, one line saying so, no traceback, the folder written as interrupted. (Raised
-    inside numpy by the signal handler, an interrupt once came out as a TypeError: exit 1. And a
-    sweep stopped before its first batch finished could not write its empty table: exit 1.)"""
+    end: exit 130, one line saying so, no traceback, the folder written as interrupted — never
+    exit 1, neither from an interrupt raised inside numpy by the signal handler nor from a sweep
+    stopped before its first batch finished (its table empty)."""
     column3 = str(ROOT / "formctl" / "scenarios" / "column3.yaml")
     long = ["--set", "time.duration=20", "--set", "time.settle=10"]
     for command in (
