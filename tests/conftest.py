@@ -202,3 +202,32 @@ def _compiled_kernels() -> None:
     warm_up()
     gc.collect()
     gc.freeze()
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _apps_converted_once() -> Iterator[None]:
+    """`typer.testing.CliRunner.invoke` turns its Typer app into a click command on every call
+    (`typer.main.get_command`). For formctl's app, once the command modules are imported, that
+    is about 50 ms a call (every registered command converted again, their string annotations
+    compiled again) against 3–5 ms for the rest of a ``formctl validate column3``; the suite
+    makes thousands of such calls. Here each app is converted once per session and the same
+    click command serves every call, as one process of `formctl` serves its one command.
+
+    The conversion is stateless to reuse: click builds a fresh context per call, and
+    `formctl.cli.lazy.LazyGroup` converts a command whose module is imported later when it is
+    first asked for, as in a fresh process. What this relies on: ``typer.testing`` calling
+    ``get_command`` through its module-level name ``_get_command`` (typer 0.29); a typer that
+    names it otherwise leaves the calls uncached (the same results, the slower suite)."""
+    import functools
+
+    import typer.testing
+
+    converted = getattr(typer.testing, "_get_command", None)
+    if converted is None:
+        yield
+        return
+    typer.testing._get_command = functools.cache(converted)  # type: ignore[attr-defined]
+    try:
+        yield
+    finally:
+        typer.testing._get_command = converted  # type: ignore[attr-defined]
