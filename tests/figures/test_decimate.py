@@ -56,17 +56,20 @@ def test_envelope_joins_columns_as_the_whole_line_does():
 
 
 def test_along_path_stays_within_a_step_of_every_sample():
+    """Each sample lies within a step of the drawn segment between the kept points around it
+    (so of the drawn line)."""
     s = np.linspace(0, 4 * np.pi, 6000)
     x, y = np.cos(s) + 0.001 * np.sin(40 * s), np.sin(s)  # two turns of a 1 m circle, wobbling
     step = 0.005
     keep = along_path(x, y, step)
     assert keep[0] == 0 and keep[-1] == len(x) - 1 and len(keep) < len(x) / 2
-    a = np.column_stack([x[keep], y[keep]])[:-1]
-    b = np.column_stack([x[keep], y[keep]])[1:]
-    p = np.column_stack([x, y])[:, None, :]
+    p = np.column_stack([x, y])
+    seg = np.searchsorted(keep, np.arange(len(x)), side="right") - 1
+    seg = np.minimum(seg, len(keep) - 2)  # the last sample ends the last segment
+    a, b = p[keep[seg]], p[keep[seg + 1]]
     ab = b - a
     u = np.clip(((p - a) * ab).sum(-1) / np.maximum((ab * ab).sum(-1), 1e-300), 0, 1)
-    dist = np.hypot(*(a + u[..., None] * ab - p).transpose(2, 0, 1)).min(axis=1)
+    dist = np.hypot(*(a + u[:, None] * ab - p).T)
     assert dist.max() <= step
 
 

@@ -22,6 +22,8 @@ from formctl.results.store import PNG_DPI, ResultFolder
 from formctl.scenario import load_scenario
 from formctl.trajectory import dense_points
 
+FIG3A, FIG3B = "fig3a_deviations.png", "fig3b_heading_theta.png"
+
 
 @pytest.fixture(scope="module")
 def sim() -> tuple[pd.DataFrame, np.ndarray]:
@@ -48,24 +50,28 @@ def recording(ts: pd.DataFrame) -> pd.DataFrame:
     return ts.assign(**dict.fromkeys(unknown, np.nan))
 
 
+def _fig3b(ts: pd.DataFrame, path: np.ndarray):
+    return run_figures(ts, path, 0.01, 2.0, "column3", [FIG3B])[FIG3B]
+
+
 def test_fig3b_leaves_out_what_a_recording_does_not_hold_and_says_so(sim):
     ts, path = sim
-    note = run_figures(recording(ts), path, 0.01, 2.0, "column3")["fig3b_heading_theta.png"]
+    note = _fig3b(recording(ts), path)
     FigureCanvasAgg(note).draw()
     assert note.axes == []  # no empty panels
     assert any("recording holds poses only" in t.get_text() for t in note.texts)
     # Θ absent, the heading rates recorded: the heading panel alone, and the figure says why.
-    no_theta = ts.assign(theta_v=np.nan, theta_omega=np.nan)
-    fig = run_figures(no_theta, path, 0.01, 2.0, "column3")["fig3b_heading_theta.png"]
+    fig = _fig3b(ts.assign(theta_v=np.nan, theta_omega=np.nan), path)
     _check(fig)
     assert len(fig.axes) == 1 and "heading rate" in fig.axes[0].get_ylabel()
     assert "Theta" in fig.get_supxlabel() and "heading rate" not in fig.get_supxlabel()
-    full = run_figures(ts, path, 0.01, 2.0, "column3")["fig3b_heading_theta.png"]
+    full = _fig3b(ts, path)
     assert len(full.axes) == 3 and full.get_supxlabel() == ""
 
 
 def _check(fig) -> None:
-    FigureCanvasAgg(fig).draw()
+    FigureCanvasAgg(fig)
+    fig.draw_without_rendering()  # laid out as a draw lays it out, no pixels
     for ax in fig.axes:
         label = ax.get_ylabel()
         assert label and not label.startswith("["), f"no quantity on the y axis: {label!r}"
@@ -100,12 +106,12 @@ def test_run_figures(sim, kind):
 
 
 def test_figures_are_deterministic_and_png_at_150_dpi(sim, tmp_path):
+    """Fig. 3a of the adaptive variant, written twice in each format."""
     ts, path = sim
+    adaptive = ts[ts["variant"] == "adaptive"]
 
     def fig():  # a new figure per file, as a run draws it
-        return run_figures(ts, path, 0.01, 2.0, "x", ["fig3a_deviations.png"])[
-            "fig3a_deviations.png"
-        ]
+        return run_figures(adaptive, path, 0.01, 2.0, "x", [FIG3A])[FIG3A]
 
     folder = ResultFolder(tmp_path)
     for fmt in ("png", "pdf", "svg"):

@@ -42,6 +42,7 @@ from formctl.scenario import load_scenario
 from formctl.trajectory import dense_points
 
 SCENARIO = Path(__file__).resolve().parents[2] / "formctl" / "scenarios" / "column3.yaml"
+FIG3A = "fig3a_deviations.png"
 
 
 def cli(*args: str, ok: bool = True) -> Any:
@@ -63,9 +64,10 @@ def column3() -> tuple[pd.DataFrame, np.ndarray, float, float, str]:
 
 
 def _texts(fig: Figure) -> list[Text]:
-    """Every Text the drawn figure shows (tick labels of ticks outside the view included:
-    they carry their axis' size)."""
-    FigureCanvasAgg(fig).draw()
+    """Every Text the figure shows, laid out as a draw lays it out (tick labels of ticks
+    outside the view included: they carry their axis' size)."""
+    FigureCanvasAgg(fig)
+    fig.draw_without_rendering()
     return [t for t in fig.findobj(Text) if t.get_visible() and t.get_text().strip()]
 
 
@@ -148,7 +150,7 @@ def test_the_default_figures_print_below_7_pt_in_a_column_and_keep_their_own_siz
     ts, path, crit, settle, name = column3
     before = dict(matplotlib.rcParams)
     with using(Style()):
-        fig = run_figures(ts, path, crit, settle, name)["fig3a_deviations.png"]
+        fig = run_figures(ts, path, crit, settle, name, [FIG3A])[FIG3A]
     assert fig.get_figwidth() == 9.0
     assert min(pt for pt, _ in _printed(fig, SINGLE)) < 4.5
     assert dict(matplotlib.rcParams) == before
@@ -198,7 +200,7 @@ def test_panels_come_in_one_order_and_each_robot_in_one_colour_in_every_figure(c
 
 def test_fig3a_draws_the_leader_over_the_noisy_followers(column3):
     ts, path, crit, settle, name = column3
-    fig = run_figures(ts, path, crit, settle, name)["fig3a_deviations.png"]
+    fig = run_figures(ts, path, crit, settle, name, [FIG3A])[FIG3A]
     for ax in fig.axes:
         lines = {ln.get_label(): ln for ln in ax.get_lines()}
         leader, followers = lines["leader"], [lines["robot 1"], lines["robot 2"]]
@@ -225,8 +227,9 @@ def test_every_title_names_the_scenario_the_quantity_and_the_variant(column3):
 
 
 def _marks(ax) -> tuple[np.ndarray, np.ndarray]:
-    """(axes-fraction y of the × marks, axes-fraction y of every plotted value)."""
-    FigureCanvasAgg(ax.figure).draw()
+    """(axes-fraction y of the × marks, axes-fraction y of every plotted value), as drawn."""
+    FigureCanvasAgg(ax.figure)
+    ax.figure.draw_without_rendering()
     to_axes = ax.transAxes.inverted()
     crosses, values = [], []
     for ln in ax.get_lines():
@@ -288,13 +291,15 @@ def test_widths_by_name_or_inches_and_one_line_for_any_other():
             parse_width(bad)
 
 
+#: The runs of the tests below: the adaptive variant alone, 8 s, settled after 3 s.
+SHORT_RUN = ["--set", "time.duration=8", "--set", "time.settle=3", "--no-baseline", "-q"]
+
+
 def test_run_in_the_paper_style_writes_vector_pdf_a_column_wide(tmp_path):
-    cli("run", str(SCENARIO), "--out", str(tmp_path), "--set", "time.duration=8",
-        "--set", "time.settle=3", "--style", "paper", "-q")  # fmt: skip
+    cli("run", str(SCENARIO), "--out", str(tmp_path), *SHORT_RUN, "--style", "paper")
     (folder,) = tmp_path.glob("*/*")
     again = tmp_path / "again"
-    cli("run", str(SCENARIO), "--out", str(again), "--set", "time.duration=8",
-        "--set", "time.settle=3", "--style", "paper", "-q")  # fmt: skip
+    cli("run", str(SCENARIO), "--out", str(again), *SHORT_RUN, "--style", "paper")
     (twin,) = again.glob("*/*")
     for pdf in folder.glob("*.pdf"):  # same scenario and seed, same bytes
         assert (twin / pdf.name).read_bytes() == pdf.read_bytes(), pdf.name
@@ -309,15 +314,13 @@ def test_run_in_the_paper_style_writes_vector_pdf_a_column_wide(tmp_path):
 
 
 def test_a_default_run_still_writes_its_png_figures(tmp_path: Path):
-    cli("run", str(SCENARIO), "--out", str(tmp_path), "--set", "time.duration=8",
-        "--set", "time.settle=3", "-q")  # fmt: skip
+    cli("run", str(SCENARIO), "--out", str(tmp_path), *SHORT_RUN)
     (folder,) = tmp_path.glob("*/*")
     assert sorted(p.suffix for p in folder.glob("fig*")) == [".png"] * 3
 
 
 def test_the_report_draws_the_figures_it_regenerates_in_the_paper_style(tmp_path: Path):
-    cli("run", str(SCENARIO), "--out", str(tmp_path), "--set", "time.duration=8",
-        "--set", "time.settle=3", "--no-plots", "-q")  # fmt: skip
+    cli("run", str(SCENARIO), "--out", str(tmp_path), *SHORT_RUN, "--no-plots")
     out = tmp_path / "report"
     cli("report", str(tmp_path), "--out", str(out), "--format", "html", "--style", "paper")
     page = (out / "index.html").read_text(encoding="utf-8")

@@ -176,7 +176,7 @@ class Tree:
     mu01: Path  # complete, --no-plots, μ = 0.1 and stronger disturbances
     strict: Path  # complete, criteria.path_deviation_m = 0.0005: adaptive FAIL by its own rule
     diverged: Path  # complete, μ = 0.002: adaptive diverges
-    interrupted: Path
+    interrupted: Path  # Ctrl-C during the simulation, --no-plots, the adaptive variant alone
     crashed: Path
     broken: Path
     junk: Path
@@ -186,10 +186,13 @@ class Tree:
     sweep_2d: Path
 
 
-def build_tree(root: Path) -> Tree:
+def build_tree(root: Path, plotted: Path) -> Tree:
+    """The fixture folders in ``root``; ``plotted`` (a `fresh_run` with its figures) is copied
+    in under its own scenario and stamp."""
     t = Tree()
     t.root = root
-    t.plotted = fresh_run(root)
+    t.plotted = root / plotted.parent.name / plotted.name
+    shutil.copytree(plotted, t.plotted)
     t.mu01 = fresh_run(
         root, "--no-plots", "--set", "controller.mu=0.1", "--set", "disturbance.scale=1.5"
     )
@@ -204,7 +207,7 @@ def build_tree(root: Path) -> Tree:
             raise KeyboardInterrupt
 
     s = load_scenario(SCENARIO, ["time.duration=8", "time.settle=3"])
-    t.interrupted = run_experiment(s, root, plots=False, progress=stop).folder
+    t.interrupted = run_experiment(s, root, baseline=False, plots=False, progress=stop).folder
     t.crashed = root / "column3" / "20200101-000000"
     shutil.copytree(t.plotted, t.crashed)
     (t.crashed / "summary.json").unlink()

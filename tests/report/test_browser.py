@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from .folders import MU, below, cli, fresh_run, images, write_sweep
+from .folders import images
 
 BROWSERS = ("chromium", "chromium-browser", "google-chrome")
 
@@ -112,26 +112,13 @@ def _browse(binary: str, page: Path, work: Path, *args: str) -> subprocess.Compl
     return subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=env, cwd=work)
 
 
-@pytest.fixture(scope="module")
-def report_page(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A report of a real run (its figures), a --no-plots run (figures drawn by the report), a
-    sweep with sweep.png, one without (plot drawn from points.csv) and an incomplete one."""
-    root = tmp_path_factory.mktemp("results")
-    fresh_run(root)
-    fresh_run(root, "--no-plots", "--set", "controller.mu=0.002")
-    write_sweep(root, "column3-mu", "20261212-101500", {"controller.mu": MU}, diverged=below(0.005))
-    write_sweep(
-        root,
-        "column3-mu",
-        "20261212-101600",
-        {"controller.mu": MU},
-        diverged=below(0.005),
-        plot=False,
-        full_summary=False,
-    )
-    write_sweep(root, "column3-mu", "20261212-101700", {"controller.mu": MU}, finished=False)
-    out = root / "report"
-    cli("report", str(root), "--out", str(out))
+@pytest.fixture
+def report_page(html_report: tuple[Path, str]) -> Path:
+    """The HTML report of the fixture tree (`folders.build_tree`): a run with its figures, runs
+    written with --no-plots (their figures drawn by the report), a diverged and an interrupted
+    run, a sweep with sweep.png, one without (plot drawn from points.csv), a two-parameter one
+    (heat map) and an incomplete one."""
+    out, _ = html_report
     return out / "index.html"
 
 
@@ -156,7 +143,7 @@ def test_every_image_loads_and_the_verdict_table_is_there(
     assert thumbs >= 3 + 1 and check["lazy"] == check["images"]  # each waits to be scrolled to
     assert check["broken"] == []  # and every image, thumbnail or figure, shows once it is
     assert all(w > 100 for w in check["widths"])
-    assert check["verdictRows"] == 2
+    assert check["verdictRows"] == 6  # the tree's six readable runs
     assert "PASS" in check["badges"] and "FAIL" in check["badges"]
     assert any(b.startswith("DIVERGED at") for b in check["badges"])
 

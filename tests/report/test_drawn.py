@@ -11,7 +11,9 @@ from __future__ import annotations
 
 import json
 import re
+import shutil
 from pathlib import Path
+from typing import NamedTuple
 
 import pytest
 
@@ -20,12 +22,23 @@ from formctl.report.sections.drawn import FIGURES, MANIFEST, THUMBNAILS
 
 from .folders import PNG, cli, fresh_run
 
+#: SOURCE_DATE_EPOCH of the reports of `drawn`: 2026-01-02 03:04:05 UTC.
+EPOCH = "1767323045"
+
+Draws = list[list[str]]
+
+
+class Report(NamedTuple):
+    out: Path  # the report folder
+    draws: Draws  # the figures the report drew
+
 
 @pytest.fixture(scope="module")
 def plain(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A results root holding one run written with --no-plots."""
+    """A results root holding one run written with --no-plots, of the adaptive variant (the
+    report draws its three figures)."""
     root = tmp_path_factory.mktemp("results")
-    fresh_run(root, "--no-plots")
+    fresh_run(root, "--no-plots", "--no-baseline")
     return root
 
 
@@ -39,10 +52,10 @@ def _page(path: Path) -> bytes:
     return re.sub(rb"Generated \d{4}-\d\d-\d\d \d\d:\d\d", b"Generated <when>", path.read_bytes())
 
 
-@pytest.fixture
-def draws(monkeypatch: pytest.MonkeyPatch) -> list[list[str]]:
-    """The figures each report draws (the names asked of the regeneration, per call)."""
-    calls: list[list[str]] = []
+def _counting(monkeypatch: pytest.MonkeyPatch) -> Draws:
+    """The figures each report draws from here on (the names asked of the regeneration, per
+    call)."""
+    calls: Draws = []
     draw = run_sections._regenerate_run_figures
 
     def counted(e, missing):
@@ -53,50 +66,81 @@ def draws(monkeypatch: pytest.MonkeyPatch) -> list[list[str]]:
     return calls
 
 
-def test_a_rebuilt_report_shows_the_figures_it_drew_as_a_fresh_draw_gives(plain, tmp_path, draws):
-    kept, fresh = tmp_path / "kept", tmp_path / "fresh"
-    _report(plain, kept)
-    assert len(draws) == 1 and len(draws[0]) == 3
-    _report(plain, kept)
-    assert len(draws) == 1  # nothing drawn the second time
-    _report(plain, fresh)
-    assert len(draws) == 2
+@pytest.fixture
+def draws(monkeypatch: pytest.MonkeyPatch) -> Draws:
+    """The figures each report of the test draws."""
+    return _counting(monkeypatch)
+
+
+@pytest.fixture(scope="module")
+def drawn(plain: Path, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Report]:
+    """Two reports of `plain`, ``kept`` and ``fresh``, each into a new folder at
+    SOURCE_DATE_EPOCH=`EPOCH`: each draws the figures afresh. Tests rebuild copies of them."""
+    reports = {}
+    for name in ("kept", "fresh"):
+        out = tmp_path_factory.mktemp(name) / "report"
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setenv("SOURCE_DATE_EPOCH", EPOCH)
+            calls = _counting(mp)
+            _report(plain, out)
+        reports[name] = Report(out, calls)
+    return reports
+
+
+def _rebuilt(report: Report, out: Path, results: Path, *extra: str) -> Path:
+    """``out``: a copy of the folder of ``report``, into which a report of ``results`` is
+    built again."""
+    shutil.copytree(report.out, out)
+    _report(results, out, *extra)
+    return out
+
+
+def test_a_rebuilt_report_shows_the_figures_it_drew_as_a_fresh_draw_gives(
+    plain, drawn, tmp_path, draws
+):
+    first, fresh = drawn["kept"], drawn["fresh"]
+    assert [len(d) for d in first.draws] == [len(d) for d in fresh.draws] == [3]
+    kept = _rebuilt(first, tmp_path / "kept", plain)
+    assert draws == []  # nothing drawn the second time
     for name in ("index.html", "report.md"):
-        assert _page(kept / name) == _page(fresh / name), name
+        assert _page(kept / name) == _page(fresh.out / name), name
     pngs = sorted(p.name for p in (kept / FIGURES).glob("*.png"))
     assert len(pngs) == 3
     for name in pngs:
-        assert (kept / FIGURES / name).read_bytes() == (fresh / FIGURES / name).read_bytes()
+        assert (kept / FIGURES / name).read_bytes() == (fresh.out / FIGURES / name).read_bytes()
     doc = json.loads((kept / FIGURES / MANIFEST).read_text())["drawn"]
     assert sorted(doc) == pngs
     assert all(len(e["key"]) == len(e["sha256"]) == 64 for e in doc.values())
 
 
-def test_other_inputs_or_an_edited_figure_are_drawn_again(plain, tmp_path, draws):
+def test_other_inputs_or_an_edited_figure_are_drawn_again(plain, drawn, tmp_path, draws):
+    first = drawn["kept"]
     out = tmp_path / "report"
-    _report(plain, out)
-    _report(plain, out, "--style", "paper")  # another style: every figure again
-    assert [len(d) for d in draws] == [3, 3]
+    shutil.copytree(first.out, out)
     (fig,) = [p for p in (out / FIGURES).glob("*.png") if "fig3a" in p.name]
-    drawn = fig.read_bytes()
-    fig.write_bytes(drawn[:-10])  # a kept figure edited: that one again, rewritten whole
-    _report(plain, out, "--style", "paper")
-    assert [len(d) for d in draws] == [3, 3, 1] and "fig3a" in draws[-1][0]
-    assert fig.read_bytes() == drawn and drawn[:8] == PNG
+    drawn_png = fig.read_bytes()
+    fig.write_bytes(drawn_png[:-10])  # a kept figure edited: that one again, rewritten whole
+    _report(plain, out)
+    assert [len(d) for d in first.draws + draws] == [3, 1] and "fig3a" in draws[-1][0]
+    assert fig.read_bytes() == drawn_png and drawn_png[:8] == PNG
     (out / FIGURES / MANIFEST).write_text("{not json")  # unreadable: all again, no error
-    _report(plain, out, "--style", "paper")
-    assert [len(d) for d in draws] == [3, 3, 1, 3]
+    _report(plain, out)
+    assert [len(d) for d in first.draws + draws] == [3, 1, 3]
+    _report(plain, out, "--style", "paper")  # another style: every figure again
+    assert [len(d) for d in first.draws + draws] == [3, 1, 3, 3]
 
 
-def test_an_edited_timeseries_is_drawn_again(tmp_path, draws):
+def test_an_edited_timeseries_is_drawn_again(plain, drawn, tmp_path, draws):
     root = tmp_path / "results"
-    run = fresh_run(root, "--no-plots")
-    out = tmp_path / "report"
-    _report(root, out)
+    shutil.copytree(plain, root)
+    (run,) = root.glob("*/*")
+    first = drawn["kept"]
+    out = _rebuilt(first, tmp_path / "report", root)
+    assert draws == []  # the same files in another folder: their figures are kept
     ts = run / "timeseries.csv"
     ts.write_text(ts.read_text().replace("\n", "\r\n", 1))  # the same rows, other bytes
     _report(root, out)
-    assert [len(d) for d in draws] == [3, 3]
+    assert [len(d) for d in first.draws + draws] == [3, 3]
 
 
 def test_a_self_contained_page_keeps_nothing_beside_it(plain, tmp_path, draws):
@@ -126,13 +170,13 @@ def test_a_sweeps_plot_drawn_from_points_csv_is_kept_too(tree, tmp_path, monkeyp
     assert name.endswith("-sweep-regenerated.png")
 
 
-def test_a_rebuilt_linked_page_embeds_the_thumbnails_it_made(tmp_path, monkeypatch):
+def test_a_rebuilt_linked_page_embeds_the_thumbnails_it_made(plotted_run, tmp_path, monkeypatch):
     """A run with its figures: the first report makes their three thumbnails, the next one
     none (the page the same bytes), an edited kept thumbnail is made again."""
     from formctl.report.sections import thumbs
 
     root = tmp_path / "results"
-    fresh_run(root)
+    shutil.copytree(plotted_run, root / plotted_run.parent.name / plotted_run.name)
     made: list[int] = []
     scale = thumbs._scaled.__wrapped__
 
@@ -154,12 +198,13 @@ def test_a_rebuilt_linked_page_embeds_the_thumbnails_it_made(tmp_path, monkeypat
     assert len(made) == 4 and _page(out / "index.html") == first
 
 
-def test_with_source_date_epoch_a_rebuilt_report_is_the_same_bytes(plain, tmp_path, monkeypatch):
-    monkeypatch.setenv("SOURCE_DATE_EPOCH", "1767323045")  # 2026-01-02 03:04:05 UTC
-    kept, fresh = tmp_path / "kept", tmp_path / "fresh"
-    _report(plain, kept)
-    _report(plain, kept)
-    _report(plain, fresh)
+def test_with_source_date_epoch_a_rebuilt_report_is_the_same_bytes(
+    plain, drawn, tmp_path, monkeypatch, draws
+):
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", EPOCH)
+    kept = _rebuilt(drawn["kept"], tmp_path / "kept", plain)
+    assert draws == []
+    fresh = drawn["fresh"].out
     for name in ("index.html", "report.md"):
         assert (kept / name).read_bytes() == (fresh / name).read_bytes(), name
     assert "Generated 2026-01-02 03:04 by formctl" in (kept / "index.html").read_text("utf-8")

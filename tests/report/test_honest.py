@@ -16,7 +16,7 @@ import pytest
 
 from formctl.report.read.runs import read_run
 from formctl.report.sections.run import caption, run_section
-from formctl.report.sections.thumbs import THUMB_WIDTH
+from formctl.report.sections.thumbs import EMBED_BYTES, THUMB_WIDTH
 
 from .folders import Tree, cli, fresh_run
 
@@ -62,13 +62,18 @@ def test_a_partial_sweep_shows_its_pass_fraction_never_pass(
         assert (kind == "pass") == (done == total > 0)
 
 
-def test_a_run_of_one_variant_is_captioned_as_one(tmp_path: Path) -> None:
-    one = read_run(fresh_run(tmp_path, "--no-baseline"))
+def test_a_run_of_one_variant_is_captioned_as_one(
+    tree: Tree, html_report: tuple[Path, str]
+) -> None:
+    """The tree's interrupted run holds the adaptive variant alone; its section is built for
+    the tree's report, whose figures that report drew from the run's timeseries.csv."""
+    one = read_run(tree.interrupted)
     assert list(one.variants) == ["adaptive"]
     fig2 = caption("fig2_trajectories.png", one)
     assert "(a)" not in fig2 and "(b)" not in fig2 and "without" not in fig2
     assert fig2.endswith("with Θ (adaptive)")
-    section = run_section(one, tmp_path, linked=True)
+    out, _ = html_report
+    section = run_section(one, out, linked=True)
     shown = [b.caption for b in _figures(section.blocks)]
     assert shown and not any("without (a) and with (b)" in c for c in shown)
 
@@ -97,20 +102,23 @@ def test_thumbnails_are_wide_enough_to_read(html_report: tuple[Path, str]) -> No
 
 
 def test_counts_take_their_plural(tmp_path: Path) -> None:
-    fresh_run(tmp_path)
-    out = cli("report", str(tmp_path), "--out", str(tmp_path / "report"), "--format", "html")
+    fresh_run(tmp_path, "--no-plots")
+    report = ["--out", str(tmp_path / "report"), "--format", "html", "--no-regenerate"]
+    out = cli("report", str(tmp_path), *report)
     assert "1 run, 0 sweeps" in out.stdout
     page = (tmp_path / "report" / "index.html").read_text(encoding="utf-8")
     assert "1 run (" in page and "0 sweeps" in page and "1 runs" not in page
 
 
 @pytest.fixture(scope="module")
-def sixteen(tmp_path_factory: pytest.TempPathFactory) -> Path:
+def sixteen(tmp_path_factory: pytest.TempPathFactory, plotted_run: Path) -> Path:
     """16 run folders: one real `formctl run` (figures, a timeseries.csv over the embedding
-    limit) copied under new stamps; and a self-contained report of them, moved alone to an
-    empty folder."""
+    limit) copied under its own stamp and new ones; and a self-contained report of them, moved
+    alone to an empty folder."""
     root = tmp_path_factory.mktemp("sixteen")
-    first = fresh_run(root, "--set", "time.duration=40", "--set", "time.settle=3")
+    assert (plotted_run / "timeseries.csv").stat().st_size > EMBED_BYTES
+    first = root / plotted_run.parent.name / plotted_run.name
+    shutil.copytree(plotted_run, first)
     for k in range(1, RUNS):
         shutil.copytree(first, first.parent / f"20260110-1000{k:02d}")
     out = root.parent / f"{root.name}-report"

@@ -40,33 +40,39 @@ def _entry(index: dict, name: str) -> dict:
     return e
 
 
-def test_fifos_and_devices_are_listed_as_unreadable_not_read(results, tmp_path):
-    bad = results / "special" / "20200101-000000"
-    bad.mkdir(parents=True)
-    os.mkfifo(bad / "summary.json")
-    os.mkfifo(bad / "timeseries.csv")
-    (bad / "metrics.csv").symlink_to("/dev/zero")
+@pytest.fixture(scope="module")
+def hostile(results, tmp_path_factory) -> subprocess.CompletedProcess[str]:
+    """formctl report --json (a subprocess) of a copy of `results` beside two folders that
+    fight back: ``special/20200101-000000``, whose summary.json and timeseries.csv are FIFOs and
+    whose metrics.csv is a link to /dev/zero, and ``bomb/20200101-000000``, whose scenario.yaml
+    is a YAML alias bomb (10^12 leaves when expanded)."""
+    root = tmp_path_factory.mktemp("fights") / "results"
+    shutil.copytree(results, root)
+    special = root / "special" / "20200101-000000"
+    special.mkdir(parents=True)
+    os.mkfifo(special / "summary.json")
+    os.mkfifo(special / "timeseries.csv")
+    (special / "metrics.csv").symlink_to("/dev/zero")
+    bomb = root / "bomb" / "20200101-000000"
+    bomb.mkdir(parents=True)
+    lines = ["a0: &a0 [x, x, x, x, x, x, x, x, x, x]"]
+    lines += [f"a{i}: &a{i} [{', '.join([f'*a{i - 1}'] * 10)}]" for i in range(1, 12)]
+    (bomb / "scenario.yaml").write_text("\n".join(lines) + "\n")
     try:
-        res = _report(str(results), "--json", timeout=60)
+        return _report(str(root), "--json", timeout=60)
     finally:
-        shutil.rmtree(bad.parent)
-    assert res.returncode == 0, res.stderr
-    e = _entry(json.loads(res.stdout), "special/20200101-000000")
+        shutil.rmtree(root)
+
+
+def test_fifos_and_devices_are_listed_as_unreadable_not_read(hostile):
+    assert hostile.returncode == 0, hostile.stderr
+    e = _entry(json.loads(hostile.stdout), "special/20200101-000000")
     assert e["state"] == "unreadable" and e["reason"] == "summary.json: not a regular file"
 
 
-def test_a_yaml_alias_bomb_in_a_folder_is_refused_without_expanding_it(results):
-    bad = results / "bomb" / "20200101-000000"
-    bad.mkdir(parents=True)
-    lines = ["a0: &a0 [x, x, x, x, x, x, x, x, x, x]"]
-    lines += [f"a{i}: &a{i} [{', '.join([f'*a{i - 1}'] * 10)}]" for i in range(1, 12)]
-    (bad / "scenario.yaml").write_text("\n".join(lines) + "\n")  # 10^12 leaves when expanded
-    try:
-        res = _report(str(results), "--json", timeout=60)
-    finally:
-        shutil.rmtree(bad.parent)
-    assert res.returncode == 0, res.stderr
-    e = _entry(json.loads(res.stdout), "bomb/20200101-000000")
+def test_a_yaml_alias_bomb_in_a_folder_is_refused_without_expanding_it(hostile):
+    assert hostile.returncode == 0, hostile.stderr
+    e = _entry(json.loads(hostile.stdout), "bomb/20200101-000000")
     assert "scenario.yaml: uses YAML aliases" in " ".join(e["notes"])
 
 

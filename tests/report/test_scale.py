@@ -4,6 +4,7 @@ when copied), provenance shown, and the page under 20 MB."""
 
 from __future__ import annotations
 
+import os
 import re
 import shutil
 from pathlib import Path
@@ -13,27 +14,30 @@ import pytest
 
 from formctl.report.sections.thumbs import THUMB_WIDTH
 
-from .folders import cli, fresh_run
+from .folders import cli
 
 RUNS = 200
 
 
-def _copies(root: Path, n: int) -> Path:
-    """n run folders: one real `formctl run` (figures included) copied under new stamps."""
-    first = fresh_run(root)
+def _copies(root: Path, run: Path, n: int) -> Path:
+    """n run folders in root: ``run`` (a real `formctl run`, figures included) copied under its
+    own stamp, and n - 1 more under new stamps whose files are hard links to that copy's."""
+    first = root / run.parent.name / run.name
+    shutil.copytree(run, first)
     for k in range(1, n):
-        shutil.copytree(first, first.parent / f"20260110-10{k // 60:02d}{k % 60:02d}")
+        stamp = f"20260110-10{k // 60:02d}{k % 60:02d}"
+        shutil.copytree(first, first.parent / stamp, copy_function=os.link)
     return root
 
 
 @pytest.fixture(scope="module")
-def many(tmp_path_factory) -> Path:
-    return _copies(tmp_path_factory.mktemp("many"), RUNS)
+def many(tmp_path_factory, plotted_run) -> Path:
+    return _copies(tmp_path_factory.mktemp("many"), plotted_run, RUNS)
 
 
 @pytest.fixture(scope="module")
-def few(tmp_path_factory) -> Path:
-    return _copies(tmp_path_factory.mktemp("few"), 12)
+def few(tmp_path_factory, plotted_run) -> Path:
+    return _copies(tmp_path_factory.mktemp("few"), plotted_run, 12)
 
 
 def _page(root: Path, *args: str) -> str:

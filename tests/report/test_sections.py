@@ -130,7 +130,8 @@ def test_a_judged_recording_shows_its_metrics(tmp_path: Path) -> None:
         "--variant", "adaptive", "--out", str(root), "--no-plots")  # fmt: skip
     (judged,) = set(root.glob("*/*")) - before
     got = json.loads((judged / "summary.json").read_text())["variants"]["recording"]
-    cli("report", str(judged), "--format", "md", "--out", str(tmp_path / "report"))
+    out = ["--out", str(tmp_path / "report"), "--no-regenerate"]
+    cli("report", str(judged), "--format", "md", *out)
     md = (tmp_path / "report" / "report.md").read_text()
     (row,) = [line for line in md.splitlines() if line.startswith("| [column3/")]
     # formation error max / baseline's, path deviation max / baseline's: no baseline judged
@@ -152,7 +153,7 @@ def test_a_run_over_seeds_shows_its_spread(tmp_path: Path) -> None:
     root = tmp_path / "results"
     run = fresh_run(root, "--no-plots", "--seeds", "3")
     spread = json.loads((run / "summary.json").read_text())["seeds"]["variants"]
-    cli("report", str(run), "--format", "md", "--out", str(tmp_path / "report"))
+    cli("report", str(run), "--format", "md", "--out", str(tmp_path / "report"), "--no-regenerate")
     md = (tmp_path / "report" / "report.md").read_text()
     a, b = spread["adaptive"], spread["baseline"]
     (passed,) = [line for line in md.splitlines() if line.startswith("| passed, seeds 1–3 |")]

@@ -44,7 +44,8 @@ def test_report_tag_keeps_the_folders_with_every_tag_given(tmp_path):
     assert kept("nowhere") == []
 
     out = tmp_path / "page"
-    args = ["report", str(root), "--format", "md", "--out", str(out), "--tag", "fig2"]
+    args = ["report", str(root), "--format", "md", "--no-regenerate", "--out", str(out)]
+    args += ["--tag", "fig2"]
     got = CliRunner().invoke(app, args)
     assert got.exit_code == 0, got.output
     page = (out / "report.md").read_text()
