@@ -14,6 +14,8 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "formctl"
 #: Most lines a module may have.
@@ -40,6 +42,10 @@ def _is_type_checking(node: ast.If) -> bool:
     )
 
 
+#: The fields of a node that hold statements (an import is a statement: expressions hold none).
+_BODIES = ("body", "orelse", "finalbody", "handlers", "cases")
+
+
 def _imports(tree: ast.AST) -> list[ast.Import | ast.ImportFrom]:
     """The import statements anywhere in ``tree`` but under ``if TYPE_CHECKING:``."""
     found: list[ast.Import | ast.ImportFrom] = []
@@ -48,10 +54,12 @@ def _imports(tree: ast.AST) -> list[ast.Import | ast.ImportFrom]:
         node = todo.pop()
         if isinstance(node, ast.Import | ast.ImportFrom):
             found.append(node)
-        elif isinstance(node, ast.If) and _is_type_checking(node):
+            continue
+        if isinstance(node, ast.If) and _is_type_checking(node):
             todo.extend(node.orelse)
             continue
-        todo.extend(ast.iter_child_nodes(node))
+        for field in _BODIES:  # the blocks of functions, classes, if/for/while/with/try/match
+            todo.extend(getattr(node, field, ()))
     return found
 
 
@@ -135,6 +143,13 @@ def too_long(package: Path = PACKAGE) -> dict[str, int]:
 # --------------------------------------------------------------------------------------------
 
 
+@pytest.fixture(scope="module")
+def formctl_graph() -> tuple[dict[str, Path], dict[str, set[str]]]:
+    """formctl's modules and their import graph, read once for the tests that only read them."""
+    known = modules()
+    return known, graph(known)
+
+
 def test_every_module_is_at_most_400_lines_but_the_kernels():
     assert too_long() == {}
 
@@ -154,9 +169,8 @@ def test_the_scenario_is_one_package():
     assert not (PACKAGE / "scenario.py").exists()
 
 
-def test_the_graph_sees_imports_at_every_depth():
-    known = modules()
-    g = graph(known)
+def test_the_graph_sees_imports_at_every_depth(formctl_graph):
+    known, g = formctl_graph
     assert len(known) > 100
     # module level, a name of a package: the package's __init__
     assert "formctl.scenario" in g["formctl.sweep.spec"]
@@ -184,13 +198,13 @@ def test_relative_imports_resolve(tmp_path):
     assert cycles(g) == [["formctl.a.b", "formctl.c"]]
 
 
-def test_no_import_cycle_among_formctl_modules():
-    found = [c for c in cycles(graph(modules()))]
+def test_no_import_cycle_among_formctl_modules(formctl_graph):
+    found = [c for c in cycles(formctl_graph[1])]
     assert found == [], "modules that import each other: " + "; ".join(", ".join(c) for c in found)
 
 
-def test_a_cycle_through_three_modules_is_reported_by_its_modules():
-    g = graph(modules())
+def test_a_cycle_through_three_modules_is_reported_by_its_modules(formctl_graph):
+    g = dict(formctl_graph[1])  # a copy: the edge added below stays in this test
     g["formctl.kinematics"] = {*g["formctl.kinematics"], "formctl.sweep.run"}
     found = [c for c in cycles(g)]
     assert found and all("formctl.kinematics" in c for c in found)

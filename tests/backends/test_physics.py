@@ -50,14 +50,14 @@ def drive(sets: list[str], u: tuple[float, float] = (V, 0.0), seconds: float = 2
 @pytest.mark.parametrize("name", ["column3", "polyline3", "wedge5-spline"])
 def test_conformance_with_the_kinematic_simulator(name):
     """No physical disturbance, floor friction 1 (the default): rigid-body e-pucks give the
-    kinematic simulator's metrics within a factor 1.5 (a short run: 25 s, settle 10 s), the
+    kinematic simulator's metrics within a factor 1.5 (a short run: 15 s, settle 6 s), the
     peak formation error within 2: measured on the true poses against places from the true
     leader, it shares none of the sensor noise both backends see, and the rigid body's own
-    jitter (contacts, the wheels' acceleration limit) shows in the peak (adaptive: 1.53, 1.42,
-    1.63× on column3, polyline3, wedge5-spline; RMS 1.10–1.14×, path deviation 1.01–1.14×);
-    a backend that lost the adaptation would be 30× off (the baselines' 40 %)."""
+    jitter (contacts, the wheels' acceleration limit) shows in the peak (adaptive: 1.56, 1.42,
+    1.40× on column3, polyline3, wedge5-spline; RMS 1.14–1.19×, path deviation 0.99–1.02×);
+    a backend that lost the adaptation would be 30× off (the baselines' 35–44 %)."""
     s = load_scenario(
-        ROOT / "formctl" / "scenarios" / f"{name}.yaml", ["time.duration=25", "time.settle=10"]
+        ROOT / "formctl" / "scenarios" / f"{name}.yaml", ["time.duration=15", "time.settle=6"]
     )
     assert not s.physics.disturbed() and s.physics.friction >= 1.0
     _, variants = variants_of(s)

@@ -8,8 +8,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+from typer.testing import CliRunner
+
 from formctl import builtin
-from formctl.cli import complete
+from formctl.cli import app, complete
 from formctl.scenario import Scenario, load_scenario
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -71,18 +73,31 @@ def test_fixed_words_match_what_the_commands_accept():
     assert values(complete.metrics("path_deviation_m")) == ["path_deviation_max_m"]
 
 
-def test_the_shell_gets_them_through_the_commands_options(tmp_path):
-    env = {**os.environ, "PYTHONPATH": str(ROOT), "_FORMCTL_COMPLETE": "complete_bash"}
-    formctl = str(Path(sys.executable).parent / "formctl")
+def _request(words: str) -> dict[str, str]:
+    """The environment of bash's completion request for the command line ``words``."""
+    cword = str(len(words.split(" ")) - 1)
+    return {"_FORMCTL_COMPLETE": "complete_bash", "COMP_WORDS": words, "COMP_CWORD": cword}
+
+
+def test_the_shell_gets_them_through_the_commands_options(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
 
     def ask(words: str) -> list[str]:
-        env_ = env | {"COMP_WORDS": words, "COMP_CWORD": str(len(words.split(" ")) - 1)}
-        done = subprocess.run([formctl], env=env_, cwd=tmp_path, capture_output=True,
-                              text=True, timeout=60)  # fmt: skip
-        assert done.returncode == 0, done.stderr
+        done = CliRunner().invoke(app, [], env=_request(words), prog_name="formctl")
+        assert done.exit_code == 0, done.output
         return done.stdout.split()
 
     assert ask("formctl run --set controller.m") == ["controller.mu="]
     assert ask("formctl export RUN --format p") == ["parquet"]
     assert ask("formctl sweep --scenario poly") == ["polyline3"]
     assert ask("formctl report --format ") == ["html", "md", "both"]  # an Enum: typer's own
+
+
+def test_the_console_script_answers_the_shells_request_for_an_options_values(tmp_path):
+    """A fresh `formctl` process loads the command's module to complete its option."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT), **_request("formctl export RUN --format p")}
+    formctl = str(Path(sys.executable).parent / "formctl")
+    done = subprocess.run([formctl], env=env, cwd=tmp_path, capture_output=True, text=True,
+                          timeout=60)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ["parquet"]

@@ -30,7 +30,23 @@ def cli(*args: object, **kw):
     return runner.invoke(app, [str(a) for a in args], **kw)
 
 
-def test_every_command_in_the_table_is_registered_by_its_module_and_no_other():
+@pytest.fixture(scope="module")
+def help_of():
+    """``help_of("track markers")``: that command's ``--help`` output (exit code 0), rendered
+    once for the tests that read it."""
+    texts: dict[str, str] = {}
+
+    def text(name: str) -> str:
+        if name not in texts:
+            res = cli(*name.split(), "--help")
+            assert res.exit_code == 0, res.output
+            texts[name] = res.stdout
+        return texts[name]
+
+    return text
+
+
+def test_every_command_in_the_table_is_registered_by_its_module_and_no_other(help_of):
     for _, module, _ in COMMANDS:
         importlib.import_module(module)
     registered = {
@@ -40,15 +56,14 @@ def test_every_command_in_the_table_is_registered_by_its_module_and_no_other():
     } | {g.name for g in typer_app.registered_groups}
     assert registered == {name for name, _, _ in COMMANDS}
     for name, _, _ in COMMANDS:  # and each one answers its --help
-        res = cli(name, "--help")
-        assert res.exit_code == 0 and f"formctl {name}" in res.stdout
+        assert f"formctl {name}" in help_of(name)
 
 
 @pytest.mark.parametrize("name", [n for n, _, _ in COMMANDS])
-def test_every_command_has_two_or_three_examples_whose_options_exist(name):
+def test_every_command_has_two_or_three_examples_whose_options_exist(name, help_of):
     rows = EXAMPLES[name]
     assert 2 <= len(rows) <= 3
-    help_text = cli(name, "--help").stdout
+    help_text = help_of(name)
     assert "Examples:" in help_text
     for line, _ in rows:
         words = line.split()
@@ -65,15 +80,15 @@ def test_every_command_has_two_or_three_examples_whose_options_exist(name):
     ["run", "validate", "sweep", "report", "drive", "track", "track markers", "track board",
      "track calibrate", "track check"],
 )  # fmt: skip
-def test_placeholders_are_words_not_python_types(name):
-    text = cli(*name.split(), "--help").stdout
+def test_placeholders_are_words_not_python_types(name, help_of):
+    text = help_of(name)
     assert not re.search(r"<(list\[|int>|float>|str>|path>|bool>)", text), f"{name}: {text}"
     assert re.search(r" (PATH|N|NUMBER|TEXT|FILE|SCENARIO)\b", text), f"{name}: {text}"
 
 
-def test_placeholders_name_the_fields():
-    assert "FIELD=VALUE" in cli("run", "--help").stdout
-    assert "SCENARIO" in cli("validate", "--help").stdout
+def test_placeholders_name_the_fields(help_of):
+    assert "FIELD=VALUE" in help_of("run")
+    assert "SCENARIO" in help_of("validate")
 
 
 def _modules_after(*argv: str) -> tuple[int, list[str]]:

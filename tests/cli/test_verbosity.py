@@ -56,7 +56,8 @@ def test_quiet_prints_one_path_or_nothing(run_dir, tmp_path):
     assert (Path(judged) / "summary.json").is_file()
     wide = quiet_line("export", run_dir, "--format", "csv-wide", "--out", tmp_path / "wide.csv")
     assert Path(wide) == tmp_path / "wide.csv" and Path(wide).stat().st_size > 0
-    page = quiet_line("report", "--results", run_dir.parent.parent, "--out", tmp_path / "rep")
+    report = ["report", "--results", run_dir.parent.parent, "--out", tmp_path / "rep"]
+    page = quiet_line(*report, "--no-regenerate")  # the run's figures are not drawn for it
     assert Path(page) == tmp_path / "rep" and (Path(page) / "index.html").is_file()
     steps = quiet_line(
         "run",

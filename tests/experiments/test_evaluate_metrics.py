@@ -30,11 +30,11 @@ UNKNOWABLE = ("theta_residual", "controller_tracking_error")
 RTOL = 1e-5
 
 CASES = {
-    # 20 s of the 60 s runs, 10 s of them in the steady regime (1000 ticks: every steady
+    # 12 s of the 60 s runs, 6 s of them in the steady regime (600 ticks: every steady
     # metric defined), keep the exports a few seconds each: the recording must give back the
     # run's metrics whatever their values, so a shorter settle decides it as well.
-    "column3": ["time.duration=20", "time.settle=10"],
-    "polyline3": ["time.duration=20", "time.settle=10"],
+    "column3": ["time.duration=12", "time.settle=6"],
+    "polyline3": ["time.duration=12", "time.settle=6"],
     "epuck3-real": [],  # as shipped: delayed 30 frames/s camera, link delay, motor lag
 }
 

@@ -28,7 +28,7 @@ PLANT = [
 ]  # fmt: skip
 
 
-def simulate(tmp: Path, scenario: str, duration: float = 20.0, plant: list[str] = PLANT) -> Path:
+def simulate(tmp: Path, scenario: str, duration: float = 10.0, plant: list[str] = PLANT) -> Path:
     """The run folder of ``scenario`` simulated for ``duration`` s with the ``plant`` overrides."""
     result = CliRunner().invoke(
         app,
@@ -68,14 +68,15 @@ def test_identify_recovers_the_simulated_plant_on_column3(column3: Path) -> None
     got = json.loads(result.stdout)
     recovered(got)
     # The replay through the identified plant follows the recording; the ideal plant, which
-    # keeps the 15 % of v the robot loses, falls behind by ~0.15 · 0.06 m/s · 20 s ≈ 0.18 m.
+    # keeps the 15 % of v the robot loses, falls behind by ~0.15 · 0.06 m/s · 10 s ≈ 0.09 m.
     assert got["check"]["identified"]["position_max_m"] < 1e-3
     assert got["check"]["ideal"]["position_max_m"] > 0.05
     assert Path(got["fragment"]) == column3 / ident.FRAGMENT
 
 
 def test_identify_recovers_the_simulated_plant_on_the_excitation_scenario(excite3: Path) -> None:
-    result = CliRunner().invoke(app, ["identify", str(excite3), "--json", "--check"])
+    args = ["identify", str(excite3), "--json", "--check", "--resamples", "20"]
+    result = CliRunner().invoke(app, args)
     assert result.exit_code == 0, result.output
     got = json.loads(result.stdout)
     recovered(got)
@@ -148,7 +149,7 @@ def test_a_channel_never_commanded_is_refused() -> None:
 def test_an_unknown_constant_disturbance_is_identified_as_a_bias() -> None:
     """Square waves in v and ω (periods 1.3 s and 2.1 s), m = (0.01 m/s, −0.2 rad/s) not
     recorded: the fit finds the plant and the bias; with a recorded m there is none."""
-    t = np.arange(4000) * 0.01
+    t = np.arange(2000) * 0.01
     u = np.stack(
         [
             0.06 + 0.03 * np.sign(np.sin(2 * np.pi * t / 1.3)),

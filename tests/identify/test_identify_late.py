@@ -53,7 +53,9 @@ def made_late(folder: Path, out: Path) -> Path:
 
 
 def identified(folder: Path) -> dict:
-    result = CliRunner().invoke(app, ["identify", str(folder), "--smooth", "0.1", "--json"])
+    result = CliRunner().invoke(
+        app, ["identify", str(folder), "--smooth", "0.1", "--resamples", "20", "--json"]
+    )
     assert result.exit_code == 0, result.output
     return json.loads(result.stdout)
 

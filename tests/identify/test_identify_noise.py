@@ -4,7 +4,7 @@ The known plant: column3 simulated with the plant of tests/identify/test_identif
 white noise of 20 steps/s on each wheel and a lateral slip of 4 mm/s (``plant.wheel_noise``,
 ``plant.slip``) on the simulator's true poses: identify's model of both is the kernel's (one
 wheel draw per tick, after the lag; a constant sideways velocity), so each is recovered within
-the done-when's 10 % (measured over 20 s: 19.9 steps/s, 4.00 mm/s). A pose stream's own white
+the done-when's 10 % (measured over 10 s: 20.0 steps/s, 4.00 mm/s). A pose stream's own white
 noise adds to the residual at lag 0 and takes half of that at lag 1; the wheel noise estimate
 c₀ + 2c₁ leaves it out, while the residual's variance alone would not.
 """

@@ -54,9 +54,11 @@ def physics(tmp_path_factory: pytest.TempPathFactory) -> dict:
 
 @pytest.fixture(scope="module")
 def identified(physics: dict) -> dict:
+    """The plant of the physics run, its command delay (measured: two ticks) looked for up to
+    0.1 s."""
     result = CliRunner().invoke(
         app, ["identify", physics["run_dir"], "--wheels", "--check", "--resamples", "50",
-              "--json"],
+              "--max-delay", "0.1", "--json"],
     )  # fmt: skip
     assert result.exit_code == 0, result.output
     return json.loads(result.stdout)

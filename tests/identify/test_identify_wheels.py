@@ -7,8 +7,8 @@ on the simulator's true poses (`formctl.kernels.plant_tick`). In the wheel chann
 the done-when tolerances (10 %, one tick) and far inside them; in the body channels it is not:
 a forward command turns the robot (ω = (k_r − k_l)·v/L), which no per-channel efficiency
 represents, and the replay of the commands through the body fit drifts far from the
-recording's poses (measured: 1.2 m at its worst in 20 s) while the wheel fit's stays on them
-(3 µm: what the fit's rounding leaves, far below 0.1 mm).
+recording's poses (measured: 0.31 m at its worst in 10 s) while the wheel fit's stays on
+them (1.4 µm: what the fit's rounding leaves, far below 0.1 mm).
 """
 
 from __future__ import annotations
@@ -45,8 +45,14 @@ def identified(folder: Path, *args: str) -> dict:
     return json.loads(result.stdout)
 
 
-def test_the_wheels_are_identified(column3: Path) -> None:
-    result = identified(column3, "--wheels")
+@pytest.fixture(scope="module")
+def per_wheel(column3: Path) -> dict:
+    """``identify --wheels --check`` of the run, as JSON."""
+    return identified(column3, "--wheels")
+
+
+def test_the_wheels_are_identified(column3: Path, per_wheel: dict) -> None:
+    result = per_wheel
     assert abs(result["command_delay_s"]["value"] - 0.03) <= result["dt"] + 1e-9
     for name, k in (("left", 1.05), ("right", 0.95)):
         ch = result["channels"][name]
@@ -62,9 +68,9 @@ def test_the_wheels_are_identified(column3: Path) -> None:
     assert body["check"]["identified"]["position_max_m"] > 0.1
 
 
-def test_the_wheel_fragment_is_a_plant_the_scenario_accepts(column3: Path) -> None:
+def test_the_wheel_fragment_is_a_plant_the_scenario_accepts(column3: Path, per_wheel: dict) -> None:
     """The fragment's --set arguments run, and the wheels they give are the identified ones."""
-    result = identified(column3, "--wheels")
+    result = per_wheel
     fit = ident.identify(ident.read_run(column3), resamples=20, wheels=True)
     args = [a for s in ident.set_args(fit) for a in ("--set", s)]
     assert fit.plant() == result["plant"]

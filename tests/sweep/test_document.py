@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import yaml
 
+from formctl.scenario.reader import SAFE_LOADER
 from formctl.sweep import document
 
 
@@ -29,13 +30,14 @@ def test_long_axes_in_chunks_give_safe_dumps_text(doc, monkeypatch, chunk):
         "controller.mu": mu,  # floats, 1.0e-04 style among them
         "time.dt": [0.01, 0.02],  # short: dumped with the document
         "formation.robots": list(range(n)),  # ints
-        "controller.differentiator.kind": ["lowpass", "tracking"] * (n // 2),  # text: whole
+        "controller.differentiator.kind": ["lowpass", "tracking"] * document.LONG,  # text: whole
         "controller.adaptive": [True, False, None] * (n // 3 + 1),
     }
     pieces = list(document.yaml_pieces(doc))
     assert "".join(pieces) == yaml.safe_dump(doc, sort_keys=False)
     assert len(pieces) > 1 and max(map(len, pieces)) < len("".join(pieces))
-    assert yaml.safe_load("".join(pieces))["grid"]["controller.mu"] == mu
+    # read back as formctl reads YAML: safe_load's constructor on libyaml's parser
+    assert yaml.load("".join(pieces), Loader=SAFE_LOADER)["grid"]["controller.mu"] == mu
 
 
 def test_libyaml_writes_pythons_text_for_plain_values():
