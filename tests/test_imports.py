@@ -13,6 +13,7 @@ formctl import their own children at most).
 from __future__ import annotations
 
 import ast
+import functools
 import graphlib
 import json
 import subprocess
@@ -57,7 +58,8 @@ def _import_time_statements(body: list[ast.stmt]) -> list[ast.stmt]:
     return out
 
 
-def imports_of(name: str) -> set[str]:
+@functools.cache
+def _imports_of(name: str) -> frozenset[str]:
     """formctl modules that importing ``name`` imports directly (module level)."""
     path = MODULES[name]
     package = name if path.name == "__init__.py" else name.rpartition(".")[0]
@@ -72,7 +74,13 @@ def imports_of(name: str) -> set[str]:
                 base = ".".join([*anchor, *([base] if base else [])])
             found.add(base)
             found.update(f"{base}.{a.name}" for a in node.names)
-    return {m for m in found if m in MODULES and m != name}
+    return frozenset(m for m in found if m in MODULES and m != name)
+
+
+def imports_of(name: str) -> set[str]:
+    """formctl modules that importing ``name`` imports directly (module level); each source is
+    read once."""
+    return set(_imports_of(name))
 
 
 def graph() -> dict[str, set[str]]:

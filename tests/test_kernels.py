@@ -246,82 +246,98 @@ def test_control_tick_filter_stages_match_filtered_body_rates(seed, kind):
     np.testing.assert_allclose(rate, want[..., 1], rtol=0, atol=1e-12 * scale[1])
 
 
-def test_loading_the_kernels_leaves_scipy_linalg_out_and_linear_algebra_intact():
+#: The simulation of the fresh process of `fresh` (and of this one, to compare).
+OVERRIDES = ["time.duration=1.0", "time.settle=0.5"]
+
+#: A fresh process loads from numba's cache what commands load at their start (`kernels.wrap`
+#: called from Python, then a simulation and a table), noting after each step which of numba's
+#: and scipy's modules it imported, then compiles new code (numba's refresh: its array maths, its
+#: linear algebra through scipy's BLAS, its random generators); one JSON line of what it found.
+FRESH = f"""
+import json, sys
+import numpy as np
+WATCHED = ("numba.np.arraymath", "scipy.linalg", "numba.np.arrayobj", "numba.np.npyimpl",
+           "numba.np.random.generator_core")
+def loaded():
+    return [m for m in WATCHED if m in sys.modules]
+found = {{}}
+from formctl import kernels
+found["wrap"] = kernels.wrap(7.0) == 7.0 - 2 * np.pi
+found["after wrap"] = loaded()
+from formctl.loop.runner import simulate
+from formctl.results.table import csv_bytes
+from formctl.scenario import load_scenario
+s = load_scenario("formctl/scenarios/column3.yaml", {OVERRIDES!r})
+found["summary"] = simulate([s], keep=False).summary()
+found["table"] = csv_bytes({{"x": np.array([0.5, np.nan])}}) == b'x\\n0.5\\n""\\n'
+found["after simulation"] = loaded()
+hooks = list(sys.meta_path)
+from numba import njit
+found["add"] = njit(lambda x: x + 1.5)(1.0) == 2.5
+found["after compile"] = loaded()
+found["same hooks"] = sys.meta_path == hooks
+m = np.arange(9.0).reshape(3, 3)
+found["dot"] = bool(np.array_equal(njit(lambda x: np.dot(x, x))(m), m @ m))
+draw = njit(lambda rng, n: rng.standard_normal(n))
+rng = np.random.default_rng
+found["draw"] = draw(rng(0), 3).tolist() == rng(0).standard_normal(3).tolist()
+print(json.dumps(found))
+"""
+
+
+@pytest.fixture(scope="module")
+def fresh() -> dict:
+    """What `FRESH` found in a process of its own."""
+    import json
+    import subprocess
+    import sys
+
+    if not kernels._CACHE:
+        pytest.skip("no writable numba cache here: every kernel compiles")
+    # `wrap` called here first compiles it and writes its cache if the cache is stale (another
+    # numba version), so the child loads it.
+    assert kernels.wrap(7.0) == 7.0 - 2 * np.pi
+    done = subprocess.run(
+        [sys.executable, "-c", FRESH], capture_output=True, text=True, timeout=300, check=False
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def test_loading_the_kernels_leaves_scipy_linalg_out_and_linear_algebra_intact(fresh):
     """A cached kernel runs with neither numba's array maths nor scipy.linalg imported (40–70 ms
     and 0.2 s of every command's start); a compile then imports numba's array maths, formctl
     adds no import hook of its own, and a compiled np.dot (numba's linear algebra, through
     scipy's BLAS) gives numpy's numbers."""
-    import subprocess
-    import sys
-
-    code = """
-import sys
-import numpy as np
-from numba import njit
-from formctl import kernels
-assert kernels.wrap(7.0) == 7.0 - 2 * np.pi
-assert "numba.np.arraymath" not in sys.modules, "a cached load imported the array maths"
-assert "scipy.linalg" not in sys.modules, "a cached load imported scipy.linalg"
-hooks = list(sys.meta_path)
-assert njit(lambda x: x + 1.5)(1.0) == 2.5  # compiled here: the refresh imports them
-assert "numba.np.arraymath" in sys.modules
-assert sys.meta_path == hooks, "an import hook was installed"
-m = np.arange(9.0).reshape(3, 3)
-assert np.array_equal(njit(lambda x: np.dot(x, x))(m), m @ m)
-print("ok")
-"""
-    if not kernels._CACHE:
-        pytest.skip("no writable numba cache here: every kernel compiles")
-    # A process of its own compiles `wrap` first if its cache is stale (another numba version).
-    warm = "from formctl import kernels; kernels.wrap(7.0)"
-    subprocess.run([sys.executable, "-c", warm], timeout=300, check=True)
-    done = subprocess.run(
-        [sys.executable, "-c", code], capture_output=True, text=True, timeout=300, check=False
-    )
-    assert done.returncode == 0 and done.stdout.strip() == "ok", done.stderr[-2000:]
+    assert fresh["wrap"]
+    assert "numba.np.arraymath" not in fresh["after wrap"], "a cached load imported the array maths"
+    assert "scipy.linalg" not in fresh["after wrap"], "a cached load imported scipy.linalg"
+    assert "numba.np.arraymath" not in fresh["after simulation"], fresh["after simulation"]
+    assert fresh["add"]  # compiled there: the refresh imports them
+    assert "numba.np.arraymath" in fresh["after compile"]
+    assert fresh["same hooks"], "an import hook was installed"
+    assert fresh["dot"]
 
 
 @pytest.mark.skipif(not kernels._CACHE, reason="no writable numba cache: every kernel compiles")
-def test_cached_kernels_load_without_refreshing_numba_and_give_the_same_numbers():
+def test_cached_kernels_load_without_refreshing_numba_and_give_the_same_numbers(fresh):
     """`light_cache_loads`: a fresh process runs a simulation and writes a table from the cache
     without numba's refresh (which imports its random generators, among much else), gets the
     numbers this process gets, and can still compile new code (which refreshes). The kernels a
     simulation loads allocate nothing and use no array expressions, so loading them imports
     none of numba's array and ufunc implementations."""
     import json
-    import subprocess
-    import sys
 
     from formctl.loop.runner import simulate
     from formctl.scenario import load_scenario
 
-    overrides = ["time.duration=1.0", "time.settle=0.5"]
-    code = f"""
-import json, sys
-import numpy as np
-from formctl.loop.runner import simulate
-from formctl.results.table import csv_bytes
-from formctl.scenario import load_scenario
-s = load_scenario("formctl/scenarios/column3.yaml", {overrides!r})
-summary = simulate([s], keep=False).summary()
-for module in ("numba.np.arrayobj", "numba.np.npyimpl"):  # 40-60 ms of imports to load them
-    assert module not in sys.modules, f"a kernel's cached code needed {{module}}"
-assert csv_bytes({{"x": np.array([0.5, np.nan])}}) == b'x\\n0.5\\n""\\n'
-assert "numba.np.random.generator_core" not in sys.modules, "numba refreshed its context"
-from numba import njit
-draw = njit(lambda rng, n: rng.standard_normal(n))
-rng = np.random.default_rng
-assert draw(rng(0), 3).tolist() == rng(0).standard_normal(3).tolist()
-print(json.dumps(summary))
-"""
-    done = subprocess.run(
-        [sys.executable, "-c", code], capture_output=True, text=True, timeout=300, check=False
-    )
-    assert done.returncode == 0, done.stderr[-2000:]
-    here = simulate(
-        [load_scenario("formctl/scenarios/column3.yaml", overrides)], keep=False
-    ).summary()
-    assert json.loads(done.stdout) == json.loads(json.dumps(here))
+    for module in ("numba.np.arrayobj", "numba.np.npyimpl"):  # 40-60 ms of imports to load them
+        assert module not in fresh["after simulation"], f"a kernel's cached code needed {module}"
+    assert fresh["table"]
+    assert "numba.np.random.generator_core" not in fresh["after simulation"], "numba refreshed"
+    assert fresh["draw"]
+    here = simulate([load_scenario("formctl/scenarios/column3.yaml", OVERRIDES)], keep=False)
+    assert fresh["summary"] == json.loads(json.dumps(here.summary()))
 
 
 def test_the_kernels_neither_correlate_nor_convolve():

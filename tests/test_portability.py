@@ -16,8 +16,11 @@ import os
 import subprocess
 import sys
 from pathlib import Path
+from typing import NamedTuple
 
 import pytest
+
+from formctl.cli import COMMANDS
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -31,23 +34,47 @@ for name in ("resource", "pty", "fcntl", "termios"):
     sys.modules[name] = None  # import raises ImportError
 """
 
-#: Runs the commands of argv[1] (JSON list of argument lists): all but the last through the typer
-#: app, printing their exit codes, then the last through `main`, whose exit code ends the process.
+#: Runs the commands of argv[1] (JSON list of argument lists) in order: all but the last through
+#: the typer app, then the last through `main`, whose exit code ends the process. ``{run_dir}``
+#: in an argument is the run folder the commands before it made (results/column3/<stamp>); a
+#: list ``["--import", module, …]`` is no command but the import of those modules, each named on
+#: stdout once imported (exit code 0, or 1 and the traceback). After each command but the last,
+#: a line `END` on stdout and on stderr closes what it printed; the exit codes of those commands
+#: follow on stderr, on a line of their own after ``CODES``.
+END = "--- end of the command ---"
 CHILD = (
     WITHOUT_POSIX
-    + """
-import json
+    + f"""
+import importlib, json, pathlib, traceback
 import formctl.cli
+
+def resolved(argv):
+    if not any("{{run_dir}}" in a for a in argv):
+        return argv
+    (run_dir,) = pathlib.Path("results").glob("column3/*")
+    return [a.replace("{{run_dir}}", str(run_dir)) for a in argv]
 
 *first, last = json.loads(sys.argv[1])
 codes = []
 for argv in first:
-    try:
-        formctl.cli.app(argv, prog_name="formctl")
-    except SystemExit as done:
-        codes.append(done.code)
+    if argv[0] == "--import":
+        try:
+            for module in argv[1:]:
+                importlib.import_module(module)
+                print(module)
+            codes.append(0)
+        except Exception:
+            traceback.print_exc()
+            codes.append(1)
+    else:
+        try:
+            formctl.cli.app(resolved(argv), prog_name="formctl")
+        except SystemExit as done:
+            codes.append(done.code)
+    print({END!r}, flush=True)
+    print({END!r}, file=sys.stderr, flush=True)
 print("CODES " + json.dumps(codes), file=sys.stderr, flush=True)
-sys.argv = ["formctl", *last]
+sys.argv = ["formctl", *resolved(last)]
 formctl.cli.main()
 """
 )
@@ -56,7 +83,11 @@ formctl.cli.main()
 SHORT = ["--set", "time.duration=18", "--set", "time.settle=10"]
 
 
-def _child(commands: list[list[str]], cwd: Path) -> tuple[list[int], subprocess.CompletedProcess]:
+def _child(
+    commands: list[list[str]], cwd: Path
+) -> tuple[list[int], list[str], list[str], subprocess.CompletedProcess]:
+    """The exit codes of all commands but the last, what each printed on stdout and on stderr,
+    and the child process."""
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     done = subprocess.run(
         [sys.executable, "-c", CHILD, json.dumps(commands)],
@@ -68,7 +99,10 @@ def _child(commands: list[list[str]], cwd: Path) -> tuple[list[int], subprocess.
     )
     line = next((x for x in done.stderr.splitlines() if x.startswith("CODES ")), None)
     assert line is not None, done.stderr[-3000:]
-    return json.loads(line.removeprefix("CODES ")), done
+    outs = done.stdout.split(END + "\n")
+    errs = done.stderr.split(END + "\n")
+    assert len(outs) == len(errs) == len(commands), done.stderr[-3000:]
+    return json.loads(line.removeprefix("CODES ")), outs, errs, done
 
 
 def test_the_child_really_lacks_the_posix_parts(tmp_path):
@@ -89,54 +123,82 @@ def test_the_child_really_lacks_the_posix_parts(tmp_path):
     )
 
 
-@pytest.mark.long
-def test_run_sweep_report_export_and_evaluate_run_without_posix(tmp_path):
+#: The commands that need a POSIX system, and say so.
+NEED_POSIX = ["drive", "emulate"]
+#: The modules of formctl's commands (`formctl.cli.COMMANDS`).
+COMMAND_MODULES = sorted({m for _, m, _ in COMMANDS})
+#: What `without_posix` runs: index of each step in its commands.
+DRIVE, EMULATE, RUN, REPORT, SWEEP, EXPORT, IMPORTS, EVALUATE = range(8)
+
+
+class WithoutPosix(NamedTuple):
+    codes: list[int]
+    outs: list[str]
+    errs: list[str]
+    done: subprocess.CompletedProcess
+    folder: Path
+    export: Path
+
+
+@pytest.fixture(scope="session")
+def without_posix(tmp_path_factory) -> WithoutPosix:
+    """One child without the POSIX parts runs, in its folder: the commands that need POSIX, a
+    run of column3, its report, a sweep, an export of the run, the import of every command
+    module, and last (through `formctl.cli.main`) the evaluation of the export. Kept for the
+    session: the test marked long runs before all others, this module's other tests in their
+    turn."""
+    folder = tmp_path_factory.mktemp("without-posix")
     mcap = importlib.util.find_spec("mcap") is not None
     fmt = "mcap" if mcap else "csv-wide"
-    # the run first, alone: its folder's name is needed by the commands after it
-    codes, done = _child(
-        [["run", "column3", "--out", "results", *SHORT, "--json"], ["report", "--format", "md"]],
-        tmp_path,
-    )
-    assert codes == [0] and done.returncode == 0, done.stderr[-3000:]
-    brief, _ = json.JSONDecoder().raw_decode(done.stdout)  # the run's, before the report's
-    run_dir = tmp_path / brief["run_dir"]
-    summary = json.loads((run_dir / "summary.json").read_text())
-    # the paper's result on column3: the adaptive contour meets the criteria, the baseline not
-    assert summary["variants"]["adaptive"]["pass"] and not summary["variants"]["baseline"]["pass"]
-    report = (tmp_path / "results" / "report" / "report.md").read_text()
-    assert run_dir.name in report
-
-    out = tmp_path / f"rec.{fmt}"
-    evaluate = ["evaluate", str(out), "--scenario", str(run_dir / "scenario.yaml"),
+    export = folder / f"rec.{fmt}"
+    evaluate = ["evaluate", str(export), "--scenario", "{run_dir}/scenario.yaml",
                 "--out", "judged", "--no-plots", "--json"]  # fmt: skip
     if mcap:
         evaluate[4:4] = [f"--map=/adaptive/robot{i}/pose={i}" for i in range(3)]
-    codes, done = _child(
-        [
-            ["sweep", "mu=0.01,0.05", "--scenario", "column3", "--out", "results", *SHORT],
-            ["export", str(run_dir), "--format", fmt, "--out", str(out)],
-            evaluate,
-        ],
-        tmp_path,
-    )
-    assert codes == [0, 0] and done.returncode == 0, done.stderr[-3000:]
-    (sweep,) = (tmp_path / "results").glob("sweeps/*/*/summary.json")
+    commands = [
+        *([command, "epuck3"] for command in NEED_POSIX),
+        ["run", "column3", "--out", "results", *SHORT, "--json"],
+        ["report", "--format", "md"],
+        ["sweep", "mu=0.01,0.05", "--scenario", "column3", "--out", "results", *SHORT],
+        ["export", "{run_dir}", "--format", fmt, "--out", str(export)],
+        ["--import", *COMMAND_MODULES],
+        evaluate,
+    ]
+    assert [c[0] for c in commands] == [
+        "drive", "emulate", "run", "report", "sweep", "export", "--import", "evaluate"
+    ]  # fmt: skip
+    return WithoutPosix(*_child(commands, folder), folder, export)
+
+
+@pytest.mark.long
+def test_run_sweep_report_export_and_evaluate_run_without_posix(without_posix):
+    codes, outs, _, done, folder, export = without_posix
+    assert codes[RUN:IMPORTS] == [0, 0, 0, 0] and done.returncode == 0, done.stderr[-3000:]
+    brief, _ = json.JSONDecoder().raw_decode(outs[RUN])
+    run_dir = folder / brief["run_dir"]
+    summary = json.loads((run_dir / "summary.json").read_text())
+    # the paper's result on column3: the adaptive contour meets the criteria, the baseline not
+    assert summary["variants"]["adaptive"]["pass"] and not summary["variants"]["baseline"]["pass"]
+    report = (folder / "results" / "report" / "report.md").read_text()
+    assert run_dir.name in report
+
+    (sweep,) = (folder / "results").glob("sweeps/*/*/summary.json")
     swept = json.loads(sweep.read_text())
     assert swept["status"] == "complete" and swept["runs_done"] == 2
     # both μ meet the criteria on column3 (the paper's stable interval holds 0.01 … 0.05)
     assert swept["stable_interval"] == {"low": 0.01, "high": 0.05}
-    judged = json.loads(done.stdout[done.stdout.index("{") :])
-    recording = json.loads((Path(tmp_path, judged["run_dir"]) / "summary.json").read_text())
+    assert export.is_file()
+    judged = json.loads(outs[EVALUATE][outs[EVALUATE].index("{") :])
+    recording = json.loads((folder / judged["run_dir"] / "summary.json").read_text())
     assert recording["variants"]["recording"]["pass"] == summary["variants"]["adaptive"]["pass"]
 
 
-@pytest.mark.parametrize("command", ["drive", "emulate"])
-def test_drive_and_emulate_say_in_one_line_that_they_need_posix(tmp_path, command):
-    codes, done = _child([[command, "epuck3"], ["validate", "column3"]], tmp_path)
-    assert codes == [2], done.stderr
-    said = done.stderr[: done.stderr.index("CODES ")]  # what the command said, before `validate`
-    (line,) = said.splitlines()
+@pytest.mark.parametrize("command", NEED_POSIX)
+def test_drive_and_emulate_say_in_one_line_that_they_need_posix(without_posix, command):
+    codes, _, errs, done, _, _ = without_posix
+    k = NEED_POSIX.index(command)
+    assert codes[k] == 2, done.stderr[-3000:]
+    (line,) = errs[k].splitlines()
     assert line.startswith(f"error: formctl {command} needs a POSIX system (Linux or macOS)")
     assert "termios" in line and "fcntl" in line
 
@@ -209,17 +271,10 @@ def test_relative_windows_paths_in_path_fields_name_the_same_files(tmp_path, mon
     assert absolute.tracking.calibration == "C:\\lab\\camera.json"  # not a path here: as written
 
 
-def test_every_command_module_imports_without_posix(tmp_path):
-    from formctl.cli import COMMANDS
-
-    modules = sorted({m for _, m, _ in COMMANDS})
-    probe = (
-        WITHOUT_POSIX
-        + "import importlib\n"
-        + "".join(f"importlib.import_module({m!r})\n" for m in modules)
-    )
-    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True)
-    assert done.returncode == 0, done.stderr[-3000:]
+def test_every_command_module_imports_without_posix(without_posix):
+    codes, outs, errs, _, _, _ = without_posix
+    assert codes[IMPORTS] == 0, errs[IMPORTS][-3000:]
+    assert outs[IMPORTS].split() == sorted({m for _, m, _ in COMMANDS})
 
 
 def test_the_memory_ceiling_is_the_ram_where_there_is_no_rlimit(monkeypatch):

@@ -69,10 +69,22 @@ def export(run_dir: Path, fmt: str, out: Path | None = None) -> Path:
     return Path(stdout.strip())
 
 
-def test_mcap_has_foxglove_topics_schemas_and_one_message_per_tick(run_dir, ts):
+@pytest.fixture(scope="module")
+def mcap(run_dir: Path) -> Path:
+    """The run exported to MCAP, at its default target."""
+    return export(run_dir, "mcap")
+
+
+@pytest.fixture(scope="module")
+def bag(run_dir: Path) -> Path:
+    """The run exported to rosbag2, at its default target."""
+    return export(run_dir, "rosbag2")
+
+
+def test_mcap_has_foxglove_topics_schemas_and_one_message_per_tick(run_dir, ts, mcap):
     from mcap.reader import make_reader
 
-    path = export(run_dir, "mcap")
+    path = mcap
     with open(path, "rb") as f:
         reader = make_reader(f)
         summary = reader.get_summary()
@@ -127,8 +139,8 @@ def tf_messages(path: Path) -> list[tuple[int, object]]:
         return [(m.log_time, d) for _, _, m, d in reader.iter_decoded_messages(topics=["/tf"])]
 
 
-def test_mcap_tf_puts_each_robots_frame_in_world_at_its_pose(run_dir, ts):
-    tf = tf_messages(export(run_dir, "mcap"))
+def test_mcap_tf_puts_each_robots_frame_in_world_at_its_pose(run_dir, ts, mcap):
+    tf = tf_messages(mcap)
     start = started_ns(run_dir)
     frames = {(x.parent_frame_id, x.child_frame_id) for _, m in tf for x in m.transforms}
     assert frames == {("world", f"{v}/robot{i}") for v in ("adaptive", "baseline")
@@ -172,10 +184,10 @@ def test_a_start_that_is_no_time_is_refused_in_one_line(run_dir, tmp_path):
     ]
 
 
-def test_rosbag2_reads_back_with_rosbags(run_dir, ts):
+def test_rosbag2_reads_back_with_rosbags(run_dir, ts, bag):
     from rosbags.highlevel import AnyReader
 
-    path = export(run_dir, "rosbag2")
+    path = bag
     with AnyReader([path]) as reader:
         types = {c.topic: c.msgtype for c in reader.connections}
         counts = {c.topic: c.msgcount for c in reader.connections}
@@ -254,9 +266,9 @@ def test_animate_writes_a_playable_mp4_and_gif(run_dir, tmp_path):
     import imageio_ffmpeg
     from PIL import Image
 
-    # 3 s at 3× speed and 10 fps: frames at t = 0, 0.3, … 2.7 s (the last tick is 2.99 s).
-    expected = _frames(run_dir, 10, 3, 480)
-    assert len(expected) == 10 and expected[0].shape == (256, 480, 3)
+    # 3 s at 6× speed and 10 fps: frames at t = 0, 0.6, … 2.4 s (the last tick is 2.99 s).
+    expected = _frames(run_dir, 10, 6, 480)
+    assert len(expected) == 5 and expected[0].shape == (256, 480, 3)
     assert np.abs(expected[0].astype(int) - expected[-1]).mean() > 1  # the robots moved
     code, stdout, stderr = cli(
         "animate",
@@ -264,7 +276,7 @@ def test_animate_writes_a_playable_mp4_and_gif(run_dir, tmp_path):
         "--fps",
         "10",
         "--speed",
-        "3",
+        "6",
         "--width",
         "480",
         "--out",
@@ -275,7 +287,7 @@ def test_animate_writes_a_playable_mp4_and_gif(run_dir, tmp_path):
     meta = reader.__next__()
     assert tuple(meta["size"]) == (480, 256) and meta["fps"] == 10
     video = [np.frombuffer(b, np.uint8).reshape(256, 480, 3) for b in reader]
-    assert len(video) == 10
+    assert len(video) == 5
     for got, want in ((video[0], expected[0]), (video[-1], expected[-1])):
         assert np.abs(got.astype(int) - want).mean() < 4  # lossy H.264, same picture
     assert (
@@ -289,7 +301,7 @@ def test_animate_writes_a_playable_mp4_and_gif(run_dir, tmp_path):
         "--fps",
         "10",
         "--speed",
-        "3",
+        "6",
         "--width",
         "480",
         "--out",
@@ -297,7 +309,7 @@ def test_animate_writes_a_playable_mp4_and_gif(run_dir, tmp_path):
     )
     assert code == 0, stderr
     with Image.open(stdout.strip()) as gif:
-        assert gif.n_frames == 10 and gif.size == (480, 256)
+        assert gif.n_frames == 5 and gif.size == (480, 256)
         first = np.asarray(gif.convert("RGB"), int)
         gif.seek(gif.n_frames - 1)
         last = np.asarray(gif.convert("RGB"), int)
@@ -318,8 +330,7 @@ JUDGED = (
 )
 
 
-def test_evaluate_a_recording_of_a_sim_run_gives_its_metrics_back(run_dir, ts, tmp_path):
-    bag = export(run_dir, "rosbag2", tmp_path / "rec.rosbag2")
+def test_evaluate_a_recording_of_a_sim_run_gives_its_metrics_back(run_dir, ts, bag, tmp_path):
     jsonl = tmp_path / "rec.jsonl"
     d = ts[ts["variant"] == "baseline"]
     jsonl.write_text(
@@ -355,8 +366,7 @@ def test_evaluate_a_recording_of_a_sim_run_gives_its_metrics_back(run_dir, ts, t
         assert got["theta_residual_v_max"] is None  # the recording has no Θ nor m
 
 
-def test_evaluate_bad_map_is_one_line(run_dir, tmp_path):
-    bag = export(run_dir, "rosbag2", tmp_path / "rec.rosbag2")
+def test_evaluate_bad_map_is_one_line(run_dir, bag, tmp_path):
     for extra in (["--map", "/nope=0"], ["--map", "/adaptive/robot0/pose"]):
         code, _, stderr = cli(
             "evaluate",

@@ -9,6 +9,11 @@ earlier export intact.
 
 from __future__ import annotations
 
+import json
+import os
+import select
+import shutil
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -36,10 +41,13 @@ def tree(root: Path) -> dict[str, bytes]:
 
 @pytest.fixture(scope="module")
 def results(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A results root with more than the exported run: the run, and a copy of its folder under
+    another name."""
     root = tmp_path_factory.mktemp("results")
-    for _ in range(2):  # two runs: a results root with more than the exported run
-        code, _, stderr = cli("run", "--out", str(root), *RUN)
-        assert code == 0, stderr
+    code, stdout, stderr = cli("run", "--out", str(root), *RUN)
+    assert code == 0, stderr
+    first = Path(json.loads(stdout)["run_dir"])
+    shutil.copytree(first, first.with_name(first.name + "-again"))
     return root
 
 
@@ -137,35 +145,75 @@ def test_animate_keeps_an_existing_file_unless_forced(run_dir, tmp_path):
     assert video.read_bytes() == b"the conference talk"
 
 
+#: The file-size limit of `FULL_DISK`'s children [bytes].
+FSIZE = 64 * 1024
+
+#: ``formctl`` under a file-size limit, each command in a child process of its own, forked from
+#: this launcher once it has loaded the export command: for each request on stdin (JSON: the file
+#: for the child's stderr, formctl's arguments) the child takes the limit and runs
+#: `formctl.cli.main` as the console script does, stdin and stdout /dev/null; the launcher
+#: answers with the child's exit code.
+FULL_DISK = f"""
+import json, os, resource, sys
+if "OPENBLAS_NUM_THREADS" not in os.environ and "OMP_NUM_THREADS" not in os.environ:
+    os.environ["OPENBLAS_NUM_THREADS"] = "1"  # as formctl.cli.main sets it, before numpy
+import formctl.cli, formctl.cli.export, formctl.results.export.mcap_file
+import formctl.results.export.rosbag
+for line in sys.stdin:
+    err, *args = json.loads(line)
+    pid = os.fork()
+    if pid == 0:
+        resource.setrlimit(resource.RLIMIT_FSIZE, ({FSIZE}, {FSIZE}))
+        os.dup2(os.open(os.devnull, os.O_RDWR), 0)
+        os.dup2(0, 1)
+        os.dup2(os.open(err, os.O_WRONLY | os.O_CREAT | os.O_TRUNC), 2)
+        sys.argv = ["formctl", *args]
+        formctl.cli.main()
+        sys.exit(0)
+    print(os.waitstatus_to_exitcode(os.waitpid(pid, 0)[1]), flush=True)
+"""
+
+
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="RLIMIT_FSIZE as a full disk")
-def test_a_full_disk_leaves_the_earlier_bag_and_no_partial_one(run_dir, tmp_path):
+def test_a_full_disk_leaves_the_earlier_bag_and_no_partial_one(run_dir, tmp_path, tmp_path_factory):
     """A file-size limit makes every write past it fail with EFBIG, as a full disk would; the
     export fails with one line, the bag written before is untouched and no temporary is left."""
     bag = tmp_path / "rec.rosbag2"
     code, _, stderr = cli("export", str(run_dir), "-f", "rosbag2", "--out", str(bag))
     assert code == 0, stderr
     first = tree(tmp_path)
-
-    def limit() -> None:
-        import resource
-
-        resource.setrlimit(resource.RLIMIT_FSIZE, (64 * 1024, 64 * 1024))
-
-    # -q: no progress lines (one every 3 s of work off a terminal, as on a loaded machine)
-    # beside the one line of the error
-    for fmt, out in (("rosbag2", bag), ("mcap", tmp_path / "rec.mcap")):
-        r = subprocess.run(
-            [sys.executable, "-m", "formctl", "export", str(run_dir), "-f", fmt, "--out", str(out)]
-            + ["--force", "-q"],
-            capture_output=True,
-            text=True,
-            preexec_fn=limit,
-            timeout=120,
-        )
-        assert r.returncode == 3, r.stderr
-        assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr, r.stderr
-        assert tree(tmp_path) == first, fmt
-        assert sorted(p.name for p in tmp_path.iterdir()) == ["rec.rosbag2"]
+    errs = tmp_path_factory.mktemp("full-disk")
+    launcher = subprocess.Popen(
+        [sys.executable, "-c", FULL_DISK],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+        start_new_session=True,  # its group, children included, ends with it below
+    )
+    assert launcher.stdin is not None and launcher.stdout is not None
+    try:
+        # -q: no progress lines (one every 3 s of work off a terminal, as on a loaded machine)
+        # beside the one line of the error
+        for fmt, out in (("rosbag2", bag), ("mcap", tmp_path / "rec.mcap")):
+            err = errs / f"{fmt}.stderr"
+            args = ["export", str(run_dir), "-f", fmt, "--out", str(out), "--force", "-q"]
+            launcher.stdin.write(json.dumps([str(err), *args]) + "\n")
+            launcher.stdin.flush()
+            assert select.select([launcher.stdout], [], [], 120)[0], f"{fmt}: no end in 120 s"
+            answer = launcher.stdout.readline()
+            assert answer, "the launcher ended"
+            stderr = err.read_text()
+            assert int(answer) == 3, stderr
+            assert len(stderr.strip().splitlines()) == 1 and "Traceback" not in stderr, stderr
+            assert tree(tmp_path) == first, fmt
+            assert sorted(p.name for p in tmp_path.iterdir()) == ["rec.rosbag2"]
+    finally:
+        launcher.stdin.close()
+        try:
+            launcher.wait(10)
+        except subprocess.TimeoutExpired:  # a child that never ended
+            os.killpg(launcher.pid, signal.SIGKILL)
+            launcher.wait()
 
 
 def test_a_report_never_writes_into_a_folder_it_did_not_make(results, tmp_path):

@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
 import re
+import select
+import shutil
 import signal
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import pandas as pd
@@ -143,35 +148,143 @@ def test_scheduler_path_through_the_cli(tmp_path):
     assert json.loads(r.stdout)["status"] == "complete"
 
 
-# Run the real CLI in a child process, each batch held back a little so that a signal can land
-# mid-sweep: the test patches nothing in formctl itself, only slows the child's batches.
-CHILD = """
-import sys, time
+# Run the real CLI in child processes, each batch held back a little so that a signal can land
+# mid-sweep: the test patches nothing in formctl itself, only slows the children's batches. The
+# children come from one launcher, a process that loads formctl's CLI, its sweep command and the
+# simulation kernels once, then forks a child for each request on stdin (JSON: the seconds each
+# batch is held back, the files for the child's stdout and stderr, formctl's arguments); the
+# child runs `formctl.cli.main` as the console script does. The launcher answers with the
+# child's PID at once and with its exit code (negative: the signal that ended it) when it ends.
+LAUNCHER = """
+import json, os, sys, time
+if "OPENBLAS_NUM_THREADS" not in os.environ and "OMP_NUM_THREADS" not in os.environ:
+    os.environ["OPENBLAS_NUM_THREADS"] = "1"  # as formctl.cli.main sets it, before numpy
 import formctl.sweep.exec as sweep_exec
 _run = sweep_exec.run_task
+hold = 0.0
 def slow(task, progress=None):
     rows = _run(task, progress)
-    time.sleep(0.25)
+    time.sleep(hold)
     return rows
 sweep_exec.run_task = slow
-from formctl.cli import main
-sys.argv = ["formctl", *sys.argv[1:]]
-main()
+import formctl.cli, formctl.cli.sweep
+from formctl.loop.runner import warm_up
+warm_up()
+for line in sys.stdin:
+    hold, out, err, *args = json.loads(line)
+    pid = os.fork()
+    if pid == 0:
+        os.dup2(os.open(os.devnull, os.O_RDONLY), 0)
+        os.dup2(os.open(out, os.O_WRONLY | os.O_CREAT | os.O_TRUNC), 1)
+        os.dup2(os.open(err, os.O_WRONLY | os.O_CREAT | os.O_TRUNC), 2)
+        sys.argv = ["formctl", *args]
+        formctl.cli.main()
+        sys.exit(0)
+    print(pid, flush=True)
+    print(os.waitstatus_to_exitcode(os.waitpid(pid, 0)[1]), flush=True)
 """
 GRID = ["mu=0.0005,0.002,0.005,0.01,0.02,0.05", "scale=0.5,1", "--batch-size", "2", "--no-plots"]
 #: 12 units, 14 runs (12 adaptive + one baseline per scale, shared across μ): 7 batches of 2 runs
 BATCHES = 7
 
 
-def _start_and_signal(out: Path, sig: int, *extra: str) -> tuple[subprocess.Popen[str], Path]:
+class Child:
+    """A formctl child of the `Launcher`, used as a `subprocess.Popen`."""
+
+    def __init__(self, launcher: Launcher, pid: int, out: Path, err: Path):
+        self.launcher, self.pid, self.out, self.err = launcher, pid, out, err
+        self.returncode: int | None = None
+
+    def send_signal(self, sig: int) -> None:
+        if self.returncode is None:
+            with contextlib.suppress(ProcessLookupError):  # ended, its end not yet read
+                os.kill(self.pid, sig)
+
+    def kill(self) -> None:
+        self.send_signal(signal.SIGKILL)
+
+    def poll(self) -> int | None:
+        if self.returncode is None:
+            line = self.launcher.line(timeout=0)
+            self.returncode = None if line is None else int(line)
+        return self.returncode
+
+    def communicate(self, timeout: float = 120) -> tuple[str, str]:
+        """Its stdout and stderr once it has ended; one still running after ``timeout`` [s] is
+        killed, and that is a failure."""
+        if self.returncode is None:
+            line = self.launcher.line(timeout)
+            if line is None:
+                self.kill()
+                self.communicate()
+                pytest.fail(f"the child {self.pid} did not end within {timeout} s")
+            self.returncode = int(line)
+        return self.out.read_text(), self.err.read_text()
+
+
+class Launcher:
+    """`LAUNCHER` in a process of its own; one child at a time."""
+
+    def __init__(self, tmp: Path):
+        self.tmp, self.made = tmp, 0
+        self.child: Child | None = None
+        self.proc = subprocess.Popen(
+            [sys.executable, "-c", LAUNCHER],
+            cwd=ROOT,
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            bufsize=0,
+        )
+        self.buffer = b""
+
+    def line(self, timeout: float) -> str | None:
+        """The launcher's next line, or None if none comes within ``timeout`` [s]."""
+        assert self.proc.stdout is not None
+        deadline = time.monotonic() + timeout
+        while b"\n" not in self.buffer:
+            left = deadline - time.monotonic()
+            if not select.select([self.proc.stdout], [], [], max(left, 0))[0]:
+                return None
+            chunk = os.read(self.proc.stdout.fileno(), 4096)
+            assert chunk, "the launcher ended"
+            self.buffer += chunk
+        line, self.buffer = self.buffer.split(b"\n", 1)
+        return line.decode()
+
+    def start(self, *args: str, hold: float = 0.25) -> Child:
+        """``formctl *args`` in a child, each of its batches held back ``hold`` [s]."""
+        assert self.proc.stdin is not None
+        self.made += 1
+        out, err = (self.tmp / f"child{self.made}.{name}" for name in ("stdout", "stderr"))
+        self.proc.stdin.write((json.dumps([hold, str(out), str(err), *args]) + "\n").encode())
+        self.proc.stdin.flush()
+        pid = self.line(timeout=60)
+        assert pid is not None, "the launcher did not start a child"
+        self.child = Child(self, int(pid), out, err)
+        return self.child
+
+    def close(self) -> None:
+        """End the launcher, killing first a child still running (a test that failed)."""
+        assert self.proc.stdin is not None
+        if self.child is not None and self.child.poll() is None:
+            self.child.kill()
+            self.child.communicate()
+        self.proc.stdin.close()
+        self.proc.wait(60)
+
+
+@pytest.fixture(scope="module")
+def launcher(tmp_path_factory) -> Iterator[Launcher]:
+    started = Launcher(tmp_path_factory.mktemp("launcher"))
+    try:
+        yield started
+    finally:
+        started.close()
+
+
+def _start_and_signal(launcher: Launcher, out: Path, sig: int, *extra: str) -> tuple[Child, Path]:
     args = ["sweep", *GRID, "--scenario", str(COLUMN3), *SHORT, "--out", str(out), *extra]
-    proc = subprocess.Popen(
-        [sys.executable, "-c", CHILD, *args],
-        cwd=ROOT,
-        text=True,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-    )
+    proc = launcher.start(*args)
     deadline = time.monotonic() + 120  # a safety net for a wedged child, not a measurement
     while time.monotonic() < deadline:
         ledgers = list((out / "sweeps").glob("*/*/ledger.jsonl"))
@@ -182,6 +295,7 @@ def _start_and_signal(out: Path, sig: int, *extra: str) -> tuple[subprocess.Pope
             pytest.fail(f"the sweep ended before the signal: {proc.communicate()}")
         time.sleep(0.02)
     proc.kill()
+    proc.communicate()
     pytest.fail("the sweep never finished two batches")
 
 
@@ -194,14 +308,28 @@ def reference(tmp_path_factory) -> bytes:
     return (only_folder(out) / "points.csv").read_bytes()
 
 
-def test_sigkill_then_resume_gives_identical_results(tmp_path, reference):
-    proc, folder = _start_and_signal(tmp_path, signal.SIGKILL)
+@pytest.fixture(scope="module")
+def killed(tmp_path_factory, launcher) -> tuple[Path, int]:
+    """A sweep folder as a SIGKILL mid-sweep left it, and the PID of the sweep killed: each test
+    resumes a copy of its own (`copy_of`)."""
+    out = tmp_path_factory.mktemp("killed")
+    proc, folder = _start_and_signal(launcher, out, signal.SIGKILL)
     proc.communicate()
     assert proc.returncode == -signal.SIGKILL
+    return folder, proc.pid
+
+
+def copy_of(killed: tuple[Path, int], where: Path) -> Path:
+    folder, _ = killed
+    return Path(shutil.copytree(folder, where / folder.name))
+
+
+def test_sigkill_then_resume_gives_identical_results(tmp_path, reference, killed):
+    folder = copy_of(killed, tmp_path)
     assert (folder / "INCOMPLETE").exists() and not (folder / "summary.json").exists()
     kept = len((folder / "ledger.jsonl").read_text().splitlines())
     assert 2 <= kept < BATCHES
-    r = runner.invoke(app, ["sweep", "--resume", str(folder), "--json"])
+    r = runner.invoke(app, ["sweep", "--resume", str(folder), "--json", "--no-plots"])
     assert r.exit_code == 0, r.output
     assert json.loads(r.stdout)["status"] == "complete"
     assert not (folder / "INCOMPLETE").exists()
@@ -214,10 +342,10 @@ def test_sigkill_then_resume_gives_identical_results(tmp_path, reference):
     [(signal.SIGINT, []), (signal.SIGTERM, []), (signal.SIGTERM, ["--workers", "2"])],
     ids=["SIGINT", "SIGTERM", "SIGTERM-threads"],
 )
-def test_interrupt_keeps_finished_batches_and_resumes(tmp_path, reference, sig, extra):
+def test_interrupt_keeps_finished_batches_and_resumes(tmp_path, reference, launcher, sig, extra):
     """With --workers the threads stop after their current block; the batches they were
     running are lost and re-run on resume, like an in-process interrupt's."""
-    proc, folder = _start_and_signal(tmp_path, sig, *extra)
+    proc, folder = _start_and_signal(launcher, tmp_path, sig, *extra)
     _, stderr = proc.communicate()
     assert proc.returncode == 130, stderr
     assert f"formctl sweep --resume {folder}" in stderr
@@ -229,29 +357,26 @@ def test_interrupt_keeps_finished_batches_and_resumes(tmp_path, reference, sig, 
 
     changed = runner.invoke(app, ["sweep", "mu=0.01,0.05", "--resume", str(folder)])
     assert changed.exit_code == 2 and "differs" in changed.stderr
-    r = runner.invoke(app, ["sweep", "mu", "scale", "--resume", str(folder), "--json"])
+    r = runner.invoke(
+        app, ["sweep", "mu", "scale", "--resume", str(folder), "--json", "--no-plots"]
+    )
     assert r.exit_code == 0, r.output
     assert (folder / "points.csv").read_bytes() == reference
     again = runner.invoke(app, ["sweep", "--resume", str(folder)])
     assert again.exit_code == 0 and "already complete" in again.stderr
 
 
-def test_a_second_resume_of_a_running_sweep_refuses_naming_the_first(tmp_path, reference):
+def test_a_second_resume_of_a_running_sweep_refuses_naming_the_first(
+    tmp_path, reference, killed, launcher
+):
     """Two resumes of one folder: the second is refused at once (exit 3, one line naming the
     first one's PID) and the first finishes the sweep alone, each batch once in the ledger. The
     lock a SIGKILLed sweep left behind holds nobody back."""
-    killed, folder = _start_and_signal(tmp_path, signal.SIGKILL)
-    killed.communicate()
+    folder = copy_of(killed, tmp_path)
     lock = folder / ".lock"
-    assert lock.read_text().strip() == str(killed.pid)
-    slower = CHILD.replace("time.sleep(0.25)", "time.sleep(1.0)")  # ≥ 5 batches left: ≥ 5 s
-    first = subprocess.Popen(
-        [sys.executable, "-c", slower, "sweep", "--resume", str(folder), "--json"],
-        cwd=ROOT,
-        text=True,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-    )
+    assert lock.read_text().strip() == str(killed[1])
+    resume = ["sweep", "--resume", str(folder), "--json", "--no-plots"]
+    first = launcher.start(*resume, hold=1.0)  # ≥ 5 batches left: ≥ 5 s
     deadline = time.monotonic() + 120  # a safety net for a wedged child, not a measurement
     while not (lock.exists() and lock.read_text().strip() == str(first.pid)):
         if first.poll() is not None or time.monotonic() > deadline:
@@ -316,7 +441,7 @@ def test_an_edge_curve_of_many_points_prints_its_ends_and_keeps_every_edge(tmp_p
 
 def test_a_disturbance_beyond_the_theta_limit_has_no_predicted_bound(tmp_path):
     """scale 20: peak |m_v| = 0.7 m/s > theta_limit 0.5 m/s, so no μ keeps |Θ| inside it."""
-    r = sweep(tmp_path, "mu", "--values", "0.01,0.1", "--set", "disturbance.scale=20")
+    r = sweep(tmp_path, "mu", "--values", "0.01,0.1", "--set", "disturbance.scale=20", "--no-plots")
     assert r.exit_code == 0, r.output
     assert "predicted bound" in r.stdout and "none: the disturbance's peak |m|" in r.stdout
     s = json.loads((only_folder(tmp_path) / "summary.json").read_text())

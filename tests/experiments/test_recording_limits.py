@@ -21,12 +21,16 @@ import os
 import subprocess
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
 
 pytest.importorskip("mcap")  # the interop extra: pip install 'formctl[interop]'
+
+import zstandard  # noqa: E402
+from mcap.data_stream import RecordBuilder  # noqa: E402
+from mcap.records import Schema  # noqa: E402
 
 from formctl.experiments.recording import read_recording  # noqa: E402
 from formctl.experiments.recording.limits import MAX_CHUNK_BYTES
@@ -51,11 +55,14 @@ def _long_line(p: Path) -> None:
 
 
 def _wide_names(p: Path) -> None:
-    p.write_text("t,robot,x,y\n" + "".join(f"{k / 100},{'r' * 60_000},0,0\n" for k in range(1500)))
+    name = b"r" * 60_000
+    p.write_bytes(
+        b"t,robot,x,y\n" + b"".join(b"%a,%s,0,0\n" % (k / 100, name) for k in range(1500))
+    )
 
 
 def _rows(p: Path) -> None:
-    p.write_text("t,robot,x,y\n" + "0,0,0,0\n" * 4_000_001)
+    p.write_bytes(b"t,robot,x,y\n" + b"0,0,0,0\n" * 4_000_001)
 
 
 def _json_keys(p: Path) -> None:
@@ -64,7 +71,7 @@ def _json_keys(p: Path) -> None:
 
 
 def _json_rows(p: Path) -> None:
-    p.write_text('{"t": 0, "robot": 0, "x": 0, "y": 0}\n' * 4_000_001)
+    p.write_bytes(b'{"t": 0, "robot": 0, "x": 0, "y": 0}\n' * 4_000_001)
 
 
 def _json_nest(p: Path) -> None:
@@ -72,11 +79,19 @@ def _json_nest(p: Path) -> None:
 
 
 def _schema_chunks(chunks: int, n: int, size: int) -> list[tuple[bytes, str, int]]:
-    """Chunks of n schemas of ``size`` bytes each, zstd (ids distinct: 16 bits)."""
+    """Chunks of n schemas of ``size`` bytes each, zstd (ids distinct: 16 bits), each schema
+    compressed as it is made (the test never holds a chunk uncompressed)."""
     out = []
     for c in range(chunks):
-        data = rf.schema_chunk(n, size, 1 + c * n)
-        out.append((rf.compress(data, "zstd"), "zstd", len(data)))
+        z = zstandard.ZstdCompressor(level=3).compressobj()
+        parts, length = [], 0
+        for k in range(n):
+            b = RecordBuilder()
+            Schema(id=1 + c * n + k, name="bulk", encoding="x", data=bytes(size)).write(b)
+            record = b.end()
+            length += len(record)
+            parts.append(z.compress(record))
+        out.append((b"".join(parts) + z.flush(), "zstd", length))
     return out
 
 
@@ -163,43 +178,100 @@ BOMBS: dict[str, tuple[str, Callable[[Path], object], str]] = {
 }
 
 
-#: The child: formctl's CLI under RLIMIT_AS, writing its peak resident memory (``VmHWM`` of
-#: /proc/self/status, which starts afresh at exec, unlike wait4's ``ru_maxrss`` that keeps the
-#: forking test's) to the file argv[1] as it exits.
-CHILD = (
-    "import atexit, re, resource, runpy, sys; "
-    f"resource.setrlimit(resource.RLIMIT_AS, ({ADDRESS_SPACE}, {ADDRESS_SPACE})); "
-    "hwm = sys.argv.pop(1); "
-    "atexit.register(lambda: open(hwm, 'w').write(re.search(r'VmHWM:\\s*(\\d+)', "
-    "open('/proc/self/status').read()).group(1))); "
-    "sys.argv[0] = 'formctl'; runpy.run_module('formctl', run_name='__main__')"
-)
+#: The launcher of the children, under RLIMIT_AS: it loads what every `formctl evaluate` loads
+#: before it reads a recording (the CLI, numpy, pydantic, the scenario model, the readers'
+#: package), then, for each request on stdin (JSON: the file for the child's figures, the file
+#: for its stderr, formctl's arguments), forks a child that runs ``formctl`` as ``python -m
+#: formctl`` does (stdin and stdout /dev/null) and answers with one JSON line: the child's exit
+#: code, and what a process started afresh for it would have taken. CPU: the launcher's own up
+#: to its first fork (interpreter and imports) plus the child's (wait4). Peak resident memory:
+#: the launcher's resident memory at the fork plus what the child added to its own (``VmHWM``
+#: at its exit less ``VmRSS`` at its start: a forked child counts only part of the launcher's
+#: resident pages as its own), or the launcher's own peak if that is higher.
+LAUNCHER = f"""
+import atexit, json, os, re, resource, runpy, sys
+resource.setrlimit(resource.RLIMIT_AS, ({ADDRESS_SPACE}, {ADDRESS_SPACE}))
+if "OPENBLAS_NUM_THREADS" not in os.environ and "OMP_NUM_THREADS" not in os.environ:
+    os.environ["OPENBLAS_NUM_THREADS"] = "1"  # as formctl.cli.main sets it, before numpy
+import formctl.cli, formctl.cli.export, formctl.experiments.evaluate, formctl.results.label
 
 
-def run_child(rec: Path, out: Path) -> tuple[int, str, float, float, int]:
-    """(exit code, stderr, wall [s], CPU [s], peak RSS [bytes]) of ``formctl evaluate rec``,
-    CPU from wait4, peak RSS from the child."""
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
-    hwm = out.with_name(out.name + ".hwm")
-    args = [sys.executable, "-c", CHILD, str(hwm), "evaluate", str(rec),
-            "--scenario", str(SCENARIO), "--no-plots", "--out", str(out)]  # fmt: skip
-    err = out.with_name(out.name + ".stderr")
-    t = time.perf_counter()
-    with open(err, "wb") as f:
-        proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=f, env=env)
-        _, status, usage = os.wait4(proc.pid, 0)
-    wall = time.perf_counter() - t
-    cpu = usage.ru_utime + usage.ru_stime
-    peak = int(hwm.read_text()) * 1024
-    return os.waitstatus_to_exitcode(status), err.read_text(), wall, cpu, peak
+def kb(field):
+    return int(re.search(field + r":\\s*(\\d+)", open("/proc/self/status").read()).group(1))
+
+
+own = resource.getrusage(resource.RUSAGE_SELF)
+started = own.ru_utime + own.ru_stime
+for line in sys.stdin:
+    figures, err, *args = json.loads(line)
+    rss, hwm = kb("VmRSS"), kb("VmHWM")
+    pid = os.fork()
+    if pid == 0:
+        base = kb("VmRSS")
+        atexit.register(lambda: open(figures, "w").write(str(kb("VmHWM") - base)))
+        os.dup2(os.open(os.devnull, os.O_RDWR), 0)
+        os.dup2(0, 1)
+        os.dup2(os.open(err, os.O_WRONLY | os.O_CREAT | os.O_TRUNC), 2)
+        sys.argv = ["formctl", *args]
+        runpy.run_module("formctl", run_name="__main__")
+        sys.exit(0)
+    _, status, usage = os.wait4(pid, 0)
+    grown = int(open(figures).read()) if os.path.exists(figures) else None
+    peak = None if grown is None else 1024 * max(hwm, rss + grown)
+    cpu = started + usage.ru_utime + usage.ru_stime
+    print(json.dumps([os.waitstatus_to_exitcode(status), cpu, peak]), flush=True)
+"""
+
+
+class Launcher:
+    """`LAUNCHER` in a process of its own, for the module's tests."""
+
+    def __init__(self, tmp: Path):
+        self.log = tmp / "launcher.stderr"
+        env = dict(os.environ, PYTHONPATH=str(ROOT))
+        with open(self.log, "wb") as log:
+            self.proc = subprocess.Popen(
+                [sys.executable, "-c", LAUNCHER], env=env, text=True,
+                stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=log,
+            )  # fmt: skip
+
+    def evaluate(self, rec: Path, out: Path) -> tuple[int, str, float, float, int]:
+        """(exit code, stderr, wall [s], CPU [s], peak RSS [bytes]) of ``formctl evaluate rec``
+        in a child of its own."""
+        assert self.proc.stdin is not None and self.proc.stdout is not None
+        figures, err = out.with_name(out.name + ".hwm"), out.with_name(out.name + ".stderr")
+        args = ["evaluate", str(rec), "--scenario", str(SCENARIO), "--no-plots", "--out", str(out)]
+        t = time.perf_counter()
+        self.proc.stdin.write(json.dumps([str(figures), str(err), *args]) + "\n")
+        self.proc.stdin.flush()
+        answer = self.proc.stdout.readline()
+        wall = time.perf_counter() - t
+        assert answer, f"the launcher ended: {self.log.read_text()[-3000:]}"
+        code, cpu, peak = json.loads(answer)
+        return code, err.read_text(), wall, cpu, peak
+
+    def close(self) -> None:
+        assert self.proc.stdin is not None
+        self.proc.stdin.close()
+        self.proc.wait(60)
+
+
+@pytest.fixture(scope="module")
+def launcher(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Launcher]:
+    running = Launcher(tmp_path_factory.mktemp("launcher"))
+    try:
+        yield running
+    finally:
+        running.close()
 
 
 @pytest.mark.parametrize("name", list(BOMBS))
-def test_a_hostile_recording_is_one_line_in_bounded_memory_and_time(name, tmp_path):
+def test_a_hostile_recording_is_one_line_in_bounded_memory_and_time(name, tmp_path, launcher):
     file, build, says = BOMBS[name]
     rec = tmp_path / file
     build(rec)
-    code, stderr, wall, cpu, rss = run_child(rec, tmp_path / "out")
+    code, stderr, wall, cpu, rss = launcher.evaluate(rec, tmp_path / "out")
+    assert rss is not None, f"the child left no figures (exit {code}): {stderr}"
     print(f"\n{name}: {rec.stat().st_size:,} B, {wall:.2f} s wall, {cpu:.2f} s CPU, "
           f"{rss / M:.0f} MB peak RSS")  # fmt: skip
     assert code == 2, stderr

@@ -25,7 +25,7 @@ from hypothesis import strategies as st
 from formctl.errors import FormctlError
 from formctl.tracking.stream import HEADER, MAGIC, stream_source
 
-EXAMPLES = int(sys.argv[1]) if len(sys.argv) > 1 else 300
+EXAMPLES = int(sys.argv[1]) if len(sys.argv) > 1 else 200
 
 tried = {"streams": 0, "frames": 0, "faults": 0, "errors": 0}
 failures: list[str] = []

@@ -8,6 +8,7 @@ figures: inputs tried per property, the failures, the peak resident memory.
 
 from __future__ import annotations
 
+import copy
 import json
 import re
 import sys
@@ -28,6 +29,7 @@ from formctl.sweep.spec import build_spec
 
 ROOT = Path(__file__).resolve().parents[2]
 COLUMN3 = ROOT / "formctl" / "scenarios" / "column3.yaml"
+COLUMN3_DATA = yaml.safe_load(COLUMN3.read_text())
 BASE = load_scenario(COLUMN3, ["time.duration=2", "time.settle=1"])
 EXAMPLES = int(sys.argv[1]) if len(sys.argv) > 1 else 200
 
@@ -99,7 +101,7 @@ def loader_text(text: str) -> None:
 @given(st.sampled_from(FIELDS), TREES)
 def loader_structure(field: str, value: Any) -> None:
     def run() -> None:
-        data = yaml.safe_load(COLUMN3.read_text())
+        data = copy.deepcopy(COLUMN3_DATA)
         section, _, key = field.partition(".")
         if key and isinstance(data.get(section), dict) and "." not in key:
             data[section][key] = value
@@ -152,7 +154,13 @@ LINES = st.one_of(
 )
 
 
-@SETTINGS
+#: Ledger lines: half the budget, which reaches the lines and branches of the ledger reader that
+#: the whole one reaches (coverage.py, measured); Hypothesis's drawing of their JSON trees is
+#: most of what a line costs.
+LEDGER_EXAMPLES = max(1, EXAMPLES // 2)
+
+
+@settings(SETTINGS, max_examples=LEDGER_EXAMPLES)
 @given(st.lists(LINES, max_size=4))
 def ledger_lines(lines: list[str]) -> None:
     with tempfile.TemporaryDirectory() as d:

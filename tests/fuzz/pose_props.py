@@ -26,7 +26,7 @@ from formctl.backends.epuck.sanity import PoseSanity
 from formctl.backends.epuck.trackers import FileSource, StreamSource
 from formctl.errors import InputError
 
-EXAMPLES = int(os.environ.get("POSE_FUZZ_EXAMPLES", "300"))
+EXAMPLES = int(os.environ.get("POSE_FUZZ_EXAMPLES", "100"))
 BUDGET = settings(
     max_examples=EXAMPLES,
     deadline=None,

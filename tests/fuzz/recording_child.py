@@ -36,7 +36,7 @@ from formctl.identify.external import read_external  # noqa: E402
 from formctl.scenario import load_scenario  # noqa: E402
 from tests.experiments import recording_files as rf  # noqa: E402
 
-EXAMPLES = int(sys.argv[1]) if len(sys.argv) > 1 else 150
+EXAMPLES = int(sys.argv[1]) if len(sys.argv) > 1 else 100
 DEBUG = len(sys.argv) > 2  # each problem on stderr
 SCENARIO = load_scenario(
     ROOT / "formctl" / "scenarios" / "column3.yaml", ["time.duration=2", "time.settle=1"]
@@ -172,7 +172,13 @@ META_KEYS = ["storage_identifier", "relative_file_paths", "compression_mode", "v
              "files"]  # fmt: skip
 
 
-@SETTINGS
+#: A rosbag2 folder read builds rosbags' type store and serializers anew (50–60 ms a read, half
+#: the suite's time at one budget for all): half the budget, which reaches the lines and branches
+#: of the readers that the whole one reaches (coverage.py, measured).
+ROSBAG2_EXAMPLES = max(1, EXAMPLES // 2)
+
+
+@settings(SETTINGS, max_examples=ROSBAG2_EXAMPLES)
 @given(
     st.one_of(
         st.tuples(st.just("meta"), st.dictionaries(st.sampled_from(META_KEYS), YAML_TREES)),

@@ -11,7 +11,10 @@ from .limited import run_child
 
 pytest.importorskip("cv2")
 
-EXAMPLES = 300
+#: The streams tried: 200 reach every line of the reader and the frame source that 300 reach,
+#: the capture clock going back included (two whole frames, the second stamped earlier);
+#: coverage.py, measured.
+EXAMPLES = 200
 
 
 def test_generated_camera_streams_raise_only_formctl_errors_within_a_memory_bound():

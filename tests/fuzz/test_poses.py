@@ -6,7 +6,8 @@ stay within a memory bound.
 The properties (`tests/fuzz/pose_props.py`) run in a child process under RLIMIT_AS = 1.5 GiB
 and a timeout, so an input that ate memory would end that process, not the machine; the child
 reports what it tried and the resident memory its inputs took above its loaded base. Budget:
-300 examples per property, derandomized (deterministic in CI), about 10–20 s on two cores.
+100 examples per property (Hypothesis's default), derandomized (deterministic in CI): they reach
+every line and branch of the parser and the sources that 300 reach (coverage.py, measured).
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
 LIMIT = 1536 * 2**20  # bytes of address space for the child
+EXAMPLES = 100  # per property; five properties
 PEAK_MIB = 300  # resident memory the child may reach: ~170 MiB of imports, the rest inputs
 INPUT_MIB = 130  # of it, what the inputs may take above the child's loaded, warmed-up base
 
@@ -35,7 +37,7 @@ def test_no_pose_message_raises_or_eats_memory():
         text=True,
         timeout=120,
         cwd=ROOT,
-        env={**os.environ, "PYTHONPATH": str(ROOT)},
+        env={**os.environ, "PYTHONPATH": str(ROOT), "POSE_FUZZ_EXAMPLES": str(EXAMPLES)},
         preexec_fn=_limit,
     )
     assert proc.returncode == 0, proc.stderr[-3000:]
@@ -45,7 +47,7 @@ def test_no_pose_message_raises_or_eats_memory():
     assert set(report["tried"]) == {
         "random bytes", "random JSON", "nested JSON", "well-formed", "sources",
     }  # fmt: skip
-    assert min(report["tried"].values()) >= 100  # each property really ran
+    assert min(report["tried"].values()) >= EXAMPLES  # each property really ran
     if report["input_mib"] is None:  # no way to reset the peak here: the whole process's
         assert report["peak_mib"] < PEAK_MIB
     else:  # the inputs' own share, whatever loading the parser took on this machine

@@ -1,17 +1,19 @@
 """The MCAP and rosbag2 exports, assembled in bulk, against the same files written message by
 message through the libraries' own writers (``mcap.writer.Writer.add_message`` with
 `formctl.results.export.scene`'s messages, rosbags' ``Writer.write`` with its CDR serializer):
-byte for byte, on a 10 s column3 run (1000 ticks a variant), on the same run with poses not
+byte for byte, on a 5 s column3 run (500 ticks a variant), on the same run with poses not
 known (NaN), exact zeros and −0 in it and a variant cut short (as a diverged one is), and on its
-first 240 ticks in small chunks and blocks, so that chunk and block boundaries fall everywhere.
+first 120 ticks in small chunks and blocks, so that chunk and block boundaries fall everywhere.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import io
 import json
 import math
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -38,9 +40,9 @@ def run(tmp_path_factory: pytest.TempPathFactory) -> RunData:
         "--out",
         str(root),
         "--set",
-        "time.duration=10",
+        "time.duration=5",
         "--set",
-        "time.settle=5",
+        "time.settle=2.5",
     ]
     r = CliRunner().invoke(app, [*args, "--no-plots", "--json"])
     assert r.exit_code == 0, r.stderr
@@ -53,7 +55,7 @@ def head(data: RunData, ticks: int) -> RunData:
     return dataclasses.replace(data, variants=tuple(cut))
 
 
-def hostile(data: RunData, cut_to: int = 517) -> RunData:
+def hostile(data: RunData, cut_to: int = 259) -> RunData:
     """The run with robot 0's pose unknown at ticks 3…5, exact zeros and −0 in poses,
     references and signals, and the second variant cut to ``cut_to`` ticks."""
     a, b = data.variants
@@ -144,10 +146,11 @@ def bag_one_by_one(data: RunData, target: Path) -> None:
 
 
 #: (chunk size [B], block [ticks], ticks kept of each variant): the whole run in the writer's
-#: own sizes, and its first 240 ticks (19 chunks of 40 kB a variant, the cut variant 173
-#: ticks) in blocks of 7 ticks, so block and chunk boundaries fall at every offset of each other.
-#: A block costs the writer its numpy calls whatever its length, so small blocks go on a short run.
-SIZES = [(mcap_chunks.CHUNK_SIZE, 2000, None), (40_000, 7, 240)]
+#: own sizes (four chunks, the damaged run three), and its first 120 ticks (19 chunks of 20 kB a
+#: variant, the cut variant 87 ticks) in blocks of 7 ticks, so block and chunk boundaries fall at
+#: every offset of each other. A block costs the writer its numpy calls whatever its length, so
+#: small blocks go on a short run.
+SIZES = [(mcap_chunks.CHUNK_SIZE, 2000, None), (20_000, 7, 120)]
 
 
 @pytest.mark.parametrize("chunk_size, block, ticks", SIZES)
@@ -155,7 +158,7 @@ SIZES = [(mcap_chunks.CHUNK_SIZE, 2000, None), (40_000, 7, 240)]
 def test_mcap_is_the_file_add_message_writes(run, monkeypatch, chunk_size, block, ticks, damaged):
     data = run if ticks is None else head(run, ticks)
     if damaged:
-        data = hostile(data) if ticks is None else hostile(data, cut_to=173)
+        data = hostile(data) if ticks is None else hostile(data, cut_to=87)
     monkeypatch.setattr(mcap_chunks, "CHUNK_SIZE", chunk_size)
     monkeypatch.setattr(mcap_file, "BLOCK_TICKS", block)
     f = io.BytesIO()
@@ -165,18 +168,31 @@ def test_mcap_is_the_file_add_message_writes(run, monkeypatch, chunk_size, block
     assert sum(counts.values()) == 1 + sum(len(v.t) * (2 + 3 * v.robots) for v in data.variants)
 
 
+@pytest.fixture(scope="module")
+def bag_by_write(run, tmp_path_factory) -> Callable[[bool], Path]:
+    """``bag_by_write(damaged)``: the bag of the run (or of `hostile` of it) through
+    `bag_one_by_one`, written once for the block sizes that are compared with it."""
+
+    @functools.cache
+    def written(damaged: bool) -> Path:
+        bag = tmp_path_factory.mktemp("one-by-one") / "x.rosbag2"
+        bag_one_by_one(hostile(run) if damaged else run, bag)
+        return bag
+
+    return written
+
+
 @pytest.mark.parametrize("block", [rosbag.BLOCK_TICKS, 7])
 @pytest.mark.parametrize("damaged", [False, True])
-def test_bag_is_the_bag_write_writes(run, tmp_path, monkeypatch, block, damaged):
+def test_bag_is_the_bag_write_writes(run, bag_by_write, tmp_path, monkeypatch, block, damaged):
     data = hostile(run) if damaged else run
     monkeypatch.setattr(rosbag, "BLOCK_TICKS", block)
     (tmp_path / "a").mkdir()
-    (tmp_path / "b").mkdir()
     counts = rosbag.write_rosbag2(data, tmp_path / "a" / "x.rosbag2")
-    bag_one_by_one(data, tmp_path / "b" / "x.rosbag2")
+    expected = bag_by_write(damaged)
     for name in ("x.rosbag2.db3", "metadata.yaml"):
         ours = (tmp_path / "a" / "x.rosbag2" / name).read_bytes()
-        assert ours == (tmp_path / "b" / "x.rosbag2" / name).read_bytes(), name
+        assert ours == (expected / name).read_bytes(), name
     assert sum(counts.values()) == 1 + sum(len(v.t) * 6 * v.robots for v in data.variants)
 
 

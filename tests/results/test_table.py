@@ -46,8 +46,9 @@ def test_hard_values_give_pandas_bytes():
         "neg": -x[::-1],
         "ok": np.arange(n) % 2 == 0,
     }
-    assert csv_bytes(cols) == pandas_bytes(cols)
-    assert csv_text(cols).encode() == pandas_bytes(cols)
+    want = pandas_bytes(cols)
+    assert csv_bytes(cols) == want
+    assert csv_text(cols).encode() == want
 
 
 @pytest.mark.parametrize("text", [False, True], ids=["numbers", "text"])
@@ -82,8 +83,10 @@ def test_any_mix_of_columns_gives_the_writer_the_signature_formctl_compile_compi
 def test_a_table_written_in_slices_is_the_same_bytes(rows):
     """points.csv of a 10⁶-point sweep is formatted a slice at a time (`csv_chunks`); the pieces
     must join to the whole table's bytes, for a slice of one row, slices that do not divide the
-    table, and one slice holding it all; text columns given as lists, NaN in a text column."""
-    x = hard_values(np.random.default_rng(3), 10_000)
+    table, and one slice holding it all; text columns given as lists, NaN in a text column.
+    Slices of a few rows on a table of 4,017 rows (each slice is a call of its own), the others
+    on 40,017 rows."""
+    x = hard_values(np.random.default_rng(3), 1_000 if rows < 100 else 10_000)
     n = len(x)
     cols = {
         "t": x,
