@@ -232,6 +232,17 @@ def test_a_table_of_variants_is_judged_on_the_one_named_and_says_which(run_dir, 
     assert code == 2 and stderr.strip().endswith("no variant 'fast' (has adaptive, slow)")
 
 
+def test_source_names_that_do_not_print_are_named_quoted_on_one_line(poses, tmp_path):
+    from formctl.errors import InputError
+    from formctl.experiments.recording import read_recording
+
+    names = "epuck" + poses["robot"].astype(str) + "\n"
+    rec = jsonl(tmp_path / "broken.jsonl", poses.assign(robot=names))
+    with pytest.raises(InputError) as raised:
+        read_recording(rec, None, 3)
+    assert "\n" not in str(raised.value) and "'epuck0\\n', 'epuck1\\n'" in str(raised.value)
+
+
 def test_sources_no_name_maps_are_asked_for_in_one_line(run_dir, poses, tmp_path):
     rec = jsonl(tmp_path / "named.jsonl", poses.assign(robot="epuck" + poses["robot"].astype(str)))
     code, _, _, stderr = evaluate(rec, run_dir, tmp_path / "out")

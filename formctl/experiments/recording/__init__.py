@@ -108,7 +108,9 @@ def read_samples(p: Path, fmt: str, variant: str | None = None, commands: bool =
 
 
 def _have(sources: dict[str, Any]) -> str:
-    return ", ".join(sorted(sources)[:8]) or "none"
+    """The first eight source names, one line: a name with a line break or another character
+    that does not print is shown quoted with its escapes (``'a\\n'``)."""
+    return ", ".join(n if n.isprintable() else repr(n) for n in sorted(sources)[:8]) or "none"
 
 
 def read_recording(
