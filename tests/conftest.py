@@ -19,6 +19,7 @@ import gc
 import os
 import sys
 import time
+from collections import Counter
 from collections.abc import Callable, Iterator
 from typing import Any
 
@@ -90,6 +91,8 @@ def pytest_configure(config: pytest.Config) -> None:
     worker, measured with ``pytest --collect-only``). The commands the tests start keep the
     setting they inherit."""
     sys.dont_write_bytecode = False
+    if hasattr(config.option, "loadscopereorder"):  # the order of the tests is ours: see below
+        config.option.loadscopereorder = False
     workers = getattr(config.option, "numprocesses", None)
     if workers and not hasattr(config, "workerinput") and not config.option.collectonly:
         from formctl.loop.runner import warm_up
@@ -154,14 +157,26 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     that read one module- or session-scoped fixture (a results tree, a run and its exports)
     run on one worker, which computes it once.
 
-    Tests marked ``long`` go first: xdist hands out the groups largest first, then single
-    tests in this order, so a long one starts early instead of ending the run alone."""
+    The order is the order xdist hands the groups out in (its own reordering by size is
+    switched off): the realtime groups first, so that each is a fresh worker's first unit (see
+    `pytest_runtest_setup`), then the other groups largest first, then single tests, those
+    marked ``long`` first, so a long one starts early instead of ending the run alone."""
+    groups: dict[int, str] = {}
     for item in items:
         realtime = item.get_closest_marker("realtime") is not None
         group = _realtime_group(item) if realtime else _shared_fixture(item)
         if group is not None:
             item.add_marker(pytest.mark.xdist_group(group))
-    items.sort(key=lambda item: item.get_closest_marker("long") is None)
+            groups[id(item)] = group
+    size = Counter(groups.values())
+    realtime_first = [*REALTIME_GROUPS, REALTIME_OTHERS]
+
+    def order(item: pytest.Item) -> tuple[int, int, bool]:
+        group = groups.get(id(item))
+        first = realtime_first.index(group) if group in realtime_first else len(realtime_first)
+        return first, -size[group] if group else 0, item.get_closest_marker("long") is None
+
+    items.sort(key=order)
 
 
 #: The niceness a pytest-xdist worker takes at its first test that is not realtime: the kernel
