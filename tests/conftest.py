@@ -224,8 +224,8 @@ def _apps_converted_once() -> Iterator[None]:
     """`typer.testing.CliRunner.invoke` turns its Typer app into a click command on every call
     (`typer.main.get_command`). For formctl's app, once the command modules are imported, that
     is about 50 ms a call (every registered command converted again, their string annotations
-    compiled again) against 3–5 ms for the rest of a ``formctl validate column3``; the suite
-    makes thousands of such calls. Here each app is converted once per session and the same
+    compiled again) against 3–5 ms for the rest of a ``formctl validate column3``, and most CLI
+    tests make several such calls. Here each app is converted once per session and the same
     click command serves every call, as one process of `formctl` serves its one command.
 
     The conversion is stateless to reuse: click builds a fresh context per call, and
